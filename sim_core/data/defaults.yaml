@@ -1,0 +1,139 @@
+# marsdeploy defaults. Every value names its source: "Table N" / "Eq. N" / "Sec. N" refer to
+# Fujita & Nagai (2017); "assumption" marks a choice the paper does not make, with the reason.
+#
+# Design frame used for geometry below (the paper's Table 3 footnote): origin on the leading edge,
+# upper surface, spanwise centre of the centre wing; x aft, y towards the right wing (B), z up.
+
+bodies:
+  A:  # centre body: centre wing, fuselage, tail (Table 3)
+    mass_kg: 4.3                      # Table 3
+    cg_m: [0.2, 0.0, 0.0]             # Table 3 (X_CG, Y_CG, Z_CG)
+    inertia_kgm2:                     # Table 3, about the CG, body axes (X fwd, Y right, Z down)
+      xx: 0.20
+      yy: 1.1
+      zz: 1.2
+      xy: 0.0
+      xz: -0.088                      # Table 3 I_XZ, taken as the tensor element J_xz
+      yz: 0.0
+  B:  # right wing (Table 3)
+    mass_kg: 0.16
+    cg_m: [0.2, 0.80, 0.0]
+    inertia_kgm2: {xx: 0.0087, yy: 0.0039, zz: 0.012, xy: 0.0, xz: 0.0, yz: 0.0}
+  C:  # left wing (Table 3)
+    mass_kg: 0.16
+    cg_m: [0.2, -0.80, 0.0]
+    inertia_kgm2: {xx: 0.0087, yy: 0.0039, zz: 0.012, xy: 0.0, xz: 0.0, yz: 0.0}
+
+geometry:
+  chord_m: 0.51                       # Table 3
+  span_centre_m: 0.80                 # Table 3, b_A
+  span_outer_m: 0.80                  # Table 3, b_out = b/3 (Sec. 5.2)
+  plate_thickness_m: 0.05             # Sec. 5.3, the paper's inertia assumption
+
+hinges:
+  # Hinge axes are parallel to body X (chordwise, Sec. 3) through (y, z) in the design frame.
+  # assumption: the folded wings lie stacked under the fuselage; a hinge at depth z folds its wing
+  # to depth 2z. Left wing C (released first) is the outermost (lowest), 6 cm below B, leaving a
+  # 1 cm gap between the 5 cm plates.
+  right_y_m: 0.40                     # b_A / 2 (Table 3 spans)
+  right_z_m: -0.05                    # assumption: B folds to z = -0.10 m
+  left_y_m: -0.40
+  left_z_m: -0.08                     # assumption: C folds to z = -0.16 m
+  stop:
+    # assumption (the most influential unknown, see README "The stop at full deployment"):
+    # the lock is a latch plus a compliant stop, a torsional spring-damper about 180 deg, active
+    # once the wing first reaches 180 deg. The bodies are rigid, so the stop also stands for the
+    # flexibility of the wing itself: its stiffness is that of the wing's first flapwise bending
+    # mode about the root, k = I_hinge (2 pi f1)^2 with f1 = 4 Hz, typical of a 0.16 kg,
+    # 0.8 m x 0.51 m foam-and-film panel (I_hinge = 0.0347 kg m^2).
+    stiffness_Nm_per_rad: 22.0
+    damping_ratio: 0.05               # assumption: structural damping of a composite wing
+                                      # (2-5 %), of the critical 2 sqrt(k I_hinge)
+    damping_ramp_deg: 1.0             # assumption: damping grows over the first 1 deg of pad
+                                      # compression (no torque jump at first contact)
+  seat:
+    # assumption: a released wing pushed beyond folded (theta < 0) by the air rests on the
+    # fuselage (B) or on the folded wing B (C) along its whole span; a stiff support (0.1 deg
+    # under 2 N m), same damping-ramp law as the stop, and it can only push.
+    stiffness_Nm_per_rad: 1000.0
+    damping_ratio: 0.5
+
+tail:
+  # assumption: the paper gives only the horizontal-tail incidence. Arms and chords are typical
+  # of the aircraft's fuselage; the horizontal-tail area is sized so the deployed glide trims at the
+  # paper's 8.8 deg (sim_core.trim.size_horizontal_tail); the vertical tail to a volume coefficient
+  # of 0.04.
+  horizontal:
+    area_m2: 0.233                    # sized: trims at 8.8 deg, 65.0 m/s (sim_core.trim)
+    chord_m: 0.25
+    x_m: 1.10                         # design-frame x of the tail's mid-chord (0.9 m behind the CG)
+    z_m: 0.0
+    incidence_deg: 5.0                # Sec. 3: 5 deg, leading edge down positive
+  vertical:
+    area_m2: 0.131
+    chord_m: 0.25
+    x_m: 1.10
+    z_m: 0.15                         # centre of the fin above the wing plane
+
+aero:
+  enabled: true                       # false turns every aerodynamic force and moment off
+  table_file: flat_plate_360.csv      # shipped substitute for Okamoto et al.; a path replaces it
+  spanwise_friction_cd: 0.0175        # assumption: sideslip by the cross-flow principle; the
+                                      # spanwise velocity adds laminar friction only (2 x 1.328/sqrt(Re), Re ~ 2.3e4)
+  fuselage_drag_area_m2: 0.003        # assumption: 0.1 m x 0.1 m fuselage, CD 0.3, at A's CG; small
+  C_L_W_max: 1.0                      # Eq. (1), the paper's maximum lift coefficient
+
+atmosphere:
+  # NASA Glenn "Mars Atmosphere Model - Metric Units" (Mars Global Surveyor fit); h in metres
+  T_low_c0: -31.0                     # degC, h < h_break
+  T_low_slope: -0.000998              # degC/m
+  T_high_c0: -23.4                    # degC, h >= h_break
+  T_high_slope: -0.00222              # degC/m
+  h_break_m: 7000.0
+  p0_kPa: 0.699
+  p_decay_per_m: 0.00009
+  gas_constant_kJ_per_kgK: 0.1921
+
+gravity:
+  enabled: true                       # false turns gravity off
+  g0_mps2: 3.71                       # Mars surface gravity; "law of gravity" (Sec. 3), 3.69 at 8 km
+  radius_m: 3389500.0                 # Mars mean radius
+
+initial:
+  height_m: 8000.0                    # Table 4 h0
+  speed_mps: 65.0                     # Table 4 U_A0 (flight-path angle -90 deg, nose down)
+  pitch_deg: 0.0                      # Table 4 theta_A0; velocity stays vertical (Sec. 5.4)
+
+gust:
+  # assumption (Sec. 5.4): uniform horizontal wind, inertial frame, present from t = 0, blowing from
+  # the right-wing side to the left-wing side of the aircraft at t = 0 (the paper's worst case).
+  speed_mps: 30.0                     # Sec. 5.4 mean
+
+deployment:
+  F: 0.7                              # Eq. (1) deployment torque scale; the paper's design point
+  T_SR: 1.0                           # s, right-wing deployment delay; the paper's design point
+  T_SL: 0.0                           # s, left-wing delay (Table 4)
+  design_height_m: 8000.0             # assumption: T_aero of Eq. (1) at the nominal condition,
+  design_speed_mps: 65.0              # held fixed while the dispersions vary (it is hardware)
+
+limits:                               # Table 2
+  load_factor_min: -3.0
+  load_factor_max: 5.0
+  hinge_moment_max_Nm: 18.0
+  bending_min_Nm: -16.0
+  bending_max_Nm: 26.0
+
+simulation:
+  duration_after_last_release_s: 2.0  # Sec. 5.3: the run ends at T_SR + 2 s
+  contact_enabled: true               # right-wing-tip / left-wing contact ends the run as a failure
+
+integrator:
+  method: abm                         # abm (Adams-Bashforth-Moulton PECE, the paper's) or dop853
+  rtol: 1.0e-6                        # assumption: margins converge to < 0.01 N m (README)
+  atol: 1.0e-6
+  h_init_s: 0.0005                    # first step of the RK4 starting procedure
+  h_min_s: 1.0e-7                     # a smaller step is reported as numerical divergence
+  h_max_s: 0.004                      # keeps events and load peaks sampled at >= 250 Hz
+
+output:
+  dt_s: 0.005                         # timeseries.csv sample interval (200 Hz); 0 = every step

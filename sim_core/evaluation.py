@@ -1,0 +1,144 @@
+"""Evaluation functions, margins and status of one deployment (paper Sec. 5.2, Table 2).
+
+Evaluated time series (at every accepted integrator step and event point):
+
+* load factor: what an accelerometer at A's CG reads along -Z_A, ``n = -(F_aero,A + F_hinge->A)_Z
+  / (m_A g(h))`` (the paper does not define it; aerodynamics alone could never reach its limits);
+* hinge reaction moment: the moment about the hinge line carried through each hinge (spring, stop
+  and latch, or the release mechanism while held), signed positive for the right hinge and
+  negative for the left when it resists the wing being pushed past deployed (Sec. 5.2); the
+  evaluated value is the larger of ``M_hinge_B`` and ``-M_hinge_C``;
+* centre-wing bending ``M_b/2`` by Eq. (15).
+
+Margin (Eq. 13): ``min(min(value) - low, high - max(value))`` over the one or two limits given.
+Status: failure if a wing is not locked at the end time, the right wing tip touched the left wing
+or the integration diverged; danger if any margin is negative; success otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import layout as L
+from .config import Limits
+
+SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
+MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
+
+
+def hinge_moment_series(aux: np.ndarray) -> np.ndarray:
+    """The evaluated hinge reaction moment max(M_hinge_B, -M_hinge_C), N m, per sample."""
+    return np.maximum(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C])
+
+
+def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
+    """Maximum (sign = 1) or minimum (sign = -1) of a sampled series.
+
+    The extreme sample is refined by the vertex of the parabola through it and its two
+    neighbours, so a peak between integrator steps is not under-read by the sampling.
+    """
+    v = sign * np.asarray(values, float)
+    i = int(np.argmax(v))
+    best = float(v[i])
+    if 0 < i < len(v) - 1:
+        t0, t1, t2 = t[i - 1], t[i], t[i + 1]
+        v0, v1, v2 = v[i - 1], v[i], v[i + 1]
+        if t0 < t1 < t2:
+            # divided differences of the interpolating parabola
+            d1 = (v1 - v0) / (t1 - t0)
+            d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
+            if d2 < 0:
+                tv = 0.5 * (t0 + t1) - d1 / (2 * d2)
+                if t0 <= tv <= t2:
+                    best = max(best, float(v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)))
+    return sign * best
+
+
+def margin(t: np.ndarray, values: np.ndarray, low: float | None, high: float | None) -> float:
+    """Eq. (13) for one time series; the margin must be positive for a safe deployment."""
+    parts = []
+    if low is not None:
+        parts.append(peak(t, values, -1.0) - low)
+    if high is not None:
+        parts.append(high - peak(t, values, 1.0))
+    return min(parts)
+
+
+def bending_moment(F_ZAw: float, M_B: float, M_C: float, b_A: float) -> float:
+    """Eq. (15): bending moment at the centre of the main wing, N m (scalar form, for checks)."""
+    m = F_ZAw * b_A / 8.0
+    if M_B * M_C < 0:
+        m += float(np.sign(M_B)) * min(abs(M_B), abs(M_C))
+    return m
+
+
+def hinge_requirement(n_limit: float, m_total: float, g: float, b_out: float, b: float) -> float:
+    """Eq. (14): M_ReacReq = n_limit m_total g b_out^2 / (2 b), N m."""
+    return n_limit * m_total * g * b_out**2 / (2.0 * b)
+
+
+@dataclass
+class Evaluation:
+    """Margins, extrema and status of one run."""
+
+    status: str
+    failure_reason: str | None
+    margins: dict[str, float]
+    extrema: dict[str, dict[str, float]]
+    lock_time: dict[str, float | None]
+    danger_reasons: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {
+            "status": self.status,
+            "failure_reason": self.failure_reason,
+            "margins": self.margins,
+            "extrema": self.extrema,
+            "lock_time": self.lock_time,
+            "danger_reasons": self.danger_reasons,
+        }
+
+
+def evaluate(
+    t: np.ndarray,
+    aux: np.ndarray,
+    limits: Limits,
+    lock_time: dict[str, float | None],
+    t_end: float,
+    failure: str | None = None,
+) -> Evaluation:
+    """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX)."""
+    n = aux[:, L.A_LOAD_FACTOR]
+    mh = hinge_moment_series(aux)
+    mb = aux[:, L.A_M_BENDING]
+    margins = {
+        "load_factor": margin(t, n, limits.load_factor_min, limits.load_factor_max),
+        "hinge_moment": margin(t, mh, None, limits.hinge_moment_max_Nm),
+        "wing_bending": margin(t, mb, limits.bending_min_Nm, limits.bending_max_Nm),
+    }
+    series = {
+        "load_factor": n,
+        "hinge_moment": mh,
+        "M_hinge_B": aux[:, L.A_M_HINGE_B],
+        "M_hinge_C": aux[:, L.A_M_HINGE_C],
+        "M_bending": mb,
+        "load_factor_aero": aux[:, L.A_LOAD_FACTOR_AERO],
+        "alpha_A": aux[:, L.A_ALPHA],
+        "beta_A": aux[:, L.A_BETA],
+    }
+    extrema = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+    reason = failure
+    if reason is None:
+        unlocked = [w for w in ("right", "left") if lock_time.get(w) is None]
+        if unlocked:
+            reason = f"{' and '.join(unlocked)} wing not locked at t = {t_end:g} s"
+    danger = [k for k, v in margins.items() if v < 0]
+    if reason is not None:
+        status = FAILURE
+    elif danger:
+        status = DANGER
+    else:
+        status = SUCCESS
+    return Evaluation(status, reason, margins, extrema, dict(lock_time), danger)

@@ -1,0 +1,91 @@
+"""Index layout of the flat arrays shared by the compiled kernels (MuJoCo-style model / data split).
+
+The model is built once from a :class:`~sim_core.config.Config` into a few flat float arrays
+(``P`` scalars, ``plates`` rows, the aerodynamic ``table``); the state is one flat vector ``y``.
+Numba treats these module-level integers as compile-time constants.
+
+Frames: inertial N = (X0 down, Y0 east, Z0 south), the paper's Euler reference; body A's frame has
+its origin at A's CG with X forward (to the nose), Y right (towards wing B), Z down; each wing's
+frame has its origin at the wing's CG and coincides in orientation with A's when deployed.
+"""
+
+# ---- state vector y (17) -------------------------------------------------------------------------
+Y_POS = 0  # 0:3   A's CG in N, m (X0 down, so altitude h = -y[0])
+Y_QUAT = 3  # 3:7   A's body-to-inertial quaternion (w, x, y, z)
+Y_THETA_B = 7  # deployment angle of the right wing B, rad (0 folded, pi deployed)
+Y_THETA_C = 8  # deployment angle of the left wing C, rad
+Y_VEL = 9  # 9:12  A's CG velocity in A's frame (U, V, W), m/s
+Y_OMEGA = 12  # 12:15 A's angular velocity in A's frame (P, Q, R), rad/s
+Y_THETADOT_B = 15  # rad/s
+Y_THETADOT_C = 16  # rad/s
+N_STATE = 17
+N_SPEEDS = 8  # generalized speeds: U V W P Q R thetadot_B thetadot_C
+
+# ---- hinge modes --------------------------------------------------------------------------------
+MODE_HELD = 0  # folded and held by the release mechanism (theta, thetadot fixed)
+MODE_FREE = 1  # released, spring driving, not yet at the stop
+MODE_LOCKED = 2  # reached 180 deg once: latch and compliant stop act
+
+# ---- scalar parameters P ------------------------------------------------------------------------
+P_AERO_ON = 0
+P_GRAV_ON = 1
+P_G0 = 2
+P_R_MARS = 3
+P_ATM = 4  # 4:12 atmosphere fit: T_low_c0, T_low_slope, T_high_c0, T_high_slope, h_break, p0_kPa,
+#            p_decay, R_gas (kJ/kg/K)
+P_WIND = 12  # 12:15 wind velocity in N, m/s
+P_FUS_CDA = 15  # fuselage drag area, m^2
+P_CF_SPAN = 16  # spanwise friction coefficient
+P_B_A = 17  # centre-wing span b_A, m (Eq. 15)
+P_CLEARANCE = 18  # tip-to-plate contact distance, m
+P_CONTACT_ON = 19
+P_BODY = 20  # 3 bodies x 10: mass, inertia row-major (9) in own frame about own CG
+BODY_STRIDE = 10
+P_HINGE = 50  # 2 hinges (B, C) x HINGE_STRIDE
+HINGE_STRIDE = 18
+H_POINT_A = 0  # 0:3  hinge point in A's frame, relative to A's CG
+H_AXIS = 3  # 3:6  unit axis in A's frame; positive rotation increases theta
+H_POINT_W = 6  # 6:9  hinge point in the wing's frame, relative to the wing's CG
+H_T_DEPLOY = 9  # spring torque T_deploy, N m
+H_K_STOP = 10  # stop stiffness, N m / rad
+H_C_STOP = 11  # stop damping, N m s / rad
+H_TIP_W = 12  # 12:15 a point on the wing's tip chord line, wing frame
+H_RAMP = 15  # stop damping ramp-in penetration, rad
+H_K_SEAT = 16  # folded-seat stiffness, N m / rad
+H_C_SEAT = 17  # folded-seat damping, N m s / rad
+P_TABLE_A0 = 86  # first angle of the aero table, rad
+P_TABLE_DA = 87  # uniform angle step of the aero table, rad
+N_P = 88
+
+# ---- plate rows -----------------------------------------------------------------------------------
+PL_BODY = 0  # 0 = A, 1 = B, 2 = C
+PL_REF = 1  # 1:4  reference point (mid chord, mid span) in the body frame, rel. CG
+PL_X = 4  # 4:7  chordwise unit axis (towards the leading edge)
+PL_Y = 7  # 7:10 spanwise unit axis
+PL_Z = 10  # 10:13 normal (suction side is -Z for positive alpha)
+PL_AREA = 13
+PL_CHORD = 14
+PL_IS_CENTRE_WING = 15  # 1 for the plate whose normal force is F_ZAw of Eq. (15)
+N_PL = 16
+
+# ---- auxiliary outputs (loads), computed with every derivative ----------------------------------
+A_LOAD_FACTOR = 0  # accelerometer on A: -(aero + hinge forces on A)_Z / (m_A g)
+A_M_HINGE_B = 1  # X_A-component of the hinge moment on B (positive into the stop), N m
+A_M_HINGE_C = 2  # X_A-component of the hinge moment on C (negative into the stop), N m
+A_M_BENDING = 3  # Eq. (15), N m
+A_F_ZAW = 4  # upward normal aerodynamic force on the centre wing, N
+A_LOAD_FACTOR_AERO = 5  # total aerodynamic -Z_A force / (m_total g)
+A_HEIGHT = 6  # m
+A_ALPHA = 7  # A's angle of attack, deg
+A_BETA = 8  # A's sideslip, deg
+A_AIRSPEED = 9  # m/s
+A_QBAR = 10  # dynamic pressure at A, Pa
+A_TAU_B = 11  # total hinge torque on B about its axis (spring + stop, or holding), N m
+A_TAU_C = 12
+A_FH_B = 13  # 13:16 hinge reaction force on B, A's frame, N
+A_TH_B = 16  # 16:19 hinge reaction moment on B about the hinge point, A's frame, N m
+A_FH_C = 19
+A_TH_C = 22
+A_RHO = 25  # kg/m^3
+A_G = 26  # m/s^2
+N_AUX = 27

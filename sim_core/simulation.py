@@ -1,0 +1,191 @@
+"""One-call simulation of a deployment and its result (time series, events, evaluation)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import integrator as I
+from . import layout as L
+from .config import Config
+from .deployment import Deployment, Event
+from .dynamics import WORK_SIZE, body_states, rhs
+from .evaluation import Evaluation, evaluate, hinge_moment_series
+from .model import BODY_NAMES, Model, build_model
+
+
+def end_time(cfg: Config) -> float:
+    """The run's end: the last release plus the paper's 2 s (Sec. 5.3), s."""
+    d = cfg.deployment
+    return max(d.T_SL, d.T_SR) + cfg.simulation.duration_after_last_release_s
+
+
+def with_design(cfg: Config, F: float | None = None, T_SR: float | None = None) -> Config:
+    """The config with the design variables F and T_SR replaced (validated)."""
+    over = {}
+    if F is not None:
+        over["deployment.F"] = F
+    if T_SR is not None:
+        over["deployment.T_SR"] = T_SR
+    return cfg.replace(**over) if over else cfg
+
+
+@dataclass
+class SimulationResult:
+    """Samples at every accepted integrator step and event point, plus the evaluation."""
+
+    model: Model
+    t: np.ndarray  # (n,) s
+    y: np.ndarray  # (n, 17) state, layout.Y_*
+    aux: np.ndarray  # (n, layout.N_AUX) loads, layout.A_*
+    mode: np.ndarray  # (n, 2) hinge modes of the segment that starts at each sample
+    events: list[Event]
+    evaluation: Evaluation
+    t_end: float
+    wall_time: float  # s
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def config(self) -> Config:
+        return self.model.config
+
+    def summary(self) -> dict:
+        """The JSON summary printed by ``simulate --json``."""
+        d = self.evaluation.to_dict()
+        d.update(
+            {
+                "F": self.config.deployment.F,
+                "T_SR": self.config.deployment.T_SR,
+                "T_SL": self.config.deployment.T_SL,
+                "T_deploy_Nm": self.model.T_deploy,
+                "sim_time": float(self.t[-1]) if len(self.t) else 0.0,
+                "t_end": self.t_end,
+                "wall_time": self.wall_time,
+                "steps": len(self.t),
+                "method": self.config.integrator.method,
+                "events": [
+                    {"t": e.t, "kind": e.kind, "wing": e.wing, "detail": e.detail}
+                    for e in self.events
+                ],
+            }
+        )
+        return d
+
+    def resample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, y, aux) at a fixed interval dt (s); dt = 0 returns the samples themselves.
+
+        Each point is one RK4 step from the last sample at or before it, in that sample's hinge
+        mode (the dense output used everywhere in sim_core).
+        """
+        if dt <= 0:
+            return self.t, self.y, self.aux
+        t_last = float(self.t[-1])
+        tk = np.arange(0.0, t_last + 1e-9, dt)
+        if tk[-1] < t_last - 1e-9:
+            tk = np.append(tk, t_last)
+        m = self.model
+        n = L.N_STATE
+        ys = np.empty((len(tk), n))
+        auxs = np.empty((len(tk), L.N_AUX))
+        work = np.empty(WORK_SIZE)
+        ks = [np.empty(n) for _ in range(5)]
+        f = np.empty(n)
+        scratch_aux = np.empty(L.N_AUX)
+        idx = np.searchsorted(self.t, tk, side="right") - 1
+        for k, (t, i) in enumerate(zip(tk, idx, strict=True)):
+            i = max(int(i), 0)
+            mode = self.mode[i]
+            h = t - self.t[i]
+            if h <= 0:
+                ys[k] = self.y[i]
+            else:
+                I.rk4_step(self.y[i], h, mode, m.P, m.plates, m.table, work, ys[k], *ks,
+                           scratch_aux)  # fmt: skip
+            rhs(ys[k], mode, m.P, m.plates, m.table, f, auxs[k], work)
+        return tk, ys, auxs
+
+    def timeseries(self, dt: float | None = None) -> dict[str, np.ndarray]:
+        """Named columns for ``timeseries.csv`` (units in README), at ``output.dt_s`` by default."""
+        dt = self.config.output.dt_s if dt is None else dt
+        t, y, aux = self.resample(dt)
+        return timeseries_columns(self.model, t, y, aux)
+
+
+def euler_angles(q: np.ndarray) -> np.ndarray:
+    """(phi, theta, psi) in deg, Z-Y-X sequence, of body-to-inertial quaternions (n, 4).
+
+    The inertial reference is the paper's (X0 down, Y0 east, Z0 south): all angles are zero
+    nose down with the upper surface facing north.
+    """
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.degrees(np.column_stack([phi, theta, psi]))
+
+
+def timeseries_columns(model: Model, t: np.ndarray, y: np.ndarray, aux: np.ndarray) -> dict:
+    """Column dict of the documented time-series format."""
+    cols: dict[str, np.ndarray] = {"t": t}
+    bs = np.empty((len(t), 3, 13))
+    for k in range(len(t)):
+        body_states(y[k], model.P, bs[k])
+    for i, b in enumerate(BODY_NAMES):
+        for c, name in enumerate(
+            ["px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
+        ):
+            cols[f"{b}_{name}"] = bs[:, i, c]
+    cols["theta_B"] = np.degrees(y[:, L.Y_THETA_B])
+    cols["theta_C"] = np.degrees(y[:, L.Y_THETA_C])
+    cols["thetadot_B"] = np.degrees(y[:, L.Y_THETADOT_B])
+    cols["thetadot_C"] = np.degrees(y[:, L.Y_THETADOT_C])
+    cols["M_hinge_B"] = aux[:, L.A_M_HINGE_B]
+    cols["M_hinge_C"] = aux[:, L.A_M_HINGE_C]
+    cols["hinge_moment"] = hinge_moment_series(aux)
+    cols["load_factor"] = aux[:, L.A_LOAD_FACTOR]
+    cols["load_factor_aero"] = aux[:, L.A_LOAD_FACTOR_AERO]
+    cols["M_bending"] = aux[:, L.A_M_BENDING]
+    cols["F_ZAw"] = aux[:, L.A_F_ZAW]
+    cols["h"] = aux[:, L.A_HEIGHT]
+    cols["airspeed"] = aux[:, L.A_AIRSPEED]
+    cols["alpha_A"] = aux[:, L.A_ALPHA]
+    cols["beta_A"] = aux[:, L.A_BETA]
+    eul = euler_angles(bs[:, 0, 6:10])
+    cols["phi"], cols["theta"], cols["psi"] = eul[:, 0], eul[:, 1], eul[:, 2]
+    return cols
+
+
+def run_deployment(model: Model) -> Deployment:
+    """Drive a Deployment through the config's release schedule to the end time."""
+    d = model.config.deployment
+    dep = Deployment(model)
+    t_end = end_time(model.config)
+    for t_rel, wing in sorted([(d.T_SL, "left"), (d.T_SR, "right")]):
+        dep.advance_to(t_rel)
+        dep.release(wing)
+    dep.advance_to(t_end)
+    dep.finish()
+    return dep
+
+
+def simulate(config: Config, F: float | None = None, T_SR: float | None = None) -> SimulationResult:
+    """Run one deployment with the design variables F and T_SR (defaults from the config)."""
+    cfg = with_design(config, F, T_SR)
+    model = build_model(cfg)
+    if cfg.integrator.method == "dop853":
+        from .reference import simulate_reference
+
+        return simulate_reference(model)
+    wall0 = time.perf_counter()
+    dep = run_deployment(model)
+    t, y, aux, mode = dep.samples()
+    t_end = end_time(cfg)
+    ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure)
+    wall = time.perf_counter() - wall0
+    return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall)
+
+
+def total_mass(model: Model) -> float:
+    return float(sum(model.masses))
