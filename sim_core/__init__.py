@@ -4,10 +4,14 @@ Entry points: :func:`load_config`, :func:`simulate` (one call), :class:`Deployme
 interface for the ROS simulator node), :func:`sim_core.trim.trim` (deployed glide).
 """
 
-from .config import Config, ConfigError, load_config
-from .deployment import Deployment, Event
-from .model import Model, build_model
-from .simulation import SimulationResult, end_time, simulate
+from ._numba_cache import configure as _configure_numba_cache
+
+_configure_numba_cache()
+
+from .config import Config, ConfigError, load_config  # noqa: E402
+from .deployment import Deployment, Event  # noqa: E402
+from .model import Model, build_model  # noqa: E402
+from .simulation import SimulationResult, end_time, simulate  # noqa: E402
 
 __all__ = [
     "Config",

@@ -1,0 +1,22 @@
+"""Point numba's on-disk cache at a folder keyed by the hash of sim_core's sources.
+
+numba invalidates a cached function when its own file changes, not when a function it calls in
+another module does; keying the whole cache on every source file makes a stale kernel impossible.
+Must run before numba is imported. A user-set NUMBA_CACHE_DIR is left alone.
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def configure() -> None:
+    if "NUMBA_CACHE_DIR" in os.environ:
+        return
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha1()
+    for path in sorted(here.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    os.environ["NUMBA_CACHE_DIR"] = str(base / "marsdeploy" / "numba" / digest.hexdigest()[:16])

@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from sim_core import layout as L
+from sim_core import load_config
+from sim_core.dynamics import body_states
+
+
+@pytest.fixture(scope="session")
+def cfg():
+    return load_config()
+
+
+def momenta(model, y):
+    """Total linear momentum (N frame) and angular momentum about the system CG (N frame)."""
+    bs = np.empty((3, 13))
+    body_states(y, model.P, bs)
+    m = model.masses
+    p = bs[:, 0:3]
+    v = bs[:, 3:6]
+    cg = (m[:, None] * p).sum(0) / m.sum()
+    lin = (m[:, None] * v).sum(0)
+    ang = np.zeros(3)
+    for i in range(3):
+        q = bs[i, 6:10]
+        w, x, yq, z = q
+        R = np.array(
+            [
+                [1 - 2 * (yq * yq + z * z), 2 * (x * yq - w * z), 2 * (x * z + w * yq)],
+                [2 * (x * yq + w * z), 1 - 2 * (x * x + z * z), 2 * (yq * z - w * x)],
+                [2 * (x * z - w * yq), 2 * (yq * z + w * x), 1 - 2 * (x * x + yq * yq)],
+            ]
+        )
+        ang += m[i] * np.cross(p[i] - cg, v[i]) + R @ (model.inertia(i) @ bs[i, 10:13])
+    return lin, ang
+
+
+def kinetic_energy(model, y):
+    bs = np.empty((3, 13))
+    body_states(y, model.P, bs)
+    m = model.masses
+    ke = 0.0
+    for i in range(3):
+        w = bs[i, 10:13]
+        ke += 0.5 * m[i] * bs[i, 3:6] @ bs[i, 3:6] + 0.5 * w @ model.inertia(i) @ w
+    return ke
+
+
+__all__ = ["L", "kinetic_energy", "momenta"]
