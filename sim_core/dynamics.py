@@ -82,10 +82,12 @@ def contact_gap(y, P):
 @njit(cache=True)
 def stop_torque(delta, delta_dot, k, c, ramp):
     """Compliant stop: spring k [N m/rad] and damper c [N m s/rad] with the damping ramped in over
-    the first ``ramp`` rad of penetration, so the torque is continuous at first contact. delta > 0
+    the first ``ramp`` rad of penetration (smoothstep), so the torque is continuous at first contact. delta > 0
     is penetration; returns the restoring torque (opposing delta)."""
-    c_eff = c * min(1.0, abs(delta) / ramp) if ramp > 0 else c
-    return -(k * delta + c_eff * delta_dot)
+    if ramp > 0:
+        x = min(1.0, abs(delta) / ramp)
+        c *= x * x * (3.0 - 2.0 * x)  # smoothstep: the torque stays C1 in delta
+    return -(k * delta + c * delta_dot)
 
 
 @njit(cache=True)

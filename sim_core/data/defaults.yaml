@@ -47,8 +47,8 @@ hinges:
     # mode about the root, k = I_hinge (2 pi f1)^2 with f1 = 4 Hz, typical of a 0.16 kg,
     # 0.8 m x 0.51 m foam-and-film panel (I_hinge = 0.0347 kg m^2).
     stiffness_Nm_per_rad: 22.0
-    damping_ratio: 0.05               # assumption: structural damping of a composite wing
-                                      # (2-5 %), of the critical 2 sqrt(k I_hinge)
+    damping_ratio: 0.2                # assumption: an elastomer stop pad (loss factor 0.3-0.5)
+                                      # plus structural damping, of the critical 2 sqrt(k I_hinge)
     damping_ramp_deg: 1.0             # assumption: damping grows over the first 1 deg of pad
                                       # compression (no torque jump at first contact)
   seat:
