@@ -4,6 +4,8 @@ Entry points: :func:`load_config`, :func:`simulate` (one call), :class:`Deployme
 interface for the ROS simulator node), :func:`sim_core.trim.trim` (deployed glide).
 """
 
+__version__ = "0.2.0"
+
 from ._numba_cache import configure as _configure_numba_cache
 
 _configure_numba_cache()

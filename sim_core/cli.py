@@ -59,7 +59,42 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("trim", help="print the deployed-glide trim")
     _config_args(t)
     t.add_argument("--json", action="store_true", help="print JSON")
+
+    g = sub.add_parser(
+        "grid",
+        help="sigma-level robustness grid (resumable); 'grid report DIR' writes figures",
+        description="Run the sensitivity-method grid of the paper (Secs. 4-6) into a resumable "
+        "store, then write its report. 'mars-deploy grid report DIR' rewrites the report of an "
+        "existing store.",
+    )
+    g.add_argument("action", nargs="?", choices=["run", "report"], default="run")
+    g.add_argument("dir", nargs="?", help="with 'report': the store directory")
+    _config_args(g)
+    g.add_argument("--F", dest="F_range", default="0:1.5:21", help="start:stop:count or list")
+    g.add_argument("--t-sr", dest="T_SR_range", default="0:2:21", help="start:stop:count or list")
+    _exec_args(g, "runs/grid")
+    g.add_argument("--no-report", action="store_true", help="skip the report after the run")
+
+    m = sub.add_parser("montecarlo", help="Monte Carlo of the dispersions at one design point")
+    _config_args(m)
+    m.add_argument("--F", type=float, default=0.7)
+    m.add_argument("--t-sr", dest="T_SR", type=float, default=1.0)
+    m.add_argument(
+        "--samples", type=int, required=True, help="samples (per dispersion unless --joint)"
+    )
+    m.add_argument("--joint", action="store_true", help="sample all dispersions together")
+    m.add_argument("--seed", type=int, default=1)
+    m.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
+    _exec_args(m, "runs/montecarlo")
     return parser
+
+
+def _exec_args(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786")
+    p.add_argument(
+        "--out", default=default_out, metavar="DIR", help=f"store directory ({default_out})"
+    )
 
 
 def _load(args: argparse.Namespace):
@@ -185,7 +220,110 @@ def cmd_trim(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"simulate": cmd_simulate, "trim": cmd_trim}
+def _check_workers(args: argparse.Namespace) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+
+
+def cmd_grid(args: argparse.Namespace) -> int:
+    from .robustness.analysis import analyse_grid, point_sigma
+    from .robustness.report import PAPER_CHOICE, write_report
+    from .robustness.runner import execute, grid_jobs, parse_range, sensitivity_jobs, unique
+    from .robustness.store import Store
+
+    if args.action == "report":
+        if not args.dir:
+            raise ConfigError("grid report needs the store directory: mars-deploy grid report DIR")
+        store = Store.open_existing(args.dir)
+        cfg = store.cfg
+        grid = json.loads(store.meta().get("grid", "null") or "null")
+        if grid is None:
+            raise ConfigError(f"store '{store.path}' has no grid run")
+        Fs, Ts = grid["F"], grid["T_SR"]
+    else:
+        if args.dir:
+            raise ConfigError(
+                f"unexpected argument '{args.dir}' (did you mean 'grid report {args.dir}'?)"
+            )
+        _check_workers(args)
+        cfg = _load(args)
+        Fs = parse_range(args.F_range, "--F").tolist()
+        Ts = parse_range(args.T_SR_range, "--t-sr").tolist()
+        store = Store(args.out, cfg)
+        with store.db:
+            store.set_meta("grid", json.dumps({"F": Fs, "T_SR": Ts}))
+        jobs = grid_jobs(cfg, Fs, Ts) + sensitivity_jobs(cfg, *PAPER_CHOICE)  # the paper's point
+        execute(cfg, unique(jobs), store, args.workers, args.scheduler, label="grid")
+        if args.no_report:
+            print(f"results in {store.path}")
+            return EXIT_OK
+    records = store.records("sens")
+    result = analyse_grid(cfg, records, Fs, Ts)
+    try:
+        paper = point_sigma(cfg, *PAPER_CHOICE, {r.run_key: r for r in records})
+    except KeyError:
+        paper = None
+    summary = write_report(result, store.dir, cfg.robustness.sigma_target, paper_point=paper)
+    rec = summary["recommended"]
+    dp = summary["checks"]["design_point"]
+    print(f"report: {store.dir / 'report.md'}, {store.dir / 'design_points.csv'} and figures")
+    print(f"recommended (sigma target {cfg.robustness.sigma_target:g}): F={rec['F']:g}, "
+          f"T_SR={rec['T_SR']:g} s, n_min_total {rec['n_min_total']:.2f}"
+          + ("" if rec["meets_target"] else " (target not met anywhere)"))  # fmt: skip
+    print(f"paper's choice F={dp['F']:g}, T_SR={dp['T_SR']:g} s: n_min_total "
+          f"{dp['n_min_total']:.2f} ({dp['V_contributing']} / {dp['E_contributing']})")  # fmt: skip
+    return EXIT_OK
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    from .robustness.analysis import mc_jobs, mc_summary, point_sigma
+    from .robustness.runner import execute, sensitivity_jobs
+    from .robustness.store import Store
+
+    _check_workers(args)
+    if args.samples < 1:
+        raise ConfigError(f"--samples must be >= 1, got {args.samples}")
+    cfg = with_design(_load(args), args.F, args.T_SR)
+    store = Store(args.out, cfg)
+    sens = sensitivity_jobs(cfg, args.F, args.T_SR)
+    mc = mc_jobs(cfg, args.F, args.T_SR, args.samples, args.joint, args.seed)
+    execute(cfg, sens + mc, store, args.workers, args.scheduler, label="montecarlo")
+    by_key = {r.run_key: r for r in store.records()}
+    ps = point_sigma(cfg, args.F, args.T_SR, by_key)
+    recs = [by_key[j.run_key] for j in mc]
+    if args.joint:
+        out = mc_summary(recs, ps.n_combined)
+        out.update({"mode": "joint", "n_sigma_kind": "n_combined"})
+    else:
+        per = {}
+        for name, _ in cfg.dispersions.items():
+            per[name] = mc_summary([r for r in recs if r.dispersion == name], ps.n_min[name])
+        worst_d = min(per, key=lambda d: per[d]["p_success"])
+        out = dict(per[worst_d])
+        out.update({"mode": "one-at-a-time", "dispersion": worst_d, "n_sigma_kind": "n_min",
+                    "per_dispersion": per})  # fmt: skip
+    out.update({"F": args.F, "T_SR": args.T_SR, "seed": args.seed, "store": str(store.path)})
+    if args.json:
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(f"F={args.F:g} T_SR={args.T_SR:g} s, {out['mode']}"
+              + (f" (worst: {out['dispersion']})" if not args.joint else "")
+              + f": P(success) = {out['p_success']:.4f} [{out['ci_low']:.4f}, {out['ci_high']:.4f}] "
+              f"from {out['samples']} samples; sigma level {out['n_sigma']:.2f} implies "
+              f"{out['p_sigma']:.4f}")  # fmt: skip
+    return EXIT_OK
+
+
+def _json_default(x: Any) -> Any:
+    return str(x)
+
+
+COMMANDS = {
+    "simulate": cmd_simulate,
+    "trim": cmd_trim,
+    "grid": cmd_grid,
+    "montecarlo": cmd_montecarlo,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -191,6 +191,34 @@ class Output:
 
 
 @dataclass(frozen=True)
+class Dispersion:
+    """One dispersive input: the config key it sets, its mean, standard deviation and the
+    finite-difference step of the sensitivity method (all in the key's unit)."""
+
+    key: str
+    mean: float
+    sigma: float
+    step: float
+
+
+@dataclass(frozen=True)
+class Dispersions:
+    drop_speed: Dispersion
+    gust: Dispersion
+    pitch: Dispersion
+    height: Dispersion
+
+    def items(self) -> list[tuple[str, Dispersion]]:
+        return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
+
+
+@dataclass(frozen=True)
+class Robustness:
+    difference: str
+    sigma_target: float
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole model configuration (see ``data/defaults.yaml`` for sources and reasons)."""
 
@@ -208,6 +236,8 @@ class Config:
     simulation: Simulation
     integrator: Integrator
     output: Output
+    dispersions: Dispersions
+    robustness: Robustness
     source_dir: str = field(default="", compare=False)  # where relative data paths resolve
 
     def to_dict(self) -> dict[str, Any]:
@@ -258,9 +288,15 @@ def parse_set(items: list[str]) -> dict[str, Any]:
         key, text = item.split("=", 1)
         key = key.strip()
         try:
-            out[key] = yaml.safe_load(text) if text.strip() else text
+            value = yaml.safe_load(text) if text.strip() else text
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot parse value '{text}': {exc}") from None
+        if isinstance(value, str):
+            try:  # YAML 1.1 reads "1e-8" (no dot) as a string; a number is meant
+                value = float(value)
+            except ValueError:
+                pass
+        out[key] = value
     return out
 
 
@@ -455,6 +491,32 @@ def _check(cfg: Config) -> None:
         "must lie in [h_min_s, h_max_s]",
     )
     need(cfg.output.dt_s >= 0, "output.dt_s", cfg.output.dt_s, "must be >= 0")
+    flat = cfg.to_dict()
+    for name, disp in cfg.dispersions.items():
+        key = f"dispersions.{name}"
+        target: Any = flat
+        for part in disp.key.split("."):
+            target = target.get(part) if isinstance(target, dict) else None
+        need(
+            isinstance(target, float) and not disp.key.startswith(("dispersions", "robustness")),
+            key + ".key",
+            disp.key,
+            "must name a numeric config key",
+        )
+        need(disp.sigma > 0, key + ".sigma", disp.sigma, "must be positive")
+        need(disp.step != 0, key + ".step", disp.step, "must not be zero")
+    need(
+        cfg.robustness.difference in ("forward", "central"),
+        "robustness.difference",
+        cfg.robustness.difference,
+        "must be 'forward' or 'central'",
+    )
+    need(
+        cfg.robustness.sigma_target > 0,
+        "robustness.sigma_target",
+        cfg.robustness.sigma_target,
+        "must be positive",
+    )
 
 
 def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:

@@ -137,3 +137,19 @@ integrator:
 
 output:
   dt_s: 0.005                         # timeseries.csv sample interval (200 Hz); 0 = every step
+
+dispersions:
+  # Sec. 5.4. Each sets the config key it names to mean (nominal run) and to mean + step (the
+  # perturbed run of Eq. 6; also mean - step with central differences). The means override the
+  # keys' own values in robustness runs.
+  # assumption (the paper gives no finite-difference step): step = sigma, a secant over the
+  # dispersion's own scale; a local derivative of this event-driven simulation (lock times, stop
+  # impacts) would be dominated by its kinks.
+  drop_speed: {key: initial.speed_mps, mean: 65.0, sigma: 6.5, step: 6.5}      # 10 % of the mean
+  gust: {key: gust.speed_mps, mean: 30.0, sigma: 6.0, step: 6.0}                # 20 %
+  pitch: {key: initial.pitch_deg, mean: 0.0, sigma: 10.0, step: 10.0}           # 10 deg
+  height: {key: initial.height_m, mean: 8000.0, sigma: 1600.0, step: 1600.0}    # 20 %
+
+robustness:
+  difference: forward                 # Eq. (6) forward differences, as the paper; or central
+  sigma_target: 5.0                   # sigma level the recommended design point must hold

@@ -1,0 +1,129 @@
+"""From stored runs to sigma levels: per design point (grid) and Monte Carlo summaries."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Config
+from .runner import Job, fmt, nominal_inputs, sensitivity_jobs
+from .sigma import (
+    EVALUATIONS,
+    SUCCESS,
+    Outcome,
+    PointSigma,
+    analyse_point,
+    p_one_sided,
+    p_two_sided,
+)
+from .store import RunRecord
+
+
+def outcome(rec: RunRecord) -> Outcome:
+    return Outcome(rec.status, rec.margins)
+
+
+def point_sigma(cfg: Config, F: float, T_SR: float, by_key: dict[str, RunRecord]) -> PointSigma:
+    """Sigma levels at one design point; KeyError if a run is missing from the store."""
+    jobs = sensitivity_jobs(cfg, F, T_SR)
+    nominal = outcome(by_key[jobs[0].run_key])
+    perturbed: dict[str, list] = {}
+    for j in jobs[1:]:
+        pair = perturbed.setdefault(j.dispersion, [None, None])
+        pair[0 if j.side > 0 else 1] = outcome(by_key[j.run_key])
+    disp = dict(cfg.dispersions.items())
+    return analyse_point(
+        nominal,
+        {d: (p[0], p[1]) for d, p in perturbed.items()},
+        {d: disp[d].sigma for d in perturbed},
+        {d: disp[d].step for d in perturbed},
+    )
+
+
+@dataclass
+class GridResult:
+    F: np.ndarray
+    T_SR: np.ndarray
+    points: dict[tuple[float, float], PointSigma]  # keyed by (F, T_SR)
+    dispersions: list[str]
+
+    def array(self, get) -> np.ndarray:
+        """(len(F), len(T_SR)) array of get(PointSigma)."""
+        return np.array(
+            [[get(self.points[(f, t)]) for t in self.T_SR] for f in self.F], dtype=object
+        )
+
+
+def analyse_grid(cfg: Config, records: list[RunRecord], Fs, T_SRs) -> GridResult:
+    by_key = {r.run_key: r for r in records}
+    pts = {(float(f), float(t)): point_sigma(cfg, f, t, by_key) for f in Fs for t in T_SRs}
+    return GridResult(np.asarray(Fs, float), np.asarray(T_SRs, float), pts,
+                      [n for n, _ in cfg.dispersions.items()])  # fmt: skip
+
+
+# ---- Monte Carlo -------------------------------------------------------------------------------
+def mc_jobs(cfg: Config, F: float, T_SR: float, samples: int, joint: bool, seed: int) -> list[Job]:
+    """Samples of the dispersions, normal with their mean and sigma; jointly or one at a time.
+
+    The draws depend only on (seed, mode, sample index), so a larger --samples extends a smaller
+    run and a resumed run draws the same inputs.
+    """
+    base = nominal_inputs(cfg)
+    disp = cfg.dispersions.items()
+    pre = f"mc|F={fmt(F)}|T_SR={fmt(T_SR)}"
+    jobs = []
+    if joint:
+        z = np.random.default_rng(seed).standard_normal((samples, len(disp)))
+        for k in range(samples):
+            inputs = dict(base)
+            for i, (_, d) in enumerate(disp):
+                inputs[d.key] = float(d.mean + d.sigma * z[k, i])
+            jobs.append(
+                Job(f"{pre}|joint|seed={seed}|{k}", "mc", F, T_SR, "joint", k, seed, inputs)
+            )
+        return jobs
+    for i, (name, d) in enumerate(disp):
+        z = np.random.default_rng([seed, i]).standard_normal(samples)
+        for k in range(samples):
+            inputs = dict(base)
+            inputs[d.key] = float(d.mean + d.sigma * z[k])
+            jobs.append(Job(f"{pre}|{name}|seed={seed}|{k}", "mc", F, T_SR, name, k, seed, inputs))
+    return jobs
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval (95 % by default) for a binomial proportion."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mc_summary(records: list[RunRecord], n_sigma: float) -> dict:
+    """Empirical success probability with its 95 % interval, beside the sigma level's."""
+    n = len(records)
+    k = sum(1 for r in records if r.status == SUCCESS)
+    lo, hi = wilson_interval(k, n)
+    margins = {e: np.array([r.margins[e] for r in records], float) for e in EVALUATIONS}
+    return {
+        "samples": n,
+        "successes": k,
+        "p_success": k / n if n else math.nan,
+        "ci_low": lo,
+        "ci_high": hi,
+        "n_sigma": n_sigma,
+        "p_sigma": p_one_sided(n_sigma),
+        "p_sigma_two_sided": p_two_sided(n_sigma),
+        "status_counts": {
+            s: sum(1 for r in records if r.status == s) for s in ("success", "danger", "failure")
+        },
+        "margin_mean": {e: float(np.nanmean(v)) if n else math.nan for e, v in margins.items()},
+        "margin_std": {
+            e: float(np.nanstd(v, ddof=1)) if n > 1 else math.nan for e, v in margins.items()
+        },
+    }

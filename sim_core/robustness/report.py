@@ -1,0 +1,319 @@
+"""Grid report: design_points.csv, figures like the paper's Figs. 5-11, and report.md."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .analysis import GridResult
+from .sigma import DANGER, EVALUATIONS, FAILURE, SUCCESS, PointSigma
+
+PAPER_CHOICE = (0.7, 1.0)
+SIGMA_CLIP = (-2.0, 10.0)  # colour range of the sigma-level maps
+
+
+def design_point_rows(grid: GridResult) -> list[dict]:
+    rows = []
+    for f in grid.F:
+        for t in grid.T_SR:
+            p = grid.points[(float(f), float(t))]
+            row = {
+                "F": float(f),
+                "T_SR": float(t),
+                "status": p.overall_status,
+                "n_min_total": p.n_min_total,
+                "V_contributing": p.V_contributing,
+                "E_contributing": p.E_contributing,
+                "n_combined": p.n_combined,
+                "E_combined": p.E_combined,
+            }
+            for d in grid.dispersions:
+                row[f"n_min_{d}"] = p.n_min[d]
+                row[f"E_star_{d}"] = p.E_star[d]
+                row[f"status_{d}"] = p.status[d]
+            for d in grid.dispersions:
+                for e in EVALUATIONS:
+                    row[f"n_{d}_{e}"] = p.n[d][e]
+            rows.append(row)
+    return rows
+
+
+def recommend(grid: GridResult, target: float) -> dict:
+    """Lowest F whose n_min_total, and that of all its grid neighbours, stays >= target.
+
+    Ties at that F go to the point with the highest neighbourhood minimum, then the lowest T_SR.
+    """
+    n = grid.array(lambda p: p.n_min_total).astype(float)
+    nf, nt = n.shape
+    best = None
+    fallback = None
+    for i in range(nf):
+        for j in range(nt):
+            hood = n[max(0, i - 1) : i + 2, max(0, j - 1) : j + 2]
+            m = float(np.min(hood))
+            cand = (float(grid.F[i]), -m, float(grid.T_SR[j]))
+            if fallback is None or (-m, cand[0]) < (fallback[1], fallback[0]):
+                fallback = cand
+            if m >= target and (best is None or cand < best):
+                best = cand
+    chosen = best or fallback
+    F, neg_m, T = chosen
+    p = grid.points[(F, T)]
+    return {
+        "F": F,
+        "T_SR": T,
+        "meets_target": best is not None,
+        "neighbourhood_min": -neg_m,
+        "n_min_total": p.n_min_total,
+        "V_contributing": p.V_contributing,
+        "E_contributing": p.E_contributing,
+        "status": p.overall_status,
+    }
+
+
+def paper_checks(grid: GridResult, target: float, paper_point: PointSigma | None = None) -> dict:
+    """The quantities the paper's Sec. 6 states, as this model gives them.
+
+    paper_point: the sigma levels at exactly the paper's (F, T_SR), which the default 21-point
+    F grid (steps of 0.075) does not contain; else the nearest grid point is used.
+    """
+    out: dict = {}
+    key = min(grid.points, key=lambda k: abs(k[0] - PAPER_CHOICE[0]) + abs(k[1] - PAPER_CHOICE[1]))
+    p = grid.points[key]
+    if paper_point is not None:
+        key, p = PAPER_CHOICE, paper_point
+    out["design_point"] = {"F": key[0], "T_SR": key[1], "n_min_total": p.n_min_total,
+                           "V_contributing": p.V_contributing, "E_contributing": p.E_contributing,
+                           "n_combined": p.n_combined, "status": p.overall_status}  # fmt: skip
+    pitch = [f for f in grid.F if any(grid.points[(float(f), float(t))].status.get("pitch") != FAILURE
+                                       for t in grid.T_SR)]  # fmt: skip
+    out["min_F_deploying_under_pitch"] = float(min(pitch)) if pitch else None
+    high = [(k, v) for k, v in grid.points.items() if v.n_min_total >= target]
+    if high:
+        fs = [k[0] for k, _ in high]
+        ts = [k[1] for k, _ in high]
+        out["high_sigma_region"] = {"count": len(high), "F_range": [min(fs), max(fs)],
+                                    "T_SR_range": [min(ts), max(ts)]}  # fmt: skip
+    else:
+        out["high_sigma_region"] = {"count": 0}
+    finite = [v for v in grid.points.values() if v.overall_status != FAILURE]
+    out["V_contributing_counts"] = _counts([v.V_contributing for v in finite])
+    out["E_contributing_counts"] = _counts([v.E_contributing for v in finite])
+    out["status_counts"] = _counts([v.overall_status for v in grid.points.values()])
+    med = {}
+    for d in grid.dispersions:
+        vals = [v.n_min[d] for v in finite if math.isfinite(v.n_min[d])]
+        med[d] = float(np.median(vals)) if vals else None
+    out["median_n_min_by_dispersion"] = med
+    return out
+
+
+def _counts(values: list[str]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for v in values:
+        out[v] = out.get(v, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    _atomic_write(path, buf.getvalue())
+
+
+# ---- figures -------------------------------------------------------------------------------------
+def _mesh_edges(v: np.ndarray) -> np.ndarray:
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[:-1] + v[1:]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _status_markers(ax, grid: GridResult, status: np.ndarray) -> None:
+    FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
+    for st, marker, colour in ((SUCCESS, "o", "white"), (DANGER, "^", "orange"),
+                               (FAILURE, "x", "black")):  # fmt: skip
+        m = status == st
+        if m.any():
+            edge = {} if marker == "x" else {"edgecolors": "black", "linewidths": 0.5}
+            ax.scatter(FF[m], TT[m], marker=marker, s=14, c=colour, label=st.capitalize(), **edge)
+
+
+def _sigma_map(ax, grid: GridResult, values: np.ndarray, status: np.ndarray, title: str):
+    import matplotlib.pyplot as plt
+
+    v = np.clip(values.astype(float), *SIGMA_CLIP)
+    cmap = plt.get_cmap("viridis").copy()
+    im = ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), v.T, cmap=cmap,
+                       vmin=SIGMA_CLIP[0], vmax=SIGMA_CLIP[1], shading="flat")  # fmt: skip
+    _status_markers(ax, grid, status)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("deployment torque scale F")
+    ax.set_ylabel("right-wing delay T_SR [s]")
+    return im
+
+
+def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[str], title: str):
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    idx = np.array([[categories.index(x) for x in row] for row in labels], float)
+    cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(categories)])
+    ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), idx.T, cmap=cmap, vmin=-0.5,
+                  vmax=len(categories) - 0.5, shading="flat")  # fmt: skip
+    handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i)) for i in range(len(categories))]
+    ax.legend(handles, categories, fontsize=7, loc="upper right", framealpha=0.8)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("deployment torque scale F")
+    ax.set_ylabel("right-wing delay T_SR [s]")
+
+
+def write_figures(grid: GridResult, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for d in grid.dispersions:
+        status = grid.array(lambda p, d=d: p.status[d])
+        fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), constrained_layout=True)
+        for ax, e in zip(axes[:3], EVALUATIONS, strict=True):
+            im = _sigma_map(ax, grid, grid.array(lambda p, d=d, e=e: p.n[d][e]), status,
+                            f"sigma level of the {e.replace('_', ' ')} margin")  # fmt: skip
+        im = _sigma_map(ax=axes[3], grid=grid, values=grid.array(lambda p, d=d: p.n_min[d]),
+                        status=status, title=f"n_min ({d.replace('_', ' ')})")  # fmt: skip
+        axes[3].legend(fontsize=7, loc="upper right", framealpha=0.8)
+        fig.colorbar(im, ax=axes, shrink=0.9, label="sigma level n")
+        fig.suptitle(f"Sigma levels for the dispersion of {d.replace('_', ' ')}")
+        written.append(_save(fig, out / f"sigma_{d}.png"))
+    status = grid.array(lambda p: p.overall_status)
+    for name, get, title in (
+        ("n_min_total", lambda p: p.n_min_total, "total minimum sigma level n_min_total"),
+        ("n_combined", lambda p: p.n_combined, "combined sigma level (all dispersions together)"),
+    ):
+        fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
+        im = _sigma_map(ax, grid, grid.array(get), status, title)
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+        fig.colorbar(im, ax=ax, label="sigma level n")
+        written.append(_save(fig, out / f"{name}.png"))
+    for name, get, cats, title in (
+        ("V_contributing", lambda p: p.V_contributing, [*grid.dispersions, FAILURE],
+         "dispersion contributing to n_min_total (V_contributing)"),
+        ("E_contributing", lambda p: p.E_contributing, [*EVALUATIONS, FAILURE],
+         "safe-deployment condition contributing (E_contributing)"),
+    ):  # fmt: skip
+        fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
+        _categorical_map(ax, grid, grid.array(get), cats, title)
+        written.append(_save(fig, out / f"{name}.png"))
+    return written
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+# ---- markdown ----------------------------------------------------------------------------------
+def _n(x: float) -> str:
+    return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:.2f}")
+
+
+def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float) -> str:
+    dp = checks["design_point"]
+    hs = checks["high_sigma_region"]
+    lines = [
+        "# Robustness of the wing deployment: sigma-level grid",
+        "",
+        f"Grid: F {grid.F[0]:g} .. {grid.F[-1]:g} ({len(grid.F)} values), T_SR {grid.T_SR[0]:g} .. "
+        f"{grid.T_SR[-1]:g} s ({len(grid.T_SR)} values); dispersions: {', '.join(grid.dispersions)}.",
+        "",
+        "## Recommended design point",
+        "",
+        f"Sigma target {target:g}: the lowest F whose n_min_total and that of all its grid "
+        "neighbours stay at or above the target.",
+        "",
+    ]
+    if rec["meets_target"]:
+        lines.append(f"**F = {rec['F']:g}, T_SR = {rec['T_SR']:g} s**: n_min_total "
+                     f"{_n(rec['n_min_total'])}, neighbourhood minimum {_n(rec['neighbourhood_min'])}, "
+                     f"limited by {rec['V_contributing']} / {rec['E_contributing']}.")  # fmt: skip
+    else:
+        lines.append(f"No design point meets the target. Best neighbourhood: F = {rec['F']:g}, "
+                     f"T_SR = {rec['T_SR']:g} s (neighbourhood minimum "
+                     f"{_n(rec['neighbourhood_min'])}, n_min_total {_n(rec['n_min_total'])}).")  # fmt: skip
+    lines += [
+        "",
+        f"The paper's choice: F = {PAPER_CHOICE[0]}, T_SR = {PAPER_CHOICE[1]} s (n_min_total above 5). "
+        f"Here at F = {dp['F']:g}, T_SR = {dp['T_SR']:g} s: n_min_total {_n(dp['n_min_total'])} "
+        f"({dp['V_contributing']} / {dp['E_contributing']}), combined {_n(dp['n_combined'])}, "
+        f"status {dp['status']}.",
+        "",
+        "## Against the paper's statements",
+        "",
+        "| statement (paper Sec. 6) | this model |",
+        "|---|---|",
+        f"| n_min_total at (0.7, 1.0) above 5 | {_n(dp['n_min_total'])} |",
+        f"| smallest F that deploys under the pitch dispersion about 0.5 | "
+        f"{checks['min_F_deploying_under_pitch']} |",
+    ]
+    if hs["count"]:
+        lines.append(f"| high-sigma region F < 0.8, T_SR 0.4 .. 1.3 s | {hs['count']} points with "
+                     f"n_min_total >= {target:g}: F {hs['F_range'][0]:g} .. {hs['F_range'][1]:g}, "
+                     f"T_SR {hs['T_SR_range'][0]:g} .. {hs['T_SR_range'][1]:g} s |")  # fmt: skip
+    else:
+        lines.append(
+            f"| high-sigma region F < 0.8, T_SR 0.4 .. 1.3 s | no point reaches {target:g} |"
+        )
+    lines += [
+        f"| gust contributes most, height least | V_contributing counts {checks['V_contributing_counts']}; "
+        f"median n_min per dispersion {({k: (round(v, 2) if v is not None else None) for k, v in checks['median_n_min_by_dispersion'].items()})} |",
+        f"| load factor and hinge moment contribute | E_contributing counts {checks['E_contributing_counts']} |",
+        "",
+        f"Status of the design points (worst of their runs): {checks['status_counts']}.",
+        "",
+        "Figures: " + ", ".join(f"`{d}`" for d in
+                                [f"sigma_{d}.png" for d in grid.dispersions]
+                                + ["n_min_total.png", "V_contributing.png", "E_contributing.png",
+                                   "n_combined.png"]) + "; table: `design_points.csv`.",
+    ]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    grid: GridResult,
+    out: Path,
+    target: float,
+    figures: bool = True,
+    paper_point: PointSigma | None = None,
+) -> dict:
+    """Write design_points.csv, the figures and report.md into ``out``; returns the checks."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(design_point_rows(grid), out / "design_points.csv")
+    if figures:
+        write_figures(grid, out)
+    rec = recommend(grid, target)
+    checks = paper_checks(grid, target, paper_point)
+    _atomic_write(out / "report.md", report_markdown(grid, rec, checks, target))
+    return {"recommended": rec, "checks": checks}

@@ -1,0 +1,216 @@
+"""The results store: one SQLite file that survives interruption.
+
+Every finished simulation is committed as soon as its batch returns, so Ctrl-C or a killed process
+loses only runs still in flight, and running the same command again computes only what is missing.
+The store is bound to one configuration: its hash (config tree, aerodynamic table contents,
+package version) is written on creation, and opening it with another configuration is refused.
+
+Schema (``results.sqlite``)::
+
+    meta(key TEXT PRIMARY KEY, value TEXT)   -- schema_version, config_hash, config (JSON, the
+                                             -- hashed tree), config_full (JSON), source_dir,
+                                             -- grid (JSON: F and T_SR values of the last grid)
+    runs(run_key TEXT PRIMARY KEY,           -- e.g. "sens|F=0.7|T_SR=1|gust|+1"
+         kind TEXT,                          -- "sens" (sensitivity method) or "mc" (Monte Carlo)
+         F REAL, T_SR REAL,                  -- design variables (-, s)
+         dispersion TEXT,                    -- "nominal", a dispersion name, or "joint"
+         side INTEGER,                       -- sens: 0 nominal, +1 / -1 perturbed; mc: sample no.
+         seed INTEGER,                       -- mc: the seed; sens: NULL
+         inputs TEXT,                        -- JSON {config key: value} applied to the run
+         status TEXT, failure_reason TEXT,   -- success / danger / failure and why
+         m_load_factor REAL, m_hinge_moment REAL, m_wing_bending REAL,  -- margins (Eq. 13)
+         lock_right REAL, lock_left REAL,    -- s, NULL if not locked
+         extrema TEXT,                       -- JSON of the evaluation's extrema
+         wall_time REAL,                     -- s
+         finished_at TEXT)                   -- UTC ISO time
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..config import Config, ConfigError, from_dict
+
+SCHEMA_VERSION = "1"
+FILENAME = "results.sqlite"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS runs (
+    run_key TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    F REAL NOT NULL,
+    T_SR REAL NOT NULL,
+    dispersion TEXT NOT NULL,
+    side INTEGER NOT NULL,
+    seed INTEGER,
+    inputs TEXT NOT NULL,
+    status TEXT NOT NULL,
+    failure_reason TEXT,
+    m_load_factor REAL,
+    m_hinge_moment REAL,
+    m_wing_bending REAL,
+    lock_right REAL,
+    lock_left REAL,
+    extrema TEXT,
+    wall_time REAL,
+    finished_at TEXT
+);
+"""
+
+COLUMNS = (
+    "run_key", "kind", "F", "T_SR", "dispersion", "side", "seed", "inputs", "status",
+    "failure_reason", "m_load_factor", "m_hinge_moment", "m_wing_bending", "lock_right",
+    "lock_left", "extrema", "wall_time", "finished_at",
+)  # fmt: skip
+
+
+class StoreError(ConfigError):
+    """The store cannot be used with this configuration (exit 2)."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One finished simulation as stored."""
+
+    run_key: str
+    kind: str
+    F: float
+    T_SR: float
+    dispersion: str
+    side: int
+    seed: int | None
+    inputs: dict[str, float]
+    status: str
+    failure_reason: str | None
+    margins: dict[str, float]
+    lock_time: dict[str, float | None]
+    extrema: dict[str, Any]
+    wall_time: float
+
+    def row(self) -> tuple:
+        return (
+            self.run_key, self.kind, self.F, self.T_SR, self.dispersion, self.side, self.seed,
+            json.dumps(self.inputs, sort_keys=True), self.status, self.failure_reason,
+            self.margins["load_factor"], self.margins["hinge_moment"],
+            self.margins["wing_bending"], self.lock_time["right"], self.lock_time["left"],
+            json.dumps(self.extrema, sort_keys=True), self.wall_time,
+            time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        )  # fmt: skip
+
+    @classmethod
+    def from_row(cls, r: sqlite3.Row) -> RunRecord:
+        return cls(
+            run_key=r["run_key"], kind=r["kind"], F=r["F"], T_SR=r["T_SR"],
+            dispersion=r["dispersion"], side=r["side"], seed=r["seed"],
+            inputs=json.loads(r["inputs"]), status=r["status"],
+            failure_reason=r["failure_reason"],
+            margins={"load_factor": r["m_load_factor"], "hinge_moment": r["m_hinge_moment"],
+                     "wing_bending": r["m_wing_bending"]},
+            lock_time={"right": r["lock_right"], "left": r["lock_left"]},
+            extrema=json.loads(r["extrema"] or "{}"), wall_time=r["wall_time"],
+        )  # fmt: skip
+
+
+def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
+    """(hash, tree) of everything that determines a run's result except F and T_SR."""
+    from .. import __version__
+
+    tree = cfg.to_dict()
+    tree["deployment"] = {k: v for k, v in tree["deployment"].items() if k not in ("F", "T_SR")}
+    tree.pop("output")  # sampling of written time series only
+    tree.pop("robustness")  # analysis settings, not simulation inputs
+    table = Path(cfg.table_path()).read_bytes()
+    h = hashlib.sha256()
+    h.update(json.dumps(tree, sort_keys=True).encode())
+    h.update(hashlib.sha256(table).digest())
+    h.update(__version__.encode())
+    return h.hexdigest()[:20], tree
+
+
+def _diff(a: Any, b: Any, path: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _diff(a.get(k), b.get(k), f"{path}{k}.")
+        return out
+    return [] if a == b else [path.rstrip(".")]
+
+
+class Store:
+    """A results store in directory ``out`` (created if needed)."""
+
+    def __init__(self, out: str | Path, cfg: Config):
+        self.dir = Path(out)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.path = self.dir / FILENAME
+        self.cfg = cfg
+        self.hash, tree = config_fingerprint(cfg)
+        self.db = sqlite3.connect(self.path, timeout=30)
+        self.db.row_factory = sqlite3.Row
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=NORMAL")
+        self.db.executescript(_SCHEMA)
+        meta = self.meta()
+        if "config_hash" not in meta:
+            with self.db:
+                self.set_meta("schema_version", SCHEMA_VERSION)
+                self.set_meta("config_hash", self.hash)
+                self.set_meta("config", json.dumps(tree, sort_keys=True))
+                self.set_meta("config_full", json.dumps(cfg.to_dict(), sort_keys=True))
+                self.set_meta("source_dir", cfg.source_dir)
+        elif meta["config_hash"] != self.hash:
+            differs = _diff(json.loads(meta["config"]), tree) or [
+                "the aerodynamic table or version"
+            ]
+            self.db.close()
+            raise StoreError(
+                f"store '{self.path}' holds results of a different configuration (differs at: "
+                f"{', '.join(differs[:6])}); use another --out directory"
+            )
+
+    @classmethod
+    def open_existing(cls, out: str | Path) -> Store:
+        """Open an existing store with the configuration it was made with (for reports)."""
+        path = Path(out) / FILENAME
+        if not path.is_file():
+            raise StoreError(f"no results store at '{path}'")
+        try:
+            db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30)
+            meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+            db.close()
+            cfg = from_dict(json.loads(meta["config_full"]), meta.get("source_dir", ""))
+        except (sqlite3.DatabaseError, KeyError, ValueError) as exc:
+            raise StoreError(f"'{path}' is not a results store of this version: {exc}") from None
+        return cls(out, cfg)
+
+    def meta(self) -> dict[str, str]:
+        return {r["key"]: r["value"] for r in self.db.execute("SELECT key, value FROM meta")}
+
+    def set_meta(self, key: str, value: str) -> None:
+        self.db.execute("INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)", (key, value))
+
+    def done_keys(self) -> set[str]:
+        return {r[0] for r in self.db.execute("SELECT run_key FROM runs")}
+
+    def add(self, records: list[RunRecord]) -> None:
+        """Commit a batch of finished runs (one transaction)."""
+        marks = ",".join("?" * len(COLUMNS))
+        with self.db:
+            self.db.executemany(
+                f"INSERT OR REPLACE INTO runs({','.join(COLUMNS)}) VALUES ({marks})",
+                [r.row() for r in records],
+            )
+
+    def records(self, kind: str | None = None) -> list[RunRecord]:
+        q = "SELECT * FROM runs" + (" WHERE kind = ?" if kind else "") + " ORDER BY run_key"
+        return [RunRecord.from_row(r) for r in self.db.execute(q, (kind,) if kind else ())]
+
+    def close(self) -> None:
+        self.db.close()

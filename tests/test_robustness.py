@@ -1,0 +1,366 @@
+"""Robustness analysis: sigma arithmetic (by hand and against OpenTURNS), store, resume, Dask,
+Monte Carlo and the report."""
+
+import csv
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sim_core.cli import main
+from sim_core.robustness.analysis import GridResult, mc_jobs, wilson_interval
+from sim_core.robustness.report import recommend
+from sim_core.robustness.sigma import (
+    FAILURE,
+    Outcome,
+    PointSigma,
+    analyse_point,
+    normal_cdf,
+    p_two_sided,
+    sigma_level,
+)
+from sim_core.robustness.store import Store
+
+NOM = Outcome("success", {"load_factor": 2.0, "hinge_moment": 4.0, "wing_bending": 10.0})
+
+
+def ok(lf, hm, wb, status="success"):
+    return Outcome(status, {"load_factor": lf, "hinge_moment": hm, "wing_bending": wb})
+
+
+# ---- arithmetic by hand ------------------------------------------------------------------------
+def test_sigma_level_eq2():
+    assert sigma_level(3.0, 1.5) == 2.0
+    assert sigma_level(3.0, 1.0, lsl=1.0, usl=4.0) == 1.0  # min(2, 1)
+    assert sigma_level(-1.0, 0.5) == -2.0
+    assert sigma_level(1.0, 0.0) == math.inf and sigma_level(-1.0, 0.0) == -math.inf
+
+
+def test_point_sigma_by_hand():
+    # dispersion a: sigma 1, step 2; load factor falls 0.5 per step -> de/dx = -0.25
+    # dispersion b: sigma 3, step 1; hinge margin falls 0.4 per step -> sigma_e = 1.2
+    p = analyse_point(
+        NOM,
+        {"a": (ok(1.5, 4.0, 10.0), None), "b": (ok(2.0, 3.6, 10.0), None)},
+        {"a": 1.0, "b": 3.0},
+        {"a": 2.0, "b": 1.0},
+    )
+    assert p.n["a"]["load_factor"] == pytest.approx(2.0 / 0.25)  # Eqs. (5), (2)
+    assert p.n["a"]["hinge_moment"] == math.inf
+    assert p.n["b"]["hinge_moment"] == pytest.approx(4.0 / 1.2)
+    assert p.n_min == pytest.approx({"a": 8.0, "b": 4.0 / 1.2})  # Eq. (8)
+    assert p.E_star == {"a": "load_factor", "b": "hinge_moment"}  # Eq. (9)
+    assert p.n_min_total == pytest.approx(4.0 / 1.2)  # Eq. (10)
+    assert (p.V_contributing, p.E_contributing) == ("b", "hinge_moment")  # Eqs. (11), (12)
+    # combined: each evaluation's sigma is the root-sum-square of its per-dispersion sigmas
+    assert p.n_combined == pytest.approx(4.0 / 1.2)
+    assert p.overall_status == "success"
+
+
+def test_combined_root_sum_square():
+    p = analyse_point(
+        NOM,
+        {"a": (ok(1.0, 4.0, 10.0), None), "b": (ok(0.5, 4.0, 10.0), None)},
+        {"a": 1.0, "b": 1.0},
+        {"a": 1.0, "b": 1.0},
+    )
+    # sigma_lf = sqrt(1^2 + 1.5^2)
+    assert p.n_combined == pytest.approx(2.0 / math.sqrt(1 + 1.5**2))
+    assert p.n_combined < p.n_min_total
+
+
+def test_central_difference():
+    p = analyse_point(NOM, {"a": (ok(2.5, 4, 10), ok(1.0, 4, 10))}, {"a": 2.0}, {"a": 0.5})
+    # (2.5 - 1.0) / (2 x 0.5) = 1.5 per unit; sigma_e = 3
+    assert p.n["a"]["load_factor"] == pytest.approx(2.0 / 3.0)
+
+
+def test_failed_runs_are_not_dropped():
+    p = analyse_point(
+        NOM,
+        {"a": (ok(0, 0, 0, FAILURE), None), "b": (ok(1.9, 4, 10), None)},
+        {"a": 2.0, "b": 1.0},
+        {"a": 3.0, "b": 1.0},
+    )
+    assert p.n_min["a"] == pytest.approx(1.5)  # failure |step| / sigma away
+    assert p.E_star["a"] == FAILURE and p.status["a"] == FAILURE
+    assert p.n_min_total == pytest.approx(1.5) and p.V_contributing == "a"
+    assert p.n_combined == pytest.approx(1.5)
+    assert p.overall_status == FAILURE
+    nom_fail = analyse_point(ok(1, 1, 1, FAILURE), {"a": (NOM, None)}, {"a": 1.0}, {"a": 1.0})
+    assert nom_fail.n_min_total == -math.inf and nom_fail.n_combined == -math.inf
+
+
+def test_danger_nominal_gives_negative_sigma():
+    p = analyse_point(ok(-1.0, 4, 10, "danger"), {"a": (ok(-1.5, 4, 10), None)}, {"a": 1.0},
+                      {"a": 1.0})  # fmt: skip
+    assert p.n_min["a"] == pytest.approx(-2.0)
+    assert p.overall_status == "danger"
+
+
+def test_probabilities():
+    assert normal_cdf(0.0) == 0.5
+    assert p_two_sided(1.0) == pytest.approx(0.6827, abs=1e-4)  # Table 1
+    assert p_two_sided(3.0) == pytest.approx(0.9973, abs=1e-4)
+    assert p_two_sided(5.0) == pytest.approx(0.99999943, abs=1e-8)
+    lo, hi = wilson_interval(90, 100)
+    assert (lo, hi) == pytest.approx((0.8256, 0.9448), abs=1e-4)  # textbook Wilson values
+
+
+# ---- against an independent implementation ------------------------------------------------------
+def test_first_order_moments_match_openturns():
+    ot = pytest.importorskip("openturns")
+    names = ["x0", "x1", "x2", "x3"]
+    expr = "2 + 0.3*x0 - 0.05*x1^2 + sin(x2) + 0.001*x3*x0"
+    f = ot.SymbolicFunction(names, [expr])
+    mu = np.array([1.0, 2.0, 0.3, 10.0])
+    sd = np.array([0.2, 0.5, 0.1, 2.0])
+
+    def e(x):
+        return f(x)[0]
+
+    h = 1e-5
+    base = e(mu)
+    perturbed, minus = {}, {}
+    for i, n in enumerate(names):
+        xp, xm = mu.copy(), mu.copy()
+        xp[i] += h
+        xm[i] -= h
+        perturbed[n] = ok(e(xp), 5.0, 5.0)
+        minus[n] = ok(e(xm), 5.0, 5.0)
+    p = analyse_point(ok(base, 5.0, 5.0), {n: (perturbed[n], minus[n]) for n in names},
+                      dict(zip(names, sd, strict=True)), dict.fromkeys(names, h))  # fmt: skip
+    dist = ot.Normal(ot.Point(mu), ot.Point(sd), ot.CorrelationMatrix(4))
+    tay = ot.TaylorExpansionMoments(ot.CompositeRandomVector(f, ot.RandomVector(dist)))
+    mean_ot = tay.getMeanFirstOrder()[0]
+    sd_ot = math.sqrt(tay.getCovariance()[0, 0])
+    assert base == pytest.approx(mean_ot)  # Eq. (4)
+    assert p.n_combined == pytest.approx(mean_ot / sd_ot, rel=1e-6)
+    for i, n in enumerate(names):  # each dispersion alone (Eq. 5)
+        d1 = ot.Normal(ot.Point(mu), ot.Point(np.where(np.arange(4) == i, sd, 1e-12)),
+                       ot.CorrelationMatrix(4))  # fmt: skip
+        t1 = ot.TaylorExpansionMoments(ot.CompositeRandomVector(f, ot.RandomVector(d1)))
+        assert p.n[n]["load_factor"] == pytest.approx(mean_ot / math.sqrt(t1.getCovariance()[0, 0]),
+                                                      rel=1e-5)  # fmt: skip
+
+
+# ---- grids, store, resume -----------------------------------------------------------------------
+SMALL = ["--F", "0.7,0.9", "--t-sr", "0.9,1.0"]
+
+
+def _rows(d):
+    db = sqlite3.connect(os.path.join(d, "results.sqlite"))
+    rows = db.execute("SELECT run_key, status, m_load_factor, m_hinge_moment, m_wing_bending, "
+                      "lock_right, lock_left FROM runs ORDER BY run_key").fetchall()  # fmt: skip
+    db.close()
+    return rows
+
+
+@pytest.fixture(scope="module")
+def small_grid(tmp_path_factory):
+    d = tmp_path_factory.mktemp("grid")
+    assert main(["grid", *SMALL, "--workers", "1", "--out", str(d)]) == 0
+    return d
+
+
+def test_grid_report_files(small_grid, capsys):
+    d = small_grid
+    rows = list(csv.DictReader(open(d / "design_points.csv")))
+    assert len(rows) == 4
+    for col in ("F", "T_SR", "status", "n_min_total", "V_contributing", "E_contributing",
+                "n_combined", "n_min_drop_speed", "n_min_gust", "n_min_pitch", "n_min_height"):  # fmt: skip
+        assert col in rows[0]
+    for png in ("sigma_drop_speed", "sigma_gust", "sigma_pitch", "sigma_height", "n_min_total",
+                "V_contributing", "E_contributing", "n_combined"):  # fmt: skip
+        assert (d / f"{png}.png").stat().st_size > 10_000
+    text = (d / "report.md").read_text()
+    assert "## Recommended design point" in text and "F = 0.7, T_SR = 1.0 s" in text
+    assert len(_rows(d)) == 4 * 5  # nominal + 4 forward differences per point (paper point inside)
+    # report again from the store alone
+    assert main(["grid", "report", str(d)]) == 0
+    assert "recommended" in capsys.readouterr().out
+
+
+def test_rerun_computes_nothing(small_grid, capsys):
+    assert main(["grid", *SMALL, "--workers", "1", "--out", str(small_grid), "--no-report"]) == 0
+    assert "all 20 runs already in" in capsys.readouterr().err
+
+
+def test_changed_config_is_not_mixed(small_grid, capsys):
+    before = _rows(small_grid)
+    rc = main(["grid", *SMALL, "--set", "gust.speed_mps=25", "--out", str(small_grid)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "different configuration" in err and "gust.speed_mps" in err
+    assert _rows(small_grid) == before
+
+
+def _grid_cmd(out, workers=1):
+    return [sys.executable, "-m", "sim_core.cli", "grid", "--F", "0.6,0.7,0.8", "--t-sr",
+            "0.5:1.4:10", "--workers", str(workers), "--out", str(out), "--no-report",
+            "--set", "integrator.rtol=1e-8", "--set", "integrator.atol=1e-8"]  # fmt: skip
+
+
+def _wait_for_rows(db_path, n_min, proc, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if db_path.exists():
+            try:
+                db = sqlite3.connect(db_path)
+                n = db.execute("SELECT count(*) FROM runs").fetchone()[0]
+                db.close()
+                if n >= n_min:
+                    return
+            except sqlite3.OperationalError:
+                pass
+        time.sleep(0.02)
+
+
+def test_resume_after_kill_loses_and_recomputes_nothing(tmp_path):
+    d = tmp_path / "killed"
+    proc = subprocess.Popen(_grid_cmd(d), stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    _wait_for_rows(d / "results.sqlite", 10, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    stored = len(_rows(d))
+    total = 3 * 10 * 5
+    assert 10 <= stored < total, "the run finished before it could be killed"
+    out = subprocess.run(_grid_cmd(d), capture_output=True, text=True, check=True)
+    assert f"computing {total - stored} of {total} runs ({stored} already in" in out.stderr
+    # the resumed store equals an uninterrupted one, run for run
+    fresh = tmp_path / "fresh"
+    subprocess.run(_grid_cmd(fresh), check=True, capture_output=True)
+    assert _rows(d) == _rows(fresh)
+
+
+def test_ctrl_c_keeps_finished_runs(tmp_path):
+    d = tmp_path / "int"
+    proc = subprocess.Popen(_grid_cmd(d, workers=2), stderr=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, text=True)  # fmt: skip
+    _wait_for_rows(d / "results.sqlite", 5, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in err
+    assert len(_rows(d)) >= 5
+
+
+def test_dask_gives_the_same_store_as_local(tmp_path, small_grid):
+    distributed = pytest.importorskip("dask.distributed")
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                       protocol="tcp://", host="127.0.0.1",
+                                       dashboard_address=None)  # fmt: skip
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        d = tmp_path / "dask"
+        assert main(["grid", *SMALL, "--scheduler", cluster.scheduler_address, "--out", str(d),
+                     "--no-report"]) == 0  # fmt: skip
+    finally:
+        cluster.close()
+    assert _rows(d) == _rows(small_grid)
+
+
+def test_unreachable_scheduler_is_bad_input(tmp_path, capsys):
+    rc = main(["grid", *SMALL, "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "--scheduler" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["grid", "--F", "1:2", "--out", "{d}"], "--F must be"),
+        (["grid", "--t-sr=-1,1", "--out", "{d}"], "--t-sr values"),
+        (["grid", "--workers", "0", "--out", "{d}"], "--workers"),
+        (["grid", "report", "{d}"], "no results store"),
+        (["montecarlo", "--samples", "0", "--out", "{d}"], "--samples"),
+        (["grid", "--set", "dispersions.gust.sigma=0", "--out", "{d}"], "dispersions.gust.sigma"),
+        (
+            ["grid", "--set", "dispersions.gust.key=gust.nothing", "--out", "{d}"],
+            "dispersions.gust.key",
+        ),
+    ],
+)
+def test_bad_robustness_input(args, needle, tmp_path, capsys):
+    d = tmp_path / "none"
+    assert main([a.replace("{d}", str(d)) for a in args]) == 2
+    assert needle in capsys.readouterr().err
+    assert not (d / "results.sqlite").exists()
+
+
+def test_store_schema(small_grid, cfg):
+    s = Store(small_grid, cfg)
+    meta = s.meta()
+    assert {"schema_version", "config_hash", "config", "config_full", "grid"} <= set(meta)
+    recs = s.records("sens")
+    assert {r.dispersion for r in recs} == {"nominal", "drop_speed", "gust", "pitch", "height"}
+    assert all(r.inputs["initial.height_m"] in (8000.0, 9600.0) for r in recs)
+    s.close()
+
+
+# ---- Monte Carlo ------------------------------------------------------------------------------
+def test_montecarlo_reproducible_with_seed(tmp_path, capsys, cfg):
+    outs = []
+    for k in range(2):
+        assert main(["montecarlo", "--samples", "12", "--joint", "--seed", "5", "--json",
+                     "--workers", "1", "--out", str(tmp_path / f"mc{k}")]) == 0  # fmt: skip
+        outs.append(json.loads(capsys.readouterr().out))
+    for key in ("samples", "p_success", "ci_low", "ci_high", "p_sigma"):
+        assert key in outs[0]
+    assert outs[0]["samples"] == 12
+    assert {k: v for k, v in outs[0].items() if k != "store"} == {
+        k: v for k, v in outs[1].items() if k != "store"
+    }
+    assert _rows(tmp_path / "mc0") == _rows(tmp_path / "mc1")
+    # the draws: same seed same inputs, other seed other inputs, larger N extends smaller N
+    a = mc_jobs(cfg, 0.7, 1.0, 12, True, 5)
+    b = mc_jobs(cfg, 0.7, 1.0, 20, True, 5)
+    c = mc_jobs(cfg, 0.7, 1.0, 12, True, 6)
+    assert [j.inputs for j in a] == [j.inputs for j in b[:12]]
+    assert [j.inputs for j in a] != [j.inputs for j in c]
+    speeds = np.array(
+        [j.inputs["initial.speed_mps"] for j in mc_jobs(cfg, 0.7, 1.0, 4000, True, 1)]
+    )
+    assert speeds.mean() == pytest.approx(65.0, abs=0.4) and speeds.std() == pytest.approx(
+        6.5, rel=0.05
+    )
+
+
+def test_montecarlo_one_at_a_time(tmp_path, capsys):
+    assert main(["montecarlo", "--samples", "6", "--json", "--workers", "1", "--out",
+                 str(tmp_path)]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["mode"] == "one-at-a-time"
+    assert set(out["per_dispersion"]) == {"drop_speed", "gust", "pitch", "height"}
+    assert out["p_success"] == min(v["p_success"] for v in out["per_dispersion"].values())
+    assert 0 <= out["ci_low"] <= out["p_success"] <= out["ci_high"] <= 1
+
+
+# ---- recommendation rule -------------------------------------------------------------------------
+def test_recommend_lowest_F_with_safe_neighbourhood():
+    F = np.array([0.1, 0.2, 0.3, 0.4])
+    T = np.array([0.0, 0.5, 1.0])
+    n = {  # n_min_total; the point (0.2, 0.5) is high but has a weak neighbour
+        0.1: [1, 1, 1],
+        0.2: [9, 9, 2],
+        0.3: [9, 9, 9],
+        0.4: [9, 9, 9],
+    }
+    pts = {}
+    for f in F:
+        for j, t in enumerate(T):
+            p = PointSigma()
+            p.n_min_total = float(n[float(f)][j])
+            pts[(float(f), float(t))] = p
+    grid = GridResult(F, T, pts, [])
+    rec = recommend(grid, 5.0)
+    assert rec["meets_target"] and (rec["F"], rec["T_SR"]) == (0.3, 0.0)
+    none = recommend(grid, 50.0)
+    assert not none["meets_target"]
