@@ -142,13 +142,15 @@ dispersions:
   # Sec. 5.4. Each sets the config key it names to mean (nominal run) and to mean + step (the
   # perturbed run of Eq. 6; also mean - step with central differences). The means override the
   # keys' own values in robustness runs.
-  # assumption (the paper gives no finite-difference step): step = sigma, a secant over the
-  # dispersion's own scale; a local derivative of this event-driven simulation (lock times, stop
-  # impacts) would be dominated by its kinks.
-  drop_speed: {key: initial.speed_mps, mean: 65.0, sigma: 6.5, step: 6.5}      # 10 % of the mean
-  gust: {key: gust.speed_mps, mean: 30.0, sigma: 6.0, step: 6.0}                # 20 %
-  pitch: {key: initial.pitch_deg, mean: 0.0, sigma: 10.0, step: 10.0}           # 10 deg
-  height: {key: initial.height_m, mean: 8000.0, sigma: 1600.0, step: 1600.0}    # 20 %
+  # assumption (the paper gives no finite-difference step): step = 0.1 sigma. Eq. (6) is a
+  # derivative, so the step must be small next to sigma, yet its effect on a margin (0.05-0.5 N m
+  # here) must dwarf the integration error of the margins (about 2e-4, README), which keeps the
+  # difference quotient's noise below 1 %. A 1-sigma secant (--set dispersions.pitch.step=10 ...)
+  # is the stress view: it exposes failures within one sigma that a derivative cannot see.
+  drop_speed: {key: initial.speed_mps, mean: 65.0, sigma: 6.5, step: 0.65}     # sigma 10 % of the mean
+  gust: {key: gust.speed_mps, mean: 30.0, sigma: 6.0, step: 0.6}                # 20 %
+  pitch: {key: initial.pitch_deg, mean: 0.0, sigma: 10.0, step: 1.0}            # 10 deg
+  height: {key: initial.height_m, mean: 8000.0, sigma: 1600.0, step: 160.0}     # 20 %
 
 robustness:
   difference: forward                 # Eq. (6) forward differences, as the paper; or central

@@ -3,7 +3,7 @@
 Every finished simulation is committed as soon as its batch returns, so Ctrl-C or a killed process
 loses only runs still in flight, and running the same command again computes only what is missing.
 The store is bound to one configuration: its hash (config tree, aerodynamic table contents,
-package version) is written on creation, and opening it with another configuration is refused.
+the model's source code) is written on creation, and opening it with another configuration is refused.
 
 Schema (``results.sqlite``)::
 
@@ -119,7 +119,8 @@ class RunRecord:
 
 
 def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
-    """(hash, tree) of everything that determines a run's result except F and T_SR."""
+    """(hash, tree) of everything that determines a run's result except F and T_SR: the config
+    tree, the aerodynamic table's contents and the model's source code."""
     from .. import __version__
 
     tree = cfg.to_dict()
@@ -131,6 +132,9 @@ def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
     h.update(json.dumps(tree, sort_keys=True).encode())
     h.update(hashlib.sha256(table).digest())
     h.update(__version__.encode())
+    for path in sorted(Path(__file__).resolve().parents[1].glob("*.py")):  # the model's code
+        if path.name not in ("cli.py", "__init__.py"):
+            h.update(path.read_bytes())
     return h.hexdigest()[:20], tree
 
 
