@@ -12,13 +12,18 @@ $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-# Reinstall only when the package metadata changes (the install is editable).
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e '.[dev]'
+ROS_PKG := ros2_ws/src/marsdeploy_ros
+
+# Reinstall only when the package metadata changes (the installs are editable).
+$(STAMP): pyproject.toml $(ROS_PKG)/setup.py | $(BIN)/python
+	$(BIN)/python -m pip install -q -e '.[dev,ros]'
+	$(BIN)/python -m pip install -q -e $(ROS_PKG)
 	touch $(STAMP)
 
+# The main job: the paper's design point through the ROS 2 graph, recorded to MCAP.
 demo: $(STAMP)
-	$(BIN)/mars-deploy simulate --F 0.7 --t-sr 1.0 --out runs/demo
+	mkdir -p runs/demo
+	$(BIN)/mars-deploy graph --F 0.7 --t-sr 1.0 --record runs/demo/deployment.mcap --logs runs/demo/logs
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -30,6 +35,7 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_grid.py
+	$(BIN)/python benchmarks/bench_graph.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

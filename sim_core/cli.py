@@ -86,7 +86,24 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=1)
     m.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
     _exec_args(m, "runs/montecarlo")
+    _load_plugins(sub)
     return parser
+
+
+PLUGIN_GROUP = "marsdeploy.commands"  # packages add sub-commands here (e.g. marsdeploy_ros: graph)
+
+
+def _load_plugins(sub) -> None:
+    """Sub-commands of other installed packages; sim_core itself imports no ROS."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=PLUGIN_GROUP):
+        if ep.name in COMMANDS:
+            continue
+        try:
+            COMMANDS[ep.name] = ep.load()(sub)
+        except Exception as exc:  # a broken plugin must not break the core commands
+            print(f"mars-deploy: warning: command '{ep.name}' unavailable: {exc}", file=sys.stderr)
 
 
 def _exec_args(p: argparse.ArgumentParser, default_out: str) -> None:

@@ -28,6 +28,11 @@ SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
 MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
 
 
+def hinge_moment(M_hinge_B: float, M_hinge_C: float) -> float:
+    """The evaluated hinge reaction moment of one sample, max(M_hinge_B, -M_hinge_C), N m."""
+    return max(M_hinge_B, -M_hinge_C)
+
+
 def hinge_moment_series(aux: np.ndarray) -> np.ndarray:
     """The evaluated hinge reaction moment max(M_hinge_B, -M_hinge_C), N m, per sample."""
     return np.maximum(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C])
@@ -110,25 +115,45 @@ def evaluate(
     failure: str | None = None,
 ) -> Evaluation:
     """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX)."""
-    n = aux[:, L.A_LOAD_FACTOR]
-    mh = hinge_moment_series(aux)
-    mb = aux[:, L.A_M_BENDING]
-    margins = {
-        "load_factor": margin(t, n, limits.load_factor_min, limits.load_factor_max),
-        "hinge_moment": margin(t, mh, None, limits.hinge_moment_max_Nm),
-        "wing_bending": margin(t, mb, limits.bending_min_Nm, limits.bending_max_Nm),
-    }
     series = {
-        "load_factor": n,
-        "hinge_moment": mh,
+        "load_factor": aux[:, L.A_LOAD_FACTOR],
         "M_hinge_B": aux[:, L.A_M_HINGE_B],
         "M_hinge_C": aux[:, L.A_M_HINGE_C],
-        "M_bending": mb,
+        "M_bending": aux[:, L.A_M_BENDING],
         "load_factor_aero": aux[:, L.A_LOAD_FACTOR_AERO],
         "alpha_A": aux[:, L.A_ALPHA],
         "beta_A": aux[:, L.A_BETA],
     }
-    extrema = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+    return evaluate_series(t, series, limits, lock_time, t_end, failure)
+
+
+def live_margins(t: np.ndarray, series: dict[str, np.ndarray], limits: Limits) -> dict[str, float]:
+    """Eq. (13) margins of the series so far (for a live monitor)."""
+    mh = np.maximum(series["M_hinge_B"], -np.asarray(series["M_hinge_C"]))
+    return {
+        "load_factor": margin(t, series["load_factor"], limits.load_factor_min,
+                              limits.load_factor_max),
+        "hinge_moment": margin(t, mh, None, limits.hinge_moment_max_Nm),
+        "wing_bending": margin(t, series["M_bending"], limits.bending_min_Nm,
+                               limits.bending_max_Nm),
+    }  # fmt: skip
+
+
+def evaluate_series(
+    t: np.ndarray,
+    series: dict[str, np.ndarray],
+    limits: Limits,
+    lock_time: dict[str, float | None],
+    t_end: float,
+    failure: str | None = None,
+) -> Evaluation:
+    """Evaluate named time series: ``load_factor``, ``M_hinge_B``, ``M_hinge_C`` and
+    ``M_bending`` are required; any others present get their extrema reported."""
+    t = np.asarray(t, float)
+    s = {k: np.asarray(v, float) for k, v in series.items()}
+    s["hinge_moment"] = np.maximum(s["M_hinge_B"], -s["M_hinge_C"])
+    margins = live_margins(t, s, limits)
+    extrema = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in s.items()}
     reason = failure
     if reason is None:
         unlocked = [w for w in ("right", "left") if lock_time.get(w) is None]

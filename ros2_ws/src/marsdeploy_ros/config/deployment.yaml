@@ -1,0 +1,24 @@
+# Parameters of the deployment graph (ros2 launch marsdeploy_ros deployment_launch.py, or
+# mars-deploy graph). Each node declares and validates these; see the README for all of them.
+simulator:
+  ros__parameters:
+    config_file: ""            # sim_core YAML ("" = shipped defaults)
+    rate_hz: 200.0             # publish rate, Hz of sim time
+    real_time_factor: 1.0      # 1 = real time, 0 = as fast as possible
+    wait_for: ["release_sequencer", "monitor", "recorder"]
+    startup_timeout: 30.0
+release_sequencer:
+  ros__parameters:
+    T_SL: 0.0                  # s
+    T_SR: 1.0                  # s, the paper's design point
+    fault: "none"              # none | both_at_once | never_right
+monitor:
+  ros__parameters:
+    stall_timeout: 2.0         # s of wall time
+    diagnostics_every: 20      # samples (10 Hz of sim time at 200 Hz)
+    warn_fraction: 0.1
+recorder:
+  ros__parameters:
+    output: "deployment.mcap"
+    discover: true
+    chunk_size: 65536

@@ -1,0 +1,1 @@
+../marsdeploy_ros/data/fastdds_loopback.xml

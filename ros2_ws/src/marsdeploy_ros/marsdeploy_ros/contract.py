@@ -1,0 +1,97 @@
+"""The graph's interface in one place: topics, message types and QoS.
+
+A replacement flight-software node must only honour this contract (README, "Replacing the
+release sequencer"): subscribe to ``/clock`` and publish one ``std_msgs/msg/Header`` on
+``/deployment/release/left`` and ``/deployment/release/right`` (reliable, transient local); and,
+for the simulator's lockstep mode, a ``std_msgs/msg/Header`` on ``/deployment/fsw_heartbeat``
+after each ``/clock`` it has processed: stamp = the earliest sim time at which it may act next
+(just after the clock it processed if it cannot tell; far in the future when it is done), frame_id
+= the wings commanded so far, comma-separated. The simulator never publishes a /clock beyond the
+latest such stamp before a newer heartbeat, so the run is deterministic and only waits where the
+flight software may act.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+FRAME_INERTIAL = "deploy_inertial"  # X0 down, Y0 east, Z0 south (the paper's Euler reference)
+BODY_FRAMES = ("A", "B", "C")  # body frames: origin at the CG, X forward, Y right, Z down
+WINGS = ("left", "right")
+
+CLOCK = "/clock"
+ODOM = {b: f"/aircraft/{b}/odom" for b in BODY_FRAMES}
+HINGES = "/aircraft/hinges"
+LOADS = "/aircraft/loads"
+RELEASE = {w: f"/deployment/release/{w}" for w in WINGS}
+RELEASE_APPLIED = {w: f"/deployment/release_applied/{w}" for w in WINGS}
+FSW_HEARTBEAT = "/deployment/fsw_heartbeat"  # lockstep: stamp = the sim time of the sender's
+# next possible action (the simulator publishes no /clock beyond it before a newer heartbeat);
+# frame_id = comma-separated wings commanded so far
+EVENTS = "/deployment/events"
+VERDICT = "/deployment/verdict"
+DIAGNOSTICS = "/diagnostics"
+
+# the named scalar channels of LOADS (sensor_msgs/JointState: name[i] -> position[i])
+LOAD_NAMES = (
+    "load_factor",  # -, accelerometer on A
+    "M_hinge_B",  # N m, right hinge, positive into the stop
+    "M_hinge_C",  # N m, left hinge, negative into the stop
+    "hinge_moment",  # N m, max(M_hinge_B, -M_hinge_C), the evaluated value
+    "M_bending",  # N m, Eq. (15)
+    "F_ZAw",  # N, upward aerodynamic force on the centre wing
+    "load_factor_aero",  # -, aerodynamic force alone
+    "h",  # m, height
+    "airspeed",  # m/s
+    "alpha_A",  # deg
+    "beta_A",  # deg
+)
+HINGE_NAMES = ("right_hinge", "left_hinge")  # JointState: position rad, velocity rad/s, effort N m
+
+# QoS ---------------------------------------------------------------------------------------------
+STREAM = QoSProfile(  # states, loads, clock: nothing may be lost
+    history=HistoryPolicy.KEEP_ALL,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LATCHED = QoSProfile(  # commands, applied releases, verdict: late joiners still get them
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+EVENT_LOG = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def topic_table() -> list[tuple[str, str, QoSProfile]]:
+    """Every topic of the graph: (name, type, QoS of its publisher)."""
+    rows = [(CLOCK, "rosgraph_msgs/msg/Clock", STREAM)]
+    rows += [(ODOM[b], "nav_msgs/msg/Odometry", STREAM) for b in BODY_FRAMES]
+    rows += [
+        (HINGES, "sensor_msgs/msg/JointState", STREAM),
+        (LOADS, "sensor_msgs/msg/JointState", STREAM),
+    ]
+    rows += [(RELEASE[w], "std_msgs/msg/Header", LATCHED) for w in WINGS]
+    rows += [(RELEASE_APPLIED[w], "std_msgs/msg/Header", LATCHED) for w in WINGS]
+    rows += [(FSW_HEARTBEAT, "std_msgs/msg/Header", STREAM)]
+    rows += [(EVENTS, "std_msgs/msg/String", EVENT_LOG), (VERDICT, "std_msgs/msg/String", LATCHED)]
+    rows += [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", STREAM)]
+    return rows
+
+
+# which topics each node of the shipped graph subscribes to (the simulator waits for them)
+SUBSCRIBES = {
+    "release_sequencer": [CLOCK],
+    "monitor": [LOADS, EVENTS, *RELEASE_APPLIED.values()],
+    "recorder": [t for t, _, _ in topic_table()],
+}

@@ -1,0 +1,228 @@
+"""monitor: checks the Table 2 limits and the failure conditions live.
+
+Publishes diagnostic_msgs/DiagnosticArray on /diagnostics (each limit's current margin and level,
+and the lock state of each wing), flags a stalled simulator (no loads for ``stall_timeout`` s of
+wall time) as an error, and when the simulator reports the end publishes a latched verdict (JSON
+on /deployment/verdict) with the status, failure reason, margins and extrema. All limits and the
+evaluation are sim_core's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from sim_core import ConfigError, load_config
+from sim_core.config import parse_set
+from sim_core.evaluation import evaluate_series, live_margins
+
+from . import contract as C
+from .common import ParameterError, declare, run_node, seconds, stamp
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")
+
+
+class Monitor(Node):
+    def __init__(self) -> None:
+        super().__init__("monitor")
+        config_file = declare(self, "config_file", "", "sim_core YAML config (limits)")
+        overrides = declare(self, "overrides", [""], "config overrides, 'section.key=value' each")
+        self.stall_timeout = declare(self, "stall_timeout", 2.0,
+                                     "s of wall time without data before the simulator counts as "
+                                     "stalled", 0.01, 3600.0)  # fmt: skip
+        self.every = declare(self, "diagnostics_every", 20, "publish diagnostics every N samples")
+        self.warn_fraction = declare(self, "warn_fraction", 0.1,
+                                     "WARN when a margin is below this fraction of its limit",
+                                     0.0, 1.0)  # fmt: skip
+        self.verdict_file = declare(self, "verdict_file", "", "also write the verdict JSON here")
+        self.exit_on_verdict = declare(self, "exit_on_verdict", True, "exit after the verdict")
+        self.wait_subscribers = declare(self, "wait_for_subscribers", 0,
+                                        "subscribers (e.g. a recorder) the diagnostics and verdict "
+                                        "must have before the monitor takes data")  # fmt: skip
+        self.startup_timeout = declare(self, "startup_timeout", 30.0, "s to wait for them",
+                                       0.0, 3600.0)  # fmt: skip
+        if self.every < 1:
+            raise ParameterError(f"parameter 'diagnostics_every' must be >= 1, got {self.every}")
+        try:
+            self.cfg = load_config(config_file or None, parse_set([o for o in overrides if o]))
+        except ConfigError as exc:
+            raise ParameterError(str(exc)) from None
+        self.limits = self.cfg.limits
+        self.t: list[float] = []
+        self.series: dict[str, list[float]] = {}
+        self.lock_time: dict[str, float | None] = {"right": None, "left": None}
+        self.release_time: dict[str, float | None] = {"right": None, "left": None}
+        self.failure: str | None = None
+        self.finished: dict | None = None
+        self.last_data = None  # wall time of the last loads message
+        self.stalled = False
+        self.done = False
+        self.exit_code = 0
+        self.diag_count = 0
+        self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.STREAM)
+        self.pub_verdict = self.create_publisher(String, C.VERDICT, C.LATCHED)
+        # Subscribe only once our own outputs are matched: the simulator waits for these
+        # subscriptions, so nothing the monitor says can be lost to a late-discovered recorder.
+        deadline = time.monotonic() + self.startup_timeout
+        while (
+            time.monotonic() < deadline
+            and min(
+                self.pub_diag.get_subscription_count(), self.pub_verdict.get_subscription_count()
+            )
+            < self.wait_subscribers
+        ):
+            time.sleep(0.02)
+        self.create_subscription(JointState, C.LOADS, self.on_loads, C.STREAM)
+        self.create_subscription(String, C.EVENTS, self.on_event, C.EVENT_LOG)
+        for w in C.WINGS:
+            self.create_subscription(Header, C.RELEASE_APPLIED[w],
+                                     lambda m, w=w: self.release_time.__setitem__(w, seconds(m.stamp)),
+                                     C.LATCHED)  # fmt: skip
+        self.create_timer(0.1, self.check_stall)
+
+    # ---- data ------------------------------------------------------------------------------
+    def on_loads(self, msg: JointState) -> None:
+        self.last_data = time.monotonic()
+        if self.stalled:
+            self.stalled = False
+            self.get_logger().info("simulator data resumed")
+        values = dict(zip(msg.name, msg.position, strict=False))
+        missing = [n for n in REQUIRED if n not in values]
+        if missing:
+            self.get_logger().error(f"loads message lacks {missing}")
+            return
+        self.t.append(seconds(msg.header.stamp))
+        for k, v in values.items():
+            self.series.setdefault(k, []).append(v)
+        if len(self.t) % self.every == 0:
+            self.publish_diagnostics()
+
+    def on_event(self, msg: String) -> None:
+        e = json.loads(msg.data)
+        kind = e.get("kind")
+        if kind == "lock":
+            self.lock_time[e["wing"]] = e["t"]
+        elif kind in ("contact", "diverged"):
+            self.failure = e.get("detail") or kind
+            if kind == "contact":
+                self.failure = "wing contact: right wing tip touched the left wing"
+        elif kind == "finished" and self.finished is None:
+            self.finished = e
+            self.release_time.update({k: v for k, v in e.get("release_time", {}).items()})
+            self.lock_time.update(
+                {k: v for k, v in e.get("lock_time", {}).items() if v is not None}
+            )
+            if e.get("failure"):
+                self.failure = e["failure"]
+            self.publish_verdict()
+
+    # ---- checks ------------------------------------------------------------------------------
+    def _margins(self) -> dict[str, float]:
+        return live_margins(self.t, {k: self.series[k] for k in REQUIRED}, self.limits)
+
+    def _level(self, name: str, m: float) -> int:
+        span = {"load_factor": self.limits.load_factor_max - self.limits.load_factor_min,
+                "hinge_moment": self.limits.hinge_moment_max_Nm,
+                "wing_bending": self.limits.bending_max_Nm - self.limits.bending_min_Nm}[name]  # fmt: skip
+        if m < 0:
+            return ERROR
+        return WARN if m < self.warn_fraction * span else OK
+
+    def publish_diagnostics(self) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = stamp(self.t[-1]) if self.t else stamp(0.0)
+        if self.t:
+            cur = {k: self.series[k][-1] for k in REQUIRED}
+            cur["hinge_moment"] = max(cur["M_hinge_B"], -cur["M_hinge_C"])
+            cur["wing_bending"] = cur["M_bending"]
+            for name, m in self._margins().items():
+                lvl = self._level(name, m)
+                arr.status.append(DiagnosticStatus(
+                    level=lvl, name=f"deployment/{name}", hardware_id="marsdeploy",
+                    message=("limit violated" if lvl == ERROR else "near limit" if lvl == WARN
+                             else "within limits") + f" (margin {m:+.3f})",
+                    values=[KeyValue(key="value", value=f"{cur[name]:.6g}"),
+                            KeyValue(key="margin", value=f"{m:.6g}")]))  # fmt: skip
+        for w in C.WINGS:
+            lt = self.lock_time[w]
+            arr.status.append(DiagnosticStatus(
+                level=OK, name=f"deployment/{w}_wing", hardware_id="marsdeploy",
+                message="locked" if lt is not None else (
+                    "released" if self.release_time[w] is not None else "folded"),
+                values=[KeyValue(key="lock_time", value="" if lt is None else f"{lt:.6f}")]))  # fmt: skip
+        if self.failure:
+            arr.status.append(DiagnosticStatus(level=ERROR, name="deployment/failure",
+                                               hardware_id="marsdeploy", message=self.failure))  # fmt: skip
+        if self.stalled:
+            arr.status.append(DiagnosticStatus(
+                level=ERROR, name="deployment/simulator", hardware_id="marsdeploy",
+                message=f"simulator stalled: no data for more than {self.stall_timeout:g} s"))  # fmt: skip
+        self.pub_diag.publish(arr)
+        self.diag_count += 1
+
+    def check_stall(self) -> None:
+        if self.finished is not None or self.last_data is None or self.stalled:
+            return
+        if time.monotonic() - self.last_data > self.stall_timeout:
+            self.stalled = True
+            self.get_logger().error(f"simulator stalled: no data for {self.stall_timeout:g} s")
+            self.publish_diagnostics()
+
+    def verdict(self) -> dict:
+        if not self.t:
+            return {"status": "failure", "failure_reason": "no data received", "margins": {}}
+        t_end = self.finished["t"] if self.finished else self.t[-1]
+        ev = evaluate_series(self.t, self.series, self.limits, self.lock_time, t_end, self.failure)
+        d = ev.to_dict()
+        d.update({"t_end": t_end, "samples": len(self.t), "release_time": self.release_time,
+                  "F": (self.finished or {}).get("F"),
+                  "published": (self.finished or {}).get("published", {}),
+                  "diagnostics_published": self.diag_count,
+                  "wall_time": (self.finished or {}).get("wall_time")})  # fmt: skip
+        return d
+
+    def publish_verdict(self) -> None:
+        self.publish_diagnostics()
+        d = self.verdict()
+        text = json.dumps(
+            d, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x
+        )
+        self.pub_verdict.publish(String(data=text))
+        if self.verdict_file:
+            p = Path(self.verdict_file)
+            tmp = p.with_name(f".{p.name}.tmp")
+            tmp.write_text(text + "\n")
+            tmp.replace(p)
+        self.get_logger().info(f"verdict: {d['status']} {d.get('failure_reason') or ''} "
+                               f"margins {d.get('margins')}")  # fmt: skip
+        self.done = True
+
+
+def spin(node: Monitor) -> None:
+    executor = SingleThreadedExecutor()  # one executor for the whole run: cheap per callback
+    executor.add_node(node)
+    while rclpy.ok() and not (node.done and node.exit_on_verdict):
+        executor.spin_once(timeout_sec=0.1)
+    if node.done:
+        from rclpy.duration import Duration
+
+        node.pub_verdict.wait_for_all_acked(timeout=Duration(seconds=5.0))
+        node.pub_diag.wait_for_all_acked(timeout=Duration(seconds=5.0))
+
+
+def main() -> None:
+    raise SystemExit(run_node(Monitor, spin))
+
+
+if __name__ == "__main__":
+    main()

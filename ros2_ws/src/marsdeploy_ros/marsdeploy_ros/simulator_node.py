@@ -1,0 +1,302 @@
+"""simulator: advances sim_core's stepping interface and publishes the deployment at a fixed rate.
+
+It owns sim time (/clock). Each wing stays folded until its release command arrives; a command
+takes effect at the first step boundary after it is received, and that sim time is published on
+/deployment/release_applied/<wing>. With real_time_factor 0 it runs as fast as it can.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+from sim_core import ConfigError, Deployment, build_model, load_config
+from sim_core import layout as L
+from sim_core.config import parse_set
+from sim_core.dynamics import body_states
+from sim_core.evaluation import hinge_moment
+
+from . import contract as C
+from .common import ParameterError, declare, run_node, seconds, stamp
+
+DISPERSION_PARAMETERS = {  # parameter -> config key (NaN keeps the config's value)
+    "initial_speed_mps": "initial.speed_mps",
+    "gust_mps": "gust.speed_mps",
+    "initial_pitch_deg": "initial.pitch_deg",
+    "initial_height_m": "initial.height_m",
+}
+
+
+def _rotate_to_body(q, v) -> tuple[float, float, float]:
+    """R(q)^T v for a body-to-inertial unit quaternion q = (w, x, y, z) (plain floats)."""
+    w, x, y, z = q
+    a, b, c = v
+    return (
+        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
+        2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
+        2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c,
+    )
+
+
+class Simulator(Node):
+    def __init__(self) -> None:
+        super().__init__("simulator")
+        config_file = declare(
+            self, "config_file", "", "sim_core YAML config ('' = shipped defaults)"
+        )
+        overrides = declare(self, "overrides", [""], "config overrides, 'section.key=value' each")
+        F = declare(self, "F", math.nan, "deployment torque scale F (NaN = config)", 0.0, 100.0)
+        self.rate = declare(self, "rate_hz", 200.0, "publish rate, Hz of sim time", 1.0, 10000.0)
+        self.rtf = declare(self, "real_time_factor", 1.0, "1 = real time, 0 = as fast as possible",
+                           0.0, 1000.0)  # fmt: skip
+        disp = {p: declare(self, p, math.nan, f"dispersion value for {k} (NaN = config)")
+                for p, k in DISPERSION_PARAMETERS.items()}  # fmt: skip
+        self.end_time = declare(self, "end_time", math.nan,
+                                "s; end if a wing is still unreleased (NaN = config T_SR + 2 s)",
+                                0.0, 1e6)  # fmt: skip
+        self.wait_for = declare(self, "wait_for", ["release_sequencer", "monitor", "recorder"],
+                                "nodes whose subscriptions must match before t = 0")  # fmt: skip
+        self.startup_timeout = declare(self, "startup_timeout", 30.0, "s to wait for them",
+                                       0.0, 3600.0)  # fmt: skip
+        self.lockstep = declare(self, "lockstep", True,
+                                "after each /clock, wait for the flight software's heartbeat")  # fmt: skip
+        self.lockstep_timeout = declare(self, "lockstep_timeout", 5.0,
+                                        "s of wall time to wait for a heartbeat", 0.0, 3600.0)  # fmt: skip
+        try:
+            over = parse_set([o for o in overrides if o])
+            if not math.isnan(F):
+                over["deployment.F"] = F
+            for p, key in DISPERSION_PARAMETERS.items():
+                if not math.isnan(disp[p]):
+                    over[key] = disp[p]
+            self.cfg = load_config(config_file or None, over)
+        except ConfigError as exc:
+            raise ParameterError(str(exc)) from None
+        if math.isnan(self.end_time):
+            d = self.cfg.deployment
+            self.end_time = max(d.T_SL, d.T_SR) + self.cfg.simulation.duration_after_last_release_s
+        self.model = build_model(self.cfg)
+        self.dep = Deployment(self.model)
+        self.dt = 1.0 / self.rate
+        self.exit_code = 0
+
+        self.pub_clock = self.create_publisher(Clock, C.CLOCK, C.STREAM)
+        self.pub_odom = {
+            b: self.create_publisher(Odometry, C.ODOM[b], C.STREAM) for b in C.BODY_FRAMES
+        }
+        self.pub_hinges = self.create_publisher(JointState, C.HINGES, C.STREAM)
+        self.pub_loads = self.create_publisher(JointState, C.LOADS, C.STREAM)
+        self.pub_applied = {w: self.create_publisher(Header, C.RELEASE_APPLIED[w], C.LATCHED)
+                            for w in C.WINGS}  # fmt: skip
+        self.pub_events = self.create_publisher(String, C.EVENTS, C.EVENT_LOG)
+        self.pending: set[str] = set()
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._spinner: threading.Thread | None = None
+        for w in C.WINGS:
+            self.create_subscription(Header, C.RELEASE[w], lambda m, w=w: self.on_release(w, m),
+                                     C.LATCHED)  # fmt: skip
+        self.grant = 0.0  # the flight software's next possible action time (lockstep)
+        self.beat = threading.Condition()
+        self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, C.STREAM)
+        self.counts = {t: 0 for t, _, _ in C.topic_table() if t in self._published_topics()}
+        self._events_sent = 0
+        # reusable messages (mutated in place each step)
+        self.m_clock = Clock()
+        self.m_odom = {b: Odometry() for b in C.BODY_FRAMES}
+        for b, m in self.m_odom.items():
+            m.header.frame_id = C.FRAME_INERTIAL
+            m.child_frame_id = b
+        self.m_hinges = JointState(name=list(C.HINGE_NAMES))
+        self.m_loads = JointState(name=list(C.LOAD_NAMES))
+        self._bs = np.empty((3, 13))
+
+    @staticmethod
+    def _published_topics() -> list[str]:
+        return [C.CLOCK, *C.ODOM.values(), C.HINGES, C.LOADS, *C.RELEASE_APPLIED.values(), C.EVENTS]
+
+    # ---- callbacks ---------------------------------------------------------------------------
+    def on_release(self, wing: str, msg: Header) -> None:
+        with self.lock:
+            self.pending.add(wing)
+
+    def on_heartbeat(self, msg: Header) -> None:
+        with self.lock:
+            self.pending.update(w for w in msg.frame_id.split(",") if w in C.WINGS)
+        with self.beat:
+            self.grant = max(self.grant, seconds(msg.stamp))
+            self.beat.notify_all()
+
+    def wait_heartbeat(self, t: float) -> None:
+        """Lockstep: a /clock at or beyond the grant is published; wait for a newer grant."""
+        with self.beat:
+            if self.grant > t + 1e-12:
+                return
+            ok = self.beat.wait_for(lambda: self.grant > t + 1e-12, self.lockstep_timeout)
+        if not ok:
+            self.get_logger().warn(f"no flight-software heartbeat for t = {t:.3f} s; lockstep off")
+            self.lockstep = False
+
+    # ---- publishing ----------------------------------------------------------------------------
+    def _pub(self, pub, topic: str, msg) -> None:
+        pub.publish(msg)
+        self.counts[topic] += 1
+
+    def publish_state(self) -> None:
+        y, aux = self.dep.state()
+        st = stamp(self.dep.t)
+        self.m_clock.clock = st
+        self._pub(self.pub_clock, C.CLOCK, self.m_clock)
+        body_states(y, self.model.P, self._bs)
+        for i, b in enumerate(C.BODY_FRAMES):
+            m = self.m_odom[b]
+            s = self._bs[i].tolist()
+            m.header.stamp = st
+            p, o = m.pose.pose.position, m.pose.pose.orientation
+            p.x, p.y, p.z = s[0], s[1], s[2]
+            o.w, o.x, o.y, o.z = s[6], s[7], s[8], s[9]
+            v = _rotate_to_body(s[6:10], s[3:6])  # twist in the child (body) frame
+            tl, ta = m.twist.twist.linear, m.twist.twist.angular
+            tl.x, tl.y, tl.z = v
+            ta.x, ta.y, ta.z = s[10], s[11], s[12]
+            self._pub(self.pub_odom[b], C.ODOM[b], m)
+        yl, a = y.tolist(), aux.tolist()
+        h = self.m_hinges
+        h.header.stamp = st
+        h.position = [yl[L.Y_THETA_B], yl[L.Y_THETA_C]]
+        h.velocity = [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]]
+        h.effort = [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]]
+        self._pub(self.pub_hinges, C.HINGES, h)
+        lo = self.m_loads
+        lo.header.stamp = st
+        lo.position = [
+            a[L.A_LOAD_FACTOR], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
+            hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]), a[L.A_M_BENDING], a[L.A_F_ZAW],
+            a[L.A_LOAD_FACTOR_AERO], a[L.A_HEIGHT], a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
+        ]  # fmt: skip
+        self._pub(self.pub_loads, C.LOADS, lo)
+
+    def publish_event(self, kind: str, t: float, **extra) -> None:
+        msg = String(data=json.dumps({"t": t, "kind": kind, **extra}))
+        self._pub(self.pub_events, C.EVENTS, msg)
+
+    def flush_events(self) -> None:
+        for e in self.dep.events[self._events_sent :]:
+            if e.kind != "release":  # releases are announced when applied
+                self.publish_event(e.kind, e.t, wing=e.wing, detail=e.detail)
+        self._events_sent = len(self.dep.events)
+
+    def apply_releases(self) -> None:
+        with self.lock:
+            pending = sorted(self.pending)
+            self.pending.clear()
+        for w in pending:
+            if self.dep.release_time[w] is None and not self.dep.terminated:
+                t = self.dep.release(w)
+                self._pub(self.pub_applied[w], C.RELEASE_APPLIED[w],
+                          Header(stamp=stamp(t), frame_id=w))  # fmt: skip
+                self.publish_event("release", t, wing=w)
+
+    # ---- main loop -------------------------------------------------------------------------------
+    def wait_for_graph(self) -> None:
+        """Block until every expected node's subscriptions have matched our publishers."""
+        need: dict[str, int] = {}
+        for node in self.wait_for:
+            for topic in C.SUBSCRIBES.get(node, []):
+                if topic in self.counts:
+                    need[topic] = need.get(topic, 0) + 1
+        pubs = {C.CLOCK: self.pub_clock, C.HINGES: self.pub_hinges, C.LOADS: self.pub_loads,
+                C.EVENTS: self.pub_events, **{C.ODOM[b]: self.pub_odom[b] for b in C.BODY_FRAMES},
+                **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS}}  # fmt: skip
+        deadline = time.monotonic() + self.startup_timeout
+        while True:
+            missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warn(f"starting without all subscribers: {missing}")
+                return
+            time.sleep(0.02)
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:  # the context is shutting down
+                return
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._spinner is not None:
+            self._spinner.join(timeout=2.0)
+
+    def end_time_now(self) -> float:
+        rel = self.dep.release_time
+        if all(v is not None for v in rel.values()):
+            return max(rel.values()) + self.cfg.simulation.duration_after_last_release_s
+        return self.end_time
+
+    def run(self) -> None:
+        # callbacks (release commands) run on their own thread; the step loop never blocks on them
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self)
+        self._spinner = threading.Thread(target=self._spin, daemon=True)
+        self._spinner.start()
+        self.wait_for_graph()
+        self.get_logger().info(
+            f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
+        )
+        wall0 = time.monotonic()
+        k = 0
+        while True:
+            self.apply_releases()
+            self.publish_state()
+            self.flush_events()
+            if self.lockstep:
+                self.wait_heartbeat(self.dep.t)
+            t_end = self.end_time_now()
+            if self.dep.terminated or self.dep.t >= t_end - 1e-12:
+                break
+            k += 1
+            t_next = min(k * self.dt, t_end)
+            self.dep.advance_to(t_next)
+            if self.rtf > 0:
+                delay = wall0 + t_next / self.rtf - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+        self.dep.finish()
+        wall = time.monotonic() - wall0
+        self.counts[C.EVENTS] += 1  # the finished event itself
+        self.publish_event_finished(wall)
+        for pub in [self.pub_clock, self.pub_hinges, self.pub_loads, self.pub_events,
+                    *self.pub_odom.values(), *self.pub_applied.values()]:  # fmt: skip
+            pub.wait_for_all_acked(timeout=Duration(seconds=5.0))
+        self.get_logger().info(f"finished at t = {self.dep.t:.3f} s in {wall:.2f} s wall")
+
+    def publish_event_finished(self, wall: float) -> None:
+        counts = dict(self.counts)
+        msg = String(data=json.dumps({
+            "t": self.dep.t, "kind": "finished", "wall_time": wall, "failure": self.dep.failure,
+            "release_time": self.dep.release_time, "lock_time": self.dep.lock_time,
+            "published": counts, "F": self.cfg.deployment.F,
+        }))  # fmt: skip
+        self.pub_events.publish(msg)
+
+
+def main() -> None:
+    raise SystemExit(run_node(Simulator, lambda n: n.run()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,257 @@
+"""The ROS 2 graph: colcon build, a recorded deployment against sim_core, FSIL faults, the monitor's
+stall detection, parameter validation and the MCAP recorder's guarantees.
+
+Every test runs its graph on loopback only (the shipped Fast DDS profile) and its own domain ID.
+"""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+pytest.importorskip("marsdeploy_ros")
+
+from marsdeploy_ros import contract as C  # noqa: E402
+from marsdeploy_ros.graph import dds_environment, run_graph  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+
+from sim_core import load_config, simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+NODES = ("simulator", "release_sequencer", "monitor", "recorder")
+_DOMAIN = [40 + (os.getpid() % 50)]
+
+
+def domain() -> int:
+    """A fresh ROS_DOMAIN_ID per test."""
+    _DOMAIN[0] += 1
+    return _DOMAIN[0]
+
+
+# 200 Hz samples: a peak between samples is read low by at most ~ |d2M/dt2| (dt/2)^2 / 2 before the
+# parabola refinement; the hinge moment's stop oscillation (k = 22 N m/rad, ~25 rad/s, 17 N m)
+# gives 17 x 25^2 x 0.0025^2 / 2 = 0.03 N m, the load factor's lock spike (~3, ~100 rad/s) 0.02.
+TOL = {"load_factor": 0.05, "hinge_moment": 0.05, "wing_bending": 0.05}
+
+
+@pytest.fixture(scope="module")
+def nominal_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("graph")
+    rec = d / "nominal.mcap"
+    v = run_graph(record=str(rec), rtf=0.0, domain_id=domain(), timeout=240, log_dir=str(d))
+    return v, rec
+
+
+def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
+    colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
+    if not Path(colcon).exists():
+        pytest.skip("colcon not installed")
+    out = subprocess.run(
+        [colcon, "build", "--base-paths", str(ROOT / "ros2_ws" / "src"), "--build-base",
+         str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stdout + out.stderr
+    lib = tmp_path / "install" / "marsdeploy_ros" / "lib" / "marsdeploy_ros"
+    for exe in NODES:
+        assert os.access(lib / exe, os.X_OK), exe
+    share = tmp_path / "install" / "marsdeploy_ros" / "share"
+    assert (share / "ament_index" / "resource_index" / "packages" / "marsdeploy_ros").exists()
+    assert (share / "marsdeploy_ros" / "launch" / "deployment_launch.py").exists()
+    assert (share / "marsdeploy_ros" / "config" / "deployment.yaml").exists()
+
+
+def test_graph_verdict_agrees_with_simulate(nominal_run):
+    v, _ = nominal_run
+    rt = v["release_time"]
+    assert rt["left"] == pytest.approx(0.005) and rt["right"] == pytest.approx(1.005)  # lockstep
+    ref = simulate(load_config(overrides={"deployment.T_SL": rt["left"],
+                                          "deployment.T_SR": rt["right"]})).evaluation  # fmt: skip
+    assert v["status"] == ref.status
+    for k, tol in TOL.items():
+        assert v["margins"][k] == pytest.approx(ref.margins[k], abs=tol), k
+    for w in ("left", "right"):
+        assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9)
+
+
+def _mcap_summary(path):
+    with open(path, "rb") as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        s = r.get_summary()
+        header = r.get_header()
+        meta = list(r.iter_metadata())
+        counts = {}
+        decoded = {}
+        for _schema, channel, _message, ros in r.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            decoded.setdefault(channel.topic, ros)
+    return header, s, meta, counts, decoded
+
+
+def test_recording_is_a_ros2_bag(nominal_run):
+    v, rec = nominal_run
+    header, s, meta, _counts, decoded = _mcap_summary(rec)
+    assert header.profile == "ros2"
+    types = dict((t, ty) for t, ty, _ in C.topic_table())
+    for ch in s.channels.values():
+        schema = s.schemas[ch.schema_id]
+        assert ch.message_encoding == "cdr"
+        assert schema.encoding == "ros2msg"
+        assert schema.name == types[ch.topic]  # pkg/msg/Type
+        assert "offered_qos_profiles" in ch.metadata
+        qos = ch.metadata["offered_qos_profiles"]
+        assert "reliability: reliable" in qos
+    odom = next(s.schemas[c.schema_id] for c in s.channels.values() if c.topic == C.ODOM["A"])
+    text = odom.data.decode()
+    assert "=" * 80 + "\nMSG: std_msgs/Header" in text
+    assert "MSG: geometry_msgs/PoseWithCovariance" in text
+    bag = next(m for m in meta if m.name == "rosbag2")
+    assert "serialized_metadata" in bag.metadata and "ros_distro: jazzy" in bag.metadata[
+        "serialized_metadata"]  # fmt: skip
+    # decodable, and the right physics in it
+    assert decoded[C.ODOM["A"]].child_frame_id == "A"
+    assert list(decoded[C.LOADS].name) == list(C.LOAD_NAMES)
+    verdict = json.loads(decoded[C.VERDICT].data)
+    assert verdict["status"] == v["status"]
+
+
+def test_no_message_lost(nominal_run):
+    v, rec = nominal_run
+    _, _, _, counts, _ = _mcap_summary(rec)
+    published = v["published"]  # what the simulator counted
+    assert published[C.CLOCK] > 600
+    for topic, n in published.items():
+        assert counts.get(topic, 0) == n, topic
+    assert counts[C.VERDICT] == 1
+    assert counts[C.RELEASE["left"]] == 1 and counts[C.RELEASE["right"]] == 1
+    assert counts[C.DIAGNOSTICS] == v["diagnostics_published"]
+
+
+@pytest.mark.parametrize(("fault", "reason"), [("both_at_once", "wing contact"),
+                                               ("never_right", "right wing not locked")])  # fmt: skip
+def test_faulty_sequencer_is_caught(fault, reason, tmp_path):
+    v = run_graph(rtf=0.0, fault=fault, domain_id=domain(), timeout=240, log_dir=str(tmp_path))
+    assert v["status"] == "failure"
+    assert reason in v["failure_reason"]
+
+
+def _launch(module, params, env, log):
+    cmd = [
+        sys.executable,
+        "-m",
+        module,
+        "--ros-args",
+        *[a for p in params for a in ("-p", p)],
+    ]
+    return subprocess.Popen(cmd, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+
+
+def test_monitor_flags_a_stalled_simulator(tmp_path):
+    env = dds_environment(domain())
+    mon = _launch("marsdeploy_ros.monitor_node", ["stall_timeout:=0.5", "diagnostics_every:=1"],
+                  env, tmp_path / "monitor.log")  # fmt: skip
+    seq = _launch("marsdeploy_ros.sequencer_node", ["T_SR:=100.0"], env, tmp_path / "seq.log")
+    sim = _launch("marsdeploy_ros.simulator_node", ["real_time_factor:=1.0",
+                                                    "wait_for:=['monitor','release_sequencer']"],
+                  env, tmp_path / "sim.log")  # fmt: skip
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and "F=" not in (tmp_path / "sim.log").read_text():
+            time.sleep(0.1)
+        time.sleep(1.0)
+        sim.send_signal(signal.SIGSTOP)  # the simulator freezes mid-run
+        deadline = time.time() + 20
+        while time.time() < deadline and "stalled" not in (tmp_path / "monitor.log").read_text():
+            time.sleep(0.1)
+        assert "simulator stalled" in (tmp_path / "monitor.log").read_text()
+    finally:
+        sim.send_signal(signal.SIGCONT)
+        for p in (sim, seq, mon):
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.mark.parametrize(
+    ("module", "param", "needle"),
+    [
+        ("marsdeploy_ros.simulator_node", "real_time_factor:=-1.0", "real_time_factor"),
+        ("marsdeploy_ros.simulator_node", "rate_hz:=0.0", "rate_hz"),
+        ("marsdeploy_ros.simulator_node", "overrides:=['gust.speed_mps=fast']", "gust.speed_mps"),
+        ("marsdeploy_ros.simulator_node", "F:=-0.5", "F"),
+        ("marsdeploy_ros.sequencer_node", "fault:=sometimes", "fault"),
+        ("marsdeploy_ros.sequencer_node", "T_SR:=-1.0", "T_SR"),
+        ("marsdeploy_ros.monitor_node", "stall_timeout:=0.0", "stall_timeout"),
+        ("marsdeploy_ros.recorder_node", "output:=/nonexistent/dir/x.mcap", "output"),
+    ],
+)
+def test_bad_parameter_is_a_clear_error(module, param, needle):
+    env = dds_environment(domain())
+    out = subprocess.run([sys.executable, "-m", module, "--ros-args", "-p", param], env=env,
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert needle in out.stderr
+
+
+def _recorder_with_traffic(tmp_path, n_msgs):
+    """A recorder and a publisher of n_msgs Headers on a new topic; returns (proc, path)."""
+    from rclpy.node import Node
+    from std_msgs.msg import Header
+
+    env = dds_environment(domain())
+    path = tmp_path / "rec.mcap"
+    rec = _launch("marsdeploy_ros.recorder_node", [f"output:={path}", "chunk_size:=4096"], env,
+                  tmp_path / "rec.log")  # fmt: skip
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    rclpy.init()
+    node = Node("test_publisher")
+    pub = node.create_publisher(Header, C.CLOCK.replace("clock", "test_topic"), C.STREAM)
+    from rosgraph_msgs.msg import Clock
+
+    clock = node.create_publisher(Clock, C.CLOCK, C.STREAM)
+    deadline = time.time() + 60
+    while clock.get_subscription_count() < 1 and time.time() < deadline:
+        time.sleep(0.05)
+    for i in range(n_msgs):
+        clock.publish(Clock())
+        pub.publish(Header(frame_id=f"m{i}"))
+    clock.wait_for_all_acked()
+    time.sleep(0.5)
+    node.destroy_node()
+    rclpy.shutdown()
+    return rec, path
+
+
+def test_recorder_sigterm_closes_the_file(tmp_path):
+    rec, path = _recorder_with_traffic(tmp_path, 300)
+    rec.send_signal(signal.SIGTERM)
+    assert rec.wait(30) == 0
+    _, _s, meta, counts, _ = _mcap_summary(path)
+    assert counts[C.CLOCK] == 300
+    assert any(m.name == "rosbag2" for m in meta)
+
+
+def test_recorder_sigkill_leaves_readable_chunks(tmp_path):
+    rec, path = _recorder_with_traffic(tmp_path, 2000)
+    rec.send_signal(signal.SIGKILL)
+    rec.wait(30)
+    n = 0
+    with open(path, "rb") as fh:
+        try:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if type(record).__name__ == "Message":
+                    n += 1
+        except Exception:  # the unfinished tail
+            pass
+    assert n > 1000  # every complete chunk is there
