@@ -57,7 +57,10 @@ HINGE_NAMES = ("right_hinge", "left_hinge")  # JointState: position rad, velocit
 STREAM = QoSProfile(  # states, loads, clock: nothing may be lost
     history=HistoryPolicy.KEEP_ALL,
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    # Transient local although it is a stream: discovery is asymmetric, and a reader that has not
+    # yet matched a writer which already sees it would otherwise miss the first samples. With
+    # keep-all history the writer replays them to a late-matched reader (a few thousand samples).
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 LATCHED = QoSProfile(  # commands, applied releases, verdict: late joiners still get them
     history=HistoryPolicy.KEEP_LAST,
