@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--t-sr", dest="T_SR", type=float, help="right-wing delay T_SR, s; default 1.0")
     s.add_argument("--out", metavar="DIR", help="write summary.json and timeseries.csv here")
     s.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
+    s.add_argument("--mcap", metavar="FILE", help="also write the run as MCAP (the graph's topics)")
 
     t = sub.add_parser("trim", help="print the deployed-glide trim")
     _config_args(t)
@@ -98,7 +99,7 @@ def _load_plugins(sub) -> None:
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=PLUGIN_GROUP):
-        if ep.name in COMMANDS:
+        if ep.name in ("simulate", "trim", "grid", "montecarlo"):
             continue
         try:
             COMMANDS[ep.name] = ep.load()(sub)
@@ -203,7 +204,15 @@ def _verdict_line(result: SimulationResult) -> str:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = with_design(_load(args), args.F, args.T_SR)
+    if args.mcap and not Path(args.mcap).resolve().parent.is_dir():
+        raise ConfigError(f"--mcap: directory '{Path(args.mcap).parent}' does not exist")
     result = simulate(cfg)
+    if args.mcap:
+        try:
+            from marsdeploy_tools.offline import write_mcap
+        except ImportError as exc:
+            raise ConfigError(f"--mcap needs the tools and ROS message packages: {exc}") from None
+        write_mcap(result, args.mcap)
     if args.out:
         summary = full_summary(result)
         _write_outputs(

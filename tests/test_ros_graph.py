@@ -255,3 +255,37 @@ def test_recorder_sigkill_leaves_readable_chunks(tmp_path):
         except Exception:  # the unfinished tail
             pass
     assert n > 1000  # every complete chunk is there
+
+
+def test_graph_recording_evaluates_to_the_monitors_verdict(nominal_run, capsys):
+    from sim_core.cli import main
+
+    _, rec = nominal_run
+    assert main(["mcap", "evaluate", str(rec)]) == 0
+    assert "matches the recorded verdict" in capsys.readouterr().out
+
+
+def test_replay_into_a_live_monitor_gives_the_same_verdict(nominal_run, tmp_path):
+    from marsdeploy_tools.mcap_cli import replay
+    from marsdeploy_tools.recording import read_recording
+
+    v, rec = nominal_run
+    env = dds_environment(domain())
+    verdict_file = tmp_path / "verdict.json"
+    mon = _launch("marsdeploy_ros.monitor_node", [f"verdict_file:={verdict_file}"], env,
+                  tmp_path / "monitor.log")  # fmt: skip
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    try:
+        counts = replay(read_recording(rec), rate=0.0, wait_s=60.0, linger_s=1.0,
+                        wait_for=[C.LOADS, C.EVENTS, *C.RELEASE_APPLIED.values()])  # fmt: skip
+        assert counts[C.LOADS] == v["published"][C.LOADS]
+        assert C.VERDICT not in counts  # the live monitor makes its own
+        mon.wait(60)
+    finally:
+        if mon.poll() is None:
+            mon.kill()
+    replayed = json.loads(verdict_file.read_text())
+    assert replayed["status"] == v["status"]
+    assert replayed["margins"] == v["margins"]
+    assert replayed["lock_time"] == v["lock_time"]

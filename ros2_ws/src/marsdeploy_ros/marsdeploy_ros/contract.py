@@ -13,13 +13,6 @@ flight software may act.
 
 from __future__ import annotations
 
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-
 FRAME_INERTIAL = "deploy_inertial"  # X0 down, Y0 east, Z0 south (the paper's Euler reference)
 BODY_FRAMES = ("A", "B", "C")  # body frames: origin at the CG, X forward, Y right, Z down
 WINGS = ("left", "right")
@@ -54,47 +47,67 @@ LOAD_NAMES = (
 HINGE_NAMES = ("right_hinge", "left_hinge")  # JointState: position rad, velocity rad/s, effort N m
 
 # QoS ---------------------------------------------------------------------------------------------
-STREAM = QoSProfile(  # states, loads, clock: nothing may be lost
-    history=HistoryPolicy.KEEP_ALL,
-    reliability=ReliabilityPolicy.RELIABLE,
-    # Transient local although it is a stream: discovery is asymmetric, and a reader that has not
-    # yet matched a writer which already sees it would otherwise miss the first samples. With
-    # keep-all history the writer replays them to a late-matched reader (a few thousand samples).
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-LATCHED = QoSProfile(  # commands, applied releases, verdict: late joiners still get them
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-EVENT_LOG = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+# Plain data (so offline tools need no rclpy); STREAM, LATCHED and EVENT_LOG are the rclpy
+# QoSProfiles built from it on first use.
+QOS_SPEC = {
+    # states, loads, clock: nothing may be lost. Transient local although a stream: discovery is
+    # asymmetric, and a reader that has not yet matched a writer which already sees it would
+    # otherwise miss the first samples; a keep-all writer replays them to a late-matched reader.
+    "STREAM": {"history": "keep_all", "depth": 0, "reliability": "reliable",
+               "durability": "transient_local"},
+    # commands, applied releases, verdict: late joiners still get the last one
+    "LATCHED": {"history": "keep_last", "depth": 1, "reliability": "reliable",
+                "durability": "transient_local"},
+    "EVENT_LOG": {"history": "keep_last", "depth": 100, "reliability": "reliable",
+                  "durability": "transient_local"},
+}  # fmt: skip
+
+TOPIC_SPECS = (
+    [(CLOCK, "rosgraph_msgs/msg/Clock", "STREAM")]
+    + [(ODOM[b], "nav_msgs/msg/Odometry", "STREAM") for b in BODY_FRAMES]
+    + [(HINGES, "sensor_msgs/msg/JointState", "STREAM"),
+       (LOADS, "sensor_msgs/msg/JointState", "STREAM")]
+    + [(RELEASE[w], "std_msgs/msg/Header", "LATCHED") for w in WINGS]
+    + [(RELEASE_APPLIED[w], "std_msgs/msg/Header", "LATCHED") for w in WINGS]
+    + [(FSW_HEARTBEAT, "std_msgs/msg/Header", "STREAM")]
+    + [(EVENTS, "std_msgs/msg/String", "EVENT_LOG"), (VERDICT, "std_msgs/msg/String", "LATCHED")]
+    + [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "STREAM")]
+)  # fmt: skip
 
 
-def topic_table() -> list[tuple[str, str, QoSProfile]]:
-    """Every topic of the graph: (name, type, QoS of its publisher)."""
-    rows = [(CLOCK, "rosgraph_msgs/msg/Clock", STREAM)]
-    rows += [(ODOM[b], "nav_msgs/msg/Odometry", STREAM) for b in BODY_FRAMES]
-    rows += [
-        (HINGES, "sensor_msgs/msg/JointState", STREAM),
-        (LOADS, "sensor_msgs/msg/JointState", STREAM),
-    ]
-    rows += [(RELEASE[w], "std_msgs/msg/Header", LATCHED) for w in WINGS]
-    rows += [(RELEASE_APPLIED[w], "std_msgs/msg/Header", LATCHED) for w in WINGS]
-    rows += [(FSW_HEARTBEAT, "std_msgs/msg/Header", STREAM)]
-    rows += [(EVENTS, "std_msgs/msg/String", EVENT_LOG), (VERDICT, "std_msgs/msg/String", LATCHED)]
-    rows += [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", STREAM)]
-    return rows
+def qos_profile(name: str):
+    """The rclpy QoSProfile of a QOS_SPEC entry."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    q = QOS_SPEC[name]
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if q["history"] == "keep_all" else HistoryPolicy.KEEP_LAST,
+        depth=q["depth"],
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if q["durability"] == "transient_local" else DurabilityPolicy.VOLATILE,
+    )  # fmt: skip
+
+
+_PROFILES: dict = {}
+
+
+def __getattr__(name: str):
+    if name in QOS_SPEC:
+        if name not in _PROFILES:
+            _PROFILES[name] = qos_profile(name)
+        return _PROFILES[name]
+    raise AttributeError(name)
+
+
+def topic_table() -> list:
+    """Every topic of the graph: (name, type, rclpy QoS of its publisher)."""
+    return [(t, ty, qos_profile(q)) for t, ty, q in TOPIC_SPECS]
 
 
 # which topics each node of the shipped graph subscribes to (the simulator waits for them)
 SUBSCRIBES = {
     "release_sequencer": [CLOCK],
     "monitor": [LOADS, EVENTS, *RELEASE_APPLIED.values()],
-    "recorder": [t for t, _, _ in topic_table()],
+    "recorder": [t for t, _, _ in TOPIC_SPECS],
 }

@@ -82,6 +82,16 @@ def qos_dict(profile: Any) -> dict:
     }
 
 
+def qos_from_spec(spec: dict) -> dict:
+    """A contract.QOS_SPEC entry as a full rosbag2 QoS mapping (no rclpy needed)."""
+    return {
+        "history": spec["history"], "depth": spec["depth"], "reliability": spec["reliability"],
+        "durability": spec["durability"], "deadline": dict(INFINITE), "lifespan": dict(INFINITE),
+        "liveliness": "automatic", "liveliness_lease_duration": dict(INFINITE),
+        "avoid_ros_namespace_conventions": False,
+    }  # fmt: skip
+
+
 def qos_yaml(profiles: list[Any]) -> str:
     """The ``offered_qos_profiles`` channel metadata for a list of publisher QoS profiles."""
     return yaml.safe_dump([p if isinstance(p, dict) else qos_dict(p) for p in profiles],

@@ -64,6 +64,7 @@ class Monitor(Node):
         self.release_time: dict[str, float | None] = {"right": None, "left": None}
         self.failure: str | None = None
         self.finished: dict | None = None
+        self.finished_wall = 0.0
         self.last_data = None  # wall time of the last loads message
         self.stalled = False
         self.done = False
@@ -106,6 +107,7 @@ class Monitor(Node):
             self.series.setdefault(k, []).append(v)
         if len(self.t) % self.every == 0:
             self.publish_diagnostics()
+        self.maybe_verdict()
 
     def on_event(self, msg: String) -> None:
         e = json.loads(msg.data)
@@ -124,6 +126,18 @@ class Monitor(Node):
             )
             if e.get("failure"):
                 self.failure = e["failure"]
+            self.finished_wall = time.monotonic()
+            self.maybe_verdict()
+
+    def maybe_verdict(self, force: bool = False) -> None:
+        """The verdict, once every loads sample the simulator says it published is in (topics
+        are not ordered against each other), or after ``stall_timeout`` without them."""
+        if self.finished is None or self.done:
+            return
+        expected = self.finished.get("published", {}).get(C.LOADS, 0)
+        if len(self.t) >= expected or force:
+            if len(self.t) < expected:
+                self.get_logger().warn(f"verdict from {len(self.t)} of {expected} samples")
             self.publish_verdict()
 
     # ---- checks ------------------------------------------------------------------------------
@@ -171,7 +185,11 @@ class Monitor(Node):
         self.diag_count += 1
 
     def check_stall(self) -> None:
-        if self.finished is not None or self.last_data is None or self.stalled:
+        if self.finished is not None:
+            if not self.done and time.monotonic() - self.finished_wall > self.stall_timeout:
+                self.maybe_verdict(force=True)
+            return
+        if self.last_data is None or self.stalled:
             return
         if time.monotonic() - self.last_data > self.stall_timeout:
             self.stalled = True

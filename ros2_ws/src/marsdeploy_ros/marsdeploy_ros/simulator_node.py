@@ -22,13 +22,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from sim_core import ConfigError, Deployment, build_model, load_config
-from sim_core import layout as L
 from sim_core.config import parse_set
-from sim_core.dynamics import body_states
-from sim_core.evaluation import hinge_moment
 
 from . import contract as C
 from .common import ParameterError, declare, run_node, seconds, stamp
+from .convert import sample
 
 DISPERSION_PARAMETERS = {  # parameter -> config key (NaN keeps the config's value)
     "initial_speed_mps": "initial.speed_mps",
@@ -36,17 +34,6 @@ DISPERSION_PARAMETERS = {  # parameter -> config key (NaN keeps the config's val
     "initial_pitch_deg": "initial.pitch_deg",
     "initial_height_m": "initial.height_m",
 }
-
-
-def _rotate_to_body(q, v) -> tuple[float, float, float]:
-    """R(q)^T v for a body-to-inertial unit quaternion q = (w, x, y, z) (plain floats)."""
-    w, x, y, z = q
-    a, b, c = v
-    return (
-        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
-        2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
-        2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c,
-    )
 
 
 class Simulator(Node):
@@ -158,33 +145,24 @@ class Simulator(Node):
         st = stamp(self.dep.t)
         self.m_clock.clock = st
         self._pub(self.pub_clock, C.CLOCK, self.m_clock)
-        body_states(y, self.model.P, self._bs)
+        smp = sample(self.model.P, y, aux, self._bs)
         for i, b in enumerate(C.BODY_FRAMES):
             m = self.m_odom[b]
-            s = self._bs[i].tolist()
             m.header.stamp = st
             p, o = m.pose.pose.position, m.pose.pose.orientation
-            p.x, p.y, p.z = s[0], s[1], s[2]
-            o.w, o.x, o.y, o.z = s[6], s[7], s[8], s[9]
-            v = _rotate_to_body(s[6:10], s[3:6])  # twist in the child (body) frame
+            p.x, p.y, p.z = smp.position[i]
+            o.w, o.x, o.y, o.z = smp.orientation[i]
             tl, ta = m.twist.twist.linear, m.twist.twist.angular
-            tl.x, tl.y, tl.z = v
-            ta.x, ta.y, ta.z = s[10], s[11], s[12]
+            tl.x, tl.y, tl.z = smp.linear[i]  # twist in the child (body) frame
+            ta.x, ta.y, ta.z = smp.angular[i]
             self._pub(self.pub_odom[b], C.ODOM[b], m)
-        yl, a = y.tolist(), aux.tolist()
         h = self.m_hinges
         h.header.stamp = st
-        h.position = [yl[L.Y_THETA_B], yl[L.Y_THETA_C]]
-        h.velocity = [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]]
-        h.effort = [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]]
+        h.position, h.velocity, h.effort = smp.hinge_position, smp.hinge_velocity, smp.hinge_effort
         self._pub(self.pub_hinges, C.HINGES, h)
         lo = self.m_loads
         lo.header.stamp = st
-        lo.position = [
-            a[L.A_LOAD_FACTOR], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
-            hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]), a[L.A_M_BENDING], a[L.A_F_ZAW],
-            a[L.A_LOAD_FACTOR_AERO], a[L.A_HEIGHT], a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
-        ]  # fmt: skip
+        lo.position = smp.loads
         self._pub(self.pub_loads, C.LOADS, lo)
 
     def publish_event(self, kind: str, t: float, **extra) -> None:
@@ -257,6 +235,8 @@ class Simulator(Node):
         self.get_logger().info(
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
+        self.publish_event("started", 0.0, F=self.cfg.deployment.F, rate_hz=self.rate,
+                           real_time_factor=self.rtf, config=self.cfg.to_dict())  # fmt: skip
         wall0 = time.monotonic()
         k = 0
         while True:

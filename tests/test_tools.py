@@ -1,0 +1,140 @@
+"""MCAP tools on offline recordings (``simulate --mcap``): info, evaluate, export, bad files."""
+
+import csv
+import json
+
+import pytest
+
+pytest.importorskip("mcap_ros2")
+pytest.importorskip("marsdeploy_tools")
+
+from marsdeploy_ros import contract as C
+from marsdeploy_ros.mcap_recording import McapRos2Writer, qos_from_spec
+from marsdeploy_tools.recording import read_recording
+from mcap.writer import Writer
+
+from sim_core.cli import main
+
+
+@pytest.fixture(scope="module")
+def offline(tmp_path_factory):
+    d = tmp_path_factory.mktemp("offline")
+    path = d / "run.mcap"
+    assert main(["simulate", "--mcap", str(path), "--out", str(d / "out")]) == 0
+    return path, d
+
+
+def test_offline_recording_has_the_graphs_topics(offline):
+    path, _ = offline
+    rec = read_recording(path)
+    assert rec.profile == "ros2" and not rec.partial
+    types = {t: ty for t, ty, _ in C.TOPIC_SPECS}
+    for name in [C.CLOCK, *C.ODOM.values(), C.HINGES, C.LOADS, C.EVENTS, C.VERDICT,
+                 *C.RELEASE_APPLIED.values()]:  # fmt: skip
+        assert rec.topics[name].type == types[name]
+    assert rec.topics[C.CLOCK].count == 601
+    assert rec.event("started")["config"]["deployment"]["F"] == 0.7
+
+
+def test_info_json(offline, capsys):
+    path, _ = offline
+    assert main(["mcap", "info", str(path), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sim_time"] == [0.0, pytest.approx(3.0)]
+    assert d["topics"][C.LOADS]["rate_hz"] == pytest.approx(200.0, rel=1e-6)
+    assert d["parameters"]["F"] == 0.7 and d["parameters"]["T_SR_applied"] == 1.0
+    assert d["verdict"]["status"] == "success"
+
+
+def test_evaluate_matches_and_agrees_with_simulate(offline, capsys):
+    path, d = offline
+    assert main(["mcap", "evaluate", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["match"] is True
+    summary = json.loads((d / "out" / "summary.json").read_text())
+    for k, v in summary["margins"].items():  # 200 Hz samples against every integrator step
+        assert out["margins"][k] == pytest.approx(v, abs=0.05)
+
+
+def test_export_uses_simulates_columns(offline, tmp_path):
+    path, d = offline
+    assert main(["mcap", "export", str(path), "--out", str(tmp_path)]) == 0
+    exported = list(csv.DictReader(open(tmp_path / "timeseries.csv")))
+    reference = list(csv.DictReader(open(d / "out" / "timeseries.csv")))
+    assert len(exported) == len(reference)
+    for col in reference[0]:
+        if col in ("thetadot_B", "thetadot_C"):
+            continue
+        assert col in exported[0], col
+        for k in (0, 100, 300, 600):
+            assert float(exported[k][col]) == pytest.approx(float(reference[k][col]), abs=1e-6), col
+    assert (tmp_path / "topics" / "aircraft__loads.csv").exists()
+
+
+def test_mismatch_is_reported(tmp_path, offline, capsys):
+    """A recording whose verdict does not follow from its loads: exit 3."""
+    src = read_recording(offline[0])
+    bad = tmp_path / "tampered.mcap"
+    with McapRos2Writer(bad) as w:
+        types = {t: (ty, q) for t, ty, q in C.TOPIC_SPECS}
+        for m in src.messages:
+            ty, q = types[m.topic]
+            w.add_topic(m.topic, ty, [qos_from_spec(C.QOS_SPEC[q])])
+            data = m.data
+            if m.topic == C.VERDICT:
+                from marsdeploy_ros.ros2msg import full_definition
+                from mcap_ros2._dynamic import serialize_dynamic
+
+                v = json.loads(m.msg.data)
+                v["margins"]["hinge_moment"] += 1.0
+                enc = serialize_dynamic(
+                    "std_msgs/msg/String", full_definition("std_msgs/msg/String")
+                )
+                data = next(iter(enc.values()))({"data": json.dumps(v)})
+            w.write(m.topic, data, m.log_ns, m.publish_ns)
+    assert main(["mcap", "evaluate", str(bad)]) == 3
+    assert "MISMATCH" in capsys.readouterr().out
+
+
+def test_bad_files_are_clear_errors(tmp_path, offline, capsys):
+    text = tmp_path / "notes.txt"
+    text.write_text("not an mcap\n")
+    assert main(["mcap", "info", str(text)]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err
+    assert main(["mcap", "info", str(tmp_path / "missing.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    other = tmp_path / "json.mcap"  # an MCAP file, but not ROS 2
+    with open(other, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="test")
+        sid = w.register_schema(name="x", encoding="jsonschema", data=b"{}")
+        cid = w.register_channel(topic="/x", message_encoding="json", schema_id=sid)
+        w.add_message(cid, log_time=0, data=b"{}", publish_time=0)
+        w.finish()
+    assert main(["mcap", "info", str(other)]) == 2
+    assert "not a ROS 2 recording" in capsys.readouterr().err
+    # cut short: read as far as the complete chunks go, and said so
+    data = offline[0].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 3])
+    assert main(["mcap", "info", str(cut), "--json"]) == 0
+    captured = capsys.readouterr()
+    d = json.loads(captured.out)
+    assert d["partial"] is True and 0 < d["messages"] < 3615
+    assert "ends early" in captured.err
+    # garbage in the middle: a clear result, never a traceback
+    junk = bytearray(data)
+    junk[len(junk) // 2 : len(junk) // 2 + 64] = b"\xff" * 64
+    corrupt = tmp_path / "corrupt.mcap"
+    corrupt.write_bytes(bytes(junk))
+    assert main(["mcap", "evaluate", str(corrupt)]) in (0, 2, 3)
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    assert main(["mcap", "info", str(empty)]) == 2
+
+
+def test_simulate_mcap_bad_directory(tmp_path, capsys):
+    assert main(["simulate", "--mcap", str(tmp_path / "no" / "x.mcap")]) == 2
+    assert "--mcap" in capsys.readouterr().err

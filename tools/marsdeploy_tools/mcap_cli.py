@@ -1,0 +1,370 @@
+"""``mars-deploy mcap info | evaluate | export | replay FILE``: recorded deployments.
+
+Exit codes: 0 done (for ``evaluate``: the recomputed verdict matches the recorded one); 2 bad
+input or a file that is not a usable recording; 3 ``evaluate`` found a mismatch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .recording import Recording, RecordingError, read_recording
+
+EXIT_MISMATCH = 3
+LOADS, HINGES, CLOCK = "/aircraft/loads", "/aircraft/hinges", "/clock"
+ODOM = {b: f"/aircraft/{b}/odom" for b in "ABC"}
+MONITOR_OUTPUTS = ("/deployment/verdict", "/diagnostics")
+
+
+def _stamp(h) -> float:
+    return h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
+def _open(path: str) -> Recording:
+    from sim_core.config import ConfigError
+
+    try:
+        rec = read_recording(path)
+    except RecordingError as exc:
+        raise ConfigError(str(exc)) from None
+    for p in rec.problems:
+        print(f"warning: {p}", file=sys.stderr)
+    return rec
+
+
+# ---- info ------------------------------------------------------------------------------------------
+def info(rec: Recording) -> dict[str, Any]:
+    started = rec.event("started") or {}
+    finished = rec.event("finished") or {}
+    span = [t.first_ns for t in rec.topics.values() if t.first_ns is not None]
+    end = [t.last_ns for t in rec.topics.values() if t.last_ns is not None]
+    return {
+        "file": str(rec.path),
+        "profile": rec.profile,
+        "partial": rec.partial,
+        "messages": len(rec.messages),
+        "duration_s": (max(end) - min(span)) * 1e-9 if span else 0.0,
+        "sim_time": rec.sim_time_range(),
+        "topics": {
+            n: {
+                "type": t.type,
+                "count": t.count,
+                "rate_hz": t.rate_hz,
+                "reliability": t.qos[0].get("reliability") if t.qos else None,
+                "durability": t.qos[0].get("durability") if t.qos else None,
+            }
+            for n, t in sorted(rec.topics.items())
+        },
+        "parameters": {
+            "F": started.get("F", finished.get("F")),
+            "T_SR_applied": (finished.get("release_time") or {}).get("right"),
+            "T_SL_applied": (finished.get("release_time") or {}).get("left"),
+            "rate_hz": started.get("rate_hz"),
+            "real_time_factor": started.get("real_time_factor"),
+            "config": started.get("config"),
+        },
+        "verdict": rec.verdict(),
+        "problems": rec.problems,
+    }
+
+
+def _print_info(d: dict) -> None:
+    print(f"{d['file']}: {d['messages']} messages, {d['duration_s']:.3f} s"
+          + (" (PARTIAL: the file ends early)" if d["partial"] else ""))  # fmt: skip
+    if d["sim_time"]:
+        print(f"sim time {d['sim_time'][0]:.3f} .. {d['sim_time'][1]:.3f} s")
+    print(f"{'topic':40s} {'type':38s} {'count':>6s} {'rate Hz':>8s}  qos")
+    for n, t in d["topics"].items():
+        r = f"{t['rate_hz']:.1f}" if t["rate_hz"] else "-"
+        print(
+            f"{n:40s} {t['type']:38s} {t['count']:6d} {r:>8s}  {t['reliability']}, {t['durability']}"
+        )
+    p = d["parameters"]
+    print(f"F = {p['F']}, right released at {p['T_SR_applied']}, left at {p['T_SL_applied']}, "
+          f"rate {p['rate_hz']} Hz, real-time factor {p['real_time_factor']}"
+          + ("" if p["config"] else " (no config recorded)"))  # fmt: skip
+    v = d["verdict"]
+    if v:
+        print(f"verdict: {v['status']}" + (f" ({v['failure_reason']})" if v.get("failure_reason") else "")
+              + f", margins {json.dumps(v.get('margins'))}")  # fmt: skip
+    else:
+        print("verdict: none recorded")
+
+
+# ---- evaluate --------------------------------------------------------------------------------
+def evaluate(rec: Recording) -> dict[str, Any]:
+    """Recompute the evaluation from the recorded loads through sim_core, beside the verdict."""
+    from sim_core.config import from_dict, load_config
+    from sim_core.evaluation import evaluate_series
+
+    loads = rec.of(LOADS)
+    if not loads:
+        raise RecordingError(f"'{rec.path}' has no {LOADS} messages to evaluate")
+    t = np.array([_stamp(m.msg.header) for m in loads])
+    names = list(loads[0].msg.name)
+    vals = np.array([list(m.msg.position) for m in loads])
+    series = {n: vals[:, i] for i, n in enumerate(names)}
+    started = rec.event("started")
+    cfg = from_dict(started["config"]) if started and started.get("config") else load_config()
+    finished = rec.event("finished") or {}
+    lock = {"right": None, "left": None}
+    failure = None
+    for e in rec.events():
+        if e.get("kind") == "lock":
+            lock[e["wing"]] = e["t"]
+        elif e.get("kind") == "contact":
+            failure = "wing contact: right wing tip touched the left wing"
+        elif e.get("kind") == "diverged":
+            failure = e.get("detail") or "numerical divergence"
+    failure = finished.get("failure") or failure
+    t_end = finished.get("t", float(t[-1]))
+    ev = evaluate_series(t, series, cfg.limits, lock, t_end, failure)
+    out = ev.to_dict()
+    out["samples"] = len(t)
+    recorded = rec.verdict()
+    out["recorded_verdict"] = recorded
+    mismatch = []
+    if recorded:
+        if recorded.get("status") != ev.status:
+            mismatch.append(f"status {ev.status} != recorded {recorded.get('status')}")
+        for k, v in ev.margins.items():
+            r = (recorded.get("margins") or {}).get(k)
+            if r is None or not math.isclose(v, r, rel_tol=1e-9, abs_tol=1e-9):
+                mismatch.append(f"margin {k} {v:.9g} != recorded {r}")
+    out["match"] = None if recorded is None else not mismatch
+    out["mismatch"] = mismatch
+    out["partial"] = rec.partial
+    return out
+
+
+# ---- export ------------------------------------------------------------------------------------
+def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
+    if hasattr(obj, "__slots__") or hasattr(obj, "__dict__"):
+        fields = getattr(obj, "__slots__", None) or list(vars(obj))
+        out: dict[str, Any] = {}
+        for f in fields:
+            out.update(_flatten(getattr(obj, f), f"{prefix}{f}."))
+        return out
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        out = {}
+        for i, v in enumerate(obj):
+            out.update(_flatten(v, f"{prefix}{i}."))
+        return out
+    return {prefix.rstrip("."): obj}
+
+
+def timeseries_columns(rec: Recording) -> dict[str, list]:
+    """The recording as the columns of ``simulate --out``'s timeseries.csv (joined on stamps)."""
+    from sim_core.simulation import euler_angles
+
+    by_t: dict[float, dict] = {}
+    for b, topic in ODOM.items():
+        for m in rec.of(topic):
+            row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
+            p, o = m.msg.pose.pose.position, m.msg.pose.pose.orientation
+            lin, ang = m.msg.twist.twist.linear, m.msg.twist.twist.angular
+            q = (o.w, o.x, o.y, o.z)
+            w_, x, y, z = q
+            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w_ * z), 2 * (x * z + w_ * y)],
+                          [2 * (x * y + w_ * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w_ * x)],
+                          [2 * (x * z - w_ * y), 2 * (y * z + w_ * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+            v = R @ np.array([lin.x, lin.y, lin.z])  # body frame -> inertial, as simulate
+            row.update({f"{b}_px": p.x, f"{b}_py": p.y, f"{b}_pz": p.z, f"{b}_vx": v[0],
+                        f"{b}_vy": v[1], f"{b}_vz": v[2], f"{b}_qw": o.w, f"{b}_qx": o.x,
+                        f"{b}_qy": o.y, f"{b}_qz": o.z, f"{b}_wx": ang.x, f"{b}_wy": ang.y,
+                        f"{b}_wz": ang.z})  # fmt: skip
+    for m in rec.of(HINGES):
+        row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
+        pos, vel, eff = list(m.msg.position), list(m.msg.velocity), list(m.msg.effort)
+        row.update({"theta_B": math.degrees(pos[0]), "theta_C": math.degrees(pos[1]),
+                    "thetadot_B": math.degrees(vel[0]), "thetadot_C": math.degrees(vel[1])})  # fmt: skip
+        row.setdefault("M_hinge_B", eff[0])
+        row.setdefault("M_hinge_C", eff[1])
+    for m in rec.of(LOADS):
+        row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
+        row.update(dict(zip(m.msg.name, m.msg.position, strict=False)))
+    times = sorted(t for t, r in by_t.items() if "A_qw" in r and "load_factor" in r)
+    cols: dict[str, list] = {"t": times}
+    keys = [k for k in by_t[times[0]] if k not in ("t",)] if times else []
+    for k in keys:
+        cols[k] = [by_t[t].get(k, math.nan) for t in times]
+    if times:
+        q = np.array([[by_t[t][f"A_q{c}"] for c in "wxyz"] for t in times])
+        eul = euler_angles(q)
+        cols["phi"], cols["theta"], cols["psi"] = (
+            eul[:, 0].tolist(),
+            eul[:, 1].tolist(),
+            eul[:, 2].tolist(),
+        )
+    return cols
+
+
+def export(rec: Recording, out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "topics").mkdir(exist_ok=True)
+    written = []
+    cols = timeseries_columns(rec)
+    if len(cols.get("t", [])):
+        p = out / "timeseries.csv"
+        _write_csv(p, list(cols), zip(*cols.values(), strict=True))
+        written.append(p)
+    for name in sorted(rec.topics):
+        msgs = rec.of(name)
+        if not msgs:
+            continue
+        rows = [{"log_time": m.log_ns * 1e-9, **_flatten(m.msg)} for m in msgs]
+        header = list(dict.fromkeys(k for r in rows for k in r))
+        p = out / "topics" / (name.strip("/").replace("/", "__") + ".csv")
+        _write_csv(p, header, ([r.get(k, "") for k in header] for r in rows))
+        written.append(p)
+    return written
+
+
+def _write_csv(path: Path, header: list[str], rows) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for r in rows:
+            w.writerow([repr(float(v)) if isinstance(v, float) else v for v in r])
+    tmp.replace(path)
+
+
+# ---- replay ------------------------------------------------------------------------------------
+def _qos(spec: list[dict]):
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    q = spec[0] if spec else {}
+    keep_all = q.get("history") == "keep_all"
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
+        depth=max(1, int(q.get("depth", 10) or 10)),
+        reliability=ReliabilityPolicy.BEST_EFFORT if q.get("reliability") == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if q.get("durability") == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )  # fmt: skip
+
+
+def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
+           wait_s: float = 5.0, linger_s: float = 2.0,
+           wait_for: list[str] | None = None) -> dict[str, int]:  # fmt: skip
+    """Republish the recording with its timing (scaled by ``rate``; 0 = as fast as possible) and
+    each topic's recorded QoS, /clock included. Monitor outputs are left out unless asked for.
+
+    Before the first message it waits (up to ``wait_s``) until every topic in ``wait_for`` has a
+    subscriber, or, without ``wait_for``, until any topic has one."""
+    import importlib
+
+    import rclpy
+    from rclpy.duration import Duration
+
+    chosen = topics or [t for t in rec.topics if t not in MONITOR_OUTPUTS]
+    missing = [t for t in chosen if t not in rec.topics]
+    if missing:
+        from sim_core.config import ConfigError
+
+        raise ConfigError(f"--topics: not in the recording: {', '.join(missing)}")
+    rclpy.init()
+    node = rclpy.create_node("mcap_replay")
+    pubs = {}
+    for t in chosen:
+        info_ = rec.topics[t]
+        pkg, ns, name = info_.type.split("/")
+        cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+        pubs[t] = node.create_publisher(cls, t, _qos(info_.qos))
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and not any(
+        p.get_subscription_count() for p in pubs.values()
+    ):
+        time.sleep(0.02)
+    counts = dict.fromkeys(chosen, 0)
+    msgs = sorted((m for m in rec.messages if m.topic in pubs), key=lambda m: m.log_ns)
+    t0_rec = msgs[0].log_ns if msgs else 0
+    t0 = time.monotonic()
+    try:
+        for m in msgs:
+            if rate > 0:
+                delay = t0 + (m.log_ns - t0_rec) * 1e-9 / rate - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            pubs[m.topic].publish(m.data)
+            counts[m.topic] += 1
+        for p in pubs.values():
+            p.wait_for_all_acked(timeout=Duration(seconds=5.0))
+        time.sleep(linger_s)  # transient-local topics stay available a little for late joiners
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    return counts
+
+
+# ---- the sub-command -----------------------------------------------------------------------------
+def register(sub: argparse._SubParsersAction):
+    p = sub.add_parser("mcap", help="inspect, evaluate, export or replay a recorded deployment")
+    s = p.add_subparsers(dest="mcap_command", required=True)
+    i = s.add_parser("info", help="topics, counts, rates, sim time, parameters, verdict")
+    i.add_argument("file")
+    i.add_argument("--json", action="store_true")
+    e = s.add_parser("evaluate", help="recompute margins and status; compare with the verdict")
+    e.add_argument("file")
+    e.add_argument("--json", action="store_true")
+    x = s.add_parser("export", help="per-topic CSV and timeseries.csv (simulate's columns)")
+    x.add_argument("file")
+    x.add_argument("--out", required=True, metavar="DIR")
+    r = s.add_parser("replay", help="republish onto live ROS topics with the recorded timing")
+    r.add_argument("file")
+    r.add_argument("--rate", type=float, default=1.0, help="time scale (0 = as fast as possible)")
+    r.add_argument("--topics", nargs="+", help="topics to replay (default: all but the monitor's)")
+    r.add_argument("--wait", type=float, default=5.0, help="s to wait for subscribers first")
+    r.add_argument("--wait-for", nargs="+", metavar="TOPIC",
+                   help="topics that must have a subscriber before the replay starts")  # fmt: skip
+    return cmd_mcap
+
+
+def cmd_mcap(args: argparse.Namespace) -> int:
+    from sim_core.config import ConfigError
+
+    rec = _open(args.file)
+    if args.mcap_command == "info":
+        d = info(rec)
+        print(json.dumps(d, indent=2)) if args.json else _print_info(d)
+        return 0
+    if args.mcap_command == "evaluate":
+        try:
+            d = evaluate(rec)
+        except RecordingError as exc:
+            raise ConfigError(str(exc)) from None
+        if args.json:
+            print(json.dumps(d, indent=2))
+        else:
+            m = d["margins"]
+            print(f"recomputed: {d['status']}" + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
+                  + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
+                  f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
+                  f"from {d['samples']} samples" + (" (PARTIAL recording)" if d["partial"] else ""))  # fmt: skip
+            if d["match"] is None:
+                print("no verdict recorded to compare with")
+            elif d["match"]:
+                print("matches the recorded verdict")
+            else:
+                print("MISMATCH with the recorded verdict: " + "; ".join(d["mismatch"]))
+        return EXIT_MISMATCH if d["match"] is False else 0
+    if args.mcap_command == "export":
+        files = export(rec, Path(args.out))
+        print(f"wrote {len(files)} files to {args.out}")
+        return 0
+    if args.rate < 0:
+        raise ConfigError(f"--rate must be >= 0, got {args.rate}")
+    counts = replay(rec, args.rate, args.topics, args.wait, wait_for=args.wait_for)
+    print(f"replayed {sum(counts.values())} messages on {len(counts)} topics")
+    return 0
