@@ -277,7 +277,7 @@ def test_replay_into_a_live_monitor_gives_the_same_verdict(nominal_run, tmp_path
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
                                            "RMW_IMPLEMENTATION")})  # fmt: skip
     try:
-        counts = replay(read_recording(rec), rate=0.0, wait_s=60.0, linger_s=1.0,
+        counts = replay(read_recording(rec), rate=1.0, wait_s=60.0, linger_s=1.0,
                         wait_for=[C.LOADS, C.EVENTS, *C.RELEASE_APPLIED.values()])  # fmt: skip
         assert counts[C.LOADS] == v["published"][C.LOADS]
         assert C.VERDICT not in counts  # the live monitor makes its own

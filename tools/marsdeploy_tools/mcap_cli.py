@@ -300,7 +300,7 @@ def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
             pubs[m.topic].publish(m.data)
             counts[m.topic] += 1
         for p in pubs.values():
-            p.wait_for_all_acked(timeout=Duration(seconds=5.0))
+            p.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
         time.sleep(linger_s)  # transient-local topics stay available a little for late joiners
     finally:
         node.destroy_node()

@@ -41,6 +41,9 @@ class Monitor(Node):
                                      "s of wall time without data before the simulator counts as "
                                      "stalled", 0.01, 3600.0)  # fmt: skip
         self.every = declare(self, "diagnostics_every", 20, "publish diagnostics every N samples")
+        self.verdict_timeout = declare(self, "verdict_timeout", 10.0,
+                                       "s of wall time after the end to wait for every sample",
+                                       0.0, 3600.0)  # fmt: skip
         self.warn_fraction = declare(self, "warn_fraction", 0.1,
                                      "WARN when a margin is below this fraction of its limit",
                                      0.0, 1.0)  # fmt: skip
@@ -131,7 +134,7 @@ class Monitor(Node):
 
     def maybe_verdict(self, force: bool = False) -> None:
         """The verdict, once every loads sample the simulator says it published is in (topics
-        are not ordered against each other), or after ``stall_timeout`` without them."""
+        are not ordered against each other), or after ``verdict_timeout`` without them."""
         if self.finished is None or self.done:
             return
         expected = self.finished.get("published", {}).get(C.LOADS, 0)
@@ -186,7 +189,7 @@ class Monitor(Node):
 
     def check_stall(self) -> None:
         if self.finished is not None:
-            if not self.done and time.monotonic() - self.finished_wall > self.stall_timeout:
+            if not self.done and time.monotonic() - self.finished_wall > self.verdict_timeout:
                 self.maybe_verdict(force=True)
             return
         if self.last_data is None or self.stalled:

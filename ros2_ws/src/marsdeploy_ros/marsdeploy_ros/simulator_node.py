@@ -261,7 +261,7 @@ class Simulator(Node):
         self.publish_event_finished(wall)
         for pub in [self.pub_clock, self.pub_hinges, self.pub_loads, self.pub_events,
                     *self.pub_odom.values(), *self.pub_applied.values()]:  # fmt: skip
-            pub.wait_for_all_acked(timeout=Duration(seconds=5.0))
+            pub.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
         self.get_logger().info(f"finished at t = {self.dep.t:.3f} s in {wall:.2f} s wall")
 
     def publish_event_finished(self, wall: float) -> None:

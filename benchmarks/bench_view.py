@@ -1,0 +1,64 @@
+"""Benchmark: logging to Rerun .rrd files (medians).
+
+* a 3 s deployment (601 samples, follow frame) from a finished simulation, logging only;
+* a whole 441-point grid store: the three maps plus every design point's nominal deployment
+  angles (each point simulated again).
+
+    python benchmarks/bench_view.py [--repeat 5]
+
+Prints Markdown and writes benchmarks/results_view.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def main() -> int:
+    import rerun as rr
+    from marsdeploy_tools.viewer import blueprint, from_simulation, log_deployment
+
+    from sim_core import load_config
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    dep = from_simulation(load_config())
+    times = []
+    with tempfile.TemporaryDirectory() as d:
+        for k in range(args.repeat):
+            rr.init("bench", spawn=False)
+            rr.save(Path(d) / f"d{k}.rrd", default_blueprint=blueprint())
+            t0 = time.perf_counter()
+            log_deployment(dep, "follow")
+            rr.disconnect()
+            times.append(time.perf_counter() - t0)
+        size = (Path(d) / "d0.rrd").stat().st_size
+        store = Path(d) / "grid"
+        subprocess.run([sys.executable, "-m", "sim_core.cli", "grid", "--no-report", "--out",
+                        str(store)], check=True, capture_output=True)  # fmt: skip
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "sim_core.cli", "view", "--grid", str(store),
+                        "--save", str(Path(d) / "g.rrd")], check=True, capture_output=True)  # fmt: skip
+        grid_s = time.perf_counter() - t0
+        grid_size = (Path(d) / "g.rrd").stat().st_size
+    res = {"deployment_log_s": statistics.median(times), "deployment_rrd_bytes": size,
+           "grid_441_s": grid_s, "grid_rrd_bytes": grid_size}  # fmt: skip
+    Path(__file__).with_name("results_view.json").write_text(json.dumps(res, indent=2) + "\n")
+    print("| quantity | value |\n|---|---|")
+    print(f"| log a 3 s deployment (601 samples) to .rrd, median | {res['deployment_log_s'] * 1e3:.0f} ms "
+          f"({size / 1e6:.1f} MB) |")  # fmt: skip
+    print(f"| view a 441-point grid store (maps + 441 nominal runs re-simulated), one process | "
+          f"{grid_s:.1f} s ({grid_size / 1e6:.1f} MB) |")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,117 @@
+"""Rerun: recordings saved headlessly and read back with the Rerun SDK."""
+
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from sim_core.cli import main  # noqa: E402
+
+DEPLOYMENT_ENTITIES = {
+    "/world/A", "/world/B", "/world/C", "/world/A/plates", "/world/B/plates", "/world/C/plates",
+    "/world/A/hinge_lines", "/world/gust", "/world/air_velocity",
+    "/plots/load_factor/load_factor", "/plots/load_factor/limit_min__3",
+    "/plots/load_factor/limit_max_5", "/plots/hinge_moment/m_hinge_b__right",
+    "/plots/hinge_moment/m_hinge_c__left", "/plots/hinge_moment/limit_max_18_n_m",
+    "/plots/bending/m_b_2", "/plots/deployment_angle/theta_b__right",
+    "/plots/deployment_angle/theta_c__left", "/events",
+}  # fmt: skip
+
+
+def read_rrd(path):
+    """{entity: (temporal rows, static rows, (min, max) sim time in s)} and the blueprint count."""
+    r = RrdReader(str(path))
+    out = {}
+    for ch in r.store().stream():
+        rows, static, rng = out.get(ch.entity_path, (0, 0, None))
+        if ch.is_static:
+            static += ch.num_rows
+        else:
+            rows += ch.num_rows
+            if "sim_time" in ch.timeline_names:
+                col = ch.to_record_batch().column("sim_time").cast("int64").to_pylist()  # ns
+                lo, hi = min(col) * 1e-9, max(col) * 1e-9
+                rng = (lo, hi) if rng is None else (min(rng[0], lo), max(rng[1], hi))
+        out[ch.entity_path] = (rows, static, rng)
+    return out, len(r.blueprints())
+
+
+@pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    d = tmp_path_factory.mktemp("view")
+    assert main(["view", "--save", str(d / "fresh.rrd")]) == 0
+    return read_rrd(d / "fresh.rrd")
+
+
+def test_fresh_deployment_entities_counts_and_times(fresh):
+    ents, blueprints = fresh
+    assert blueprints == 1
+    assert DEPLOYMENT_ENTITIES <= set(ents)
+    for b in "ABC":
+        rows, _, rng = ents[f"/world/{b}"]
+        assert rows == 601  # one pose per 5 ms sample
+        assert rng == (0.0, pytest.approx(3.0))
+        assert ents[f"/world/{b}/plates"][1] == 1  # static geometry
+    assert ents["/plots/load_factor/load_factor"][0] == 601
+    assert ents["/plots/load_factor/limit_max_5"][0] == 2  # a line from start to end
+    assert ents["/events"][0] == 4  # two releases, two locks
+
+
+@pytest.mark.parametrize("frame", ["body", "inertial"])
+def test_other_frames(frame, tmp_path):
+    assert main(["view", "--frame", frame, "--save", str(tmp_path / "f.rrd")]) == 0
+    ents, _ = read_rrd(tmp_path / "f.rrd")
+    assert DEPLOYMENT_ENTITIES <= set(ents)
+    if frame == "inertial":
+        assert ents["/world/trajectory"][0] > 50
+
+
+def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):
+    assert (
+        main(["simulate", "--out", str(tmp_path / "run"), "--mcap", str(tmp_path / "r.mcap")]) == 0
+    )
+    for args in (["--run", str(tmp_path / "run")], ["--mcap", str(tmp_path / "r.mcap")]):
+        assert main(["view", *args, "--save", str(tmp_path / "x.rrd")]) == 0
+        ents, _ = read_rrd(tmp_path / "x.rrd")
+        assert DEPLOYMENT_ENTITIES <= set(ents)
+        assert ents["/world/B"][0] == fresh[0]["/world/B"][0]
+        assert ents["/events"][0] == 4
+
+
+def test_limit_violations_are_events(tmp_path):
+    assert main(["view", "--set", "hinges.stop.stiffness_Nm_per_rad=500", "--save",
+                 str(tmp_path / "v.rrd")]) == 0  # fmt: skip
+    r = RrdReader(str(tmp_path / "v.rrd"))
+    texts = []
+    for ch in r.store().stream():
+        if ch.entity_path == "/events" and not ch.is_static:
+            texts += [str(x) for x in ch.to_record_batch().column("TextLog:text").to_pylist()]
+    assert any("limit violated" in t and "hinge moment" in t for t in texts)
+
+
+def test_grid_maps_and_trajectories(tmp_path):
+    store = tmp_path / "grid"
+    assert main(["grid", "--F", "0.6,0.7", "--t-sr", "0.9,1.0", "--workers", "1", "--no-report",
+                 "--out", str(store)]) == 0  # fmt: skip
+    assert main(["view", "--grid", str(store), "--save", str(tmp_path / "g.rrd")]) == 0
+    ents, _ = read_rrd(tmp_path / "g.rrd")
+    for name in ("n_min_total", "V_contributing", "E_contributing"):
+        assert ents[f"/grid/{name}"][1] == 1
+    traj = [e for e in ents if e.startswith("/grid/trajectories/")]
+    assert len(traj) == 4 * 2
+    assert "/grid/trajectories/F_0.700/T_SR_1.000/theta_B" in ents
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        ([], "needs one of --save"),
+        (["--save", "/nonexistent/dir/x.rrd"], "--save"),
+        (["--mcap", "/nonexistent.mcap", "--save", "x.rrd"], "no such file"),
+        (["--run", "/nonexistent", "--save", "x.rrd"], "--run"),
+    ],
+)
+def test_view_bad_input(args, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["view", *args]) == 2
+    assert needle in capsys.readouterr().err

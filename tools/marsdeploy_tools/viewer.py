@@ -1,0 +1,425 @@
+"""``mars-deploy view``: a deployment (or a whole grid) in Rerun.
+
+Sources: a fresh simulation (``--F --t-sr --set``), a ``simulate --out`` directory (``--run``), an
+MCAP recording (``--mcap``) or a grid store (``--grid``). Sinks: ``--save FILE.rrd`` (headless),
+``--spawn`` (a viewer), ``--connect ADDR`` (a running viewer).
+
+A deployment: the five plates as boxes of their real size and pose over sim time, the centre
+body's trajectory, the gust and air-velocity arrows, the hinge lines; time series of load factor,
+hinge moments, bending and deployment angles with the Table 2 limits; release, lock, contact and
+limit-violation events on the timeline; a blueprint laying it out. ``--frame`` picks the 3-D
+frame: ``follow`` (origin on A's CG, inertial axes: the 200 m fall does not run out of view),
+``body`` (fixed to A: the wings' motion relative to the fuselage) or ``inertial``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+FRAMES = ("follow", "body", "inertial")
+BODY = ("A", "B", "C")
+COLOURS = {"A": (160, 160, 170), "B": (230, 120, 60), "C": (70, 140, 230)}
+
+
+# ---- data ------------------------------------------------------------------------------------
+class Deployment:
+    """Columns with simulate's time-series names, the config, and the events."""
+
+    def __init__(self, cols: dict, config, events: list[dict], label: str):
+        self.cols = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+        self.config = config
+        self.events = events
+        self.label = label
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.cols["t"]
+
+
+def from_simulation(cfg, F=None, T_SR=None, dt: float | None = None) -> Deployment:
+    from sim_core.simulation import simulate
+
+    r = simulate(cfg, F, T_SR)
+    cols = r.timeseries(dt)
+    ev = [{"t": e.t, "kind": e.kind, "wing": e.wing, "detail": e.detail} for e in r.events]
+    d = r.config.deployment
+    return Deployment(cols, r.config, ev, f"F={d.F:g} T_SR={d.T_SR:g}")
+
+
+def from_run_dir(path: str | Path) -> Deployment:
+    from sim_core.config import ConfigError, from_dict
+
+    p = Path(path)
+    try:
+        summary = json.loads((p / "summary.json").read_text())
+        with open(p / "timeseries.csv") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--run: '{path}' is not a simulate --out directory ({exc})") from None
+    header = rows[0]
+    data = np.array(rows[1:], dtype=float)
+    cols = {h: data[:, i] for i, h in enumerate(header)}
+    cfg = from_dict(summary["config"])
+    return Deployment(cols, cfg, summary.get("events", []), f"{p.name}")
+
+
+def from_mcap(path: str | Path) -> Deployment:
+    from sim_core.config import ConfigError, from_dict, load_config
+
+    from .mcap_cli import timeseries_columns
+    from .recording import RecordingError, read_recording
+
+    try:
+        rec = read_recording(path)
+    except RecordingError as exc:
+        raise ConfigError(str(exc)) from None
+    cols = timeseries_columns(rec)
+    if not len(cols.get("t", [])):
+        raise ConfigError(f"'{path}' holds no aircraft states to view")
+    started = rec.event("started")
+    cfg = from_dict(started["config"]) if started and started.get("config") else load_config()
+    events = [e for e in rec.events() if e.get("kind") not in ("started", "finished")]
+    return Deployment(cols, cfg, events, Path(path).stem)
+
+
+# ---- geometry ----------------------------------------------------------------------------------
+def _quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation matrix (Shepperd)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        w, x, y, z = (
+            0.25 * s,
+            (R[2, 1] - R[1, 2]) / s,
+            (R[0, 2] - R[2, 0]) / s,
+            (R[1, 0] - R[0, 1]) / s,
+        )
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        w, x, y, z = (
+            (R[2, 1] - R[1, 2]) / s,
+            0.25 * s,
+            (R[0, 1] + R[1, 0]) / s,
+            (R[0, 2] + R[2, 0]) / s,
+        )
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        w, x, y, z = (
+            (R[0, 2] - R[2, 0]) / s,
+            (R[0, 1] + R[1, 0]) / s,
+            0.25 * s,
+            (R[1, 2] + R[2, 1]) / s,
+        )
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        w, x, y, z = (
+            (R[1, 0] - R[0, 1]) / s,
+            (R[0, 2] + R[2, 0]) / s,
+            (R[1, 2] + R[2, 1]) / s,
+            0.25 * s,
+        )
+    return (x, y, z, w)
+
+
+def plates(cfg) -> dict[str, list[dict]]:
+    """Each body's plates as boxes in its own frame (m): centre, half sizes, rotation."""
+    from sim_core import layout as L
+    from sim_core.model import build_model
+
+    m = build_model(cfg)
+    out: dict[str, list[dict]] = {b: [] for b in BODY}
+    t = cfg.geometry.plate_thickness_m
+    for name, row in zip(m.plate_names, m.plates, strict=True):
+        chord = row[L.PL_CHORD]
+        span = row[L.PL_AREA] / chord
+        R = np.column_stack(
+            [row[L.PL_X : L.PL_X + 3], row[L.PL_Y : L.PL_Y + 3], row[L.PL_Z : L.PL_Z + 3]]
+        )
+        out[BODY[int(row[L.PL_BODY])]].append({
+            "name": name, "center": row[L.PL_REF : L.PL_REF + 3].tolist(),
+            "half_size": [chord / 2, span / 2, t / 2], "quat": _quat_from_matrix(R)})  # fmt: skip
+    hinges = [m.hinge(j) for j in range(2)]
+    return out, hinges
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of quaternions (n, 4) in (w, x, y, z)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)  # fmt: skip
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a.T
+    w2, x2, y2, z2 = b.T
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)  # fmt: skip
+
+
+def poses(dep: Deployment, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per body: translations (n, 3) and quaternions (n, 4; w, x, y, z) in the chosen frame."""
+    c = dep.cols
+    p = {b: np.column_stack([c[f"{b}_px"], c[f"{b}_py"], c[f"{b}_pz"]]) for b in BODY}
+    q = {b: np.column_stack([c[f"{b}_qw"], c[f"{b}_qx"], c[f"{b}_qy"], c[f"{b}_qz"]]) for b in BODY}
+    if frame == "inertial":
+        return {b: (p[b], q[b]) for b in BODY}
+    if frame == "follow":
+        return {b: (p[b] - p["A"], q[b]) for b in BODY}
+    RA = _rot(q["A"])
+    qa_inv = q["A"] * np.array([1, -1, -1, -1])
+    return {b: (np.einsum("nji,nj->ni", RA, p[b] - p["A"]), _qmul(qa_inv, q[b])) for b in BODY}
+
+
+# ---- logging -------------------------------------------------------------------------------------
+def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec=None) -> None:
+    """Log one deployment under ``prefix`` (entity paths world/..., plots/..., events)."""
+    import rerun as rr
+
+    t = dep.t
+    n = len(t)
+    times = [rr.TimeColumn("sim_time", duration=t)]
+    shapes, hinges = plates(dep.config)
+    P = poses(dep, frame)
+    w = f"{prefix}world"
+    # body frame: X forward, Y right, Z down; inertial axes: X0 down, Y0 east (right when facing
+    # north), Z0 south (back)
+    rr.log(w, rr.ViewCoordinates.FRD if frame == "body" else rr.ViewCoordinates.DRB,
+           static=True, recording=rec)  # fmt: skip
+    for b in BODY:
+        trans, quat = P[b]
+        rr.send_columns(f"{w}/{b}", indexes=times, columns=rr.Transform3D.columns(
+            translation=trans, quaternion=quat[:, [1, 2, 3, 0]]), recording=rec)  # fmt: skip
+        boxes = shapes[b]
+        rr.log(f"{w}/{b}/plates", rr.Boxes3D(
+            centers=[s["center"] for s in boxes], half_sizes=[s["half_size"] for s in boxes],
+            quaternions=[rr.Quaternion(xyzw=s["quat"]) for s in boxes],
+            colors=[COLOURS[b]] * len(boxes), labels=[s["name"] for s in boxes],
+            fill_mode="solid"), static=True, recording=rec)  # fmt: skip
+    strips = []
+    for point, axis in hinges:
+        strips.append([(point - 0.3 * axis).tolist(), (point + 0.6 * axis).tolist()])
+    rr.log(f"{w}/A/hinge_lines", rr.LineStrips3D(strips, colors=[(255, 220, 0)], radii=0.005,
+                                                  labels=["right hinge", "left hinge"]),
+           static=True, recording=rec)  # fmt: skip
+    # trajectory of A (every 10th sample, growing), gust and air velocity at A
+    tA = P["A"][0]
+    if frame == "inertial":
+        for k in range(0, n, 10):
+            rr.set_time("sim_time", duration=float(t[k]), recording=rec)
+            rr.log(f"{w}/trajectory", rr.LineStrips3D([tA[: k + 1]], colors=[(200, 200, 200)]),
+                   recording=rec)  # fmt: skip
+    elif frame == "follow":
+        pA = np.column_stack([dep.cols["A_px"], dep.cols["A_py"], dep.cols["A_pz"]])
+        for k in range(0, n, 10):
+            rr.set_time("sim_time", duration=float(t[k]), recording=rec)
+            rr.log(f"{w}/trajectory", rr.LineStrips3D([pA[: k + 1] - pA[k]], colors=[(200, 200, 200)]),
+                   recording=rec)  # fmt: skip
+    wind = np.array([0.0, -dep.config.gust.speed_mps, 0.0])
+    vA = np.column_stack([dep.cols["A_vx"], dep.cols["A_vy"], dep.cols["A_vz"]])
+    air = wind[None, :] - vA  # the air's velocity seen by A (inertial axes)
+    gust = np.repeat(wind[None, :], n, axis=0)
+    if frame == "body":  # into A's axes
+        RA = _rot(np.column_stack([dep.cols[f"A_q{k}"] for k in "wxyz"]))
+        air = np.einsum("nji,nj->ni", RA, air)
+        gust = np.einsum("nji,nj->ni", RA, gust)
+    scale = 0.02  # m per m/s
+    origin = tA if frame != "body" else np.zeros((n, 3))
+    for name, vec, colour in (("gust", gust, (80, 200, 255)), ("air_velocity", air, (255, 90, 90))):
+        rr.send_columns(f"{w}/{name}", indexes=times, columns=[
+            *rr.Arrows3D.columns(origins=origin, vectors=vec * scale),
+            ], recording=rec)  # fmt: skip
+        rr.log(f"{w}/{name}", rr.Arrows3D.from_fields(colors=[colour], labels=[name]), static=True,
+               recording=rec)  # fmt: skip
+    # time series with the limits
+    lim = dep.config.limits
+    c = dep.cols
+    series = {
+        "load_factor": {"load factor": c["load_factor"]},
+        "hinge_moment": {"M_hinge_B (right)": c["M_hinge_B"], "-M_hinge_C (left)": -c["M_hinge_C"]},
+        "bending": {"M_b/2": c["M_bending"]},
+        "deployment_angle": {"theta_B (right)": c["theta_B"], "theta_C (left)": c["theta_C"]},
+    }
+    limits = {
+        "load_factor": {"min -3": lim.load_factor_min, "max 5": lim.load_factor_max},
+        "hinge_moment": {"max 18 N m": lim.hinge_moment_max_Nm},
+        "bending": {"min": lim.bending_min_Nm, "max": lim.bending_max_Nm},
+        "deployment_angle": {"deployed 180 deg": 180.0},
+    }
+    p = f"{prefix}plots"
+    for group, lines in series.items():
+        for name, v in lines.items():
+            path = f"{p}/{group}/{_slug(name)}"
+            rr.log(path, rr.SeriesLines(names=name, widths=2.0), static=True, recording=rec)
+            rr.send_columns(
+                path, indexes=times, columns=rr.Scalars.columns(scalars=v), recording=rec
+            )
+        for name, value in limits[group].items():
+            path = f"{p}/{group}/limit_{_slug(name)}"
+            rr.log(path, rr.SeriesLines(names=f"limit {name}", colors=[(220, 40, 40)], widths=1.0),
+                   static=True, recording=rec)  # fmt: skip
+            rr.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=[t[0], t[-1]])],
+                            columns=rr.Scalars.columns(scalars=[value, value]), recording=rec)  # fmt: skip
+    # events: releases, locks, contact, and the first violation of each limit
+    evs = list(dep.events)
+    hm = np.maximum(c["M_hinge_B"], -c["M_hinge_C"])
+    for name, v, lo, hi in (("load factor", c["load_factor"], lim.load_factor_min, lim.load_factor_max),
+                            ("hinge moment", hm, None, lim.hinge_moment_max_Nm),
+                            ("wing bending", c["M_bending"], lim.bending_min_Nm, lim.bending_max_Nm)):  # fmt: skip
+        bad = np.zeros(n, bool)
+        if lo is not None:
+            bad |= v < lo
+        if hi is not None:
+            bad |= v > hi
+        if bad.any():
+            k = int(np.argmax(bad))
+            evs.append(
+                {"t": float(t[k]), "kind": "limit violated", "detail": f"{name} = {v[k]:.3g}"}
+            )
+    for e in sorted(evs, key=lambda e: e["t"]):
+        rr.set_time("sim_time", duration=float(e["t"]), recording=rec)
+        text = f"{e['kind']}" + (f" {e['wing']} wing" if e.get("wing") else "") + (
+            f": {e['detail']}" if e.get("detail") else "")  # fmt: skip
+        level = "ERROR" if e["kind"] in ("contact", "diverged", "limit violated") else "INFO"
+        rr.log(f"{prefix}events", rr.TextLog(text, level=level), recording=rec)
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_").lower()
+
+
+def blueprint(prefix: str = ""):
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(name="deployment (3-D)", origin=f"/{prefix}world"),
+                         rrb.TextLogView(name="events", origin=f"/{prefix}events"),
+                         row_shares=[4, 1]),
+            rrb.Vertical(*[rrb.TimeSeriesView(name=n, origin=f"/{prefix}plots/{g}")
+                           for g, n in (("load_factor", "load factor"),
+                                        ("hinge_moment", "hinge reaction moment [N m]"),
+                                        ("bending", "centre-wing bending [N m]"),
+                                        ("deployment_angle", "deployment angle [deg]"))]),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )  # fmt: skip
+
+
+# ---- grid ----------------------------------------------------------------------------------------
+def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 4) -> int:
+    """The grid's n_min_total, V_contributing and E_contributing maps, and each design point's
+    nominal deployment angles (every ``stride``-th 5 ms sample). Returns the point count."""
+    import rerun as rr
+
+    from sim_core.robustness.analysis import analyse_grid
+    from sim_core.robustness.store import Store
+    from sim_core.simulation import simulate
+
+    store = Store.open_existing(store_dir)
+    cfg = store.cfg
+    grid = json.loads(store.meta().get("grid") or "null")
+    if grid is None:
+        from sim_core.config import ConfigError
+
+        raise ConfigError(f"--grid: store '{store.path}' has no grid run")
+    res = analyse_grid(cfg, store.records("sens"), grid["F"], grid["T_SR"])
+    pts = [(f, t) for f in res.F for t in res.T_SR]
+    xy = np.array([[f, t] for f, t in pts])
+    n = np.array([res.points[(float(f), float(t))].n_min_total for f, t in pts], float)
+    nc = np.clip(np.nan_to_num(n, neginf=-2, posinf=10), -2, 10)
+    colours = [(int(255 * (1 - (v + 2) / 12)), int(255 * (v + 2) / 12), 80) for v in nc]
+    rr.log("grid/n_min_total", rr.Points2D(xy, colors=colours, radii=0.02,
+                                            labels=[f"{v:.2f}" for v in n]),
+           static=True, recording=rec)  # fmt: skip
+    palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
+    for key, cats in (("V_contributing", [*res.dispersions, "failure"]),
+                      ("E_contributing", ["load_factor", "hinge_moment", "wing_bending", "failure"])):  # fmt: skip
+        labels = [getattr(res.points[(float(f), float(t))], key) for f, t in pts]
+        rr.log(f"grid/{key}", rr.Points2D(xy, colors=[palette[cats.index(x) % 5] for x in labels],
+                                          radii=0.02, labels=labels), static=True, recording=rec)  # fmt: skip
+    if trajectories:
+        for f, t in pts:
+            r = simulate(cfg, float(f), float(t))
+            cols = r.timeseries()
+            tt = np.asarray(cols["t"])[::stride]
+            base = f"grid/trajectories/F_{f:.3f}/T_SR_{t:.3f}"
+            for name in ("theta_B", "theta_C"):
+                rr.send_columns(f"{base}/{name}", indexes=[rr.TimeColumn("sim_time", duration=tt)],
+                                columns=rr.Scalars.columns(scalars=np.asarray(cols[name])[::stride]),
+                                recording=rec)  # fmt: skip
+    return len(pts)
+
+
+# ---- the sub-command -------------------------------------------------------------------------
+def register(sub: argparse._SubParsersAction):
+    p = sub.add_parser("view", help="view a deployment or a grid in Rerun")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--run", metavar="DIR", help="a simulate --out directory")
+    src.add_argument("--mcap", metavar="FILE", help="an MCAP recording")
+    src.add_argument("--grid", metavar="DIR", help="a grid store directory")
+    p.add_argument("--config", metavar="FILE")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE"
+    )
+    p.add_argument("--F", type=float, help="for a fresh simulation")
+    p.add_argument("--t-sr", dest="T_SR", type=float, help="for a fresh simulation")
+    p.add_argument("--frame", choices=FRAMES, default="follow", help="3-D frame (default follow)")
+    p.add_argument("--no-trajectories", action="store_true", help="grid: maps only")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--save", metavar="FILE.rrd", help="write a recording (no viewer needed)")
+    out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    out.add_argument("--connect", metavar="ADDR", help="stream to a running viewer (gRPC URL)")
+    return cmd_view
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    import rerun as rr
+
+    from sim_core.config import ConfigError, load_config, parse_set
+
+    if not (args.save or args.spawn or args.connect):
+        raise ConfigError("view needs one of --save FILE.rrd, --spawn or --connect ADDR")
+    if args.save and not Path(args.save).resolve().parent.is_dir():
+        raise ConfigError(f"--save: directory '{Path(args.save).parent}' does not exist")
+    if args.grid:
+        source = None
+    elif args.run:
+        source = from_run_dir(args.run)
+    elif args.mcap:
+        source = from_mcap(args.mcap)
+    else:
+        source = from_simulation(
+            load_config(args.config, parse_set(args.overrides)), args.F, args.T_SR
+        )
+    rr.init("marsdeploy", spawn=False)
+    bp = None if args.grid else blueprint()
+    if args.save:
+        tmp = Path(args.save).with_name(f".{Path(args.save).name}.tmp")
+        rr.save(tmp, default_blueprint=bp)
+    elif args.spawn:
+        rr.spawn(default_blueprint=bp)
+    else:
+        rr.connect_grpc(args.connect, default_blueprint=bp)
+    if args.grid:
+        n = log_grid(args.grid, trajectories=not args.no_trajectories)
+        what = f"grid of {n} design points"
+    else:
+        log_deployment(source, args.frame)
+        what = f"deployment {source.label} ({len(source.t)} samples, frame {args.frame})"
+    rr.disconnect()
+    if args.save:
+        tmp.replace(args.save)
+        print(f"wrote {args.save}: {what}")
+    else:
+        print(f"sent {what}")
+    return 0
