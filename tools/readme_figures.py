@@ -18,7 +18,7 @@ def main() -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from marsdeploy_tools.viewer import BODY, from_simulation, plates, poses
+    from marsdeploy_tools.viewer import BODY, from_simulation, plates, poses, quat_to_matrix
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from sim_core import load_config
@@ -40,15 +40,10 @@ def main() -> int:
         ax = fig.add_subplot(1, len(instants), n + 1, projection="3d")
         for b in BODY:
             trans, quat = P[b][0][k], P[b][1][k]
-            w, x, y, z = quat
-            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                          [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                          [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+            R = quat_to_matrix(np.array([quat]))[0]
             for s in shapes[b]:
                 qx, qy, qz, qw = s["quat"]
-                Rp = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-                               [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-                               [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])  # fmt: skip
+                Rp = quat_to_matrix(np.array([[qw, qx, qy, qz]]))[0]
                 hx, hy, _ = s["half_size"]
                 corners = np.array([[hx, hy, 0], [hx, -hy, 0], [-hx, -hy, 0], [-hx, hy, 0]])
                 pts = (R @ (np.array(s["center"])[:, None] + Rp @ corners.T)).T + trans

@@ -166,17 +166,15 @@ def timeseries_columns(rec: Recording) -> dict[str, list]:
     """The recording as the columns of ``simulate --out``'s timeseries.csv (joined on stamps)."""
     from sim_core.simulation import euler_angles
 
+    from .viewer import quat_to_matrix
+
     by_t: dict[float, dict] = {}
     for b, topic in ODOM.items():
         for m in rec.of(topic):
             row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
             p, o = m.msg.pose.pose.position, m.msg.pose.pose.orientation
             lin, ang = m.msg.twist.twist.linear, m.msg.twist.twist.angular
-            q = (o.w, o.x, o.y, o.z)
-            w_, x, y, z = q
-            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w_ * z), 2 * (x * z + w_ * y)],
-                          [2 * (x * y + w_ * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w_ * x)],
-                          [2 * (x * z - w_ * y), 2 * (y * z + w_ * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+            R = quat_to_matrix(np.array([[o.w, o.x, o.y, o.z]]))[0]
             v = R @ np.array([lin.x, lin.y, lin.z])  # body frame -> inertial, as simulate
             row.update({f"{b}_px": p.x, f"{b}_py": p.y, f"{b}_pz": p.z, f"{b}_vx": v[0],
                         f"{b}_vy": v[1], f"{b}_vz": v[2], f"{b}_qw": o.w, f"{b}_qx": o.x,

@@ -148,7 +148,7 @@ def plates(cfg) -> dict[str, list[dict]]:
     return out, hinges
 
 
-def _rot(q: np.ndarray) -> np.ndarray:
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (n, 3, 3) of quaternions (n, 4) in (w, x, y, z)."""
     w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     return np.stack([
@@ -174,7 +174,7 @@ def poses(dep: Deployment, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray
         return {b: (p[b], q[b]) for b in BODY}
     if frame == "follow":
         return {b: (p[b] - p["A"], q[b]) for b in BODY}
-    RA = _rot(q["A"])
+    RA = quat_to_matrix(q["A"])
     qa_inv = q["A"] * np.array([1, -1, -1, -1])
     return {b: (np.einsum("nji,nj->ni", RA, p[b] - p["A"]), _qmul(qa_inv, q[b])) for b in BODY}
 
@@ -228,7 +228,7 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
     air = wind[None, :] - vA  # the air's velocity seen by A (inertial axes)
     gust = np.repeat(wind[None, :], n, axis=0)
     if frame == "body":  # into A's axes
-        RA = _rot(np.column_stack([dep.cols[f"A_q{k}"] for k in "wxyz"]))
+        RA = quat_to_matrix(np.column_stack([dep.cols[f"A_q{k}"] for k in "wxyz"]))
         air = np.einsum("nji,nj->ni", RA, air)
         gust = np.einsum("nji,nj->ni", RA, gust)
     scale = 0.02  # m per m/s
