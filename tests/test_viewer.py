@@ -115,3 +115,27 @@ def test_view_bad_input(args, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["view", *args]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_connect_streams_to_a_running_server(tmp_path, capsys):
+    """--connect against a local Rerun gRPC server (127.0.0.1)."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    code = ("import rerun as rr, time; rr.init('srv', spawn=False); "
+            f"print(rr.serve_grpc(grpc_port={port}), flush=True); time.sleep(60)")  # fmt: skip
+    srv = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        url = srv.stdout.readline().strip()
+        assert url.startswith("rerun+http://127.0.0.1:")
+        time.sleep(0.5)
+        assert main(["view", "--connect", url]) == 0
+        assert "sent deployment" in capsys.readouterr().out
+    finally:
+        srv.kill()
+        srv.wait()
