@@ -36,11 +36,6 @@ def gravity(h, P):
     return P[P_G0] * (r / (r + h)) ** 2
 
 
-def density(h: float, P: np.ndarray) -> float:
-    """Density [kg/m^3] at height h [m] (Python convenience wrapper)."""
-    return float(atmosphere(float(h), P)[2])
-
-
 def wind_vector(speed_mps: float) -> np.ndarray:
     """The gust in the inertial frame N (X0 down, Y0 east, Z0 south), m/s.
 

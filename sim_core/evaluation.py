@@ -28,14 +28,14 @@ SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
 MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
 
 
-def hinge_moment(M_hinge_B: float, M_hinge_C: float) -> float:
-    """The evaluated hinge reaction moment of one sample, max(M_hinge_B, -M_hinge_C), N m."""
-    return max(M_hinge_B, -M_hinge_C)
+def hinge_moment(M_hinge_B, M_hinge_C):
+    """The evaluated hinge reaction moment, max(M_hinge_B, -M_hinge_C), N m (scalars or arrays)."""
+    return np.maximum(M_hinge_B, -np.asarray(M_hinge_C))
 
 
 def hinge_moment_series(aux: np.ndarray) -> np.ndarray:
-    """The evaluated hinge reaction moment max(M_hinge_B, -M_hinge_C), N m, per sample."""
-    return np.maximum(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C])
+    """The evaluated hinge reaction moment per sample of a loads array (layout.A_*), N m."""
+    return hinge_moment(aux[:, L.A_M_HINGE_B], aux[:, L.A_M_HINGE_C])
 
 
 def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
@@ -129,7 +129,7 @@ def evaluate(
 
 def live_margins(t: np.ndarray, series: dict[str, np.ndarray], limits: Limits) -> dict[str, float]:
     """Eq. (13) margins of the series so far (for a live monitor)."""
-    mh = np.maximum(series["M_hinge_B"], -np.asarray(series["M_hinge_C"]))
+    mh = hinge_moment(np.asarray(series["M_hinge_B"]), series["M_hinge_C"])
     return {
         "load_factor": margin(t, series["load_factor"], limits.load_factor_min,
                               limits.load_factor_max),
@@ -151,7 +151,7 @@ def evaluate_series(
     ``M_bending`` are required; any others present get their extrema reported."""
     t = np.asarray(t, float)
     s = {k: np.asarray(v, float) for k, v in series.items()}
-    s["hinge_moment"] = np.maximum(s["M_hinge_B"], -s["M_hinge_C"])
+    s["hinge_moment"] = hinge_moment(s["M_hinge_B"], s["M_hinge_C"])
     margins = live_margins(t, s, limits)
     extrema = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in s.items()}
     reason = failure

@@ -185,7 +185,3 @@ def simulate(config: Config, F: float | None = None, T_SR: float | None = None) 
     ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure)
     wall = time.perf_counter() - wall0
     return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall)
-
-
-def total_mass(model: Model) -> float:
-    return float(sum(model.masses))

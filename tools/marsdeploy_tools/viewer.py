@@ -184,6 +184,8 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
     """Log one deployment under ``prefix`` (entity paths world/..., plots/..., events)."""
     import rerun as rr
 
+    from sim_core.evaluation import hinge_moment
+
     t = dep.t
     n = len(t)
     times = [rr.TimeColumn("sim_time", duration=t)]
@@ -270,7 +272,7 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
                             columns=rr.Scalars.columns(scalars=[value, value]), recording=rec)  # fmt: skip
     # events: releases, locks, contact, and the first violation of each limit
     evs = list(dep.events)
-    hm = np.maximum(c["M_hinge_B"], -c["M_hinge_C"])
+    hm = hinge_moment(c["M_hinge_B"], c["M_hinge_C"])
     for name, v, lo, hi in (("load factor", c["load_factor"], lim.load_factor_min, lim.load_factor_max),
                             ("hinge moment", hm, None, lim.hinge_moment_max_Nm),
                             ("wing bending", c["M_bending"], lim.bending_min_Nm, lim.bending_max_Nm)):  # fmt: skip

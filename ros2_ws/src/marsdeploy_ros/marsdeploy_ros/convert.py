@@ -56,7 +56,7 @@ def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None 
     yl, a = y.tolist(), aux.tolist()
     loads = [
         a[L.A_LOAD_FACTOR], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
-        hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]), a[L.A_M_BENDING], a[L.A_F_ZAW],
+        float(hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C])), a[L.A_M_BENDING], a[L.A_F_ZAW],
         a[L.A_LOAD_FACTOR_AERO], a[L.A_HEIGHT], a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
     ]  # fmt: skip
     return Sample(pos, ori, lin, ang, [yl[L.Y_THETA_B], yl[L.Y_THETA_C]],
