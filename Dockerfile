@@ -1,3 +1,4 @@
+# syntax=docker/dockerfile:1
 # marsdeploy on a full ROS 2 Jazzy install: colcon-built marsdeploy_ros, ros2 run / ros2 launch.
 #   docker build -t marsdeploy .
 #   docker run --rm -v "$PWD/runs:/runs" marsdeploy                      # the launch file
@@ -14,9 +15,11 @@ ENV PATH=$VIRTUAL_ENV/bin:$PATH
 WORKDIR /ws
 COPY pyproject.toml README.md ./
 COPY sim_core ./sim_core
+COPY tools ./tools
 RUN pip install --no-cache-dir . mcap mcap-ros2-support
 COPY ros2_ws/src ./src
-RUN . /opt/ros/jazzy/setup.sh && colcon build --base-paths src
+RUN . /opt/ros/jazzy/setup.sh && colcon build --base-paths src \
+    && pip install --no-cache-dir --no-deps ./src/marsdeploy_ros
 
 COPY <<'ENTRY' /entrypoint.sh
 #!/bin/bash
