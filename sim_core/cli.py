@@ -10,15 +10,14 @@ import argparse
 import csv
 import io
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .config import ConfigError, load_config, parse_set
+from .fileio import write_files_atomically
 from .model import BODY_NAMES, WING_NAMES
 from .simulation import SimulationResult, simulate, with_design
 from .trim import trim
@@ -166,24 +165,6 @@ def full_summary(result: SimulationResult) -> dict[str, Any]:
     return d
 
 
-def _write_outputs(out: Path, files: dict[str, str]) -> None:
-    """Write every file to a temporary name first, then rename: nothing half written."""
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = []
-    try:
-        for name, text in files.items():
-            fd, path = tempfile.mkstemp(prefix=f".{name}.", dir=out)
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            tmp.append((path, out / name))
-        for path, final in tmp:
-            os.replace(path, final)
-    finally:
-        for path, _ in tmp:
-            if os.path.exists(path):
-                os.unlink(path)
-
-
 def _verdict_line(result: SimulationResult) -> str:
     e = result.evaluation
     m = e.margins
@@ -215,7 +196,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_mcap(result, args.mcap)
     if args.out:
         summary = full_summary(result)
-        _write_outputs(
+        write_files_atomically(
             Path(args.out),
             {
                 "summary.json": json.dumps(summary, indent=2) + "\n",

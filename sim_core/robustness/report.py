@@ -5,11 +5,11 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from ..fileio import atomic_write_text
 from .analysis import GridResult
 from .sigma import DANGER, EVALUATIONS, FAILURE, SUCCESS, PointSigma
 
@@ -120,13 +120,6 @@ def _counts(values: list[str]) -> dict[str, int]:
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def write_csv(rows: list[dict], path: Path) -> None:
     import io
 
@@ -134,7 +127,7 @@ def write_csv(rows: list[dict], path: Path) -> None:
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
-    _atomic_write(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 # ---- figures -------------------------------------------------------------------------------------
@@ -315,5 +308,5 @@ def write_report(
         write_figures(grid, out)
     rec = recommend(grid, target)
     checks = paper_checks(grid, target, paper_point)
-    _atomic_write(out / "report.md", report_markdown(grid, rec, checks, target))
+    atomic_write_text(out / "report.md", report_markdown(grid, rec, checks, target))
     return {"recommended": rec, "checks": checks}

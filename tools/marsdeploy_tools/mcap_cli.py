@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import math
 import sys
@@ -16,6 +17,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sim_core.fileio import atomic_write_text
 
 from .recording import Recording, RecordingError, read_recording
 
@@ -228,13 +231,12 @@ def export(rec: Recording, out: Path) -> list[Path]:
 
 
 def _write_csv(path: Path, header: list[str], rows) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(header)
-        for r in rows:
-            w.writerow([repr(float(v)) if isinstance(v, float) else v for v in r])
-    tmp.replace(path)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for r in rows:
+        w.writerow([repr(float(v)) if isinstance(v, float) else v for v in r])
+    atomic_write_text(path, buf.getvalue())
 
 
 # ---- replay ------------------------------------------------------------------------------------

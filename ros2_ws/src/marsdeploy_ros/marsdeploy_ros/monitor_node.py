@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -24,6 +23,7 @@ from std_msgs.msg import Header, String
 from sim_core import ConfigError, load_config
 from sim_core.config import parse_set
 from sim_core.evaluation import evaluate_series, live_margins
+from sim_core.fileio import atomic_write_text
 
 from . import contract as C
 from .common import ParameterError, declare, run_node, seconds, stamp
@@ -220,10 +220,7 @@ class Monitor(Node):
         )
         self.pub_verdict.publish(String(data=text))
         if self.verdict_file:
-            p = Path(self.verdict_file)
-            tmp = p.with_name(f".{p.name}.tmp")
-            tmp.write_text(text + "\n")
-            tmp.replace(p)
+            atomic_write_text(self.verdict_file, text + "\n")
         self.get_logger().info(f"verdict: {d['status']} {d.get('failure_reason') or ''} "
                                f"margins {d.get('margins')}")  # fmt: skip
         self.done = True
