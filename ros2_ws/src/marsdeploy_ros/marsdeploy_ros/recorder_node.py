@@ -48,6 +48,9 @@ class Recorder(Node):
         self.stop_on_verdict = declare(self, "stop_on_verdict", True,
                                        "close the file once the monitor's verdict is recorded")  # fmt: skip
         chunk = declare(self, "chunk_size", 65536, "MCAP chunk size, bytes")
+        self.latch_timeout = declare(self, "latch_timeout", 5.0,
+                                     "s to wait at the end for late-matched latched topics",
+                                     0.0, 3600.0)  # fmt: skip
         if chunk < 1024:
             raise ParameterError(f"parameter 'chunk_size' must be >= 1024, got {chunk}")
         try:
@@ -112,6 +115,11 @@ class Recorder(Node):
         have = self.counts()
         return all(have.get(t, 0) >= n for t, n in self.finished_counts.items())
 
+    def unrecorded_publishers(self) -> list[str]:
+        """Subscribed topics that have a publisher in the graph but nothing recorded yet."""
+        have = self.counts()
+        return [t for t in self.subs if not have.get(t) and self.count_publishers(t) > 0]
+
     def counts(self) -> dict[str, int]:
         return {t: v.count for t, v in self.writer.topics.items()}
 
@@ -125,10 +133,15 @@ def spin(node: Recorder) -> None:
     executor.add_node(node)
     while rclpy.ok() and not node.done:
         executor.spin_once(timeout_sec=0.1)
-    # the monitor's last diagnostics may still be in flight
+    # The monitor's last diagnostics may still be in flight, and a node whose writers this
+    # recorder discovered late (e.g. the sequencer's latched release commands in a fast run)
+    # delivers its transient-local history only once matched: wait until every subscribed topic
+    # that has a publisher in the graph has been recorded, up to latch_timeout.
     t0 = time.monotonic()
-    while rclpy.ok() and time.monotonic() - t0 < 0.3:
+    while rclpy.ok() and time.monotonic() - t0 < node.latch_timeout:
         executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() - t0 >= 0.3 and not node.unrecorded_publishers():
+            break
 
 
 def main() -> None:
