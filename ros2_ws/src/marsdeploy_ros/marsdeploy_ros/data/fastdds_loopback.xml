@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Keeps every DDS socket on 127.0.0.1: one UDPv4 transport whitelisted to the loopback
      address, no built-in transports (no shared memory, no external interface), and loopback as
-     metatraffic locator and initial peer, so discovery works without multicast. Point
+     metatraffic locator and initial peer, so discovery works without multicast; frequent
+     announcements, so participants started seconds apart find each other quickly. Point
      FASTRTPS_DEFAULT_PROFILES_FILE at your own profile to run across a real network. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -21,6 +22,21 @@
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
+        <!-- Participants of one graph start seconds apart (imports); announce often enough that
+             a late starter is found within half a second, not the default 3 s. -->
+        <discovery_config>
+          <leaseAnnouncement>
+            <sec>0</sec>
+            <nanosec>500000000</nanosec>
+          </leaseAnnouncement>
+          <initialAnnouncements>
+            <count>20</count>
+            <period>
+              <sec>0</sec>
+              <nanosec>100000000</nanosec>
+            </period>
+          </initialAnnouncements>
+        </discovery_config>
         <metatrafficUnicastLocatorList>
           <locator>
             <udpv4>
