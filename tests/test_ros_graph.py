@@ -244,6 +244,14 @@ def test_recorder_sigterm_closes_the_file(tmp_path):
 
 def test_recorder_sigkill_leaves_readable_chunks(tmp_path):
     rec, path = _recorder_with_traffic(tmp_path, 2000)
+    # let the recorder catch up (its file stops growing), then kill it mid-chunk
+    size, stable_since = -1, time.time()
+    deadline = time.time() + 60
+    while time.time() < deadline and time.time() - stable_since < 1.0:
+        now = path.stat().st_size
+        if now != size:
+            size, stable_since = now, time.time()
+        time.sleep(0.1)
     rec.send_signal(signal.SIGKILL)
     rec.wait(30)
     n = 0
