@@ -1,12 +1,13 @@
 # marsdeploy: two commands.
 #   make demo  - set up .venv and run the main job (nominal deployment at the paper's design point)
-#   make test  - set up .venv and run lint, format check and the whole test suite
+#   make test  - set up .venv and run lint, format check, the whole test suite (no test may skip)
+#                and the mutation check (planted mistakes in sim_core must each fail a test)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test pytest mutation lint bench clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -29,8 +30,15 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint
-	$(BIN)/python -m pytest -q
+test: pytest mutation
+
+# MARSDEPLOY_REQUIRE_ALL=1: the independent checks (MuJoCo, Pinocchio, OpenTURNS, the MCAP readers,
+# the ROS graph) must run; a skip fails the session (tests/conftest.py).
+pytest: lint
+	MARSDEPLOY_REQUIRE_ALL=1 $(BIN)/python -m pytest -q -rs
+
+mutation: $(STAMP)
+	$(BIN)/python tools/mutation_check.py --jobs 2
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
+import json
 import math
 import types
 import typing
@@ -261,6 +263,27 @@ class Config:
         if self.source_dir and (Path(self.source_dir) / p).exists():
             return Path(self.source_dir) / p
         return Path(str(resources.files("sim_core") / "data" / p))
+
+
+def config_hash(cfg: Config) -> str:
+    """A short hash of the effective configuration: every value of the tree, with the aerodynamic
+    table taken by its contents (so the same table reached by another path hashes the same).
+
+    Nodes of the ROS graph report it to show they run the one configuration they were given.
+    """
+    tree = cfg.to_dict()
+    tree["aero"]["table_file"] = hashlib.sha256(cfg.table_path().read_bytes()).hexdigest()
+    return hashlib.sha256(json.dumps(tree, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def resolved_yaml(cfg: Config) -> str:
+    """The whole configuration as a YAML file any node can load on its own: every key, and the
+    aerodynamic table by absolute path unless it is the shipped one."""
+    tree = cfg.to_dict()
+    shipped = Path(str(resources.files("sim_core") / "data" / cfg.aero.table_file))
+    if cfg.table_path() != shipped:
+        tree["aero"]["table_file"] = str(cfg.table_path().resolve())
+    return yaml.safe_dump(tree, sort_keys=False)
 
 
 def default_yaml_text() -> str:

@@ -1,9 +1,40 @@
+"""Shared fixtures and the rule that independent checks never skip silently.
+
+``make test`` (and so CI) sets ``MARSDEPLOY_REQUIRE_ALL=1``: a test module that needs an optional
+engine or tool imports it with :func:`require`, which then raises instead of skipping, and any
+skip at all fails the session. Without the variable (a quick local run) a missing engine skips
+the module, and ``-rs`` lists why.
+"""
+
+import importlib
+import os
+
 import numpy as np
 import pytest
 
 from sim_core import layout as L
 from sim_core import load_config
 from sim_core.dynamics import body_states
+
+REQUIRE_ALL = os.environ.get("MARSDEPLOY_REQUIRE_ALL") == "1"
+
+
+def require(module: str):
+    """Import an independent check's engine; skip without it, unless REQUIRE_ALL (then fail)."""
+    if REQUIRE_ALL:
+        return importlib.import_module(module)
+    return pytest.importorskip(module)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if not REQUIRE_ALL:
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    skipped = reporter.stats.get("skipped", []) if reporter else []
+    if skipped:
+        reporter.write_line(f"MARSDEPLOY_REQUIRE_ALL=1 and {len(skipped)} test(s) skipped: every "
+                            "independent check must run here", red=True)  # fmt: skip
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(scope="session")
@@ -46,4 +77,4 @@ def kinetic_energy(model, y):
     return ke
 
 
-__all__ = ["L", "kinetic_energy", "momenta"]
+__all__ = ["L", "kinetic_energy", "momenta", "require"]

@@ -1,10 +1,9 @@
-"""Eq. (13), (14), (15) by hand-worked cases, and the kernel's loads against them."""
+"""Eq. (13), (14), (15) by hand-worked cases (the kernel's loads at hand-built states: test_hand_derivations)."""
 
 import numpy as np
 import pytest
 
 from sim_core import layout as L
-from sim_core import simulate
 from sim_core.evaluation import (
     DANGER,
     FAILURE,
@@ -64,17 +63,3 @@ def test_status_rules(cfg):
     assert ev.status == DANGER and ev.danger_reasons == ["hinge_moment"]
     ev = evaluate(t, aux, lim, {"right": None, "left": 0.5}, 3.0)
     assert ev.status == FAILURE and "right wing not locked" in ev.failure_reason
-
-
-def test_kernel_bending_matches_eq15(cfg):
-    r = simulate(cfg)
-    a = r.aux
-    expected = [
-        bending_moment(f, b, c, 0.8)
-        for f, b, c in zip(a[:, L.A_F_ZAW], a[:, L.A_M_HINGE_B], a[:, L.A_M_HINGE_C], strict=True)
-    ]
-    assert np.allclose(a[:, L.A_M_BENDING], expected, atol=1e-12)
-    # the evaluated hinge moment uses the paper's sign convention (right +, left -)
-    assert r.evaluation.extrema["hinge_moment"]["max"] == pytest.approx(
-        max(peak(r.t, a[:, L.A_M_HINGE_B]), -peak(r.t, a[:, L.A_M_HINGE_C], -1.0)), abs=1e-9
-    )

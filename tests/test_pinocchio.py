@@ -7,13 +7,14 @@ forward-dynamics accelerations must equal sim_core's derivatives of those speeds
 
 import numpy as np
 import pytest
+from conftest import require
 
 from sim_core import layout as L
 from sim_core.dynamics import WORK_SIZE, rhs
 from sim_core.environment import gravity
 from sim_core.model import build_model
 
-pin = pytest.importorskip("pinocchio")
+pin = require("pinocchio")
 
 
 def pinocchio_model(model):

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import require
 
 from sim_core.cli import main
 from sim_core.robustness.analysis import GridResult, mc_jobs, wilson_interval
@@ -116,7 +117,7 @@ def test_probabilities():
 
 # ---- against an independent implementation ------------------------------------------------------
 def test_first_order_moments_match_openturns():
-    ot = pytest.importorskip("openturns")
+    ot = require("openturns")
     names = ["x0", "x1", "x2", "x3"]
     expr = "2 + 0.3*x0 - 0.05*x1^2 + sin(x2) + 0.001*x3*x0"
     f = ot.SymbolicFunction(names, [expr])
@@ -253,7 +254,7 @@ def test_ctrl_c_keeps_finished_runs(tmp_path):
 
 
 def test_dask_gives_the_same_store_as_local(tmp_path, small_grid):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = require("dask.distributed")
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                        protocol="tcp://", host="127.0.0.1",
                                        dashboard_address=None)  # fmt: skip

@@ -14,9 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import require
 
-rclpy = pytest.importorskip("rclpy")
-pytest.importorskip("marsdeploy_ros")
+rclpy = require("rclpy")
+require("marsdeploy_ros")
 
 from marsdeploy_ros import contract as C  # noqa: E402
 from marsdeploy_ros.graph import dds_environment, run_graph  # noqa: E402
@@ -37,9 +38,13 @@ def domain() -> int:
     return _DOMAIN[0]
 
 
-# 200 Hz samples: a peak between samples is read low by at most ~ |d2M/dt2| (dt/2)^2 / 2 before the
-# parabola refinement; the hinge moment's stop oscillation (k = 22 N m/rad, ~25 rad/s, 17 N m)
-# gives 17 x 25^2 x 0.0025^2 / 2 = 0.03 N m, the load factor's lock spike (~3, ~100 rad/s) 0.02.
+# 200 Hz samples against every integrator step, at the nominal point: a smooth peak between samples
+# is read low by at most ~ |d2M/dt2| (dt/2)^2 / 2 before the parabola refinement; the hinge
+# moment's stop oscillation (k = 22 N m/rad, ~25 rad/s, 17 N m) gives 17 x 25^2 x 0.0025^2 / 2 =
+# 0.03 N m, the load factor's lock spike (~3, ~100 rad/s) 0.02. Not a general bound: Eq. (15)'s
+# min(|M_B|, |M_C|) has a kinked peak where the two cross, which a parabola through 5 ms samples
+# can over-read (0.075 N m at T_SR = 0.5 s). The monitor's margins equal sim_core's evaluation of
+# the same 200 Hz samples exactly.
 TOL = {"load_factor": 0.05, "hinge_moment": 0.05, "wing_bending": 0.05}
 
 
@@ -69,17 +74,83 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     assert (share / "marsdeploy_ros" / "config" / "deployment.yaml").exists()
 
 
+def _evaluated_at(cfg, rate_hz=200.0):
+    """simulate's run evaluated on the samples the graph publishes (every 1 / rate_hz s)."""
+    from sim_core.evaluation import evaluate
+
+    r = simulate(cfg)
+    t, _, aux = r.resample(1.0 / rate_hz)
+    return r.evaluation, evaluate(t, aux, cfg.limits, r.evaluation.lock_time, r.t_end,
+                                  r.evaluation.failure_reason)  # fmt: skip
+
+
+def _agrees_with_simulate(v, cfg, sampling_tol=None):
+    """The graph's verdict is simulate's on the same configuration: the same status, release and
+    lock times; margins equal to simulate's evaluated on the 200 Hz samples the monitor sees, and
+    (``sampling_tol``) near simulate's own from every integrator step."""
+    ref, ref_200hz = _evaluated_at(cfg)
+    assert v["status"] == ref.status
+    d = cfg.deployment
+    assert v["release_time"] == {"right": d.T_SR, "left": d.T_SL}  # as scheduled, not a step late
+    for w in ("left", "right"):
+        assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9), w
+    for k in TOL:
+        assert v["margins"][k] == pytest.approx(ref_200hz.margins[k], abs=1e-9), k
+    for k, tol in (sampling_tol or {}).items():
+        assert v["margins"][k] == pytest.approx(ref.margins[k], abs=tol), k
+
+
 def test_graph_verdict_agrees_with_simulate(nominal_run):
     v, _ = nominal_run
-    rt = v["release_time"]
-    assert rt["left"] == pytest.approx(0.005) and rt["right"] == pytest.approx(1.005)  # lockstep
-    ref = simulate(load_config(overrides={"deployment.T_SL": rt["left"],
-                                          "deployment.T_SR": rt["right"]})).evaluation  # fmt: skip
-    assert v["status"] == ref.status
-    for k, tol in TOL.items():
-        assert v["margins"][k] == pytest.approx(ref.margins[k], abs=tol), k
+    _agrees_with_simulate(v, load_config(), sampling_tol=TOL)
+    assert v["config"]["agree"] is True
+
+
+@pytest.mark.parametrize("how", ["set", "config"])
+def test_one_configuration_reaches_every_node(how, tmp_path, capsys):
+    """--set and --config change what every node runs, the sequencer included; the graph's JSON
+    names the configuration all of them confirmed, and agrees with simulate's."""
+    from sim_core.cli import main
+    from sim_core.config import config_hash
+
+    if how == "set":
+        args = ["--set", "deployment.T_SR=0.5"]
+    else:
+        f = tmp_path / "late.yaml"
+        f.write_text("deployment:\n  T_SR: 0.5\n")
+        args = ["--config", str(f)]
+    code = main(["graph", *args, "--json", "--domain-id", str(domain()), "--timeout", "240",
+                 "--logs", str(tmp_path / "logs")])  # fmt: skip
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    v = json.loads(out.out)
+    cfg = load_config(overrides={"deployment.T_SR": 0.5})
+    assert v["release_time"]["right"] == 0.5
+    assert v["graph"]["config_hash"] == config_hash(cfg)
+    assert v["config"]["confirmed"] == dict.fromkeys(
+        ("monitor", "release_sequencer", "simulator"), config_hash(cfg)
+    )
+    _agrees_with_simulate(v, cfg)
+    # simulate --json of the same configuration: the same status and lock times
+    assert main(["simulate", *args, "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == v["status"]
     for w in ("left", "right"):
-        assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9)
+        assert s["lock_time"][w] == pytest.approx(v["lock_time"][w], abs=1e-9)
+
+
+def test_a_node_on_another_configuration_fails_the_run(tmp_path):
+    """A sequencer given its own T_SR (a shorthand only it gets) runs another scenario: the
+    monitor sees its configuration report differ and the graph refuses the verdict."""
+    from marsdeploy_ros.graph import GraphError
+
+    with pytest.raises(GraphError, match="release_sequencer") as exc:
+        run_graph(rtf=0.0, domain_id=domain(), timeout=240, log_dir=str(tmp_path),
+                  extra={"release_sequencer": {"T_SR": 0.7}})  # fmt: skip
+    assert "T_SR 0.7" in str(exc.value)
+    verdict = json.loads((tmp_path / "verdict.json").read_text())
+    assert verdict["config"]["agree"] is False
+    assert verdict["release_time"]["right"] == pytest.approx(0.7)
 
 
 def _mcap_summary(path):

@@ -21,6 +21,7 @@ def test_stepped_run_equals_one_call(cfg, T_SR):
     dep.release("left")
     k = 0
     while dep.t < t_end - 1e-12:
+        assert not dep.terminated, dep.failure  # a failed run stops advancing: fail, never spin
         t_next = min((k + 1) * dt, t_end)
         if not released_right and t_next >= T_SR:
             dep.advance_to(T_SR)

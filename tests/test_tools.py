@@ -4,16 +4,17 @@ import csv
 import json
 
 import pytest
+from conftest import require
 
-pytest.importorskip("mcap_ros2")
-pytest.importorskip("marsdeploy_tools")
+require("mcap_ros2")
+require("marsdeploy_tools")
 
-from marsdeploy_ros import contract as C
-from marsdeploy_ros.mcap_recording import McapRos2Writer, qos_from_spec
-from marsdeploy_tools.recording import read_recording
-from mcap.writer import Writer
+from marsdeploy_ros import contract as C  # noqa: E402
+from marsdeploy_ros.mcap_recording import McapRos2Writer, qos_from_spec  # noqa: E402
+from marsdeploy_tools.recording import read_recording  # noqa: E402
+from mcap.writer import Writer  # noqa: E402
 
-from sim_core.cli import main
+from sim_core.cli import main  # noqa: E402
 
 
 @pytest.fixture(scope="module")

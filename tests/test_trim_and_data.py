@@ -1,4 +1,4 @@
-"""Trim reproduces the paper's deployed glide; the shipped table is what its generator makes."""
+"""The shipped tail area and table are what their generators make."""
 
 from pathlib import Path
 
@@ -7,17 +7,12 @@ import pytest
 
 import sim_core
 from sim_core.flat_plate import coefficients, table_text
-from sim_core.trim import size_horizontal_tail, trim
-
-
-def test_trim_matches_paper(cfg):
-    tr = trim(cfg)
-    assert tr.alpha_deg == pytest.approx(8.8, abs=0.05)
-    assert tr.airspeed == pytest.approx(65.0, abs=0.5)
-    assert -15 < tr.gamma_deg < -5  # a glide, descending
+from sim_core.trim import size_horizontal_tail
 
 
 def test_shipped_tail_area_is_the_sized_one(cfg):
+    """Data consistency: the shipped tail area is what the sizing rule gives (the trim's physics
+    is checked in test_hand_derivations.test_trim_is_an_equilibrium_glide)."""
     assert size_horizontal_tail(cfg) == pytest.approx(cfg.tail.horizontal.area_m2, abs=0.002)
 
 

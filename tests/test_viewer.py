@@ -1,8 +1,9 @@
 """Rerun: recordings saved headlessly and read back with the Rerun SDK."""
 
 import pytest
+from conftest import require
 
-rr = pytest.importorskip("rerun")
+rr = require("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from sim_core.cli import main  # noqa: E402

@@ -1,5 +1,8 @@
 # Parameters of the deployment graph (ros2 launch marsdeploy_ros deployment_launch.py, or
 # mars-deploy graph). Each node declares and validates these; see the README for all of them.
+# The deployment itself (F, T_SR, T_SL, dispersions, limits) is sim_core configuration: every
+# node reads it from the same config_file / overrides (mars-deploy graph passes one resolved
+# file), so it is not repeated here.
 simulator:
   ros__parameters:
     config_file: ""            # sim_core YAML ("" = shipped defaults)
@@ -9,8 +12,6 @@ simulator:
     startup_timeout: 30.0
 release_sequencer:
   ros__parameters:
-    T_SL: 0.0                  # s
-    T_SR: 1.0                  # s, the paper's design point
     fault: "none"              # none | both_at_once | never_right
 monitor:
   ros__parameters:

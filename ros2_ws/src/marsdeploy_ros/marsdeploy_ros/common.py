@@ -1,7 +1,9 @@
-"""Small shared pieces: parameter declaration with descriptors, time stamps, node entry points."""
+"""Small shared pieces: parameter declaration with descriptors, the one way every node loads the
+sim_core configuration, time stamps, node entry points."""
 
 from __future__ import annotations
 
+import json
 import math
 import signal
 import sys
@@ -12,8 +14,28 @@ from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from std_msgs.msg import String
+
+from sim_core import Config, ConfigError, load_config
+from sim_core.config import config_hash, parse_set
+
+from . import contract as C
 
 EXIT_BAD_PARAMETER = 2
+
+# Parameters every config-reading node declares: shorthands for one config key each (NaN: the
+# configuration's own value). They only add overrides, so a node given the same config_file and
+# overrides as the others runs the same configuration, and one given a shorthand of its own is
+# caught by the monitor's configuration check.
+CONFIG_SHORTHANDS = {
+    "F": "deployment.F",
+    "T_SL": "deployment.T_SL",
+    "T_SR": "deployment.T_SR",
+    "initial_speed_mps": "initial.speed_mps",
+    "gust_mps": "gust.speed_mps",
+    "initial_pitch_deg": "initial.pitch_deg",
+    "initial_height_m": "initial.height_m",
+}
 
 
 class ParameterError(ValueError):
@@ -44,6 +66,33 @@ def declare(node: Node, name: str, default, description: str, low: float | None 
                                       or (high is not None and value > high)):  # fmt: skip
             raise ParameterError(f"parameter '{name}' must lie in [{low}, {high}], got {value}")
     return value
+
+
+def declare_config(node: Node) -> Config:
+    """Declare ``config_file``, ``overrides`` and the shorthands, and load the configuration
+    (defaults, then the file, then the overrides, then the shorthands). A bad value raises
+    ParameterError naming the key."""
+    config_file = declare(node, "config_file", "", "sim_core YAML config ('' = shipped defaults)")
+    overrides = declare(node, "overrides", [""], "config overrides, 'section.key=value' each")
+    short = {p: declare(node, p, math.nan, f"shorthand for overrides {key}=... (NaN: config)")
+             for p, key in CONFIG_SHORTHANDS.items()}  # fmt: skip
+    try:
+        over = parse_set([o for o in overrides if o])
+        for p, key in CONFIG_SHORTHANDS.items():
+            if not math.isnan(short[p]):
+                over[key] = short[p]
+        return load_config(config_file or None, over)
+    except ConfigError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def announce_config(node: Node, cfg: Config):
+    """Publish, once and latched, which configuration this node runs (topic NODE_CONFIG)."""
+    pub = node.create_publisher(String, C.NODE_CONFIG, C.EVENT_LOG)
+    d = cfg.deployment
+    pub.publish(String(data=json.dumps({"node": node.get_name(), "config_hash": config_hash(cfg),
+                                        "F": d.F, "T_SL": d.T_SL, "T_SR": d.T_SR})))  # fmt: skip
+    return pub
 
 
 def stamp(t: float) -> Time:

@@ -27,6 +27,8 @@ FSW_HEARTBEAT = "/deployment/fsw_heartbeat"  # lockstep: stamp = the sim time of
 # next possible action (the simulator publishes no /clock beyond it before a newer heartbeat);
 # frame_id = comma-separated wings commanded so far
 EVENTS = "/deployment/events"
+NODE_CONFIG = "/deployment/node_config"  # each node, once at start: JSON {"node", "config_hash",
+# "F", "T_SL", "T_SR"} of the configuration it loaded (the monitor checks that they agree)
 VERDICT = "/deployment/verdict"
 DIAGNOSTICS = "/diagnostics"
 
@@ -71,6 +73,7 @@ TOPIC_SPECS = (
     + [(RELEASE_APPLIED[w], "std_msgs/msg/Header", "LATCHED") for w in WINGS]
     + [(FSW_HEARTBEAT, "std_msgs/msg/Header", "STREAM")]
     + [(EVENTS, "std_msgs/msg/String", "EVENT_LOG"), (VERDICT, "std_msgs/msg/String", "LATCHED")]
+    + [(NODE_CONFIG, "std_msgs/msg/String", "EVENT_LOG")]
     + [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "STREAM")]
 )  # fmt: skip
 
@@ -108,6 +111,6 @@ def topic_table() -> list:
 # which topics each node of the shipped graph subscribes to (the simulator waits for them)
 SUBSCRIBES = {
     "release_sequencer": [CLOCK],
-    "monitor": [LOADS, EVENTS, *RELEASE_APPLIED.values()],
+    "monitor": [LOADS, EVENTS, NODE_CONFIG, *RELEASE_APPLIED.values()],
     "recorder": [t for t, _, _ in TOPIC_SPECS],
 }

@@ -113,6 +113,24 @@ class Graph:
         return "\n".join(text[-lines:])
 
 
+class GraphError(RuntimeError):
+    """The graph produced no verdict, or its nodes did not all run the requested configuration."""
+
+
+def resolve_config(config: str | None = None, overrides: list[str] | None = None,
+                   F: float | None = None, T_SR: float | None = None,
+                   T_SL: float | None = None):  # fmt: skip
+    """The one configuration of a graph run: defaults, the file, the overrides, then the
+    shorthands F / T_SR / T_SL (each only an override of its deployment.* key)."""
+    from sim_core.config import load_config, parse_set
+
+    over = parse_set([o for o in (overrides or []) if o])
+    for key, value in (("deployment.F", F), ("deployment.T_SR", T_SR), ("deployment.T_SL", T_SL)):
+        if value is not None:
+            over[key] = float(value)
+    return load_config(config, over)
+
+
 def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | None = None,
               record: str | None = None, rtf: float = 0.0, config: str | None = None,
               overrides: list[str] | None = None, fault: str = "none",
@@ -120,30 +138,33 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
               log_dir: str | None = None, extra: dict | None = None) -> dict:  # fmt: skip
     """Run one deployment through the graph; returns the monitor's verdict (plus run details).
 
-    Raises RuntimeError if the graph did not produce a verdict in time.
+    The configuration is resolved once here (:func:`resolve_config`), written whole to
+    ``config.yaml`` in the log directory, and that one file is every node's ``config_file``. The
+    nodes report the hash of what they loaded; the run fails (GraphError) if any differs from the
+    resolved configuration's, or if the graph produced no verdict in time.
     """
-    overrides = [o for o in (overrides or []) if o]
+    from sim_core.config import config_hash, resolved_yaml
+    from sim_core.fileio import atomic_write_text
+
+    cfg = resolve_config(config, overrides, F, T_SR, T_SL)
+    expected_hash = config_hash(cfg)
     log_path = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-graph-"))
     log_path.mkdir(parents=True, exist_ok=True)
+    config_file = log_path / "config.yaml"
+    atomic_write_text(config_file, "# the resolved configuration of this graph run (every key)\n"
+                      + resolved_yaml(cfg))  # fmt: skip
     verdict_file = log_path / "verdict.json"
     if verdict_file.exists():
         verdict_file.unlink()
-    common = {"config_file": str(Path(config).resolve()) if config else ""}
-    sim = {**common, "real_time_factor": float(rtf), "overrides": overrides or [""]}
-    if F is not None:
-        sim["F"] = float(F)
+    common = {"config_file": str(config_file)}
+    sim = {**common, "real_time_factor": float(rtf)}
     if rate_hz is not None:
         sim["rate_hz"] = float(rate_hz)
     seq = {**common, "fault": fault}
-    if T_SR is not None:
-        seq["T_SR"] = float(T_SR)
-    if T_SL is not None:
-        seq["T_SL"] = float(T_SL)
     wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
     sim["wait_for"] = wait_for
     mon = {
         **common,
-        "overrides": overrides or [""],
         "verdict_file": str(verdict_file),
         "wait_for_subscribers": 1 if record else 0,
     }
@@ -160,7 +181,7 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
         if code is None or not verdict_file.exists():
             bad = graph.failed()
             logs = "".join(f"\n--- {n} log:\n{graph.tail(n)}" for n in (bad or graph.procs))
-            raise RuntimeError(f"no verdict within {timeout:g} s (nodes that failed: {bad}){logs}")
+            raise GraphError(f"no verdict within {timeout:g} s (nodes that failed: {bad}){logs}")
         if record:
             if graph.wait("recorder", 30.0) is None:
                 graph.stop("recorder")
@@ -171,7 +192,17 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
     verdict["graph"] = {"domain_id": int(env["ROS_DOMAIN_ID"]), "logs": str(log_path),
                         "recording": str(Path(record).resolve()) if record else None,
                         "wall_time": time.monotonic() - t0,
-                        "exit_codes": {n: p.returncode for n, p in graph.procs.items()}}  # fmt: skip
+                        "exit_codes": {n: p.returncode for n, p in graph.procs.items()},
+                        "config_file": str(config_file), "config_hash": expected_hash}  # fmt: skip
+    check = verdict.get("config") or {}
+    confirmed = check.get("confirmed", {})
+    wrong = [f"{n} ran configuration {confirmed.get(n)}" for n in ("simulator", "release_sequencer",
+             "monitor") if confirmed.get(n) != expected_hash]  # fmt: skip
+    if wrong or not check.get("agree"):
+        detail = "; ".join(wrong + check.get("problems", []))
+        raise GraphError(f"the nodes did not all run the requested configuration {expected_hash} "
+                         f"({detail}); the verdict is not of the scenario asked for. Logs and the "
+                         f"verdict: {log_path}")  # fmt: skip
     return verdict
 
 
@@ -179,13 +210,16 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
 def register(sub: argparse._SubParsersAction):
     p = sub.add_parser("graph", help="run a deployment through the ROS 2 node graph",
                        description=__doc__.split("\n")[0])  # fmt: skip
-    p.add_argument("--F", type=float, default=None, help="deployment torque scale (config default)")
-    p.add_argument("--t-sr", dest="T_SR", type=float, default=None, help="right-wing delay, s")
+    p.add_argument("--F", type=float, default=None,
+                   help="shorthand for --set deployment.F=...")  # fmt: skip
+    p.add_argument("--t-sr", dest="T_SR", type=float, default=None,
+                   help="shorthand for --set deployment.T_SR=... (s)")  # fmt: skip
     p.add_argument("--record", metavar="FILE", help="record every topic to this MCAP file")
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
-    p.add_argument("--config", metavar="FILE")
+    p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
     p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="SECTION.KEY=VALUE")  # fmt: skip
+                   metavar="SECTION.KEY=VALUE",
+                   help="override one config value (repeatable); every node gets the same")  # fmt: skip
     p.add_argument("--fault", default="none", choices=["none", "both_at_once", "never_right"],
                    help="fault injected into the release sequencer")  # fmt: skip
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
@@ -196,25 +230,24 @@ def register(sub: argparse._SubParsersAction):
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    from sim_core.config import ConfigError, load_config, parse_set
+    from sim_core.config import ConfigError
 
     if args.rtf < 0:
         raise ConfigError(f"--rtf must be >= 0, got {args.rtf}")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
-    over = parse_set(args.overrides)
-    if args.F is not None:
-        over["deployment.F"] = args.F
-    if args.T_SR is not None:
-        over["deployment.T_SR"] = args.T_SR
-    load_config(args.config, over)  # validate before starting anything
+    resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2 now
     if args.record:
         rec = Path(args.record)
         if not rec.parent.exists():
             raise ConfigError(f"--record: directory '{rec.parent}' does not exist")
-    v = run_graph(F=args.F, T_SR=args.T_SR, record=args.record, rtf=args.rtf, config=args.config,
-                  overrides=args.overrides, fault=args.fault, domain_id=args.domain_id,
-                  timeout=args.timeout, log_dir=args.logs)  # fmt: skip
+    try:
+        v = run_graph(F=args.F, T_SR=args.T_SR, record=args.record, rtf=args.rtf,
+                      config=args.config, overrides=args.overrides, fault=args.fault,
+                      domain_id=args.domain_id, timeout=args.timeout, log_dir=args.logs)  # fmt: skip
+    except GraphError as exc:
+        print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
+        return 1
     if args.json:
         print(json.dumps(v, indent=2))
         return 0
@@ -228,7 +261,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
           f"{m.get('wing_bending', float('nan')):+.3f} N m; released right {rt.get('right')}, "
           f"left {rt.get('left')}; locked right {lt.get('right')}, left {lt.get('left')}")  # fmt: skip
     g = v["graph"]
-    print(f"graph: domain {g['domain_id']}, {g['wall_time']:.1f} s wall, logs in {g['logs']}")
+    print(f"graph: domain {g['domain_id']}, {g['wall_time']:.1f} s wall, logs in {g['logs']}; "
+          f"every node ran configuration {g['config_hash']} ({g['config_file']})")  # fmt: skip
     if g["recording"]:
         print(f"recording: {g['recording']}")
     return 0

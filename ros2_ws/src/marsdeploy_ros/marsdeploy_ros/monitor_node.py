@@ -20,13 +20,20 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from sim_core import ConfigError, load_config
-from sim_core.config import parse_set
+from sim_core.config import config_hash
 from sim_core.evaluation import evaluate_series, live_margins
 from sim_core.fileio import atomic_write_text
 
 from . import contract as C
-from .common import ParameterError, declare, run_node, seconds, stamp
+from .common import (
+    ParameterError,
+    announce_config,
+    declare,
+    declare_config,
+    run_node,
+    seconds,
+    stamp,
+)
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")
@@ -35,8 +42,7 @@ REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")
 class Monitor(Node):
     def __init__(self) -> None:
         super().__init__("monitor")
-        config_file = declare(self, "config_file", "", "sim_core YAML config (limits)")
-        overrides = declare(self, "overrides", [""], "config overrides, 'section.key=value' each")
+        self.cfg = declare_config(self)  # the limits (Table 2) and the evaluation
         self.stall_timeout = declare(self, "stall_timeout", 2.0,
                                      "s of wall time without data before the simulator counts as "
                                      "stalled", 0.01, 3600.0)  # fmt: skip
@@ -56,11 +62,11 @@ class Monitor(Node):
                                        0.0, 3600.0)  # fmt: skip
         if self.every < 1:
             raise ParameterError(f"parameter 'diagnostics_every' must be >= 1, got {self.every}")
-        try:
-            self.cfg = load_config(config_file or None, parse_set([o for o in overrides if o]))
-        except ConfigError as exc:
-            raise ParameterError(str(exc)) from None
+        self.confirm_nodes = declare(self, "confirm_nodes", ["simulator", "release_sequencer"],
+                                     "nodes that must report running this monitor's configuration")  # fmt: skip
         self.limits = self.cfg.limits
+        self.config_hash = config_hash(self.cfg)
+        self.node_configs: dict[str, dict] = {}  # node -> its NODE_CONFIG report
         self.t: list[float] = []
         self.series: dict[str, list[float]] = {}
         self.lock_time: dict[str, float | None] = {"right": None, "left": None}
@@ -88,6 +94,8 @@ class Monitor(Node):
             time.sleep(0.02)
         self.create_subscription(JointState, C.LOADS, self.on_loads, C.STREAM)
         self.create_subscription(String, C.EVENTS, self.on_event, C.EVENT_LOG)
+        self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, C.EVENT_LOG)
+        self.pub_config = announce_config(self, self.cfg)
         for w in C.WINGS:
             self.create_subscription(Header, C.RELEASE_APPLIED[w],
                                      lambda m, w=w: self.release_time.__setitem__(w, seconds(m.stamp)),
@@ -132,13 +140,43 @@ class Monitor(Node):
             self.finished_wall = time.monotonic()
             self.maybe_verdict()
 
+    def on_node_config(self, msg: String) -> None:
+        d = json.loads(msg.data)
+        if d.get("node") == self.get_name():
+            return
+        self.node_configs[d.get("node", "?")] = d
+        if d.get("config_hash") != self.config_hash:
+            self.get_logger().error(f"node '{d.get('node')}' runs configuration "
+                                    f"{d.get('config_hash')}, the monitor {self.config_hash}")  # fmt: skip
+        self.maybe_verdict()
+
+    def config_check(self) -> dict:
+        """Which configuration each node reported, and whether they all run the monitor's."""
+        confirmed = {n: d.get("config_hash") for n, d in sorted(self.node_configs.items())}
+        confirmed[self.get_name()] = self.config_hash
+        missing = [n for n in self.confirm_nodes if n not in confirmed]
+        differ = [n for n, h in confirmed.items() if h != self.config_hash]
+        problems = [f"node '{n}' runs configuration {confirmed[n]} "
+                    f"(T_SR {self.node_configs[n].get('T_SR')} s, F {self.node_configs[n].get('F')}), "
+                    f"not {self.config_hash} (T_SR {self.cfg.deployment.T_SR} s, F "
+                    f"{self.cfg.deployment.F})" for n in differ]  # fmt: skip
+        problems += [f"node '{n}' never reported its configuration" for n in missing]
+        return {
+            "hash": self.config_hash,
+            "confirmed": confirmed,
+            "agree": not problems,
+            "problems": problems,
+        }
+
     def maybe_verdict(self, force: bool = False) -> None:
         """The verdict, once every loads sample the simulator says it published is in (topics
-        are not ordered against each other), or after ``verdict_timeout`` without them."""
+        are not ordered against each other) and every node in ``confirm_nodes`` has reported its
+        configuration, or after ``verdict_timeout`` without them."""
         if self.finished is None or self.done:
             return
         expected = self.finished.get("published", {}).get(C.LOADS, 0)
-        if len(self.t) >= expected or force:
+        unconfirmed = [n for n in self.confirm_nodes if n not in self.node_configs]
+        if (len(self.t) >= expected and not unconfirmed) or force:
             if len(self.t) < expected:
                 self.get_logger().warn(f"verdict from {len(self.t)} of {expected} samples")
             self.publish_verdict()
@@ -177,6 +215,12 @@ class Monitor(Node):
                 message="locked" if lt is not None else (
                     "released" if self.release_time[w] is not None else "folded"),
                 values=[KeyValue(key="lock_time", value="" if lt is None else f"{lt:.6f}")]))  # fmt: skip
+        cc = self.config_check()
+        if cc["problems"] and (self.finished is not None or any(
+                h != self.config_hash for h in cc["confirmed"].values())):  # fmt: skip
+            arr.status.append(DiagnosticStatus(level=ERROR, name="deployment/config",
+                                               hardware_id="marsdeploy",
+                                               message="; ".join(cc["problems"])))  # fmt: skip
         if self.failure:
             arr.status.append(DiagnosticStatus(level=ERROR, name="deployment/failure",
                                                hardware_id="marsdeploy", message=self.failure))  # fmt: skip
@@ -201,7 +245,12 @@ class Monitor(Node):
 
     def verdict(self) -> dict:
         if not self.t:
-            return {"status": "failure", "failure_reason": "no data received", "margins": {}}
+            return {
+                "status": "failure",
+                "failure_reason": "no data received",
+                "margins": {},
+                "config": self.config_check(),
+            }
         t_end = self.finished["t"] if self.finished else self.t[-1]
         ev = evaluate_series(self.t, self.series, self.limits, self.lock_time, t_end, self.failure)
         d = ev.to_dict()
@@ -209,7 +258,8 @@ class Monitor(Node):
                   "F": (self.finished or {}).get("F"),
                   "published": (self.finished or {}).get("published", {}),
                   "diagnostics_published": self.diag_count,
-                  "wall_time": (self.finished or {}).get("wall_time")})  # fmt: skip
+                  "wall_time": (self.finished or {}).get("wall_time"),
+                  "config": self.config_check()})  # fmt: skip
         return d
 
     def publish_verdict(self) -> None:

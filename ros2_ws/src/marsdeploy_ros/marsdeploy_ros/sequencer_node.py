@@ -1,5 +1,7 @@
 """release_sequencer: the flight software under test. On sim time it releases the left wing at
-T_SL and the right wing at T_SR (one std_msgs/Header on /deployment/release/<wing> each).
+T_SL and the right wing at T_SR of its configuration (one std_msgs/Header on
+/deployment/release/<wing> each); the configuration comes in the same parameters as every node's
+(config_file, overrides, shorthands such as T_SR).
 
 ``fault`` injects the failures a monitor must catch: ``both_at_once`` releases both wings at
 T_SL, ``never_right`` never releases the right wing.
@@ -11,10 +13,16 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from sim_core import ConfigError, load_config
-
 from . import contract as C
-from .common import ParameterError, declare, run_node, seconds, stamp
+from .common import (
+    ParameterError,
+    announce_config,
+    declare,
+    declare_config,
+    run_node,
+    seconds,
+    stamp,
+)
 
 FAULTS = ("none", "both_at_once", "never_right")
 
@@ -22,13 +30,8 @@ FAULTS = ("none", "both_at_once", "never_right")
 class ReleaseSequencer(Node):
     def __init__(self) -> None:
         super().__init__("release_sequencer")
-        config_file = declare(self, "config_file", "", "sim_core YAML config for the defaults")
-        try:
-            d = load_config(config_file or None).deployment
-        except ConfigError as exc:
-            raise ParameterError(str(exc)) from None
-        self.T_SL = declare(self, "T_SL", d.T_SL, "s, left-wing release time", 0.0, 1e6)
-        self.T_SR = declare(self, "T_SR", d.T_SR, "s, right-wing release time", 0.0, 1e6)
+        self.cfg = declare_config(self)  # T_SL, T_SR: deployment.T_SL / T_SR of the config
+        self.T_SL, self.T_SR = self.cfg.deployment.T_SL, self.cfg.deployment.T_SR
         self.fault = declare(self, "fault", "none", f"fault injection: one of {', '.join(FAULTS)}")
         if self.fault not in FAULTS:
             raise ParameterError(f"parameter 'fault' must be one of {FAULTS}, got '{self.fault}'")
@@ -44,6 +47,7 @@ class ReleaseSequencer(Node):
         self.sent: set[str] = set()
         self.last_beat: tuple[float, str] | None = None
         self.create_subscription(Clock, C.CLOCK, self.on_clock, C.STREAM)
+        self.pub_config = announce_config(self, self.cfg)
 
     def on_clock(self, msg: Clock) -> None:
         t = seconds(msg.clock)

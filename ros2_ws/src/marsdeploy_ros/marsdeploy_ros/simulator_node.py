@@ -1,8 +1,11 @@
 """simulator: advances sim_core's stepping interface and publishes the deployment at a fixed rate.
 
-It owns sim time (/clock). Each wing stays folded until its release command arrives; a command
-takes effect at the first step boundary after it is received, and that sim time is published on
-/deployment/release_applied/<wing>. With real_time_factor 0 it runs as fast as it can.
+It owns sim time (/clock). Each wing stays folded until its release command arrives. In lockstep
+(the default) the simulator holds at each /clock until the flight software's grant, so a command
+issued on the /clock of time t takes effect at t, exactly as ``sim_core.simulate`` schedules it;
+free running, a command takes effect at the first step boundary after it is received. Either way
+that sim time is published on /deployment/release_applied/<wing>. With real_time_factor 0 it runs
+as fast as it can.
 """
 
 from __future__ import annotations
@@ -21,34 +24,21 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from sim_core import ConfigError, Deployment, build_model, load_config
-from sim_core.config import parse_set
+from sim_core import Deployment, build_model
+from sim_core.config import config_hash
 
 from . import contract as C
-from .common import ParameterError, declare, run_node, seconds, stamp
+from .common import announce_config, declare, declare_config, run_node, seconds, stamp
 from .convert import sample
-
-DISPERSION_PARAMETERS = {  # parameter -> config key (NaN keeps the config's value)
-    "initial_speed_mps": "initial.speed_mps",
-    "gust_mps": "gust.speed_mps",
-    "initial_pitch_deg": "initial.pitch_deg",
-    "initial_height_m": "initial.height_m",
-}
 
 
 class Simulator(Node):
     def __init__(self) -> None:
         super().__init__("simulator")
-        config_file = declare(
-            self, "config_file", "", "sim_core YAML config ('' = shipped defaults)"
-        )
-        overrides = declare(self, "overrides", [""], "config overrides, 'section.key=value' each")
-        F = declare(self, "F", math.nan, "deployment torque scale F (NaN = config)", 0.0, 100.0)
+        self.cfg = declare_config(self)
         self.rate = declare(self, "rate_hz", 200.0, "publish rate, Hz of sim time", 1.0, 10000.0)
         self.rtf = declare(self, "real_time_factor", 1.0, "1 = real time, 0 = as fast as possible",
                            0.0, 1000.0)  # fmt: skip
-        disp = {p: declare(self, p, math.nan, f"dispersion value for {k} (NaN = config)")
-                for p, k in DISPERSION_PARAMETERS.items()}  # fmt: skip
         self.end_time = declare(self, "end_time", math.nan,
                                 "s; end if a wing is still unreleased (NaN = config T_SR + 2 s)",
                                 0.0, 1e6)  # fmt: skip
@@ -60,16 +50,6 @@ class Simulator(Node):
                                 "after each /clock, wait for the flight software's heartbeat")  # fmt: skip
         self.lockstep_timeout = declare(self, "lockstep_timeout", 5.0,
                                         "s of wall time to wait for a heartbeat", 0.0, 3600.0)  # fmt: skip
-        try:
-            over = parse_set([o for o in overrides if o])
-            if not math.isnan(F):
-                over["deployment.F"] = F
-            for p, key in DISPERSION_PARAMETERS.items():
-                if not math.isnan(disp[p]):
-                    over[key] = disp[p]
-            self.cfg = load_config(config_file or None, over)
-        except ConfigError as exc:
-            raise ParameterError(str(exc)) from None
         if math.isnan(self.end_time):
             d = self.cfg.deployment
             self.end_time = max(d.T_SL, d.T_SR) + self.cfg.simulation.duration_after_last_release_s
@@ -87,6 +67,8 @@ class Simulator(Node):
         self.pub_applied = {w: self.create_publisher(Header, C.RELEASE_APPLIED[w], C.LATCHED)
                             for w in C.WINGS}  # fmt: skip
         self.pub_events = self.create_publisher(String, C.EVENTS, C.EVENT_LOG)
+        self.config_hash = config_hash(self.cfg)
+        self.pub_config = announce_config(self, self.cfg)
         self.pending: set[str] = set()
         self.lock = threading.Lock()
         self._stop = threading.Event()
@@ -235,8 +217,10 @@ class Simulator(Node):
         self.get_logger().info(
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
-        self.publish_event("started", 0.0, F=self.cfg.deployment.F, rate_hz=self.rate,
-                           real_time_factor=self.rtf, config=self.cfg.to_dict())  # fmt: skip
+        d = self.cfg.deployment
+        self.publish_event("started", 0.0, F=d.F, T_SL=d.T_SL, T_SR=d.T_SR, rate_hz=self.rate,
+                           real_time_factor=self.rtf, config_hash=self.config_hash,
+                           config=self.cfg.to_dict())  # fmt: skip
         wall0 = time.monotonic()
         k = 0
         while True:
@@ -245,6 +229,9 @@ class Simulator(Node):
             self.flush_events()
             if self.lockstep:
                 self.wait_heartbeat(self.dep.t)
+                # what the flight software commanded on this /clock takes effect at this time,
+                # as in sim_core.simulate (its grant carries the commanded wings)
+                self.apply_releases()
             t_end = self.end_time_now()
             if self.dep.terminated or self.dep.t >= t_end - 1e-12:
                 break
@@ -269,7 +256,7 @@ class Simulator(Node):
         msg = String(data=json.dumps({
             "t": self.dep.t, "kind": "finished", "wall_time": wall, "failure": self.dep.failure,
             "release_time": self.dep.release_time, "lock_time": self.dep.lock_time,
-            "published": counts, "F": self.cfg.deployment.F,
+            "published": counts, "F": self.cfg.deployment.F, "config_hash": self.config_hash,
         }))  # fmt: skip
         self.pub_events.publish(msg)
 

@@ -1,0 +1,253 @@
+"""Mutation check: plant known mistakes in sim_core, one at a time, and make sure a test fails.
+
+Each mutant below replaces one exact piece of text in a copy of the project (``sim_core``,
+``tests``, ``pyproject.toml`` in a temporary directory) and runs the fast physics and evaluation
+tests against that copy. A mutant that no test kills is a blind spot of the suite; the check fails
+naming every survivor. A mutant whose text is no longer in the source fails the check too (the
+list must follow the code). The unmutated copy runs first and must pass.
+
+Usage: ``python tools/mutation_check.py [--jobs N] [--only NAME ...] [--list]``; exit 0 when every
+mutant is killed, 1 when any survives or no longer applies, 2 for bad arguments.
+Every copy compiles the numba kernels afresh (about 10-15 s), so mutants run ``--jobs`` at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# The fast tests: the physics, the evaluation and the hand derivations; no ROS, no processes.
+FAST_TESTS = [
+    "tests/test_hand_derivations.py",
+    "tests/test_evaluation.py",
+    "tests/test_environment.py",
+    "tests/test_trim_and_data.py",
+    "tests/test_physics.py",
+    "tests/test_stepping.py",
+    "tests/test_pinocchio.py",
+    "tests/test_mujoco.py",
+]
+TIMEOUT_S = 600  # per mutant
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    path: str  # relative to the project root
+    old: str  # must occur exactly once
+    new: str
+    what: str
+
+
+MUTANTS = [
+    Mutant("load_factor_sign", "sim_core/dynamics.py",
+           "aux[L.A_LOAD_FACTOR] = -f_on_A[2] / (mass[0] * g)",
+           "aux[L.A_LOAD_FACTOR] = f_on_A[2] / (mass[0] * g)",
+           "the accelerometer load factor with its sign flipped"),
+    Mutant("load_factor_mass", "sim_core/dynamics.py",
+           "aux[L.A_LOAD_FACTOR] = -f_on_A[2] / (mass[0] * g)",
+           "aux[L.A_LOAD_FACTOR] = -f_on_A[2] / (1.1 * mass[0] * g)",
+           "the accelerometer load factor divided by 1.1 m_A g"),
+    Mutant("load_factor_aero_sign", "sim_core/dynamics.py",
+           "aux[L.A_LOAD_FACTOR_AERO] = -F_aero_total[2] / (m_total * g)",
+           "aux[L.A_LOAD_FACTOR_AERO] = F_aero_total[2] / (m_total * g)",
+           "the aerodynamic load factor with its sign flipped"),
+    Mutant("F_ZAw_sign", "sim_core/dynamics.py",
+           "F_zaw = -vec.dot(f, zp)", "F_zaw = vec.dot(f, zp)",
+           "F_ZAw of Eq. (15) downward instead of upward"),
+    Mutant("hinge_moment_sign", "sim_core/dynamics.py",
+           "M_h[j] = th_h[0]", "M_h[j] = -th_h[0]",
+           "both hinge reaction moments with the opposite sign convention"),
+    Mutant("eq15_factor", "sim_core/dynamics.py",
+           "bend = F_zaw * P[L.P_B_A] / 8.0", "bend = F_zaw * P[L.P_B_A] / 4.0",
+           "Eq. (15) with b_A / 4 instead of b_A / 8"),
+    Mutant("eq15_hinge_term_sign", "sim_core/dynamics.py",
+           "math.copysign(min(abs(M_h[0]), abs(M_h[1])), M_h[0])",
+           "math.copysign(min(abs(M_h[0]), abs(M_h[1])), M_h[1])",
+           "Eq. (15)'s hinge term signed by M_hinge_C instead of M_hinge_B"),
+    Mutant("eq1_factor", "sim_core/model.py",
+           "S_out * g.span_outer_m * cfg.aero.C_L_W_max / 2.0",
+           "S_out * g.span_outer_m * cfg.aero.C_L_W_max / 1.0",
+           "Eq. (1) without its factor 1/2"),
+    Mutant("spring_torque", "sim_core/model.py",
+           "P[o + L.H_T_DEPLOY] = Td", "P[o + L.H_T_DEPLOY] = 1.1 * Td",
+           "the spring torque 10 % above F T_aero"),
+    Mutant("tail_incidence_sign", "sim_core/model.py",
+           "i_t = math.radians(ht.incidence_deg)", "i_t = -math.radians(ht.incidence_deg)",
+           "the horizontal-tail incidence leading edge up"),
+    Mutant("eq14_factor", "sim_core/evaluation.py",
+           "n_limit * m_total * g * b_out**2 / (2.0 * b)",
+           "n_limit * m_total * g * b_out**2 / (3.0 * b)",
+           "Eq. (14) with 3 b in the denominator"),
+    Mutant("evaluated_hinge_sign", "sim_core/evaluation.py",
+           "np.maximum(M_hinge_B, -np.asarray(M_hinge_C))",
+           "np.maximum(M_hinge_B, np.asarray(M_hinge_C))",
+           "the evaluated hinge moment ignoring the left hinge's sign (Sec. 5.2)"),
+    Mutant("eq13_lower", "sim_core/evaluation.py",
+           "parts.append(peak(t, values, -1.0) - low)", "parts.append(low - peak(t, values, -1.0))",
+           "Eq. (13)'s lower margin reversed"),
+    Mutant("gust_sign", "sim_core/environment.py",
+           "np.array([0.0, -float(speed_mps), 0.0])", "np.array([0.0, float(speed_mps), 0.0])",
+           "the gust from the left-wing side"),
+    Mutant("gust_amplitude", "sim_core/environment.py",
+           "np.array([0.0, -float(speed_mps), 0.0])",
+           "np.array([0.0, -1.1 * float(speed_mps), 0.0])",
+           "the gust 10 % stronger than configured"),
+    Mutant("atmosphere_kelvin", "sim_core/environment.py",
+           "T_k = T_c + 273.1", "T_k = T_c + 263.1",
+           "the atmosphere fit's Kelvin offset off by 10 K"),
+    Mutant("gravity_law", "sim_core/environment.py",
+           "return P[P_G0] * (r / (r + h)) ** 2", "return P[P_G0] * (r / (r + h))",
+           "gravity falling off as 1/r instead of 1/r^2"),
+    Mutant("limit_bending_max", "sim_core/data/defaults.yaml",
+           "bending_max_Nm: 26.0", "bending_max_Nm: 20.0",
+           "the upper bending limit 20 instead of 26 N m"),
+    Mutant("limit_load_factor", "sim_core/data/defaults.yaml",
+           "load_factor_max: 5.0", "load_factor_max: 6.0",
+           "the upper load-factor limit 6 instead of 5"),
+    Mutant("limit_load_factor_min", "sim_core/data/defaults.yaml",
+           "load_factor_min: -3.0", "load_factor_min: -4.0",
+           "the lower load-factor limit -4 instead of -3"),
+    Mutant("limit_hinge", "sim_core/data/defaults.yaml",
+           "hinge_moment_max_Nm: 18.0", "hinge_moment_max_Nm: 20.0",
+           "the hinge-moment limit 20 instead of 18 N m"),
+    Mutant("mass_A", "sim_core/data/defaults.yaml",
+           "mass_kg: 4.3 ", "mass_kg: 4.73 ", "body A 10 % heavier"),
+    Mutant("mass_wing", "sim_core/data/defaults.yaml",
+           "mass_kg: 0.16\n    cg_m: [0.2, 0.80", "mass_kg: 0.176\n    cg_m: [0.2, 0.80",
+           "the right wing 10 % heavier"),
+    Mutant("hinge_line", "sim_core/data/defaults.yaml",
+           "right_y_m: 0.40 ", "right_y_m: 0.44 ", "the right hinge line 4 cm outboard"),
+    Mutant("inertia_xz_sign", "sim_core/data/defaults.yaml",
+           "xz: -0.088 ", "xz: 0.088 ", "Table 3's I_XZ with the opposite sign"),
+    Mutant("tail_area", "sim_core/data/defaults.yaml",
+           "area_m2: 0.233 ", "area_m2: 0.256 ", "the horizontal tail 10 % larger"),
+    Mutant("atmosphere_pressure", "sim_core/data/defaults.yaml",
+           "p0_kPa: 0.699", "p0_kPa: 0.769", "the surface pressure 10 % high"),
+]  # fmt: skip
+
+
+def copy_project(dest: Path) -> None:
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache")
+    shutil.copytree(ROOT / "sim_core", dest / "sim_core", ignore=ignore)
+    shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
+    shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
+
+
+def apply(m: Mutant, dest: Path) -> None:
+    p = dest / m.path
+    text = p.read_text()
+    n = text.count(m.old)
+    if n != 1:
+        raise LookupError(f"mutant {m.name}: expected the text once in {m.path}, found {n}")
+    p.write_text(text.replace(m.old, m.new))
+
+
+def run_tests(dest: Path) -> tuple[bool, str, float]:
+    """Run the fast tests in a copy; (passed, first failing test or '', wall s)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(dest)
+    env["NUMBA_CACHE_DIR"] = str(dest / ".numba_cache")  # compiled from the copy's own source
+    env.pop("PYTEST_ADDOPTS", None)
+    tests = [t for t in FAST_TESTS if (dest / t).exists()]
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-rf", "-p", "no:cacheprovider",
+           "-o", "addopts=", *tests]  # fmt: skip
+    t0 = time.monotonic()
+    try:
+        out = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True,
+                             timeout=TIMEOUT_S)  # fmt: skip
+    except subprocess.TimeoutExpired:
+        return False, f"timeout after {TIMEOUT_S} s", time.monotonic() - t0
+    wall = time.monotonic() - t0
+    if out.returncode == 0:
+        return True, "", wall
+    failed = re.findall(r"^FAILED (\S+)", out.stdout, re.M)
+    errors = re.findall(r"^ERROR (\S+)", out.stdout, re.M)
+    tail = (out.stdout.strip().splitlines() or ["(no output)"])[-1]
+    return False, (failed or errors or [tail])[0], wall
+
+
+def check_import_location(dest: Path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(dest), NUMBA_CACHE_DIR=str(dest / ".numba_cache"))
+    out = subprocess.run([sys.executable, "-c", "import sim_core; print(sim_core.__file__)"],
+                         cwd=dest, env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+    where = Path(out.stdout.strip()).resolve()
+    if dest.resolve() not in where.parents:
+        raise RuntimeError(f"the copy's tests import sim_core from {where}, not from {dest}")
+
+
+def run_one(m: Mutant | None, work: Path) -> tuple[str, bool, str, float]:
+    name = m.name if m else "(unmutated)"
+    dest = Path(tempfile.mkdtemp(prefix=f"mutant-{name.strip('()')}-", dir=work))
+    try:
+        copy_project(dest)
+        if m is None:
+            check_import_location(dest)
+        else:
+            apply(m, dest)
+        passed, why, wall = run_tests(dest)
+        return name, passed, why, wall
+    except LookupError as exc:
+        return name, True, f"NO LONGER APPLIES: {exc}", 0.0
+    finally:
+        shutil.rmtree(dest, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 2, help="mutants at a time")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="run only these mutants")
+    p.add_argument("--list", action="store_true", help="list the mutants and exit")
+    args = p.parse_args(argv)
+    if args.list:
+        for m in MUTANTS:
+            print(f"{m.name:24s} {m.path:28s} {m.what}")
+        return 0
+    names = {m.name for m in MUTANTS}
+    unknown = sorted(set(args.only or []) - names)
+    if unknown or args.jobs < 1:
+        print(f"mutation_check: unknown mutant(s) {unknown}" if unknown else
+              "mutation_check: --jobs must be >= 1", file=sys.stderr)  # fmt: skip
+        return 2
+    chosen = [m for m in MUTANTS if not args.only or m.name in args.only]
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="marsdeploy-mutation-") as tmp:
+        work = Path(tmp)
+        name, passed, why, wall = run_one(None, work)
+        print(f"{name:24s} {'passes' if passed else 'FAILS'} ({wall:.1f} s) {why}", flush=True)
+        if not passed:
+            print("mutation_check: the unmutated project fails its fast tests", file=sys.stderr)
+            return 1
+        survivors, stale = [], []
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            for name, passed, why, wall in pool.map(lambda m: run_one(m, work), chosen):
+                if why.startswith("NO LONGER APPLIES"):
+                    stale.append(name)
+                    print(f"{name:24s} {why}", flush=True)
+                elif passed:
+                    survivors.append(name)
+                    print(f"{name:24s} SURVIVED ({wall:.1f} s)", flush=True)
+                else:
+                    print(f"{name:24s} killed by {why} ({wall:.1f} s)", flush=True)
+    total = time.monotonic() - t0
+    killed = len(chosen) - len(survivors) - len(stale)
+    print(f"{killed} of {len(chosen)} mutants killed in {total:.0f} s")
+    if survivors or stale:
+        print("mutation_check: survived: " + ", ".join(survivors + stale), file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
