@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test pytest mutation lint bench clean
+.PHONY: demo test pytest mutation lint bench results clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -45,6 +45,13 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_grid.py
 	$(BIN)/python benchmarks/bench_graph.py
 	$(BIN)/python benchmarks/bench_view.py
+	$(BIN)/python tools/docs_results.py --write
+
+# the model's quoted results and the paper comparison (a few minutes), then the docs' tables
+results: $(STAMP)
+	$(BIN)/python tools/model_results.py
+	$(BIN)/python tools/paper_comparison.py
+	$(BIN)/python tools/docs_results.py --write
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

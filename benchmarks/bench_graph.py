@@ -1,14 +1,16 @@
-"""Benchmark: the ROS 2 graph (loopback DDS), medians over repeats.
+"""Benchmark: the ROS 2 graph (loopback DDS) as a user waits for it, medians over repeats.
 
-* real-time factor 1: achieved /clock rate and its period jitter (p50 / p99 of |period - 5 ms|),
-  from the recorder's receive times in the MCAP file;
-* real-time factor 0: the real-time multiple (3 s of sim time / simulator wall time) with the
-  release sequencer in the loop: simulator + sequencer; + monitor; + monitor and recorder;
-* MCAP write throughput of the recorder's writer (serialized Odometry messages, offline).
+* a whole scenario: ``mars-deploy graph --rtf 0`` from process start until it returns (every node
+  stopped, the verdict printed), with and without ``--record`` (then until the MCAP is closed);
+* the node work alone: the simulator's stepping loop (its wall time from t = 0 to the end, in the
+  verdict), as a real-time multiple of the 3 s simulated;
+* real-time factor 1: the achieved /clock rate and its period jitter (|period - 5 ms|, p50 / p99)
+  from the recorder's receive times;
+* the recorder's MCAP writer alone (serialized Odometry messages, offline).
 
-    python benchmarks/bench_graph.py [--repeat 3]
+    python benchmarks/bench_graph.py [--repeat 5]
 
-Prints Markdown and writes benchmarks/results_graph.json.
+Writes benchmarks/results_graph.json.
 """
 
 from __future__ import annotations
@@ -23,25 +25,20 @@ import time
 from pathlib import Path
 
 import numpy as np
+from results_io import write_results
+
+SIM_TIME_S = 3.0  # T_SR + 2 s at the design point
 
 
-def sim_and_sequencer(domain: int, log_dir: Path) -> float:
-    """Simulator + sequencer only, real-time factor 0; returns the simulator's wall time (s)."""
-    from marsdeploy_ros.graph import dds_environment
-
-    env = dds_environment(domain)
-    seq = subprocess.Popen([sys.executable, "-m", "marsdeploy_ros.sequencer_node"], env=env,
-                           stdout=open(log_dir / "seq.log", "w"), stderr=subprocess.STDOUT)  # fmt: skip
-    try:
-        out = subprocess.run(
-            [sys.executable, "-m", "marsdeploy_ros.simulator_node", "--ros-args", "-p",
-             "real_time_factor:=0.0", "-p", "wait_for:=['release_sequencer']"],
-            env=env, capture_output=True, text=True, timeout=300, check=True)  # fmt: skip
-    finally:
-        seq.terminate()
-        seq.wait(10)
-    line = next(x for x in (out.stdout + out.stderr).splitlines() if "finished at" in x)
-    return float(line.split(" in ")[1].split(" s wall")[0])
+def scenario(domain: int, work: Path, record: bool) -> tuple[float, dict]:
+    """One ``mars-deploy graph`` as a user types it; (wall s from start to exit, verdict)."""
+    cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json",
+           "--domain-id", str(domain), "--logs", str(work / f"logs{domain}")]  # fmt: skip
+    if record:
+        cmd += ["--record", str(work / f"run{domain}.mcap")]
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
+    return time.perf_counter() - t0, json.loads(out.stdout)
 
 
 def clock_periods(path: Path) -> np.ndarray:
@@ -74,48 +71,42 @@ def main() -> int:
     from marsdeploy_ros.graph import run_graph
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    res: dict = {"repeat": args.repeat}
+    res: dict = {"repeat": args.repeat, "sim_time_s": SIM_TIME_S}
     dom = 150
     with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        walls = {"sim+sequencer": [], "+monitor": [], "+monitor+recorder": []}
-        for k in range(args.repeat):
-            dom += 3
-            walls["sim+sequencer"].append(sim_and_sequencer(dom, d))
-            walls["+monitor"].append(
-                run_graph(rtf=0.0, domain_id=dom + 1, log_dir=str(d / f"a{k}"))["wall_time"]
-            )
-            walls["+monitor+recorder"].append(run_graph(rtf=0.0, domain_id=dom + 2, record=str(d / f"r{k}.mcap"),
-                                                        log_dir=str(d / f"b{k}"))["wall_time"])  # fmt: skip
-        res["rtf0_wall_s"] = {k: statistics.median(v) for k, v in walls.items()}
-        res["rtf0_multiple"] = {k: 3.0 / v for k, v in res["rtf0_wall_s"].items()}
-        v = run_graph(rtf=1.0, domain_id=dom + 10, record=str(d / "rt.mcap"), log_dir=str(d / "rt"))
-        p = clock_periods(d / "rt.mcap")
+        work = Path(d)
+        scenario(dom, work, record=False)  # warm-up: caches, first DDS start
+        rows: dict[str, list] = {"scenario_s": [], "scenario_recorded_s": [], "node_work_s": [],
+                                 "node_work_recorded_s": []}  # fmt: skip
+        for _ in range(args.repeat):
+            dom += 2
+            wall, v = scenario(dom, work, record=False)
+            rows["scenario_s"].append(wall)
+            rows["node_work_s"].append(v["wall_time"])
+            wall, v = scenario(dom + 1, work, record=True)
+            rows["scenario_recorded_s"].append(wall)
+            rows["node_work_recorded_s"].append(v["wall_time"])
+        med = {k: statistics.median(v) for k, v in rows.items()}
+        res.update(med)
+        res["node_work_rtf"] = SIM_TIME_S / med["node_work_s"]
+        res["node_work_recorded_rtf"] = SIM_TIME_S / med["node_work_recorded_s"]
+        res["scenario_rtf"] = SIM_TIME_S / med["scenario_s"]
+        res["scenario_recorded_rtf"] = SIM_TIME_S / med["scenario_recorded_s"]
+        v = run_graph(rtf=1.0, domain_id=dom + 10, record=str(work / "rt.mcap"),
+                      log_dir=str(work / "rt"))  # fmt: skip
+        p = clock_periods(work / "rt.mcap")
         dev = np.abs(p - 0.005) * 1e3
         res["rtf1"] = {"clock_messages": int(len(p) + 1), "rate_hz": float(1.0 / np.median(p)),
                        "mean_rate_hz": float(len(p) / (p.sum())),
                        "jitter_p50_ms": float(np.percentile(dev, 50)),
-                       "jitter_p99_ms": float(np.percentile(dev, 99)),
-                       "sim_wall_s": v["wall_time"]}  # fmt: skip
+                       "jitter_p99_ms": float(np.percentile(dev, 99))}  # fmt: skip
     mps, mbps = mcap_throughput()
     res["mcap_write_msgs_per_s"], res["mcap_write_MB_per_s"] = mps, mbps
-    Path(__file__).with_name("results_graph.json").write_text(json.dumps(res, indent=2) + "\n")
-    print("| quantity | value |\n|---|---|")
-    for k in walls:
-        print(f"| real-time factor 0, {k} | {res['rtf0_wall_s'][k]:.2f} s wall for 3 s, "
-              f"{res['rtf0_multiple'][k]:.1f}x real time |")  # fmt: skip
-    r = res["rtf1"]
-    print(
-        f"| real-time factor 1, /clock rate (median period; mean) | {r['rate_hz']:.1f} Hz; "
-        f"{r['mean_rate_hz']:.1f} Hz |"
-    )
-    print(
-        f"| real-time factor 1, period jitter p50 / p99 | {r['jitter_p50_ms']:.3f} / "
-        f"{r['jitter_p99_ms']:.3f} ms |"
-    )
-    print(f"| MCAP write (serialized Odometry) | {mps:,.0f} msg/s, {mbps:.1f} MB/s |")
+    path = write_results("benchmarks/results_graph.json", "benchmarks/bench_graph.py", res)
+    print(json.dumps(res, indent=2))
+    print(f"wrote {path}")
     return 0
 
 

@@ -4,7 +4,7 @@
 
 Each repeat runs ``mars-deploy grid`` (21 x 21 design points, 5 runs each) into a fresh store in a
 new process, including process start-up and the report's figures, and a 400-sample joint Monte
-Carlo. Prints Markdown and writes benchmarks/results_grid.json.
+Carlo. Writes benchmarks/results_grid.json (tools/docs_results.py renders it into the docs).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
+
+from results_io import write_results
 
 
 def timed(cmd: list[str]) -> float:
@@ -53,16 +54,8 @@ def main() -> int:
         "workers": args.workers,
         "repeat": args.repeat,
     }
-    Path(__file__).with_name("results_grid.json").write_text(json.dumps(out, indent=2) + "\n")
-    print("| quantity | value |\n|---|---|")
-    print(
-        f"| full paper grid, 2205 runs (+5 at the paper's point), {args.workers} processes | "
-        f"{gn:.1f} s wall, {2210 / gn:.0f} runs/s |"
-    )
-    print(f"| the same plus report and figures | {g:.1f} s |")
-    print(
-        f"| Monte Carlo, 400 joint samples (+5 sensitivity runs) | {m:.1f} s, {405 / m:.0f} runs/s |"
-    )
+    write_results("benchmarks/results_grid.json", "benchmarks/bench_grid.py", out)
+    print(json.dumps(out, indent=2))
     return 0
 
 

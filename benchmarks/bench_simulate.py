@@ -2,7 +2,7 @@
 
 Reports medians over repeated runs, the one-off compile and cache-load costs, the speed ratio
 against the DOP853 reference path at equal accuracy of the margins, and the step-refinement error
-of the margins. Prints Markdown (the README quotes it) and writes benchmarks/results.json.
+of the margins. Writes benchmarks/results.json (tools/docs_results.py renders it into the docs).
 
     python benchmarks/bench_simulate.py [--repeat 30]
 """
@@ -17,7 +17,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
+
+from results_io import write_results
 
 MARGINS = ("load_factor", "hinge_moment", "wing_bending")
 
@@ -106,24 +107,8 @@ def main() -> int:
         "python": sys.version.split()[0],
         "cpus": os.cpu_count(),
     }
-    Path(__file__).with_name("results.json").write_text(json.dumps(out, indent=2) + "\n")
-    print("| quantity | value |\n|---|---|")
-    print(f"| nominal run, median wall | {wall * 1e3:.1f} ms ({steps} steps) |")
-    print(f"| runs per second (one core) | {1 / wall:.0f} |")
-    print(f"| 2205-run grid on one core (estimate) | {2205 * wall:.1f} s |")
-    print(f"| one-off compile (empty cache) | {compile_s:.1f} s |")
-    print(
-        f"| first call with a warm cache | {load_s * 1e3:.0f} ms (import {import_s * 1e3:.0f} ms) |"
-    )
-    print(f"| ABM margin error vs DOP853 at rtol 1e-11 | {err_abm:.1e} |")
-    print(
-        f"| DOP853 at equal accuracy (rtol {dop_tol:.0e}), median wall | {dop_wall * 1e3:.0f} ms |"
-    )
-    print(f"| speed ratio DOP853 / ABM at equal accuracy | {dop_wall / wall:.0f}x |")
-    print("\n| ABM rtol = atol | " + " | ".join(f"{k} error" for k in MARGINS) + " |")
-    print("|---|---|---|---|")
-    for tol, errs in refinement.items():
-        print(f"| {tol} | " + " | ".join(f"{errs[k]:+.1e}" for k in MARGINS) + " |")
+    write_results("benchmarks/results.json", "benchmarks/bench_simulate.py", out)
+    print(json.dumps(out, indent=2))
     return 0
 
 

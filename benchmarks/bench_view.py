@@ -6,7 +6,7 @@
 
     python benchmarks/bench_view.py [--repeat 5]
 
-Prints Markdown and writes benchmarks/results_view.json.
+Writes benchmarks/results_view.json (tools/docs_results.py renders it into the docs).
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from results_io import write_results
 
 
 def main() -> int:
@@ -51,12 +53,8 @@ def main() -> int:
         grid_size = (Path(d) / "g.rrd").stat().st_size
     res = {"deployment_log_s": statistics.median(times), "deployment_rrd_bytes": size,
            "grid_441_s": grid_s, "grid_rrd_bytes": grid_size}  # fmt: skip
-    Path(__file__).with_name("results_view.json").write_text(json.dumps(res, indent=2) + "\n")
-    print("| quantity | value |\n|---|---|")
-    print(f"| log a 3 s deployment (601 samples) to .rrd, median | {res['deployment_log_s'] * 1e3:.0f} ms "
-          f"({size / 1e6:.1f} MB) |")  # fmt: skip
-    print(f"| view a 441-point grid store (maps + 441 nominal runs re-simulated), one process | "
-          f"{grid_s:.1f} s ({grid_size / 1e6:.1f} MB) |")  # fmt: skip
+    write_results("benchmarks/results_view.json", "benchmarks/bench_view.py", res)
+    print(json.dumps(res, indent=2))
     return 0
 
 

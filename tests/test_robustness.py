@@ -229,15 +229,15 @@ def test_resume_after_kill_loses_and_recomputes_nothing(tmp_path):
     proc = subprocess.Popen(_grid_cmd(d), stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
     _wait_for_rows(d / "results.sqlite", 10, proc)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.wait(30)
     stored = len(_rows(d))
     total = 3 * 10 * 5
     assert 10 <= stored < total, "the run finished before it could be killed"
-    out = subprocess.run(_grid_cmd(d), capture_output=True, text=True, check=True)
+    out = subprocess.run(_grid_cmd(d), capture_output=True, text=True, check=True, timeout=300)
     assert f"computing {total - stored} of {total} runs ({stored} already in" in out.stderr
     # the resumed store equals an uninterrupted one, run for run
     fresh = tmp_path / "fresh"
-    subprocess.run(_grid_cmd(fresh), check=True, capture_output=True)
+    subprocess.run(_grid_cmd(fresh), check=True, capture_output=True, timeout=300)
     assert _rows(d) == _rows(fresh)
 
 

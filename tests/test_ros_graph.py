@@ -368,3 +368,49 @@ def test_replay_into_a_live_monitor_gives_the_same_verdict(nominal_run, tmp_path
     assert replayed["status"] == v["status"]
     assert replayed["margins"] == v["margins"]
     assert replayed["lock_time"] == v["lock_time"]
+
+
+_COUNTING_SUBSCRIBER = """
+import sys, time, rclpy
+from sensor_msgs.msg import JointState
+from marsdeploy_ros import contract as C
+rclpy.init()
+node = rclpy.create_node("counting_subscriber")
+got = []
+node.create_subscription(JointState, C.LOADS, lambda m: got.append(m), C.STREAM)
+deadline = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < deadline and len(got) < int(sys.argv[1]):
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(len(got), flush=True)
+"""
+
+
+def test_replay_waits_for_a_named_subscriber(tmp_path, capsys):
+    """--wait-for holds the replay until the named topic has a subscriber (a real one, in its own
+    process, started late), which then receives every recorded sample; with none, exit 4."""
+    from sim_core.cli import main
+
+    rec = tmp_path / "run.mcap"
+    assert main(["simulate", "--mcap", str(rec)]) == 0
+    capsys.readouterr()
+    env = dds_environment(domain())
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
+                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    t0 = time.monotonic()
+    assert main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "1.5",
+                 "--wait-for", C.LOADS]) == 5  # fmt: skip
+    assert 1.4 < time.monotonic() - t0 < 30
+    assert f"no subscriber on {C.LOADS} within 1.5 s" in capsys.readouterr().err
+    n_loads = 601
+    sub = subprocess.Popen([sys.executable, "-c", _COUNTING_SUBSCRIBER, str(n_loads), "120"],
+                           env=env, stdout=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "60",
+                     "--wait-for", C.LOADS]) == 0  # fmt: skip
+        out, _ = sub.communicate(timeout=120)
+    finally:
+        if sub.poll() is None:
+            sub.kill()
+    assert int(out.strip()) == n_loads
+    assert main(["mcap", "replay", str(rec), "--wait-for", "/not/recorded"]) == 2
+    assert "not among the replayed topics" in capsys.readouterr().err

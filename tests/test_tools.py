@@ -114,23 +114,6 @@ def test_bad_files_are_clear_errors(tmp_path, offline, capsys):
         w.finish()
     assert main(["mcap", "info", str(other)]) == 2
     assert "not a ROS 2 recording" in capsys.readouterr().err
-    # cut short: read as far as the complete chunks go, and said so
-    data = offline[0].read_bytes()
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 3])
-    assert main(["mcap", "info", str(cut), "--json"]) == 0
-    captured = capsys.readouterr()
-    d = json.loads(captured.out)
-    assert d["partial"] is True and 0 < d["messages"] < 3615
-    assert "ends early" in captured.err
-    # garbage in the middle: a clear result, never a traceback
-    junk = bytearray(data)
-    junk[len(junk) // 2 : len(junk) // 2 + 64] = b"\xff" * 64
-    corrupt = tmp_path / "corrupt.mcap"
-    corrupt.write_bytes(bytes(junk))
-    assert main(["mcap", "evaluate", str(corrupt)]) in (0, 2, 3)
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
     assert main(["mcap", "info", str(empty)]) == 2
@@ -139,3 +122,88 @@ def test_bad_files_are_clear_errors(tmp_path, offline, capsys):
 def test_simulate_mcap_bad_directory(tmp_path, capsys):
     assert main(["simulate", "--mcap", str(tmp_path / "no" / "x.mcap")]) == 2
     assert "--mcap" in capsys.readouterr().err
+
+
+def _chunks(path):
+    """(start offset, length, message count) of every chunk, from the intact file's summary;
+    the counts from the MessageIndex records (opcode, length, channel id u16, records length u32,
+    then 16 bytes per message)."""
+    import struct
+
+    from mcap.reader import make_reader
+
+    data = path.read_bytes()
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    out = []
+    for ci in summary.chunk_indexes:
+        n = 0
+        for offset in ci.message_index_offsets.values():
+            (records_len,) = struct.unpack_from("<I", data, offset + 1 + 8 + 2)
+            n += records_len // 16
+        out.append((ci.chunk_start_offset, ci.chunk_length, n))
+    return out, summary.statistics.message_count
+
+
+def _expect_damage(path, capsys, tmp_path):
+    """info, evaluate and export each say the file is damaged and exit 4 (never 0)."""
+    assert main(["mcap", "info", str(path), "--json"]) == 4
+    captured = capsys.readouterr()
+    assert "is damaged" in captured.err and "Traceback" not in captured.err
+    d = json.loads(captured.out)
+    assert d["damaged"] is True
+    assert main(["mcap", "evaluate", str(path)]) == 4
+    out = capsys.readouterr()
+    assert "is damaged" in out.err and "DAMAGED recording" in out.out
+    assert main(["mcap", "export", str(path), "--out", str(tmp_path / "export")]) == 4
+    assert "is damaged" in capsys.readouterr().err
+    return d
+
+
+def test_flipped_bytes_in_a_chunk_drop_that_chunk_and_count_its_messages(offline, tmp_path,
+                                                                         capsys):  # fmt: skip
+    path, _ = offline
+    chunks, total = _chunks(path)
+    start, length, n_lost = chunks[len(chunks) // 2]
+    data = bytearray(path.read_bytes())
+    data[start + length // 2 : start + length // 2 + 16] = bytes(
+        16
+    )  # inside the compressed records
+    bad = tmp_path / "flipped.mcap"
+    bad.write_bytes(bytes(data))
+    d = _expect_damage(bad, capsys, tmp_path)
+    assert d["partial"] is False  # the rest of the file, summary included, is intact
+    assert d["lost_messages"] == n_lost > 0
+    assert d["messages"] == total - n_lost
+    assert any(f"chunk {len(chunks) // 2 + 1} is damaged" in p for p in d["problems"])
+
+
+def test_a_file_cut_inside_a_chunk_keeps_the_chunks_before(offline, tmp_path, capsys):
+    path, _ = offline
+    chunks, _ = _chunks(path)
+    k = len(chunks) // 3
+    start, length, _ = chunks[k]
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(path.read_bytes()[: start + length // 2])
+    d = _expect_damage(bad, capsys, tmp_path)
+    assert d["partial"] is True
+    assert d["lost_messages"] is None  # what the cut chunk held is not known
+    assert d["messages"] == sum(n for _, _, n in chunks[:k])  # every complete chunk salvaged
+    assert any("ends early" in p for p in d["problems"])
+
+
+def test_a_file_without_its_summary_loses_no_message_but_says_so(offline, tmp_path, capsys):
+    import struct
+
+    path, _ = offline
+    _, total = _chunks(path)
+    data = path.read_bytes()
+    # the file ends: Footer (summary_start u64, summary_offset_start u64, summary_crc u32), magic
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 4 - 8 - 8)[0]
+    assert 0 < summary_start < len(data)
+    bad = tmp_path / "nosummary.mcap"
+    bad.write_bytes(data[:summary_start])
+    d = _expect_damage(bad, capsys, tmp_path)
+    assert d["messages"] == total
+    assert d["lost_messages"] == 0
+    assert any("no summary section" in p for p in d["problems"])

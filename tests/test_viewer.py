@@ -139,4 +139,4 @@ def test_connect_streams_to_a_running_server(tmp_path, capsys):
         assert "sent deployment" in capsys.readouterr().out
     finally:
         srv.kill()
-        srv.wait()
+        srv.wait(30)

@@ -1,7 +1,10 @@
 """``mars-deploy mcap info | evaluate | export | replay FILE``: recorded deployments.
 
-Exit codes: 0 done (for ``evaluate``: the recomputed verdict matches the recorded one); 2 bad
-input or a file that is not a usable recording; 3 ``evaluate`` found a mismatch.
+Exit codes: 0 done on an intact recording (for ``evaluate``: the recomputed verdict matches the
+recorded one); 2 bad input or a file that is not a recording; 3 ``evaluate`` found a mismatch; 4
+the recording is damaged: the command ran on what could be salvaged and said what was lost (never
+0 for a damaged file, and 4 rather than 3); 5 ``replay``: a ``--wait-for`` topic had no subscriber within ``--wait`` s
+(nothing was published).
 """
 
 from __future__ import annotations
@@ -23,6 +26,14 @@ from sim_core.fileio import atomic_write_text
 from .recording import Recording, RecordingError, read_recording
 
 EXIT_MISMATCH = 3
+EXIT_DAMAGED = 4
+EXIT_NO_SUBSCRIBER = 5
+
+
+class NoSubscriberError(RuntimeError):
+    """A topic named in --wait-for had no subscriber in time."""
+
+
 LOADS, HINGES, CLOCK = "/aircraft/loads", "/aircraft/hinges", "/clock"
 ODOM = {b: f"/aircraft/{b}/odom" for b in "ABC"}
 MONITOR_OUTPUTS = ("/deployment/verdict", "/diagnostics")
@@ -41,7 +52,18 @@ def _open(path: str) -> Recording:
         raise ConfigError(str(exc)) from None
     for p in rec.problems:
         print(f"warning: {p}", file=sys.stderr)
+    if rec.damaged:
+        print(f"warning: {rec.damage_report()}", file=sys.stderr)
     return rec
+
+
+def _done(rec: Recording, code: int = 0) -> int:
+    """The exit code: a damaged recording is never a plain success, and its damage outranks a
+    mismatch (which the lost samples may explain)."""
+    if rec.damaged:
+        print(f"mars-deploy mcap: {rec.damage_report()}; exit {EXIT_DAMAGED}", file=sys.stderr)
+        return EXIT_DAMAGED
+    return code
 
 
 # ---- info ------------------------------------------------------------------------------------------
@@ -54,6 +76,8 @@ def info(rec: Recording) -> dict[str, Any]:
         "file": str(rec.path),
         "profile": rec.profile,
         "partial": rec.partial,
+        "damaged": rec.damaged,
+        "lost_messages": rec.lost_messages,
         "messages": len(rec.messages),
         "duration_s": (max(end) - min(span)) * 1e-9 if span else 0.0,
         "sim_time": rec.sim_time_range(),
@@ -81,8 +105,10 @@ def info(rec: Recording) -> dict[str, Any]:
 
 
 def _print_info(d: dict) -> None:
+    lost = "unknown" if d["lost_messages"] is None else d["lost_messages"]
     print(f"{d['file']}: {d['messages']} messages, {d['duration_s']:.3f} s"
-          + (" (PARTIAL: the file ends early)" if d["partial"] else ""))  # fmt: skip
+          + (" (PARTIAL: the file ends early)" if d["partial"] else "")
+          + (f" (DAMAGED: {lost} messages lost)" if d["damaged"] else ""))  # fmt: skip
     if d["sim_time"]:
         print(f"sim time {d['sim_time'][0]:.3f} .. {d['sim_time'][1]:.3f} s")
     print(f"{'topic':40s} {'type':38s} {'count':>6s} {'rate Hz':>8s}  qos")
@@ -146,6 +172,8 @@ def evaluate(rec: Recording) -> dict[str, Any]:
     out["match"] = None if recorded is None else not mismatch
     out["mismatch"] = mismatch
     out["partial"] = rec.partial
+    out["damaged"] = rec.damaged
+    out["lost_messages"] = rec.lost_messages
     return out
 
 
@@ -262,49 +290,68 @@ def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
     each topic's recorded QoS, /clock included. Monitor outputs are left out unless asked for.
 
     Before the first message it waits (up to ``wait_s``) until every topic in ``wait_for`` has a
-    subscriber, or, without ``wait_for``, until any topic has one."""
+    subscriber (else NoSubscriberError, nothing published), or, without ``wait_for``, until any
+    topic has one (then it starts anyway)."""
     import importlib
 
     import rclpy
     from rclpy.duration import Duration
 
+    from sim_core.config import ConfigError
+
     chosen = topics or [t for t in rec.topics if t not in MONITOR_OUTPUTS]
     missing = [t for t in chosen if t not in rec.topics]
     if missing:
-        from sim_core.config import ConfigError
-
         raise ConfigError(f"--topics: not in the recording: {', '.join(missing)}")
+    not_replayed = [t for t in (wait_for or []) if t not in chosen]
+    if not_replayed:
+        raise ConfigError(f"--wait-for: not among the replayed topics: {', '.join(not_replayed)}")
     rclpy.init()
     node = rclpy.create_node("mcap_replay")
-    pubs = {}
-    for t in chosen:
-        info_ = rec.topics[t]
-        pkg, ns, name = info_.type.split("/")
-        cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
-        pubs[t] = node.create_publisher(cls, t, _qos(info_.qos))
-    deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline and not any(
-        p.get_subscription_count() for p in pubs.values()
-    ):
-        time.sleep(0.02)
+    try:
+        pubs = {}
+        for t in chosen:
+            info_ = rec.topics[t]
+            pkg, ns, name = info_.type.split("/")
+            cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+            pubs[t] = node.create_publisher(cls, t, _qos(info_.qos))
+        deadline = time.monotonic() + wait_s
+        while True:
+            if wait_for:
+                waiting = [t for t in wait_for if pubs[t].get_subscription_count() == 0]
+                if not waiting:
+                    break
+                if time.monotonic() > deadline:
+                    raise NoSubscriberError(f"--wait-for: no subscriber on {', '.join(waiting)} "
+                                            f"within {wait_s:g} s; nothing was replayed")  # fmt: skip
+            elif any(p.get_subscription_count() for p in pubs.values()):
+                break
+            elif time.monotonic() > deadline:
+                break
+            time.sleep(0.02)
+        return _publish(rec, pubs, rate, linger_s, Duration)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def _publish(rec: Recording, pubs: dict, rate: float, linger_s: float, Duration) -> dict[str, int]:
+    """Publish the recorded messages of ``pubs``' topics with their recorded timing."""
+    chosen = list(pubs)
     counts = dict.fromkeys(chosen, 0)
     msgs = sorted((m for m in rec.messages if m.topic in pubs), key=lambda m: m.log_ns)
     t0_rec = msgs[0].log_ns if msgs else 0
     t0 = time.monotonic()
-    try:
-        for m in msgs:
-            if rate > 0:
-                delay = t0 + (m.log_ns - t0_rec) * 1e-9 / rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-            pubs[m.topic].publish(m.data)
-            counts[m.topic] += 1
-        for p in pubs.values():
-            p.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
-        time.sleep(linger_s)  # transient-local topics stay available a little for late joiners
-    finally:
-        node.destroy_node()
-        rclpy.shutdown()
+    for m in msgs:
+        if rate > 0:
+            delay = t0 + (m.log_ns - t0_rec) * 1e-9 / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        pubs[m.topic].publish(m.data)
+        counts[m.topic] += 1
+    for p in pubs.values():
+        p.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
+    time.sleep(linger_s)  # transient-local topics stay available a little for late joiners
     return counts
 
 
@@ -325,9 +372,11 @@ def register(sub: argparse._SubParsersAction):
     r.add_argument("file")
     r.add_argument("--rate", type=float, default=1.0, help="time scale (0 = as fast as possible)")
     r.add_argument("--topics", nargs="+", help="topics to replay (default: all but the monitor's)")
-    r.add_argument("--wait", type=float, default=5.0, help="s to wait for subscribers first")
+    r.add_argument("--wait", type=float, default=5.0,
+                   help="s to wait for subscribers first (with --wait-for: then exit 4)")  # fmt: skip
     r.add_argument("--wait-for", nargs="+", metavar="TOPIC",
-                   help="topics that must have a subscriber before the replay starts")  # fmt: skip
+                   help="topics that must each have a subscriber before the replay starts; "
+                   "exit 4 if one has none within --wait s")  # fmt: skip
     return cmd_mcap
 
 
@@ -338,7 +387,7 @@ def cmd_mcap(args: argparse.Namespace) -> int:
     if args.mcap_command == "info":
         d = info(rec)
         print(json.dumps(d, indent=2)) if args.json else _print_info(d)
-        return 0
+        return _done(rec)
     if args.mcap_command == "evaluate":
         try:
             d = evaluate(rec)
@@ -351,20 +400,27 @@ def cmd_mcap(args: argparse.Namespace) -> int:
             print(f"recomputed: {d['status']}" + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
                   + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
                   f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
-                  f"from {d['samples']} samples" + (" (PARTIAL recording)" if d["partial"] else ""))  # fmt: skip
+                  f"from {d['samples']} samples"
+                  + (" (DAMAGED recording: salvaged samples only)" if d["damaged"] else ""))  # fmt: skip
             if d["match"] is None:
                 print("no verdict recorded to compare with")
             elif d["match"]:
                 print("matches the recorded verdict")
             else:
                 print("MISMATCH with the recorded verdict: " + "; ".join(d["mismatch"]))
-        return EXIT_MISMATCH if d["match"] is False else 0
+        return _done(rec, EXIT_MISMATCH if d["match"] is False else 0)
     if args.mcap_command == "export":
         files = export(rec, Path(args.out))
         print(f"wrote {len(files)} files to {args.out}")
-        return 0
+        return _done(rec)
     if args.rate < 0:
         raise ConfigError(f"--rate must be >= 0, got {args.rate}")
-    counts = replay(rec, args.rate, args.topics, args.wait, wait_for=args.wait_for)
+    if args.wait < 0:
+        raise ConfigError(f"--wait must be >= 0, got {args.wait}")
+    try:
+        counts = replay(rec, args.rate, args.topics, args.wait, wait_for=args.wait_for)
+    except NoSubscriberError as exc:
+        print(f"mars-deploy mcap replay: error: {exc}", file=sys.stderr)
+        return EXIT_NO_SUBSCRIBER
     print(f"replayed {sum(counts.values())} messages on {len(counts)} topics")
-    return 0
+    return _done(rec)

@@ -1,8 +1,16 @@
 """Reading a deployment recording (MCAP, ROS 2 profile) into plain Python data.
 
-Bad files give a :class:`RecordingError` with a clear message, never a traceback: not an MCAP file,
-not the ROS 2 profile, or a file cut short. A file cut short (a killed recorder) is read as far as
-its complete chunks go and marked ``partial``.
+Files that are not recordings give a :class:`RecordingError` with a clear message, never a
+traceback: not an MCAP file, not the ROS 2 profile, no header. A damaged recording is salvaged
+chunk by chunk and says what was lost (:attr:`Recording.damaged`, ``problems``,
+``lost_messages``):
+
+* a chunk whose compressed records do not decompress, or whose CRC does not match, is dropped
+  whole; its messages are counted from the message-index records that follow it;
+* a file cut short (a killed recorder, a truncated copy) is read up to the last complete record;
+  what the cut chunk held is not known;
+* a missing or unreadable summary section (statistics, indexes) is reported, and when the
+  statistics are there the number of lost messages is exact: recorded minus salvaged.
 """
 
 from __future__ import annotations
@@ -13,9 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -59,6 +66,20 @@ class Recording:
     messages: list[Message]
     metadata: dict[str, dict[str, str]]
     problems: list[str] = field(default_factory=list)
+    lost_messages: int | None = 0  # None: some were lost, how many is not known
+
+    @property
+    def damaged(self) -> bool:
+        """Anything wrong with the file: cut short, a dropped chunk, lost messages, no summary."""
+        return bool(self.problems) or self.partial or self.lost_messages != 0
+
+    def damage_report(self) -> str:
+        """One line saying what was lost."""
+        lost = ("an unknown number of" if self.lost_messages is None
+                else str(self.lost_messages))  # fmt: skip
+        return f"'{self.path}' is damaged: {lost} messages lost, {len(self.messages)} salvaged" + (
+            " (cut short)" if self.partial else ""
+        )
 
     def of(self, topic: str) -> list[Message]:
         return [m for m in self.messages if m.topic == topic]
@@ -90,8 +111,14 @@ def _check_file(path: Path) -> None:
         raise RecordingError(f"'{path}' is not an MCAP file (bad magic)")
 
 
+def _chunk_records(chunk: Any) -> list:
+    """The records inside a chunk; raises if it does not decompress or its CRC does not match."""
+    return breakup_chunk(chunk, validate_crc=True)
+
+
 def read_recording(path: str | Path, decode: bool = True) -> Recording:
-    """Read every message of a recording (decoded with its ros2msg schema when ``decode``)."""
+    """Read every message of a recording (decoded with its ros2msg schema when ``decode``),
+    salvaging what a damaged file still holds (module docstring)."""
     path = Path(path)
     _check_file(path)
     decoder = DecoderFactory()
@@ -100,10 +127,49 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
     metadata: dict[str, dict[str, str]] = {}
     problems: list[str] = []
     profile = ""
-    partial = False
+    footer = statistics = None
+    in_summary = False
+    lost_known = 0  # messages known lost (damaged chunks, undecodable payloads)
+    lost_unknown = False  # a cut chunk: how many it held is not known
+    chunk_no = 0
+    damaged_chunk = False  # the chunk before the message indexes being read was dropped
+
+    def take(rec) -> None:
+        nonlocal lost_known
+        kind = type(rec).__name__
+        if kind == "Schema":
+            schemas[rec.id] = rec
+        elif kind == "Channel":
+            channels[rec.id] = rec
+        elif kind == "Message":
+            ch = channels.get(rec.channel_id)
+            if ch is None:
+                problems.append(f"message on unknown channel {rec.channel_id}")
+                lost_known += 1
+                return
+            msg = None
+            if decode:
+                sc = schemas.get(ch.schema_id)
+                fn = decoders.get(ch.id)
+                if fn is None:
+                    fn = decoder.decoder_for(ch.message_encoding, sc)
+                    if fn is None:
+                        raise RecordingError(
+                            f"'{path}': topic {ch.topic} is not ROS 2 CDR "
+                            f"({ch.message_encoding}, schema {getattr(sc, 'encoding', None)})"
+                        )
+                    decoders[ch.id] = fn
+                try:
+                    msg = fn(rec.data)
+                except Exception as exc:  # corrupt payload
+                    problems.append(f"{ch.topic}: undecodable message ({exc})")
+                    lost_known += 1
+                    return
+            messages.append(Message(ch.topic, rec.log_time, rec.publish_time, rec.data, msg))
+
     with open(path, "rb") as fh:
         try:
-            for rec in StreamReader(fh, skip_magic=False, emit_chunks=False).records:
+            for rec in StreamReader(fh, skip_magic=False, emit_chunks=True).records:
                 kind = type(rec).__name__
                 if kind == "Header":
                     profile = rec.profile
@@ -111,50 +177,53 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
                         raise RecordingError(
                             f"'{path}' is not a ROS 2 recording (MCAP profile '{profile}')"
                         )
-                elif kind == "Schema":
-                    schemas[rec.id] = rec
-                elif kind == "Channel":
-                    channels[rec.id] = rec
+                elif kind == "Chunk":
+                    chunk_no += 1
+                    try:
+                        inner = _chunk_records(rec)
+                    except RecordingError:
+                        raise
+                    except Exception as exc:
+                        damaged_chunk = True
+                        problems.append(f"chunk {chunk_no} is damaged and was dropped "
+                                        f"({type(exc).__name__}: {exc})")  # fmt: skip
+                        continue
+                    damaged_chunk = False
+                    for r in inner:
+                        take(r)
+                elif kind == "MessageIndex":
+                    if damaged_chunk:
+                        lost_known += len(rec.records)
                 elif kind == "Metadata":
                     metadata[rec.name] = dict(rec.metadata)
-                elif kind == "Message":
-                    ch = channels.get(rec.channel_id)
-                    if ch is None:
-                        problems.append(f"message on unknown channel {rec.channel_id}")
-                        continue
-                    msg = None
-                    if decode:
-                        sc = schemas.get(ch.schema_id)
-                        fn = decoders.get(ch.id)
-                        if fn is None:
-                            fn = decoder.decoder_for(ch.message_encoding, sc)
-                            if fn is None:
-                                raise RecordingError(
-                                    f"'{path}': topic {ch.topic} is not ROS 2 CDR "
-                                    f"({ch.message_encoding}, schema {getattr(sc, 'encoding', None)})"
-                                )
-                            decoders[ch.id] = fn
-                        try:
-                            msg = fn(rec.data)
-                        except Exception as exc:  # corrupt payload
-                            problems.append(f"{ch.topic}: undecodable message ({exc})")
-                            continue
-                    messages.append(
-                        Message(ch.topic, rec.log_time, rec.publish_time, rec.data, msg)
-                    )
+                elif kind == "DataEnd":
+                    in_summary = True
+                elif kind == "Statistics":
+                    statistics = rec
                 elif kind == "Footer":
+                    footer = rec
                     break
+                elif not in_summary:
+                    take(rec)  # an unchunked Schema, Channel or Message
+                elif kind in ("Schema", "Channel"):
+                    take(rec)
         except RecordingError:
             raise
-        except (McapError, EOFError, ValueError, OSError, IndexError) as exc:
-            partial = True
-            problems.append(f"file ends early or is corrupt after {len(messages)} messages: "
+        except Exception as exc:  # cut short or a damaged record outside any chunk
+            lost_unknown = not in_summary
+            where = "in the summary section" if in_summary else f"after chunk {chunk_no}"
+            problems.append(f"the file ends early or is corrupt {where}: "
                             f"{type(exc).__name__}: {exc}")  # fmt: skip
-        except Exception as exc:  # any other parse failure of a damaged file
-            partial = True
-            problems.append(f"unreadable from here on: {type(exc).__name__}: {exc}")
     if not profile:
         raise RecordingError(f"'{path}' has no MCAP header (empty or truncated file)")
+    lost: int | None = lost_known
+    if statistics is not None:
+        lost = int(statistics.message_count) - len(messages)
+    elif lost_unknown:
+        lost = None
+    if footer is None or statistics is None:
+        problems.append("no summary section (statistics and indexes): the recording was not "
+                        "closed, or the file was cut")  # fmt: skip
     topics: dict[str, TopicInfo] = {}
     for ch in channels.values():
         sc = schemas.get(ch.schema_id)
@@ -168,7 +237,7 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
         t.count += 1
         t.first_ns = m.log_ns if t.first_ns is None else min(t.first_ns, m.log_ns)
         t.last_ns = m.log_ns if t.last_ns is None else max(t.last_ns, m.log_ns)
-    return Recording(path, profile, partial, topics, messages, metadata, problems)
+    return Recording(path, profile, footer is None, topics, messages, metadata, problems, lost)
 
 
 def summary_counts(path: str | Path) -> dict[str, int]:

@@ -79,6 +79,10 @@ def from_mcap(path: str | Path) -> Deployment:
         rec = read_recording(path)
     except RecordingError as exc:
         raise ConfigError(str(exc)) from None
+    if rec.damaged:
+        import sys
+
+        print(f"warning: {rec.damage_report()}; viewing what was salvaged", file=sys.stderr)
     cols = timeseries_columns(rec)
     if not len(cols.get("t", [])):
         raise ConfigError(f"'{path}' holds no aircraft states to view")

@@ -1,0 +1,51 @@
+"""The docs quote only what a script measured: every generated block equals its results file,
+no timing or margin is typed into the prose, and every relative link resolves."""
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import docs_results  # noqa: E402
+
+# measured-looking figures: wall times, speeds and rates, and margins (printed with a sign: +1.44);
+# configuration inputs (a 5 ms step, I_xz = -0.088) are not measurements and may stand in prose
+MEASURED = re.compile(
+    r"\b\d+(\.\d+)?\s?(ms wall|ms per|s wall|x real time|runs/s|msg/s|MB/s|Hz; )|\+\d+\.\d\d+\b"
+)
+
+
+def _prose(text: str) -> str:
+    """The text outside generated blocks and code fences."""
+    text = docs_results.BLOCK.sub("", text)
+    return re.sub(r"```.*?```", "", text, flags=re.S)
+
+
+def test_every_generated_block_equals_its_results_file():
+    assert docs_results.stale_blocks() == []  # else: python tools/docs_results.py --write
+
+
+def test_every_block_has_a_renderer_and_a_results_file():
+    names = [n for p in docs_results.DOCS for n, _ in docs_results.blocks(p.read_text())]
+    assert names, "no generated blocks found"
+    for n in names:
+        assert n in docs_results.RENDERERS, n
+    assert set(docs_results.RENDERERS) <= set(names)  # no renderer is left unused
+
+
+@pytest.mark.parametrize("path", docs_results.DOCS, ids=lambda p: p.name)
+def test_no_measured_figure_outside_the_blocks(path):
+    hits = [m.group(0) for m in MEASURED.finditer(_prose(path.read_text()))]
+    assert hits == [], f"{path.name}: move these into a generated block: {hits}"
+
+
+@pytest.mark.parametrize("path", docs_results.DOCS, ids=lambda p: p.name)
+def test_relative_links_resolve(path):
+    for target in re.findall(r"\]\(([^)\s]+)\)", path.read_text()):
+        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+            continue
+        assert (path.parent / target.split("#")[0]).exists(), f"{path.name}: {target}"

@@ -1,0 +1,298 @@
+"""The figures the docs quote, rendered from the results files the scripts write.
+
+A Markdown file (README.md, docs/*.md) holds generated blocks::
+
+    <!-- results:NAME -->
+    ...rendered text...
+    <!-- /results:NAME -->
+
+Each NAME has one renderer below, reading one results file (written by a benchmark or a study
+script, ``make bench`` / ``make results``). ``--write`` re-renders every block in place;
+``--check`` (and ``tests/test_docs.py``) fails naming each block that differs from its results.
+
+    python tools/docs_results.py --write | --check
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+BLOCK = re.compile(r"(<!-- results:([\w-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
+
+
+def load(path: str) -> dict:
+    return json.loads((ROOT / path).read_text())
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _source(d: dict) -> str:
+    p = d.get("provenance", {})
+    return (f"\n<sub>From `{p.get('script')}` at commit {p.get('commit') or '?'} on "
+            f"{p.get('date')} (Python {p.get('python')}, {p.get('cpus')} cores).</sub>\n")  # fmt: skip
+
+
+def _s(x: float | None, fmt: str = "{:.3f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+# ---- the model ------------------------------------------------------------------------------------
+def verdict_line() -> str:
+    d = load("docs/results/model.json")
+    return f"```\n{d['verdict_line']}\n```\n"
+
+
+def model_numbers() -> str:
+    d = load("docs/results/model.json")
+    tr = d["trim"]
+    rows = [
+        ["T_aero, Eq. (1) at 8 km and 65 m/s", f"{d['T_aero_Nm']:.3f} N m"],
+        ["T_deploy at F = 0.7", f"{d['T_deploy_Nm']:.3f} N m"],
+        [f"deployed-glide trim at {tr['height_m']:g} m (`mars-deploy trim`)",
+         f"alpha {tr['alpha_deg']:.2f} deg, {tr['airspeed']:.1f} m/s, "
+         f"flight-path angle {tr['gamma_deg']:.1f} deg"],
+    ]  # fmt: skip
+    return _table(["quantity", "value"], rows) + _source(d)
+
+
+def _margins(c: dict) -> str:
+    m = c["margins"]
+    return f"{m['load_factor']:+.2f} / {m['hinge_moment']:+.2f} / {m['wing_bending']:+.2f}"
+
+
+def _locks(c: dict) -> str:
+    lt = c["lock_time"]
+    return " / ".join(_s(lt[w]) for w in ("right", "left"))
+
+
+def cases() -> str:
+    d = load("docs/results/model.json")
+    rows = []
+    for label, c in d["cases"].items():
+        status = c["status"] + (f": {c['failure_reason']}" if c["failure_reason"] else "")
+        rows.append([label, status, "" if c["failure_reason"] else _margins(c), _locks(c)])
+    return _table(["case", "status", "margins n / M_hinge / M_b", "locked right / left (s)"],
+                  rows) + _source(d)  # fmt: skip
+
+
+def stop_sensitivity() -> str:
+    d = load("docs/results/model.json")
+    rows = []
+    for c in d["stop_sensitivity"]:
+        m = c["margins"]
+        rows.append([f"{c['stiffness_Nm_per_rad']:g}", f"{c['damping_ratio']:g}", c["status"],
+                     f"{m['load_factor']:+.2f}", f"{m['hinge_moment']:+.2f}",
+                     f"{m['wing_bending']:+.2f}", f"{c['peak_hinge_moment_Nm']:.1f}",
+                     f"{c['peak_load_factor']:.2f}"])  # fmt: skip
+    return _table(["k (N m/rad)", "zeta", "status", "load factor", "hinge moment (N m)",
+                   "bending (N m)", "peak hinge moment (N m)", "peak n"], rows) + _source(d)  # fmt: skip
+
+
+# ---- the paper comparison -------------------------------------------------------------------------
+def _counts(c: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in c.items())
+
+
+def paper_comparison() -> str:
+    d = load("docs/results/paper_comparison.json")
+    vs = d["variants"]
+    names = list(vs)
+
+    def row(label: str, fn: Callable[[dict], str]) -> list[str]:
+        return [label] + [fn(vs[n]) for n in names]
+
+    def design(v: dict) -> str:
+        p = v["checks"]["design_point"]
+        return f"{p['n_min_total']:.2f} ({p['V_contributing']} / {p['E_contributing']})"
+
+    def high(v: dict) -> str:
+        h = v["checks"]["high_sigma_region"]
+        if not h["count"]:
+            return "no point reaches the target"
+        return (f"{h['count']} points, F {h['F_range'][0]:g}-{h['F_range'][1]:g}, "
+                f"T_SR {h['T_SR_range'][0]:g}-{h['T_SR_range'][1]:g}")  # fmt: skip
+
+    def rec(v: dict) -> str:
+        r = v["recommended"]
+        where = f"F {r['F']:g}, T_SR {r['T_SR']:g} (n {r['n_min_total']:.2f})"
+        return where if r["meets_target"] else f"none; best {where}"
+
+    rows = [
+        row("n_min_total at (0.7, 1.0) above 5", design),
+        row("smallest F deploying under the pitch dispersion about 0.5",
+            lambda v: _s(v["checks"]["min_F_deploying_under_pitch"], "{:g}")),
+        row("high-sigma region F < 0.8, T_SR 0.4-1.3 s", high),
+        row("recommended point (target 5, whole neighbourhood)", rec),
+        row("gust contributes most, height least (V_contributing)",
+            lambda v: _counts(v["checks"]["V_contributing_counts"])),
+        row("load factor and hinge moment contribute (E_contributing)",
+            lambda v: _counts(v["checks"]["E_contributing_counts"])),
+    ]  # fmt: skip
+    return _table(["paper, Sec. 6"] + [vs[n]["label"] for n in names], rows) + _source(d)
+
+
+def montecarlo() -> str:
+    d = load("docs/results/paper_comparison.json")
+    mc = d["montecarlo"]
+    rows = []
+    for name, per in mc["one_at_a_time"]["per_dispersion"].items():
+        rows.append([name, str(per["samples"]),
+                     f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
+                     f"{per['n_sigma']:.2f}", f"{per['p_sigma']:.3f}"])  # fmt: skip
+    for name in ("joint", "joint_k10"):
+        j = mc[name]
+        label = "joint" + ("" if name == "joint" else f", {j['label']}")
+        rows.append([label, str(j["samples"]),
+                     f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
+                     f"{j['n_sigma']:.2f} (combined)", f"{j['p_sigma']:.3f}"])  # fmt: skip
+    return _table(["dispersion", "samples", "P(success) [95 % CI]", "sigma level", "Phi(n)"],
+                  rows) + _source(d)  # fmt: skip
+
+
+# ---- benchmarks -----------------------------------------------------------------------------------
+def bench_simulate() -> str:
+    d = load("benchmarks/results.json")
+    rows = [
+        ["nominal run (F 0.7, T_SR 1.0 s, 3 s simulated), median wall",
+         f"{d['median_wall_ms']:.1f} ms ({d['steps']} steps); target 50 ms"],
+        ["runs per second (one core)", f"{d['runs_per_s_one_core']:.0f}"],
+        ["2205-run grid on one core (estimate)", f"{d['grid_2205_runs_estimate_s_one_core']:.0f} s"],
+        ["one-off compile (empty cache)", f"{d['first_call_compile_s']:.0f} s, cached afterwards"],
+        ["first call in a new process with a warm cache",
+         f"{d['first_call_cached_s']:.2f} s (plus {d['import_s']:.2f} s import)"],
+        ["margin error of ABM (default tolerance) vs DOP853 at rtol 1e-11",
+         f"{d['abm_margin_error']:.1e}"],
+        [f"DOP853 at equal accuracy (rtol {d['dop853_rtol_equal_accuracy']:.0e}), median wall",
+         f"{d['dop853_median_wall_ms']:.0f} ms"],
+        ["speed ratio DOP853 / ABM at equal accuracy", f"{d['speed_ratio_dop853_over_abm']:.0f}x"],
+    ]  # fmt: skip
+    return _table(["quantity", "value"], rows) + _source(d)
+
+
+def bench_refinement() -> str:
+    d = load("benchmarks/results.json")
+    rows = [[tol + (" (default)" if tol == "1e-06" else "")]
+            + [f"{e[k]:+.1e}" for k in ("load_factor", "hinge_moment", "wing_bending")]
+            for tol, e in d["margin_error_vs_tolerance"].items()]  # fmt: skip
+    return _table(["ABM rtol = atol", "load_factor", "hinge_moment (N m)", "wing_bending (N m)"],
+                  rows) + _source(d)  # fmt: skip
+
+
+def bench_graph() -> str:
+    d = load("benchmarks/results_graph.json")
+    t = d["sim_time_s"]
+    r = d["rtf1"]
+    rows = [
+        [f"one scenario, `mars-deploy graph --rtf 0`, process start to exit ({t:g} s simulated)",
+         f"{d['scenario_s']:.1f} s"],
+        ["the same with `--record` (until the MCAP is closed)", f"{d['scenario_recorded_s']:.1f} s"],
+        ["node work: the simulator's stepping loop, t = 0 to the end",
+         f"{d['node_work_s']:.2f} s: {d['node_work_rtf']:.1f}x real time"],
+        ["node work with the recorder in the graph",
+         f"{d['node_work_recorded_s']:.2f} s: {d['node_work_recorded_rtf']:.1f}x real time"],
+        ["real-time factor 1, /clock rate (median period; mean)",
+         f"{r['rate_hz']:.1f} Hz; {r['mean_rate_hz']:.1f} Hz"],
+        ["real-time factor 1, period jitter p50 / p99 (at the recorder)",
+         f"{r['jitter_p50_ms']:.2f} / {r['jitter_p99_ms']:.1f} ms"],
+        ["MCAP write (serialized Odometry, the recorder's writer)",
+         f"{d['mcap_write_msgs_per_s']:,.0f} msg/s, {d['mcap_write_MB_per_s']:.0f} MB/s"],
+    ]  # fmt: skip
+    return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
+
+
+def bench_view() -> str:
+    d = load("benchmarks/results_view.json")
+    rows = [
+        ["log a 3 s deployment (601 samples) to .rrd, median of 5",
+         f"{d['deployment_log_s'] * 1e3:.0f} ms ({d['deployment_rrd_bytes'] / 1e6:.1f} MB)"],
+        ["view a whole 441-point grid store (maps + 441 nominal runs re-simulated), one process",
+         f"{d['grid_441_s']:.1f} s ({d['grid_rrd_bytes'] / 1e6:.1f} MB)"],
+    ]  # fmt: skip
+    return _table(["quantity", "value"], rows) + _source(d)
+
+
+def bench_grid() -> str:
+    d = load("benchmarks/results_grid.json")
+    rows = [
+        [f"full paper grid, 2205 runs (+5 at the paper's point), {d['workers']} processes",
+         f"{d['grid_wall_s']:.1f} s wall (target 60 s), {d['grid_runs_per_s']:.0f} runs/s"],
+        ["the same plus the report and its figures", f"{d['grid_wall_s_with_report']:.1f} s"],
+        [f"Monte Carlo, {d['montecarlo_samples'] - 5} joint samples (+5 sensitivity runs)",
+         f"{d['montecarlo_wall_s']:.1f} s, {d['montecarlo_runs_per_s']:.0f} runs/s"],
+    ]  # fmt: skip
+    return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
+
+
+RENDERERS: dict[str, Callable[[], str]] = {
+    "verdict-line": verdict_line,
+    "model-numbers": model_numbers,
+    "cases": cases,
+    "stop-sensitivity": stop_sensitivity,
+    "paper-comparison": paper_comparison,
+    "montecarlo": montecarlo,
+    "bench-simulate": bench_simulate,
+    "bench-refinement": bench_refinement,
+    "bench-graph": bench_graph,
+    "bench-view": bench_view,
+    "bench-grid": bench_grid,
+}
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """(name, body) of every generated block in a Markdown text."""
+    return [(m.group(2), m.group(3)) for m in BLOCK.finditer(text)]
+
+
+def rerender(text: str) -> str:
+    def sub(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in RENDERERS:
+            raise KeyError(f"unknown results block '{name}'")
+        return m.group(1) + RENDERERS[name]() + m.group(4)
+
+    return BLOCK.sub(sub, text)
+
+
+def stale_blocks() -> list[str]:
+    """'file: block' for every block whose text differs from its results file."""
+    out = []
+    for path in DOCS:
+        for name, body in blocks(path.read_text()):
+            if name not in RENDERERS or RENDERERS[name]() != body:
+                out.append(f"{path.relative_to(ROOT)}: {name}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("--write", action="store_true", help="re-render every block in place")
+    g.add_argument("--check", action="store_true", help="exit 1 if a block is stale")
+    args = ap.parse_args(argv)
+    if args.write:
+        for path in DOCS:
+            text = path.read_text()
+            new = rerender(text)
+            if new != text:
+                path.write_text(new)
+                print(f"updated {path.relative_to(ROOT)}")
+        return 0
+    stale = stale_blocks()
+    for s in stale:
+        print(f"stale: {s}", file=sys.stderr)
+    return 1 if stale else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
