@@ -17,6 +17,7 @@ from numba import njit
 
 from . import vec
 from .config import ConfigError
+from .layout import SIDESLIP_ISOTROPIC
 
 
 def load_table(path: str | Path) -> np.ndarray:
@@ -82,29 +83,49 @@ def coefficients(alpha, table, a0, da):
 
 
 @njit(cache=True)
-def plate_force(vrel, xp, yp, zp, area, chord, rho, cf_span, table, a0, da):
+def plate_force(vrel, xp, yp, zp, area, chord, rho, cf_span, rule, table, a0, da):
     """Aerodynamic force and moment on one flat plate.
 
     vrel: velocity of the plate's reference point relative to the air (m/s); xp (chordwise, towards
-    the leading edge), yp (spanwise), zp (normal) its unit axes, all in one frame. Returns
-    (force [N], moment about the reference point [N m], alpha [rad]) in that frame.
+    the leading edge), yp (spanwise), zp (normal) its unit axes, all in one frame; rule: the
+    sideslip rule (layout.SIDESLIP_*). Returns (force [N], moment about the reference point [N m],
+    alpha [rad]) in that frame.
+
+    Cross-flow rule: the table is entered with the velocity in the chord-normal plane (u, w),
+    alpha = atan2(w, u); the spanwise component v adds laminar friction only. Isotropic rule (a
+    plate with no preferred in-plane direction, defensible at this aspect ratio): the whole
+    velocity counts; the in-plane component (u, v) plays the chord's part, alpha = atan2(w,
+    sign(u) |(u, v)|), the dynamic pressure is the full one and friction is in the table's CD.
     """
     u = vec.dot(vrel, xp)
     v = vec.dot(vrel, yp)
     w = vec.dot(vrel, zp)
-    vcn2 = u * u + w * w
-    vmag = math.sqrt(vcn2 + v * v)
-    fy = -0.5 * rho * vmag * v * area * cf_span
-    if vcn2 <= 1e-24:
-        return vec.scale(yp, fy), (0.0, 0.0, 0.0), 0.0
+    if rule == SIDESLIP_ISOTROPIC:
+        ut = math.sqrt(u * u + v * v)
+        if ut <= 1e-12 and abs(w) <= 1e-12:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
+        if u < 0.0:
+            ut = -ut
+        # in-plane unit flow direction, signed so that it is xp when v = 0
+        tx = vec.add(vec.scale(xp, u / ut), vec.scale(yp, v / ut)) if ut != 0.0 else xp
+        vcn2 = ut * ut + w * w
+        fy = 0.0
+    else:
+        ut = u
+        tx = xp
+        vcn2 = u * u + w * w
+        vmag = math.sqrt(vcn2 + v * v)
+        fy = -0.5 * rho * vmag * v * area * cf_span
+        if vcn2 <= 1e-24:
+            return vec.scale(yp, fy), (0.0, 0.0, 0.0), 0.0
     vcn = math.sqrt(vcn2)
-    alpha = math.atan2(w, u)
+    alpha = math.atan2(w, ut)
     cl, cd, cm = coefficients(alpha, table, a0, da)
     qs = 0.5 * rho * vcn2 * area
     sa = w / vcn
-    ca = u / vcn
+    ca = ut / vcn
     fx = qs * (cl * sa - cd * ca)
     fz = qs * (-cl * ca - cd * sa)
-    force = vec.add(vec.add(vec.scale(xp, fx), vec.scale(yp, fy)), vec.scale(zp, fz))
-    moment = vec.scale(yp, qs * chord * cm)
+    force = vec.add(vec.add(vec.scale(tx, fx), vec.scale(yp, fy)), vec.scale(zp, fz))
+    moment = vec.scale(vec.cross(zp, tx), qs * chord * cm)  # about yp when the flow is chordwise
     return force, moment, alpha

@@ -62,18 +62,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser(
         "grid",
-        help="sigma-level robustness grid (resumable); 'grid report DIR' writes figures",
+        help="sigma-level robustness grid (resumable); report, rescore, paper-check a store",
         description="Run the sensitivity-method grid of the paper (Secs. 4-6) into a resumable "
-        "store, then write its report. 'mars-deploy grid report DIR' rewrites the report of an "
-        "existing store.",
+        "store, then write its report. 'grid report DIR' rewrites the report of a store; "
+        "'grid rescore DIR --set evaluation.load_factor=...' (or limits.*) writes the report of "
+        "another evaluation-only choice without simulating again, into DIR/rescored/...; "
+        "'grid paper-check DIR' checks the paper's Sec. 6 statements (docs/paper_check.md).",
     )
-    g.add_argument("action", nargs="?", choices=["run", "report"], default="run")
+    g.add_argument("action", nargs="?", choices=["run", "report", "rescore", "paper-check"],
+                   default="run")  # fmt: skip
     g.add_argument("dir", nargs="?", help="with 'report': the store directory")
     _config_args(g)
     g.add_argument("--F", dest="F_range", default="0:1.5:21", help="start:stop:count or list")
     g.add_argument("--t-sr", dest="T_SR_range", default="0:2:21", help="start:stop:count or list")
     _exec_args(g, "runs/grid")
     g.add_argument("--no-report", action="store_true", help="skip the report after the run")
+    g.add_argument("--json", action="store_true", help="paper-check: print the statements as JSON")
 
     m = sub.add_parser("montecarlo", help="Monte Carlo of the dispersions at one design point")
     _config_args(m)
@@ -232,21 +236,37 @@ def _check_workers(args: argparse.Namespace) -> None:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
 
 
+def _rescored_dir(store_dir: Path, overrides: dict[str, Any]) -> Path:
+    label = ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) or "as-stored"
+    return store_dir / "rescored" / label.replace("/", "_")
+
+
 def cmd_grid(args: argparse.Namespace) -> int:
     from .robustness.analysis import analyse_grid, point_sigma
     from .robustness.report import PAPER_CHOICE, write_report
     from .robustness.runner import execute, grid_jobs, parse_range, sensitivity_jobs, unique
     from .robustness.store import Store
 
-    if args.action == "report":
+    out_dir = None
+    if args.action in ("report", "rescore", "paper-check"):
         if not args.dir:
-            raise ConfigError("grid report needs the store directory: mars-deploy grid report DIR")
-        store = Store.open_existing(args.dir)
+            raise ConfigError(f"grid {args.action} needs the store directory: "
+                              f"mars-deploy grid {args.action} DIR")  # fmt: skip
+        overrides = parse_set(args.overrides)
+        if args.config:
+            raise ConfigError(f"grid {args.action}: --config does not apply to a stored grid; "
+                              "give evaluation-only changes with --set")  # fmt: skip
+        if args.action == "report" and overrides:
+            raise ConfigError("grid report writes the store's own report; use 'grid rescore DIR "
+                              "--set ...' for another evaluation choice")  # fmt: skip
+        store = Store.open_existing(args.dir, overrides)
         cfg = store.cfg
         grid = json.loads(store.meta().get("grid", "null") or "null")
         if grid is None:
             raise ConfigError(f"store '{store.path}' has no grid run")
         Fs, Ts = grid["F"], grid["T_SR"]
+        if args.action == "rescore" or (args.action == "paper-check" and overrides):
+            out_dir = _rescored_dir(store.dir, overrides)
     else:
         if args.dir:
             raise ConfigError(
@@ -270,15 +290,40 @@ def cmd_grid(args: argparse.Namespace) -> int:
         paper = point_sigma(cfg, *PAPER_CHOICE, {r.run_key: r for r in records})
     except KeyError:
         paper = None
-    summary = write_report(result, store.dir, cfg.robustness.sigma_target, paper_point=paper)
+    out_dir = out_dir or store.dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.action == "paper-check":
+        return _paper_check(result, paper, out_dir, args.json)
+    summary = write_report(result, out_dir, cfg.robustness.sigma_target, paper_point=paper)
     rec = summary["recommended"]
     dp = summary["checks"]["design_point"]
-    print(f"report: {store.dir / 'report.md'}, {store.dir / 'design_points.csv'} and figures")
+    print(f"report: {out_dir / 'report.md'}, {out_dir / 'design_points.csv'} and figures")
     print(f"recommended (sigma target {cfg.robustness.sigma_target:g}): F={rec['F']:g}, "
           f"T_SR={rec['T_SR']:g} s, n_min_total {rec['n_min_total']:.2f}"
           + ("" if rec["meets_target"] else " (target not met anywhere)"))  # fmt: skip
     print(f"paper's choice F={dp['F']:g}, T_SR={dp['T_SR']:g} s: n_min_total "
           f"{dp['n_min_total']:.2f} ({dp['V_contributing']} / {dp['E_contributing']})")  # fmt: skip
+    checks = summary.get("paper_check")
+    if checks:
+        print(f"paper check: {sum(c['passed'] for c in checks)} of {len(checks)} statements hold "
+              f"({out_dir / 'paper_check.json'})")  # fmt: skip
+    return EXIT_OK
+
+
+def _paper_check(result, paper, out_dir: Path, as_json: bool) -> int:
+    from .robustness.paper_check import as_dicts, paper_check, text_table, write_figure
+
+    if paper is None:
+        raise ConfigError("the store has no runs at the design point (0.7, 1.0): run the grid")
+    statements = paper_check(result, paper)
+    d = as_dicts(statements)
+    write_files_atomically(out_dir, {"paper_check.json": json.dumps(d, indent=2) + "\n"})
+    write_figure(result, statements, out_dir / "paper_check.png")
+    if as_json:
+        print(json.dumps(d, indent=2))
+    else:
+        print(text_table(statements))
+        print(f"wrote {out_dir / 'paper_check.json'} and {out_dir / 'paper_check.png'}")
     return EXIT_OK
 
 
@@ -299,12 +344,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     ps = point_sigma(cfg, args.F, args.T_SR, by_key)
     recs = [by_key[j.run_key] for j in mc]
     if args.joint:
-        out = mc_summary(recs, ps.n_combined)
+        out = mc_summary(recs, ps.n_combined, cfg)
         out.update({"mode": "joint", "n_sigma_kind": "n_combined"})
     else:
         per = {}
         for name, _ in cfg.dispersions.items():
-            per[name] = mc_summary([r for r in recs if r.dispersion == name], ps.n_min[name])
+            per[name] = mc_summary([r for r in recs if r.dispersion == name], ps.n_min[name], cfg)
         worst_d = min(per, key=lambda d: per[d]["p_success"])
         out = dict(per[worst_d])
         out.update({"mode": "one-at-a-time", "dispersion": worst_d, "n_sigma_kind": "n_min",

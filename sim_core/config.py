@@ -27,6 +27,15 @@ class ConfigError(ValueError):
     """Bad configuration or input; the message names the offending key and value."""
 
 
+# the named options of the model (each value's physics: data/defaults.yaml and docs/model.md)
+LOCK_MODELS = ("latch", "kinematic", "linear_stop")
+ABSORBER_LAWS = ("progressive_damper", "none")
+GUST_MODELS = ("steady", "one_minus_cos", "ramp_hold")
+GUST_AXES = ("inertial", "body")
+SIDESLIP_RULES = ("crossflow", "isotropic")
+LOAD_FACTORS = ("aero_normal", "aero_lift", "accelerometer")
+
+
 @dataclass(frozen=True)
 class Inertia:
     """Inertia tensor about the body's CG in its body axes (X fwd, Y right, Z down), kg m^2."""
@@ -81,11 +90,38 @@ class Seat:
 
 
 @dataclass(frozen=True)
+class Absorber:
+    """Arrival absorber: a progressive rotary damper over the end of the stroke."""
+
+    law: str  # "progressive_damper" or "none"
+    stroke_deg: float  # engaged over the last stroke_deg before aligned
+    c_max_Nms_per_rad: float  # coefficient at full engagement
+    exponent: float  # c = c_max x^p over the engagement x in [0, 1]
+
+
+@dataclass(frozen=True)
+class Latch:
+    """The latch that engages at aligned and holds the wing with structural stiffness."""
+
+    stiffness_Nm_per_rad: float
+    damping_ratio: float
+    damping_ramp_deg: float
+
+
+@dataclass(frozen=True)
+class Lock:
+    model: str  # "latch", "kinematic" or "linear_stop"
+
+
+@dataclass(frozen=True)
 class Hinges:
     right_y_m: float
     right_z_m: float
     left_y_m: float
     left_z_m: float
+    lock: Lock
+    absorber: Absorber
+    latch: Latch
     stop: Stop
     seat: Seat
 
@@ -117,6 +153,7 @@ class Tail:
 class Aero:
     enabled: bool
     table_file: str
+    sideslip: str  # "crossflow" or "isotropic"
     spanwise_friction_cd: float
     fuselage_drag_area_m2: float
     C_L_W_max: float
@@ -150,7 +187,10 @@ class Initial:
 
 @dataclass(frozen=True)
 class Gust:
-    speed_mps: float
+    speed_mps: float  # amplitude U, m/s
+    model: str  # "steady", "one_minus_cos" or "ramp_hold"
+    gradient_m: float  # H, m of fall
+    axis: str  # "inertial" or "body"
 
 
 @dataclass(frozen=True)
@@ -169,6 +209,13 @@ class Limits:
     hinge_moment_max_Nm: float
     bending_min_Nm: float
     bending_max_Nm: float
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Evaluation-only choices: a store is re-scored with other values without re-running."""
+
+    load_factor: str  # "aero_normal", "aero_lift" or "accelerometer"
 
 
 @dataclass(frozen=True)
@@ -194,13 +241,12 @@ class Output:
 
 @dataclass(frozen=True)
 class Dispersion:
-    """One dispersive input: the config key it sets, its mean, standard deviation and the
-    finite-difference step of the sensitivity method (all in the key's unit)."""
+    """One dispersive input: the config key it sets, its mean and standard deviation (in the
+    key's unit). The finite-difference step is ``robustness.step_sigma`` times sigma."""
 
     key: str
     mean: float
     sigma: float
-    step: float
 
 
 @dataclass(frozen=True)
@@ -217,6 +263,7 @@ class Dispersions:
 @dataclass(frozen=True)
 class Robustness:
     difference: str
+    step_sigma: float  # finite-difference step of Eq. (6), in standard deviations
     sigma_target: float
 
 
@@ -235,12 +282,17 @@ class Config:
     gust: Gust
     deployment: Deployment
     limits: Limits
+    evaluation: Evaluation
     simulation: Simulation
     integrator: Integrator
     output: Output
     dispersions: Dispersions
     robustness: Robustness
     source_dir: str = field(default="", compare=False)  # where relative data paths resolve
+
+    def step(self, dispersion: str) -> float:
+        """The finite-difference step of a dispersion (its key's unit): step_sigma x sigma."""
+        return self.robustness.step_sigma * getattr(self.dispersions, dispersion).sigma
 
     def to_dict(self) -> dict[str, Any]:
         """Plain nested dict (the YAML shape), without ``source_dir``."""
@@ -425,6 +477,24 @@ def _check(cfg: Config) -> None:
     need(
         s.damping_ramp_deg >= 0, "hinges.stop.damping_ramp_deg", s.damping_ramp_deg, "must be >= 0"
     )
+    h = cfg.hinges
+    need(h.lock.model in LOCK_MODELS, "hinges.lock.model", h.lock.model,
+         f"must be one of {', '.join(LOCK_MODELS)}")  # fmt: skip
+    a = h.absorber
+    need(a.law in ABSORBER_LAWS, "hinges.absorber.law", a.law,
+         f"must be one of {', '.join(ABSORBER_LAWS)}")  # fmt: skip
+    need(
+        0 < a.stroke_deg <= 180, "hinges.absorber.stroke_deg", a.stroke_deg, "must lie in (0, 180]"
+    )
+    need(a.c_max_Nms_per_rad >= 0, "hinges.absorber.c_max_Nms_per_rad", a.c_max_Nms_per_rad,
+         "must be >= 0")  # fmt: skip
+    need(a.exponent >= 0, "hinges.absorber.exponent", a.exponent, "must be >= 0")
+    la = h.latch
+    need(la.stiffness_Nm_per_rad > 0, "hinges.latch.stiffness_Nm_per_rad", la.stiffness_Nm_per_rad,
+         "must be positive")  # fmt: skip
+    need(la.damping_ratio >= 0, "hinges.latch.damping_ratio", la.damping_ratio, "must be >= 0")
+    need(la.damping_ramp_deg >= 0, "hinges.latch.damping_ramp_deg", la.damping_ramp_deg,
+         "must be >= 0")  # fmt: skip
     st = cfg.hinges.seat
     need(
         st.stiffness_Nm_per_rad > 0,
@@ -452,6 +522,16 @@ def _check(cfg: Config) -> None:
         "must be >= 0",
     )
     need(cfg.aero.C_L_W_max > 0, "aero.C_L_W_max", cfg.aero.C_L_W_max, "must be positive")
+    need(cfg.aero.sideslip in SIDESLIP_RULES, "aero.sideslip", cfg.aero.sideslip,
+         f"must be one of {', '.join(SIDESLIP_RULES)}")  # fmt: skip
+    gu = cfg.gust
+    need(
+        gu.model in GUST_MODELS, "gust.model", gu.model, f"must be one of {', '.join(GUST_MODELS)}"
+    )
+    need(gu.gradient_m > 0, "gust.gradient_m", gu.gradient_m, "must be positive")
+    need(gu.axis in GUST_AXES, "gust.axis", gu.axis, f"must be one of {', '.join(GUST_AXES)}")
+    need(cfg.evaluation.load_factor in LOAD_FACTORS, "evaluation.load_factor",
+         cfg.evaluation.load_factor, f"must be one of {', '.join(LOAD_FACTORS)}")  # fmt: skip
     need(cfg.gravity.g0_mps2 >= 0, "gravity.g0_mps2", cfg.gravity.g0_mps2, "must be >= 0")
     need(cfg.gravity.radius_m > 0, "gravity.radius_m", cfg.gravity.radius_m, "must be positive")
     need(
@@ -527,13 +607,14 @@ def _check(cfg: Config) -> None:
             "must name a numeric config key",
         )
         need(disp.sigma > 0, key + ".sigma", disp.sigma, "must be positive")
-        need(disp.step != 0, key + ".step", disp.step, "must not be zero")
     need(
         cfg.robustness.difference in ("forward", "central"),
         "robustness.difference",
         cfg.robustness.difference,
         "must be 'forward' or 'central'",
     )
+    need(cfg.robustness.step_sigma > 0, "robustness.step_sigma", cfg.robustness.step_sigma,
+         "must be positive")  # fmt: skip
     need(
         cfg.robustness.sigma_target > 0,
         "robustness.sigma_target",

@@ -22,7 +22,7 @@ from scipy.optimize import brentq
 
 from . import integrator as I
 from . import layout as L
-from .dynamics import WORK_SIZE, contact_gap, rhs
+from .dynamics import W_MASS, WORK_SIZE, contact_gap, rhs
 from .model import Model, build_model, initial_state
 
 WINGS = {"right": 0, "left": 1}
@@ -254,24 +254,63 @@ class Deployment:
                 best = te
                 self._event_kind = (kind, wing)
         if self._event_kind is None:
-            # the step started on the event surface (restart right at an event): take its end
+            # the step started on the event surface (a restart right at an event): the event
+            # holds from the step's start
             kind, wing, _ = next(
                 g for g in g1 if (g[0] == "lock" and g[2] >= 0) or (g[0] == "contact" and g[2] < 0)
             )
             self._event_kind = (kind, wing)
+            best = t0
         return best
 
     def _process_event(self, t_e: float) -> None:
         kind, wing = self._event_kind
         self._cut_to(t_e)
         if kind == "lock":
-            self.lock_time[wing] = t_e
-            self.events.append(Event(t_e, "lock", wing))
-            self._switch(WINGS[wing], L.MODE_LOCKED)
+            # every free wing at aligned now locks now (a symmetric deployment locks both at once)
+            for w, j in WINGS.items():
+                if w == wing or (self.mode[j] == L.MODE_FREE
+                                 and self.y[L.Y_THETA_B + j] >= np.pi - 1e-12):  # fmt: skip
+                    self._lock(w, t_e)
         else:
             self.events.append(Event(t_e, "contact", None, "right wing tip touched the left wing"))
             self.failure = "wing contact: right wing tip touched the left wing"
             self.t = t_e
+
+    def _lock(self, wing: str, t_e: float) -> None:
+        self.lock_time[wing] = t_e
+        j = WINGS[wing]
+        if self.model.config.hinges.lock.model == "kinematic":
+            absorbed = self._plastic_lock(j)
+            self.events.append(Event(t_e, "lock", wing, f"kinematic lock: plastic impact, "
+                                                        f"{absorbed:.3f} J absorbed"))  # fmt: skip
+            self._switch(j, L.MODE_RIGID)
+        else:
+            self.events.append(Event(t_e, "lock", wing))
+            self._switch(j, L.MODE_LOCKED)
+
+    def _plastic_lock(self, j: int) -> float:
+        """Kinematic lock of wing j at 180 deg: a plastic impact. The generalized speeds jump by
+        the impulse that stops the hinge (and keeps held wings held), u+ = u - M^-1 J^T lambda
+        with J u+ = 0: momentum is kept, kinetic energy is lost. Returns the energy lost, J."""
+        y = self.y.copy()
+        f, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
+        free = np.array([L.MODE_FREE, L.MODE_FREE], dtype=np.int64)
+        rhs(y, free, self.model.P, self.model.plates, self.model.table, f, aux, self._work)
+        M = self._work[W_MASS : W_MASS + L.N_SPEEDS * L.N_SPEEDS].reshape(L.N_SPEEDS, -1).copy()
+        rows = [k for k in (0, 1) if k == j or self.mode[k] in (L.MODE_HELD, L.MODE_RIGID)]
+        J = np.zeros((len(rows), L.N_SPEEDS))
+        for i, k in enumerate(rows):
+            J[i, 6 + k] = 1.0
+        u = y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS]
+        Minv_Jt = np.linalg.solve(M, J.T)
+        lam = np.linalg.solve(J @ Minv_Jt, J @ u)
+        u_new = u - Minv_Jt @ lam
+        lost = 0.5 * (u @ M @ u - u_new @ M @ u_new)
+        y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS] = u_new
+        y[L.Y_THETA_B + j] = np.pi
+        self.y[:] = y
+        return float(lost)
 
     def _fail(self, t: float, reason: str) -> None:
         self.events.append(Event(t, "diverged", None, reason))

@@ -25,10 +25,11 @@ from numba import njit
 from . import layout as L
 from . import vec
 from .aero import plate_force
-from .environment import atmosphere, gravity
+from .environment import atmosphere, gravity, wind_at
 
 _PI = math.pi
 WORK_SIZE = 415  # scratch floats used by rhs()
+W_MASS = 263  # work[W_MASS : W_MASS + 64]: the 8 x 8 generalized mass matrix after rhs()
 
 
 @njit(cache=True, inline="always")
@@ -91,19 +92,35 @@ def stop_torque(delta, delta_dot, k, c, ramp):
 
 
 @njit(cache=True)
-def hinge_torque(theta, theta_dot, mode, P, j):
-    """Torque of hinge j on its wing about the hinge axis (positive deploys), N m.
+def absorber_torque(theta, theta_dot, P, o):
+    """Arrival absorber: a rotary damper engaged over the end of the stroke, N m on the wing.
 
-    Free: the constant spring torque T_deploy, plus the folded seat pushing back if the wing is
-    pressed beyond folded (theta < 0). Locked: the spring plus the latch and stop, a two-sided
-    compliant stop about 180 deg. Held: 0 here (the holding torque is a constraint reaction).
+    Its coefficient grows progressively with the engagement x = (theta - theta_start) /
+    (pi - theta_start) in [0, 1]: c = c_max x^p, so the entry is smooth and the damping grows as
+    the wing slows (a metering-pin dashpot's near-constant force). It resists motion both ways.
+    """
+    c_max = P[o + L.H_ABS_C]
+    start = P[o + L.H_ABS_START]
+    if c_max <= 0.0 or theta <= start:
+        return 0.0
+    x = min(1.0, (theta - start) / (_PI - start))
+    return -c_max * x ** P[o + L.H_ABS_EXP] * theta_dot
+
+
+@njit(cache=True)
+def hinge_torque(theta, theta_dot, mode, P, j):
+    """Torque of hinge j on its wing about the hinge axis (positive deploys), N m: the moment the
+    hinge carries (spring, absorber, latch or stop; held and rigid wings: a constraint, 0 here).
+
+    Free: the constant spring torque T_deploy, the arrival absorber over the end of the stroke,
+    and the folded seat pushing back if the wing is pressed beyond folded (theta < 0). Locked:
+    the spring, plus either the latch (structural stiffness about 180 deg, with the absorber at
+    full engagement) or the linear stop (a two-sided compliant spring-damper about 180 deg).
     """
     o = L.P_HINGE + L.HINGE_STRIDE * j
-    k = P[o + L.H_K_STOP]
-    c = P[o + L.H_C_STOP]
     ramp = P[o + L.H_RAMP]
     if mode == L.MODE_FREE:
-        tau = P[o + L.H_T_DEPLOY]
+        tau = P[o + L.H_T_DEPLOY] + absorber_torque(theta, theta_dot, P, o)
         if theta < 0.0:
             # the seat pushes towards +theta and cannot pull
             tau += max(
@@ -111,7 +128,13 @@ def hinge_torque(theta, theta_dot, mode, P, j):
             )
         return tau
     if mode == L.MODE_LOCKED:
-        return P[o + L.H_T_DEPLOY] + stop_torque(theta - _PI, theta_dot, k, c, ramp)
+        if int(P[o + L.H_LOCK_MODEL]) == L.LOCK_LATCH:
+            latch = stop_torque(theta - _PI, theta_dot, P[o + L.H_K_LATCH], P[o + L.H_C_LATCH],
+                                P[o + L.H_LATCH_RAMP])  # fmt: skip
+            return P[o + L.H_T_DEPLOY] + latch + absorber_torque(theta, theta_dot, P, o)
+        return P[o + L.H_T_DEPLOY] + stop_torque(
+            theta - _PI, theta_dot, P[o + L.H_K_STOP], P[o + L.H_C_STOP], ramp
+        )
     return 0.0
 
 
@@ -142,7 +165,7 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
     _, _, rho = atmosphere(h, P)
     g = gravity(h, P)
     g_A = vec.mtv(Rna, (g * P[L.P_GRAV_ON], 0.0, 0.0))
-    wind_A = vec.mtv(Rna, (P[L.P_WIND], P[L.P_WIND + 1], P[L.P_WIND + 2]))
+    wind_A, wind_N = wind_at(h, Rna, P)
     aero_on = P[L.P_AERO_ON] > 0.5
 
     # --- kinematics of every body: partial velocities Vp (3 bodies, 3, 8), Wp, biases ----------
@@ -250,6 +273,7 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
                 plates[p, L.PL_CHORD],
                 rho,
                 P[L.P_CF_SPAN],
+                int(P[L.P_SIDESLIP]),
                 table,
                 P[L.P_TABLE_A0],
                 P[L.P_TABLE_DA],
@@ -303,7 +327,7 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
             A[a, b] = M[a, b]
     for j in range(2):
         r = 6 + j
-        if mode[j] == L.MODE_HELD:
+        if mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID:
             for k in range(n):
                 A[r, k] = 0.0
                 A[k, r] = 0.0
@@ -336,7 +360,7 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
             s -= A[k, r] * ud[k]
         ud[r] = s / A[r, r]
     for j in range(2):
-        if mode[j] == L.MODE_HELD:
+        if mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID:
             r = 6 + j
             s = -Q[r]
             for k in range(n):
@@ -351,7 +375,8 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
     for k in range(4):
         ydot[L.Y_QUAT + k] = 0.5 * qd[k]
     for j in range(2):
-        ydot[L.Y_THETA_B + j] = y[L.Y_THETADOT_B + j] if mode[j] != L.MODE_HELD else 0.0
+        held = mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID
+        ydot[L.Y_THETA_B + j] = 0.0 if held else y[L.Y_THETADOT_B + j]
     for k in range(n):
         ydot[L.Y_VEL + k] = ud[k]
 
@@ -384,7 +409,7 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
             aux[base + k] = fh[k]
             aux[tbase + k] = th_h[k]
     m_total = mass[0] + mass[1] + mass[2]
-    aux[L.A_LOAD_FACTOR] = -f_on_A[2] / (mass[0] * g)
+    aux[L.A_LOAD_FACTOR_ACCEL] = -f_on_A[2] / (mass[0] * g)
     aux[L.A_M_HINGE_B] = M_h[0]
     aux[L.A_M_HINGE_C] = M_h[1]
     bend = F_zaw * P[L.P_B_A] / 8.0
@@ -396,7 +421,13 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
     aux[L.A_HEIGHT] = h
     va = vec.sub(v, wind_A)
     vm = vec.norm(va)
-    aux[L.A_ALPHA] = math.degrees(math.atan2(va[2], va[0]))
+    alpha_A = math.atan2(va[2], va[0])
+    # lift: the aerodynamic force normal to A's airflow in A's plane of symmetry (stability axes)
+    lift = F_aero_total[0] * math.sin(alpha_A) - F_aero_total[2] * math.cos(alpha_A)
+    aux[L.A_LOAD_FACTOR_LIFT] = lift / (m_total * g)
+    for k in range(3):
+        aux[L.A_WIND + k] = wind_N[k]
+    aux[L.A_ALPHA] = math.degrees(alpha_A)
     aux[L.A_BETA] = math.degrees(math.asin(va[1] / vm)) if vm > 0 else 0.0
     aux[L.A_AIRSPEED] = vm
     aux[L.A_QBAR] = 0.5 * rho * vm * vm

@@ -2,15 +2,22 @@
 
 Evaluated time series (at every accepted integrator step and event point):
 
-* load factor: what an accelerometer at A's CG reads along -Z_A, ``n = -(F_aero,A + F_hinge->A)_Z
-  / (m_A g(h))`` (the paper does not define it; aerodynamics alone could never reach its limits);
-* hinge reaction moment: the moment about the hinge line carried through each hinge (spring, stop
-  and latch, or the release mechanism while held), signed positive for the right hinge and
-  negative for the left when it resists the wing being pushed past deployed (Sec. 5.2); the
-  evaluated value is the larger of ``M_hinge_B`` and ``-M_hinge_C``;
+* load factor (the paper does not define it; ``evaluation.load_factor`` chooses, all three are
+  reported): ``aero_normal``, the standard structural load factor, the total aerodynamic force
+  along -Z_A (normal to the wing plane) over the total weight, ``n = -F_aero,Z / (m_total g(h))``,
+  the definition Table 2's limits are built on (its bending limits are n m_total g b / 8, Eq. 14
+  is n m_total g b / 18); ``aero_lift``, the aerodynamic force normal to A's airflow over the
+  total weight; ``accelerometer``, the specific force at A's CG along -Z_A over g,
+  ``-(F_aero,A + F_hinge->A)_Z / (m_A g(h))``;
+* hinge reaction moment: the moment about the hinge line carried through each hinge (spring,
+  absorber and latch or stop, or the release mechanism while held), signed positive for the right
+  hinge and negative for the left when it resists the wing being pushed past deployed (Sec. 5.2);
+  the evaluated value is the larger of ``M_hinge_B`` and ``-M_hinge_C``;
 * centre-wing bending ``M_b/2`` by Eq. (15).
 
-Margin (Eq. 13): ``min(min(value) - low, high - max(value))`` over the one or two limits given.
+Margin (Eq. 13): ``min(min(value) - low, high - max(value))`` over the one or two limits given;
+margins follow from the series' extrema alone, so a stored run is re-scored under other limits or
+another load-factor definition without simulating it again (:func:`margins_from_extrema`).
 Status: failure if a wing is not locked at the end time, the right wing tip touched the left wing
 or the integration diverged; danger if any margin is negative; success otherwise.
 """
@@ -26,6 +33,22 @@ from .config import Limits
 
 SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
 MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
+# evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
+LOAD_FACTOR_SERIES = {
+    "aero_normal": "load_factor_aero",
+    "aero_lift": "load_factor_lift",
+    "accelerometer": "load_factor_accel",
+}
+AUX_SERIES = {  # named series of a loads array (layout.A_*)
+    "load_factor_accel": L.A_LOAD_FACTOR_ACCEL,
+    "load_factor_aero": L.A_LOAD_FACTOR_AERO,
+    "load_factor_lift": L.A_LOAD_FACTOR_LIFT,
+    "M_hinge_B": L.A_M_HINGE_B,
+    "M_hinge_C": L.A_M_HINGE_C,
+    "M_bending": L.A_M_BENDING,
+    "alpha_A": L.A_ALPHA,
+    "beta_A": L.A_BETA,
+}
 
 
 def hinge_moment(M_hinge_B, M_hinge_C):
@@ -113,30 +136,50 @@ def evaluate(
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,
+    load_factor: str = "aero_normal",
 ) -> Evaluation:
-    """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX)."""
-    series = {
-        "load_factor": aux[:, L.A_LOAD_FACTOR],
-        "M_hinge_B": aux[:, L.A_M_HINGE_B],
-        "M_hinge_C": aux[:, L.A_M_HINGE_C],
-        "M_bending": aux[:, L.A_M_BENDING],
-        "load_factor_aero": aux[:, L.A_LOAD_FACTOR_AERO],
-        "alpha_A": aux[:, L.A_ALPHA],
-        "beta_A": aux[:, L.A_BETA],
-    }
-    return evaluate_series(t, series, limits, lock_time, t_end, failure)
+    """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX);
+    ``load_factor`` is the evaluated definition (evaluation.load_factor)."""
+    series = {name: aux[:, i] for name, i in AUX_SERIES.items()}
+    return evaluate_series(t, series, limits, lock_time, t_end, failure, load_factor)
 
 
-def live_margins(t: np.ndarray, series: dict[str, np.ndarray], limits: Limits) -> dict[str, float]:
-    """Eq. (13) margins of the series so far (for a live monitor)."""
-    mh = hinge_moment(np.asarray(series["M_hinge_B"]), series["M_hinge_C"])
+def margins_from_extrema(
+    extrema: dict[str, dict[str, float]], limits: Limits, load_factor: str = "aero_normal"
+) -> dict[str, float]:
+    """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
+    LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
+    lf = extrema.get(LOAD_FACTOR_SERIES[load_factor]) or extrema["load_factor"]
+    b = extrema["M_bending"]
     return {
-        "load_factor": margin(t, series["load_factor"], limits.load_factor_min,
-                              limits.load_factor_max),
-        "hinge_moment": margin(t, mh, None, limits.hinge_moment_max_Nm),
-        "wing_bending": margin(t, series["M_bending"], limits.bending_min_Nm,
-                               limits.bending_max_Nm),
-    }  # fmt: skip
+        "load_factor": min(lf["min"] - limits.load_factor_min, limits.load_factor_max - lf["max"]),
+        "hinge_moment": limits.hinge_moment_max_Nm - extrema["hinge_moment"]["max"],
+        "wing_bending": min(b["min"] - limits.bending_min_Nm, limits.bending_max_Nm - b["max"]),
+    }
+
+
+def _with_evaluated(series: dict, load_factor: str) -> dict[str, np.ndarray]:
+    s = {k: np.asarray(v, float) for k, v in series.items()}
+    chosen = LOAD_FACTOR_SERIES[load_factor]
+    if chosen in s:
+        s["load_factor"] = s[chosen]
+    s["hinge_moment"] = hinge_moment(s["M_hinge_B"], s["M_hinge_C"])
+    return s
+
+
+def extrema_of(t: np.ndarray, series: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Peak-refined min and max of every series."""
+    return {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+
+
+def live_margins(
+    t: np.ndarray, series: dict[str, np.ndarray], limits: Limits, load_factor: str = "aero_normal"
+) -> dict[str, float]:
+    """Eq. (13) margins of the series so far (for a live monitor)."""
+    t = np.asarray(t, float)
+    s = _with_evaluated(series, load_factor)
+    keys = ("load_factor", "hinge_moment", "M_bending")
+    return margins_from_extrema(extrema_of(t, {k: s[k] for k in keys}), limits, load_factor)
 
 
 def evaluate_series(
@@ -146,14 +189,27 @@ def evaluate_series(
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,
+    load_factor: str = "aero_normal",
 ) -> Evaluation:
-    """Evaluate named time series: ``load_factor``, ``M_hinge_B``, ``M_hinge_C`` and
-    ``M_bending`` are required; any others present get their extrema reported."""
+    """Evaluate named time series: ``M_hinge_B``, ``M_hinge_C``, ``M_bending`` and the evaluated
+    load factor (its own name, e.g. ``load_factor_aero``, or ``load_factor``) are required; any
+    others present get their extrema reported."""
     t = np.asarray(t, float)
-    s = {k: np.asarray(v, float) for k, v in series.items()}
-    s["hinge_moment"] = hinge_moment(s["M_hinge_B"], s["M_hinge_C"])
-    margins = live_margins(t, s, limits)
-    extrema = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in s.items()}
+    s = _with_evaluated(series, load_factor)
+    extrema = extrema_of(t, s)
+    margins = margins_from_extrema(extrema, limits, load_factor)
+    status, reason, danger = status_of(margins, lock_time, t_end, failure)
+    return Evaluation(status, reason, margins, extrema, dict(lock_time), danger)
+
+
+def status_of(
+    margins: dict[str, float],
+    lock_time: dict[str, float | None],
+    t_end: float,
+    failure: str | None = None,
+) -> tuple[str, str | None, list[str]]:
+    """(status, failure reason, negative margins): failure if a wing is not locked at the end,
+    on contact or divergence; danger if a margin is negative; success otherwise."""
     reason = failure
     if reason is None:
         unlocked = [w for w in ("right", "left") if lock_time.get(w) is None]
@@ -161,9 +217,5 @@ def evaluate_series(
             reason = f"{' and '.join(unlocked)} wing not locked at t = {t_end:g} s"
     danger = [k for k, v in margins.items() if v < 0]
     if reason is not None:
-        status = FAILURE
-    elif danger:
-        status = DANGER
-    else:
-        status = SUCCESS
-    return Evaluation(status, reason, margins, extrema, dict(lock_time), danger)
+        return FAILURE, reason, danger
+    return (DANGER if danger else SUCCESS), None, danger

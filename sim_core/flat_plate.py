@@ -47,6 +47,15 @@ class FlatPlateParams:
     CD0: float = (
         0.02  # skin friction, laminar both sides at Re ~ 2e4 (Pelletier & Mueller: 0.015-0.02)
     )
+    post_stall: str = "blend"  # "blend": the normal force dips past stall into Hoerner's
+    # separated-plate curve; "plateau": it holds its peak until the separated curve rises above it
+    # (no post-stall loss, as low-aspect-ratio plates show: Pelletier & Mueller's AR 1 plate keeps
+    # CN near 0.72-0.80 from 15 to 25 deg)
+
+
+SHARP = FlatPlateParams()  # data/flat_plate_360.csv
+GENTLE = FlatPlateParams(post_stall="plateau")  # data/flat_plate_360_gentle.csv
+TABLES = {"flat_plate_360.csv": SHARP, "flat_plate_360_gentle.csv": GENTLE}
 
 
 def _first_quadrant(alpha: np.ndarray, p: FlatPlateParams) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +70,19 @@ def _first_quadrant(alpha: np.ndarray, p: FlatPlateParams) -> tuple[np.ndarray, 
     w = 1.0 / (1.0 + np.exp((np.degrees(alpha) - p.alpha_stall_deg) / p.blend_width_deg))
     cn = w * cn_att + (1.0 - w) * cn_sep
     xcp = w * xcp_att + (1.0 - w) * xcp_sep
+    if p.post_stall == "plateau":
+        a_peak, cn_peak = _peak(p)
+        cn = np.where(alpha >= a_peak, np.maximum(cn, cn_peak), cn)
     return cn, xcp
+
+
+def _peak(p: FlatPlateParams) -> tuple[float, float]:
+    """(alpha [rad], CN) of the blended normal force's first maximum (the stall)."""
+    a = np.radians(np.arange(0.0, 45.0, 0.01))
+    cn, _ = _first_quadrant(a, FlatPlateParams(p.a0_per_rad, p.alpha_stall_deg,
+                                               p.blend_width_deg, p.CD90, p.CD0))  # fmt: skip
+    i = int(np.argmax(cn))
+    return float(a[i]), float(cn[i])
 
 
 def coefficients(alpha_deg: np.ndarray, p: FlatPlateParams = FlatPlateParams()) -> np.ndarray:
@@ -100,10 +121,12 @@ def table_text(p: FlatPlateParams = FlatPlateParams(), step_deg: float = 1.0) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Write the substitute flat-plate table as CSV.")
+    parser = argparse.ArgumentParser(description="Write a substitute flat-plate table as CSV.")
     parser.add_argument("--out", help="file to write (default: stdout)")
+    parser.add_argument("--table", choices=sorted(TABLES), default="flat_plate_360.csv",
+                        help="which shipped table")  # fmt: skip
     args = parser.parse_args(argv)
-    text = table_text()
+    text = table_text(TABLES[args.table])
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text)

@@ -23,8 +23,25 @@ N_SPEEDS = 8  # generalized speeds: U V W P Q R thetadot_B thetadot_C
 
 # ---- hinge modes --------------------------------------------------------------------------------
 MODE_HELD = 0  # folded and held by the release mechanism (theta, thetadot fixed)
-MODE_FREE = 1  # released, spring driving, not yet at the stop
-MODE_LOCKED = 2  # reached 180 deg once: latch and compliant stop act
+MODE_FREE = 1  # released: spring driving, the arrival absorber near the end of the stroke
+MODE_LOCKED = 2  # reached 180 deg once: the latch (or the linear stop) holds it
+MODE_RIGID = 3  # reached 180 deg under the kinematic lock: rigid with A (theta, thetadot fixed)
+
+# ---- end-of-stroke models (hinges.lock.model) ---------------------------------------------------
+LOCK_LINEAR_STOP = 0  # a two-sided linear spring-damper about 180 deg (absorber and lock in one)
+LOCK_LATCH = 1  # a latch engaging at 180 deg, holding with structural stiffness
+LOCK_KINEMATIC = 2  # a rigid lock: a plastic impact at 180 deg, then MODE_RIGID
+
+# ---- gust models (gust.model) and axes (gust.axis) ------------------------------------------------
+GUST_STEADY = 0  # uniform wind from t = 0 on an aircraft at rest sideways in the ground frame
+GUST_ONE_MINUS_COS = 1  # the aircraft drifts with the air; a discrete 1-cos gust over 2 H of fall
+GUST_RAMP_HOLD = 2  # the aircraft drifts with the air; a 1-cos rise over H of fall, then held
+AXIS_INERTIAL = 0  # the gust blows along a fixed inertial direction (the initial -Y_A)
+AXIS_BODY = 1  # the gust blows along A's current -Y axis (always side-on)
+
+# ---- sideslip rules (aero.sideslip) --------------------------------------------------------------
+SIDESLIP_CROSSFLOW = 0  # forces from the chord-normal velocity; spanwise flow: friction only
+SIDESLIP_ISOTROPIC = 1  # forces from the whole velocity, as for a plate with no preferred chord
 
 # ---- scalar parameters P ------------------------------------------------------------------------
 P_AERO_ON = 0
@@ -33,7 +50,7 @@ P_G0 = 2
 P_R_MARS = 3
 P_ATM = 4  # 4:12 atmosphere fit: T_low_c0, T_low_slope, T_high_c0, T_high_slope, h_break, p0_kPa,
 #            p_decay, R_gas (kJ/kg/K)
-P_WIND = 12  # 12:15 wind velocity in N, m/s
+P_WIND = 12  # 12:15 gust amplitude times its direction, inertial frame N (m/s)
 P_FUS_CDA = 15  # fuselage drag area, m^2
 P_CF_SPAN = 16  # spanwise friction coefficient
 P_B_A = 17  # centre-wing span b_A, m (Eq. 15)
@@ -42,20 +59,32 @@ P_CONTACT_ON = 19
 P_BODY = 20  # 3 bodies x 10: mass, inertia row-major (9) in own frame about own CG
 BODY_STRIDE = 10
 P_HINGE = 50  # 2 hinges (B, C) x HINGE_STRIDE
-HINGE_STRIDE = 18
+HINGE_STRIDE = 25
 H_POINT_A = 0  # 0:3  hinge point in A's frame, relative to A's CG
 H_AXIS = 3  # 3:6  unit axis in A's frame; positive rotation increases theta
 H_POINT_W = 6  # 6:9  hinge point in the wing's frame, relative to the wing's CG
 H_T_DEPLOY = 9  # spring torque T_deploy, N m
-H_K_STOP = 10  # stop stiffness, N m / rad
-H_C_STOP = 11  # stop damping, N m s / rad
+H_K_STOP = 10  # linear stop stiffness, N m / rad
+H_C_STOP = 11  # linear stop damping, N m s / rad
 H_TIP_W = 12  # 12:15 a point on the wing's tip chord line, wing frame
-H_RAMP = 15  # stop damping ramp-in penetration, rad
+H_RAMP = 15  # linear stop and seat damping ramp-in penetration, rad
 H_K_SEAT = 16  # folded-seat stiffness, N m / rad
 H_C_SEAT = 17  # folded-seat damping, N m s / rad
-P_TABLE_A0 = 86  # first angle of the aero table, rad
-P_TABLE_DA = 87  # uniform angle step of the aero table, rad
-N_P = 88
+H_LOCK_MODEL = 18  # LOCK_*
+H_ABS_START = 19  # angle where the arrival absorber engages, rad (pi - its stroke)
+H_ABS_C = 20  # absorber damping coefficient at full engagement, N m s / rad (0: no absorber)
+H_ABS_EXP = 21  # absorber progression exponent p: c = c_max x^p over the engagement x in [0, 1]
+H_K_LATCH = 22  # latch stiffness, N m / rad
+H_C_LATCH = 23  # latch damping, N m s / rad
+H_LATCH_RAMP = 24  # latch damping ramp-in penetration, rad
+P_TABLE_A0 = 100  # first angle of the aero table, rad
+P_TABLE_DA = 101  # uniform angle step of the aero table, rad
+P_GUST_MODEL = 102  # GUST_*
+P_GUST_H = 103  # gust gradient distance H, m of fall
+P_H0 = 104  # initial height, m (the gust's profile is a function of the distance fallen)
+P_GUST_AXIS = 105  # AXIS_*
+P_SIDESLIP = 106  # SIDESLIP_*
+N_P = 107
 
 # ---- plate rows -----------------------------------------------------------------------------------
 PL_BODY = 0  # 0 = A, 1 = B, 2 = C
@@ -69,12 +98,12 @@ PL_IS_CENTRE_WING = 15  # 1 for the plate whose normal force is F_ZAw of Eq. (15
 N_PL = 16
 
 # ---- auxiliary outputs (loads), computed with every derivative ----------------------------------
-A_LOAD_FACTOR = 0  # accelerometer on A: -(aero + hinge forces on A)_Z / (m_A g)
+A_LOAD_FACTOR_ACCEL = 0  # accelerometer on A: -(aero + hinge forces on A)_Z / (m_A g)
 A_M_HINGE_B = 1  # X_A-component of the hinge moment on B (positive into the stop), N m
 A_M_HINGE_C = 2  # X_A-component of the hinge moment on C (negative into the stop), N m
 A_M_BENDING = 3  # Eq. (15), N m
 A_F_ZAW = 4  # upward normal aerodynamic force on the centre wing, N
-A_LOAD_FACTOR_AERO = 5  # total aerodynamic -Z_A force / (m_total g)
+A_LOAD_FACTOR_AERO = 5  # total aerodynamic force along -Z_A / (m_total g): the body normal
 A_HEIGHT = 6  # m
 A_ALPHA = 7  # A's angle of attack, deg
 A_BETA = 8  # A's sideslip, deg
@@ -88,4 +117,6 @@ A_FH_C = 19
 A_TH_C = 22
 A_RHO = 25  # kg/m^3
 A_G = 26  # m/s^2
-N_AUX = 27
+A_LOAD_FACTOR_LIFT = 27  # total aerodynamic force normal to A's airflow (lift) / (m_total g)
+A_WIND = 28  # 28:31 the wind at A, inertial frame N, m/s
+N_AUX = 31

@@ -98,6 +98,15 @@ def build_model(cfg: Config) -> Model:
     P[L.P_R_MARS] = cfg.gravity.radius_m
     _pack_atmosphere(cfg, P)
     P[L.P_WIND : L.P_WIND + 3] = wind_vector(cfg.gust.speed_mps)
+    gu = cfg.gust
+    P[L.P_GUST_MODEL] = {"steady": L.GUST_STEADY, "one_minus_cos": L.GUST_ONE_MINUS_COS,
+                         "ramp_hold": L.GUST_RAMP_HOLD}[gu.model]  # fmt: skip
+    P[L.P_GUST_H] = gu.gradient_m
+    P[L.P_GUST_AXIS] = L.AXIS_BODY if gu.axis == "body" else L.AXIS_INERTIAL
+    P[L.P_H0] = cfg.initial.height_m
+    P[L.P_SIDESLIP] = (
+        L.SIDESLIP_ISOTROPIC if cfg.aero.sideslip == "isotropic" else L.SIDESLIP_CROSSFLOW
+    )
     P[L.P_FUS_CDA] = cfg.aero.fuselage_drag_area_m2
     P[L.P_CF_SPAN] = cfg.aero.spanwise_friction_cd
     g = cfg.geometry
@@ -135,6 +144,7 @@ def build_model(cfg: Config) -> Model:
         I_hinge.append(Ih)
         k = cfg.hinges.stop.stiffness_Nm_per_rad
         c = 2.0 * cfg.hinges.stop.damping_ratio * math.sqrt(k * Ih)
+        hz = cfg.hinges
         o = L.P_HINGE + L.HINGE_STRIDE * j
         P[o + L.H_POINT_A : o + L.H_POINT_A + 3] = point_A
         P[o + L.H_AXIS : o + L.H_AXIS + 3] = u
@@ -147,6 +157,17 @@ def build_model(cfg: Config) -> Model:
         ks = cfg.hinges.seat.stiffness_Nm_per_rad
         P[o + L.H_K_SEAT] = ks
         P[o + L.H_C_SEAT] = 2.0 * cfg.hinges.seat.damping_ratio * math.sqrt(ks * Ih)
+        P[o + L.H_LOCK_MODEL] = {"latch": L.LOCK_LATCH, "kinematic": L.LOCK_KINEMATIC,
+                                 "linear_stop": L.LOCK_LINEAR_STOP}[hz.lock.model]  # fmt: skip
+        ab = hz.absorber
+        on = ab.law == "progressive_damper" and hz.lock.model != "linear_stop"
+        P[o + L.H_ABS_START] = math.pi - math.radians(ab.stroke_deg)
+        P[o + L.H_ABS_C] = ab.c_max_Nms_per_rad if on else 0.0
+        P[o + L.H_ABS_EXP] = ab.exponent
+        kl = hz.latch.stiffness_Nm_per_rad
+        P[o + L.H_K_LATCH] = kl
+        P[o + L.H_C_LATCH] = 2.0 * hz.latch.damping_ratio * math.sqrt(kl * Ih)
+        P[o + L.H_LATCH_RAMP] = math.radians(hz.latch.damping_ramp_deg)
 
     # Plates. Reference points at mid chord, mid span, in the plane of the design frame's z.
     X = np.array([1.0, 0.0, 0.0])

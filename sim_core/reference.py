@@ -25,6 +25,11 @@ def simulate_reference(model: Model, rtol: float | None = None, atol: float | No
     from .simulation import SimulationResult, end_time
 
     cfg = model.config
+    if cfg.hinges.lock.model == "kinematic":
+        from .config import ConfigError
+
+        raise ConfigError("integrator.method dop853 does not model hinges.lock.model kinematic "
+                          "(a plastic impact); use abm")  # fmt: skip
     it = cfg.integrator
     rtol = it.rtol if rtol is None else rtol
     atol = it.atol if atol is None else atol
@@ -107,6 +112,7 @@ def simulate_reference(model: Model, rtol: float | None = None, atol: float | No
                     events.append(Event(t, "contact", None, "right wing tip touched the left wing"))
     wall = time.perf_counter() - wall0
     aux_arr = np.array(auxs)
-    ev = evaluate(np.array(ts), aux_arr, cfg.limits, lock_time, t_end, failure)
+    ev = evaluate(np.array(ts), aux_arr, cfg.limits, lock_time, t_end, failure,
+                  cfg.evaluation.load_factor)  # fmt: skip
     return SimulationResult(model, np.array(ts), np.array(ys), aux_arr, np.array(modes), events,
                             ev, t_end, wall)  # fmt: skip

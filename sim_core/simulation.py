@@ -12,7 +12,13 @@ from . import layout as L
 from .config import Config
 from .deployment import Deployment, Event
 from .dynamics import WORK_SIZE, body_states, rhs
-from .evaluation import Evaluation, evaluate, hinge_moment_series
+from .evaluation import (
+    AUX_SERIES,
+    LOAD_FACTOR_SERIES,
+    Evaluation,
+    evaluate,
+    hinge_moment_series,
+)
 from .model import BODY_NAMES, Model, build_model
 
 
@@ -144,8 +150,12 @@ def timeseries_columns(model: Model, t: np.ndarray, y: np.ndarray, aux: np.ndarr
     cols["M_hinge_B"] = aux[:, L.A_M_HINGE_B]
     cols["M_hinge_C"] = aux[:, L.A_M_HINGE_C]
     cols["hinge_moment"] = hinge_moment_series(aux)
-    cols["load_factor"] = aux[:, L.A_LOAD_FACTOR]
+    cols["load_factor"] = aux[
+        :, AUX_SERIES[LOAD_FACTOR_SERIES[model.config.evaluation.load_factor]]
+    ]
+    cols["load_factor_accel"] = aux[:, L.A_LOAD_FACTOR_ACCEL]
     cols["load_factor_aero"] = aux[:, L.A_LOAD_FACTOR_AERO]
+    cols["load_factor_lift"] = aux[:, L.A_LOAD_FACTOR_LIFT]
     cols["M_bending"] = aux[:, L.A_M_BENDING]
     cols["F_ZAw"] = aux[:, L.A_F_ZAW]
     cols["h"] = aux[:, L.A_HEIGHT]
@@ -182,6 +192,6 @@ def simulate(config: Config, F: float | None = None, T_SR: float | None = None) 
     dep = run_deployment(model)
     t, y, aux, mode = dep.samples()
     t_end = end_time(cfg)
-    ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure)
+    ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure, cfg.evaluation.load_factor)
     wall = time.perf_counter() - wall0
     return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall)

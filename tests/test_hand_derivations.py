@@ -85,7 +85,7 @@ def _state(alpha_deg=0.0, theta_B=0.0, theta_C=0.0, omega=(0.0, 0.0, 0.0), speed
 
 def _held(aux, n):
     """The evaluated series of a run that stays n samples at the state whose loads are aux."""
-    names = {"load_factor": L.A_LOAD_FACTOR, "M_hinge_B": L.A_M_HINGE_B,
+    names = {"load_factor_aero": L.A_LOAD_FACTOR_AERO, "M_hinge_B": L.A_M_HINGE_B,
              "M_hinge_C": L.A_M_HINGE_C, "M_bending": L.A_M_BENDING}  # fmt: skip
     return {k: np.full(n, aux[i]) for k, i in names.items()}
 
@@ -131,9 +131,15 @@ def test_load_factor_of_the_rigid_folded_aircraft(still_air, alpha_deg):
              + (S_VT * CF_SPAN + CDA_FUS) * math.sin(a))  # fmt: skip
     n_hand = N / (M_TOTAL * G_8KM)
     assert n_hand == pytest.approx({10: 1.1307, -10: -1.2432}[alpha_deg], abs=1e-4)
-    assert aux[L.A_LOAD_FACTOR] == pytest.approx(n_hand, rel=1e-9)
+    assert aux[L.A_LOAD_FACTOR_ACCEL] == pytest.approx(n_hand, rel=1e-9)
     assert aux[L.A_LOAD_FACTOR_AERO] == pytest.approx(n_hand, rel=1e-9)
-    assert math.copysign(1.0, aux[L.A_LOAD_FACTOR]) == math.copysign(1.0, alpha_deg)
+    assert math.copysign(1.0, aux[L.A_LOAD_FACTOR_AERO]) == math.copysign(1.0, alpha_deg)
+    # lift, normal to the airflow: every plate's L; the fin's spanwise friction (along -Z) and its
+    # chordwise drag q_x S_vt CD(0), q_x = q cos^2 a, tilt with the wind; the fuselage's drag does not
+    lift = q * (3 * S_PLATE * TABLE_ROWS[alpha_deg][0] + S_HT * CL_t
+                + S_VT * CF_SPAN * math.sin(a) * math.cos(a)
+                - S_VT * TABLE_ROWS[0][1] * math.cos(a) ** 2 * math.sin(a))  # fmt: skip
+    assert aux[L.A_LOAD_FACTOR_LIFT] == pytest.approx(lift / (M_TOTAL * G_8KM), rel=1e-9)
     # F_ZAw of Eq. (15): the centre wing's upward normal force, q S CN(a) = +5.8457 N at +10 deg
     assert aux[L.A_F_ZAW] == pytest.approx(q * S_PLATE * _normal_force_coefficient(alpha_deg),
                                            rel=1e-9)  # fmt: skip
@@ -143,8 +149,11 @@ def test_load_factor_of_the_rigid_folded_aircraft(still_air, alpha_deg):
     assert aux[L.A_QBAR] == pytest.approx(q, rel=1e-12)
 
 
+LINEAR_STOP = {"hinges.lock.model": "linear_stop"}
+
+
 def test_hinge_moments_of_wings_held_on_the_stop(cfg):
-    """Both wings deployed past aligned on the compliant stop, at rest, no air, no gravity.
+    """Both wings deployed past aligned on the linear stop, at rest, no air, no gravity.
 
     Hand derivation. The hinge passes, about its axis, only the spring and stop torques (a
     revolute joint's constraint moment is perpendicular to its axis). Spring: T_deploy = F T_aero
@@ -156,7 +165,7 @@ def test_hinge_moments_of_wings_held_on_the_stop(cfg):
     Evaluated hinge moment max(M_B, -M_C) = 4.7571 N m, margin 18 - 4.7571 = 13.2429 N m.
     Eq. (15): no air, F_ZAw = 0; opposite signs, so M_b/2 = sgn(M_B) min(|M_B|, |M_C|) = +2.5571.
     """
-    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False})
+    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False, **LINEAR_STOP})
     y = _state(0.0, math.pi + 0.3, math.pi + 0.2)
     aux, _, model = _eval_state(c, y, [L.MODE_LOCKED, L.MODE_LOCKED])
     T_deploy = 0.7 * T_AERO
@@ -179,7 +188,7 @@ def test_mirror_case_swaps_the_signs(cfg):
     """The same state mirrored (d_B = 0.2, d_C = 0.3): M_B = 22 x 0.2 - 1.8429 = +2.5571,
     M_C = 1.8429 - 22 x 0.3 = -4.7571; Eq. (15) gives sgn(M_B) min = +2.5571 again. Now the left
     hinge carries the evaluated moment, max(M_B, -M_C) = 4.7571 N m: margin 13.2429 N m."""
-    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False})
+    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False, **LINEAR_STOP})
     aux, _, _ = _eval_state(c, _state(0.0, math.pi + 0.2, math.pi + 0.3),
                             [L.MODE_LOCKED, L.MODE_LOCKED])  # fmt: skip
     assert aux[L.A_M_HINGE_B] == pytest.approx(2.5571, abs=1e-4)
@@ -189,6 +198,34 @@ def test_mirror_case_swaps_the_signs(cfg):
                          {"right": 0.5, "left": 0.2}, 1.0)  # fmt: skip
     assert ev.margins["hinge_moment"] == pytest.approx(18.0 - 4.7571, abs=1e-4)
     assert ev.extrema["hinge_moment"]["max"] == pytest.approx(4.7571, abs=1e-4)
+
+
+def test_latch_and_absorber_torques(cfg):
+    """The end of the stroke in two parts (hinges.latch, hinges.absorber), no air, no gravity.
+
+    Hand derivation. Latched right wing 0.1 deg past aligned, at rest: the latch pushes back with
+    k_L d = 2000 x 0.0017453 = 3.4907 N m against the spring's 1.8429 N m, so the hinge carries
+    M_B = k_L d - T_deploy = +1.6478 N m (into the latch: positive). Left wing still in its stroke,
+    40 deg short of aligned, deploying at 10 rad/s: the absorber (engaged over the last 80 deg) is
+    half engaged, x = 0.5, c = c_max x^p = 1.0 x 0.5^2 = 0.25 N m s/rad, so it brakes with
+    0.25 x 10 = 2.5 N m; the wing feels T_deploy - 2.5 = -0.6571 N m about its deploying axis
+    (+X_A for the left wing): the hinge pushes it back towards folding, the sense Sec. 5.2 makes
+    negative on the left (as when it resists lift into the latch), so M_C = -0.6571 N m.
+    """
+    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False,
+                       "hinges.lock.model": "latch", "hinges.latch.stiffness_Nm_per_rad": 2000.0,
+                       "hinges.absorber.stroke_deg": 80.0, "hinges.absorber.c_max_Nms_per_rad": 1.0,
+                       "hinges.absorber.exponent": 2.0})  # fmt: skip
+    y = _state(0.0, math.pi + math.radians(0.1), math.pi - math.radians(40.0))
+    y[L.Y_THETADOT_C] = 10.0
+    aux, _, model = _eval_state(c, y, [L.MODE_LOCKED, L.MODE_FREE])
+    T_deploy = 0.7 * T_AERO
+    assert aux[L.A_M_HINGE_B] == pytest.approx(2000.0 * math.radians(0.1) - T_deploy, rel=1e-9)
+    assert aux[L.A_M_HINGE_B] == pytest.approx(1.6478, abs=1e-4)
+    assert aux[L.A_M_HINGE_C] == pytest.approx(T_deploy - 2.5, rel=1e-9)
+    assert aux[L.A_M_HINGE_C] == pytest.approx(-0.6571, abs=1e-4)
+    # the latch holds: 18 N m (the limit) deflects it 18 / 2000 rad = 0.52 deg
+    assert math.degrees(18.0 / model.P[L.P_HINGE + L.H_K_LATCH]) < 1.0
 
 
 def test_bending_of_the_deployed_wing_in_a_pull_up(still_air):

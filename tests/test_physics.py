@@ -29,23 +29,45 @@ def test_momentum_conserved_without_aero_and_gravity(vacuum_run):
         assert np.allclose(ang, ang0, atol=1e-8)
 
 
-def test_kinetic_energy_equals_spring_work_until_first_lock(vacuum_run):
+def test_kinetic_energy_balance_through_stroke_absorber_and_latch(vacuum_run):
+    """With aerodynamics and gravity off, the kinetic energy changes by the work of the hinge
+    torques alone, KE(t) - KE(0) = integral of sum_j tau_j thetadot_j dt: the spring's work, less
+    what the absorber and the latch damping dissipate, less the latch's elastic energy. Checked
+    through both strokes, both arrivals and the latched oscillation, to 2e-5 of the spring work
+    (the trapezoid rule on the dense output every 0.1 ms, at rtol 1e-10)."""
     r = vacuum_run
-    t_lock = min(v for v in r.evaluation.lock_time.values() if v is not None)
-    ke0 = kinetic_energy(r.model, r.y[0])
-    Td = r.model.T_deploy
-    checked = 0
+    assert r.evaluation.lock_time["right"] and r.evaluation.lock_time["left"]
+    t, y, aux = r.resample(1e-4)  # the dense output: the latch's 27 Hz ringing well sampled
+    power = aux[:, L.A_TAU_B] * y[:, L.Y_THETADOT_B] + aux[:, L.A_TAU_C] * y[:, L.Y_THETADOT_C]
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * np.diff(t))])
+    ke0 = kinetic_energy(r.model, y[0])
+    ke = np.array([kinetic_energy(r.model, yk) for yk in y])
+    spring = r.model.T_deploy * np.pi * 2
+    assert np.max(np.abs(ke - ke0 - work)) < 2e-5 * spring
+    # the absorber and the latch took the spring's work: the wings end at rest relative to A and,
+    # the angular momentum being zero, so does the aircraft
+    assert abs(ke[-1] - ke0) < 1e-4 * spring
+
+
+def test_kinematic_lock_is_a_plastic_impact(cfg):
+    """The kinematic lock stops the hinge by an impulse: momentum is kept, the kinetic energy
+    drops by exactly the energy the lock event reports, and the wing then stays aligned."""
+    c = cfg.replace(**{**VACUUM, "hinges.lock.model": "kinematic"})
+    r = simulate(c)
+    locks = [e for e in r.events if e.kind == "lock"]
+    assert len(locks) == 2 and all("plastic impact" in e.detail for e in locks)
+    lin0, ang0 = momenta(r.model, r.y[0])
     for k in range(len(r.t)):
-        if r.t[k] >= t_lock:
-            break
-        work = Td * (r.y[k, L.Y_THETA_B] + r.y[k, L.Y_THETA_C])
-        assert kinetic_energy(r.model, r.y[k]) - ke0 == pytest.approx(
-            work, rel=1e-7, abs=1e-9 * ke0
-        )
-        checked += 1
-    assert checked > 20
-    # both wings swept 180 deg by then: the whole spring work went into relative motion
-    assert work > 0.9 * Td * np.pi
+        lin, ang = momenta(r.model, r.y[k])
+        assert np.allclose(lin, lin0, rtol=0, atol=1e-6 * np.linalg.norm(lin0))
+        assert np.allclose(ang, ang0, atol=1e-8)
+    e = locks[0]
+    i = int(np.flatnonzero(r.t == e.t)[0])  # the samples just before and after the impact
+    lost = kinetic_energy(r.model, r.y[i]) - kinetic_energy(r.model, r.y[i + 1])
+    assert lost == pytest.approx(float(e.detail.split(", ")[1].split(" J")[0]), abs=1e-3)
+    assert lost > 0.1
+    after = r.mode[:, 1 if e.wing == "left" else 0] == L.MODE_RIGID
+    assert np.all(r.y[after, L.Y_THETA_C if e.wing == "left" else L.Y_THETA_B] == np.pi)
 
 
 def test_recovered_hinge_moment_equals_applied_torque(cfg):
@@ -65,7 +87,7 @@ def test_free_fall_accelerometer_reads_zero(cfg):
                                 "simulation.duration_after_last_release_s": 0.01}))  # fmt: skip
     held = (r.mode[:, 0] == L.MODE_HELD) & (r.mode[:, 1] == L.MODE_HELD)
     assert held.sum() > 50
-    assert np.allclose(r.aux[held, L.A_LOAD_FACTOR], 0.0, atol=1e-9)
+    assert np.allclose(r.aux[held, L.A_LOAD_FACTOR_ACCEL], 0.0, atol=1e-9)
     # and the drop accelerates at g(h)
     t, vx = r.t[held], r.y[held, L.Y_VEL]
     g = r.aux[held, L.A_G]
@@ -73,16 +95,20 @@ def test_free_fall_accelerometer_reads_zero(cfg):
 
 
 def test_mirror_symmetry_of_a_symmetric_deployment(cfg):
+    """No gust, both wings released together, equal hinge depths: the deployment is a mirror
+    image. At a tight tolerance (rtol = atol = 1e-10): the integrator's own left-right asymmetry
+    scales with its tolerance (about 3e-7 rad at the default 1e-6 once the stiff latch rings)."""
     sym = cfg.replace(**{"gust.speed_mps": 0.0, "deployment.T_SR": 0.0,
-                         "hinges.right_z_m": -0.08, "simulation.contact_enabled": False})  # fmt: skip
+                         "hinges.right_z_m": -0.08, "simulation.contact_enabled": False,
+                         "integrator.rtol": 1e-10, "integrator.atol": 1e-10})  # fmt: skip
     r = simulate(sym)
     both = r.mode[:, 0] == r.mode[:, 1]  # (at t = 0 the left wing is released a moment first)
     y, aux = r.y[both], r.aux[both]
-    assert np.allclose(y[:, L.Y_THETA_B], y[:, L.Y_THETA_C], atol=1e-9)
-    assert np.allclose(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C], atol=1e-7)
+    assert np.allclose(y[:, L.Y_THETA_B], y[:, L.Y_THETA_C], atol=1e-11)
+    assert np.allclose(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C], atol=1e-8)
     # no lateral motion: V, P, R and the lateral position stay zero
     for k in (L.Y_POS + 1, L.Y_VEL + 1, L.Y_OMEGA, L.Y_OMEGA + 2):
-        assert np.max(np.abs(y[:, k])) < 1e-9
+        assert np.max(np.abs(y[:, k])) < 1e-10
     assert r.evaluation.lock_time["right"] == pytest.approx(
         r.evaluation.lock_time["left"], abs=1e-9
     )
@@ -129,7 +155,9 @@ def test_nominal_run_events_and_timing(cfg):
     # the left wing swings 180 deg in roughly 0.3 s (model-notes), the right after its delay
     assert 0.15 < r.evaluation.lock_time["left"] < 0.5
     assert r.evaluation.lock_time["right"] > 1.0
-    # after locking each wing stays within a few degrees of deployed (soft stop: the spring
-    # preload alone holds it T_deploy / k = 4.8 deg past 180)
-    after = r.t > r.evaluation.lock_time["right"] + 0.5
-    assert np.all(np.abs(np.degrees(r.y[after, L.Y_THETA_B]) - 180) < 20)
+    # the latch holds both wings aligned in flight: within 1.5 deg from 0.5 s after the second
+    # lock to the end (structural stiffness: about 0.5 deg at the 18 N m limit)
+    after = r.t > max(r.evaluation.lock_time.values()) + 0.5
+    assert after.sum() > 50
+    for col in (L.Y_THETA_B, L.Y_THETA_C):
+        assert np.all(np.abs(np.degrees(r.y[after, col]) - 180) < 1.5)

@@ -62,7 +62,8 @@ def test_forward_dynamics_matches_pinocchio(cfg, with_gravity):
         pm.gravity.linear = np.array([gravity(-y[0], model.P) if with_gravity else 0.0, 0, 0])
         pm.gravity.angular = np.zeros(3)
         tau = np.zeros(8)
-        tau[6:] = model.T_deploy
+        tau[6:] = aux[L.A_TAU_B], aux[L.A_TAU_C]  # the hinge torques (spring and absorber)
+        assert np.all(np.abs(tau[6:]) > 0)
         acc = pin.aba(pm, data, qpin, vpin, tau)
         assert np.allclose(f[L.Y_VEL :], acc, rtol=1e-9, atol=1e-9)
         # and the mass matrix is what both agree on: M acc = tau - nle

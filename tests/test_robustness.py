@@ -104,6 +104,31 @@ def test_danger_nominal_gives_negative_sigma():
                       {"a": 1.0})  # fmt: skip
     assert p.n_min["a"] == pytest.approx(-2.0)
     assert p.overall_status == "danger"
+    assert p.danger_point
+
+
+def test_danger_point_contributions_follow_the_largest_spread():
+    """Hand-worked danger point: nominal hinge margin -2 N m (violated), load factor 1, bending 5.
+    Per unit step the hinge margin changes by 0.5 (drop speed), 4 (gust), 1 (pitch), 0.1
+    (height), all sigma 1: sigma_e = 0.5, 4, 1, 0.1 and Eq. (2) gives -4, -0.5, -2, -20. Eq. (10)'s
+    minimum would pick height, the dispersion with the least effect. The danger rule picks the
+    one that moves the violated margin most: gust, hinge moment, n_min_total = -2 / 4 = -0.5."""
+    nominal = ok(1.0, -2.0, 5.0, "danger")
+    plus = {"drop_speed": ok(1.0, -1.5, 5.0, "danger"), "gust": ok(1.0, 2.0, 5.0),
+            "pitch": ok(1.0, -1.0, 5.0, "danger"), "height": ok(1.0, -1.9, 5.0, "danger")}  # fmt: skip
+    ones = dict.fromkeys(plus, 1.0)
+    p = analyse_point(nominal, {d: (o, None) for d, o in plus.items()}, ones, ones)
+    assert p.n["height"]["hinge_moment"] == pytest.approx(-20.0)  # Eq. (2), unchanged
+    assert p.n_min["height"] == pytest.approx(-20.0)
+    assert p.danger_point
+    assert (p.V_contributing, p.E_contributing) == ("gust", "hinge_moment")
+    assert p.n_min_total == pytest.approx(-0.5)
+    assert normal_cdf(p.n_min_total) == pytest.approx(0.3085, abs=1e-4)  # the best chance
+    # a safe point keeps Eq. (10): the smallest sigma level
+    safe = analyse_point(ok(1.0, 2.0, 5.0), {d: (ok(1.0, 2.0 - 0.5 * k, 5.0), None) for k, d in
+                                             enumerate(plus, start=1)}, ones, ones)  # fmt: skip
+    assert not safe.danger_point and safe.V_contributing == "height"
+    assert safe.n_min_total == pytest.approx(2.0 / 2.0)
 
 
 def test_probabilities():
@@ -187,6 +212,49 @@ def test_grid_report_files(small_grid, capsys):
     # report again from the store alone
     assert main(["grid", "report", str(d)]) == 0
     assert "recommended" in capsys.readouterr().out
+
+
+def test_rescore_changes_the_evaluation_not_the_runs(small_grid, capsys):
+    """Another load-factor definition and another limit re-score the stored runs from their
+    extrema: the margins equal those of a simulation evaluated that way; nothing is simulated."""
+    from sim_core import load_config, simulate
+
+    before = _rows(small_grid)
+    sets = ["--set", "evaluation.load_factor=accelerometer", "--set", "limits.load_factor_max=4"]
+    assert main(["grid", "rescore", str(small_grid), *sets]) == 0
+    out = capsys.readouterr().out
+    assert "rescored" in out
+    assert _rows(small_grid) == before  # the store is untouched
+    d = small_grid / "rescored" / "evaluation.load_factor=accelerometer,limits.load_factor_max=4"
+    rows = {
+        (float(r["F"]), float(r["T_SR"])): r for r in csv.DictReader(open(d / "design_points.csv"))
+    }
+    assert len(rows) == 4 and (d / "report.md").exists() and (d / "paper_check.json").exists()
+    # the nominal run at (0.7, 1.0), simulated with the new evaluation, has the rescored margins
+    cfg = load_config(overrides={"evaluation.load_factor": "accelerometer",
+                                 "limits.load_factor_max": 4.0})  # fmt: skip
+    ev = simulate(cfg, 0.7, 1.0).evaluation
+    from sim_core.robustness.analysis import outcome
+    from sim_core.robustness.store import Store
+
+    store = Store.open_existing(small_grid, {"evaluation.load_factor": "accelerometer",
+                                             "limits.load_factor_max": 4.0})  # fmt: skip
+    rec = next(r for r in store.records("sens") if r.run_key == "sens|F=0.7|T_SR=1|nominal|0")
+    o = outcome(rec, store.cfg)
+    for k, v in ev.margins.items():
+        assert o.margins[k] == pytest.approx(v, abs=1e-12), k
+    assert o.status == ev.status
+    # a simulation input cannot be re-scored
+    assert main(["grid", "rescore", str(small_grid), "--set", "gust.speed_mps=20"]) == 2
+    assert "changes the simulations" in capsys.readouterr().err
+
+
+def test_paper_check_on_the_store(small_grid, capsys):
+    assert main(["grid", "paper-check", str(small_grid), "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert [s["id"] for s in st] == [f"S{k:02d}" for k in range(1, 17)]
+    assert all(set(s) == {"id", "paper", "checked", "threshold", "measured", "passed"} for s in st)
+    assert (small_grid / "paper_check.png").stat().st_size > 10_000
 
 
 def test_rerun_computes_nothing(small_grid, capsys):
@@ -365,3 +433,66 @@ def test_recommend_lowest_F_with_safe_neighbourhood():
     assert rec["meets_target"] and (rec["F"], rec["T_SR"]) == (0.3, 0.0)
     none = recommend(grid, 50.0)
     assert not none["meets_target"]
+
+
+def _hand_grid():
+    """A grid built by hand so that every statement of docs/paper_check.md holds."""
+    from sim_core.robustness.sigma import SUCCESS
+
+    Fs = np.round(np.arange(21) * 0.075, 3)
+    Ts = np.round(np.arange(21) * 0.1, 3)
+    pts = {}
+    for f in Fs:
+        for t in Ts:
+            in11 = f < 0.8 and 0.4 <= t <= 1.3 + 1e-9
+            in6 = f < 0.8 and 0.2 <= t <= 1.2 + 1e-9
+            p = PointSigma()
+            p.status = dict.fromkeys(("drop_speed", "gust", "pitch", "height"), SUCCESS)
+            if f <= 0.375:  # the low-torque designs fail under pitch: F_min = 0.45
+                p.status["pitch"] = FAILURE
+            p.overall_status = FAILURE if f <= 0.375 else SUCCESS
+            p.n = {"drop_speed": {"load_factor": 8.0, "hinge_moment": 9.0, "wing_bending": 12.0},
+                   "gust": {"load_factor": 7.0, "hinge_moment": 4.0 if in6 else 3.0,
+                            "wing_bending": 12.0},
+                   "pitch": {"load_factor": 2.0, "hinge_moment": 9.0, "wing_bending": 12.0},
+                   "height": {"load_factor": 20.0, "hinge_moment": 20.0, "wing_bending": 20.0}}  # fmt: skip
+            p.n_min = {d: min(v.values()) for d, v in p.n.items()}
+            p.E_star = {d: min(v, key=v.__getitem__) for d, v in p.n.items()}
+            p.n_min_total = 10.0 - 5.0 * f + (3.0 if in11 else 0.0)
+            k = int(round(t * 10))
+            if in11:
+                p.V_contributing, p.E_contributing = (("pitch", "load_factor") if k % 2 else
+                                                      ("gust", "hinge_moment"))  # fmt: skip
+            elif k % 7 == 0:
+                p.V_contributing, p.E_contributing = "drop_speed", "wing_bending"
+            else:
+                p.V_contributing, p.E_contributing = (("gust", "hinge_moment") if k % 3 else
+                                                      ("pitch", "load_factor"))  # fmt: skip
+            pts[(float(f), float(t))] = p
+    design = PointSigma()
+    design.status = dict.fromkeys(("drop_speed", "gust", "pitch", "height"), SUCCESS)
+    design.n_min_total = 6.0
+    return GridResult(Fs, Ts, pts, ["drop_speed", "gust", "pitch", "height"]), design
+
+
+def test_paper_check_statements_on_a_hand_made_grid():
+    from sim_core.robustness.paper_check import f_min_under_pitch, paper_check
+
+    grid, design = _hand_grid()
+    st = {s.id: s for s in paper_check(grid, design)}
+    assert [k for k, s in st.items() if not s.passed] == []
+    assert f_min_under_pitch(grid) == pytest.approx(0.45)
+    # each statement fails when its finding is broken
+    design.n_min_total = 4.9
+    assert not paper_check(grid, design)[0].passed  # S01
+    for t in grid.T_SR:  # pitch failures up to F = 0.75: F_min 0.825, outside 0.35-0.65
+        for f in grid.F[grid.F <= 0.75]:
+            grid.points[(float(f), float(t))].status["pitch"] = FAILURE
+    st = {s.id: s for s in paper_check(grid, design)}
+    assert not st["S08"].passed and st["S08"].measured == "0.825"
+    grid, design = _hand_grid()
+    for p in grid.points.values():  # the gust no longer limits the hinge moment
+        p.n["gust"]["hinge_moment"] = 30.0
+        p.E_star["gust"] = "load_factor"
+    st = {s.id: s for s in paper_check(grid, design)}
+    assert not st["S04"].passed and not st["S05"].passed and st["S03"].passed

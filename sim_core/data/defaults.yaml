@@ -39,18 +39,33 @@ hinges:
   right_z_m: -0.05                    # assumption: B folds to z = -0.10 m
   left_y_m: -0.40
   left_z_m: -0.08                     # assumption: C folds to z = -0.16 m
+  # The end of the stroke in two parts, as a deployable hinge is built (docs/model.md, "End of
+  # stroke"): an arrival absorber that takes the wing's kinetic energy over the last part of the
+  # stroke, and a latch that engages at aligned and then holds the wing with structural stiffness.
+  # Energy bound: holding the peak hinge moment near M needs E / M of travel; the gust-driven left
+  # wing brings about 14-17 J, so 0.8-1 rad (45-60 deg) or more for M = 17 N m.
+  lock:
+    model: latch                      # assumption: latch | kinematic (a rigid lock after a plastic
+                                      # impact) | linear_stop (the two-sided stop below, alone)
+  absorber:
+    law: progressive_damper           # assumption: progressive_damper | none
+    stroke_deg: 80.0                  # assumption (range 30-120): engaged over the last 80 deg
+    c_max_Nms_per_rad: 1.0            # assumption (range 0.2-5): coefficient at full engagement
+    exponent: 2.0                     # assumption (range 0.5-4): c = c_max x^p, x the engagement
+  latch:
+    stiffness_Nm_per_rad: 2000.0      # assumption (range 1000-10000): 0.5 deg under 18 N m; a
+                                      # latch may give no more than about 1 deg at the limit
+    damping_ratio: 0.1                # assumption (range 0.02-0.3): structural damping of the
+                                      # latched wing, of the critical 2 sqrt(k I_hinge)
+    damping_ramp_deg: 0.2             # assumption: damping grows over the first 0.2 deg of latch
+                                      # deflection (no torque jump at engagement)
   stop:
-    # assumption (the most influential unknown, see README "The stop at full deployment"):
-    # the lock is a latch plus a compliant stop, a torsional spring-damper about 180 deg, active
-    # once the wing first reaches 180 deg. The bodies are rigid, so the stop also stands for the
-    # flexibility of the wing itself: its stiffness is that of the wing's first flapwise bending
-    # mode about the root, k = I_hinge (2 pi f1)^2 with f1 = 4 Hz, typical of a 0.16 kg,
-    # 0.8 m x 0.51 m foam-and-film panel (I_hinge = 0.0347 kg m^2).
+    # lock.model linear_stop only (the model of earlier versions): one two-sided spring-damper
+    # about 180 deg does both jobs, absorbing the arrival and holding the wing, with the
+    # stiffness of the wing's first flapwise mode, k = I_hinge (2 pi f1)^2, f1 = 4 Hz.
     stiffness_Nm_per_rad: 22.0
-    damping_ratio: 0.2                # assumption: an elastomer stop pad (loss factor 0.3-0.5)
-                                      # plus structural damping, of the critical 2 sqrt(k I_hinge)
-    damping_ramp_deg: 1.0             # assumption: damping grows over the first 1 deg of pad
-                                      # compression (no torque jump at first contact)
+    damping_ratio: 0.2                # an elastomer stop pad plus structural damping
+    damping_ramp_deg: 1.0             # damping grows over the first 1 deg of compression
   seat:
     # assumption: a released wing pushed beyond folded (theta < 0) by the air rests on the
     # fuselage (B) or on the folded wing B (C) along its whole span; a stiff support (0.1 deg
@@ -77,7 +92,9 @@ tail:
 
 aero:
   enabled: true                       # false turns every aerodynamic force and moment off
-  table_file: flat_plate_360.csv      # shipped substitute for Okamoto et al.; a path replaces it
+  table_file: flat_plate_360.csv      # shipped substitute for Okamoto et al.; a path replaces it;
+                                      # flat_plate_360_gentle.csv: the same with no post-stall drop
+  sideslip: crossflow                 # assumption: crossflow (independence principle) | isotropic
   spanwise_friction_cd: 0.0175        # assumption: sideslip by the cross-flow principle; the
                                       # spanwise velocity adds laminar friction only (2 x 1.328/sqrt(Re), Re ~ 2.3e4)
   fuselage_drag_area_m2: 0.003        # assumption: 0.1 m x 0.1 m fuselage, CD 0.3, at A's CG; small
@@ -105,9 +122,16 @@ initial:
   pitch_deg: 0.0                      # Table 4 theta_A0; velocity stays vertical (Sec. 5.4)
 
 gust:
-  # assumption (Sec. 5.4): uniform horizontal wind, inertial frame, present from t = 0, blowing from
-  # the right-wing side to the left-wing side of the aircraft at t = 0 (the paper's worst case).
-  speed_mps: 30.0                     # Sec. 5.4 mean
+  # Sec. 5.4: horizontal, from the right-wing side to the left-wing side of the aircraft at t = 0
+  # (the paper's worst case). How it meets the aircraft is not in the paper (docs/model.md):
+  speed_mps: 30.0                     # Sec. 5.4 mean; the amplitude U
+  model: steady                       # assumption: steady (U from t = 0, the aircraft at rest
+                                      # sideways) | one_minus_cos (the aircraft drifts with the air
+                                      # and meets a discrete gust U/2 (1 - cos(pi s / H)), s the
+                                      # distance fallen, 0 <= s <= 2 H; CS-25.341's shape) |
+                                      # ramp_hold (the same rise over H, then U held)
+  gradient_m: 45.0                    # assumption (range 10-100): H, m of fall
+  axis: inertial                      # assumption: inertial | body (along A's current -Y)
 
 deployment:
   F: 0.7                              # Eq. (1) deployment torque scale; the paper's design point
@@ -115,6 +139,14 @@ deployment:
   T_SL: 0.0                           # s, left-wing delay (Table 4)
   design_height_m: 8000.0             # assumption: T_aero of Eq. (1) at the nominal condition,
   design_speed_mps: 65.0              # held fixed while the dispersions vary (it is hardware)
+
+evaluation:
+  # Evaluation-only choices: `mars-deploy grid rescore` applies another value to an existing store.
+  load_factor: aero_normal            # assumption (the paper does not define it): aero_normal (the
+                                      # total aerodynamic force along -Z_A over the total weight: the
+                                      # standard structural load factor, on which Table 2's limits
+                                      # are built) | aero_lift (normal to A's airflow) |
+                                      # accelerometer (specific force at A's CG along -Z_A over g)
 
 limits:                               # Table 2
   load_factor_min: -3.0
@@ -140,18 +172,17 @@ output:
 
 dispersions:
   # Sec. 5.4. Each sets the config key it names to mean (nominal run) and to mean + step (the
-  # perturbed run of Eq. 6; also mean - step with central differences). The means override the
-  # keys' own values in robustness runs.
-  # assumption (the paper gives no finite-difference step): step = 0.1 sigma. Eq. (6) is a
-  # derivative, so the step must be small next to sigma, yet its effect on a margin (0.05-0.5 N m
-  # here) must dwarf the integration error of the margins (about 2e-4, README), which keeps the
-  # difference quotient's noise below 1 %. A 1-sigma secant (--set dispersions.pitch.step=10 ...)
-  # is the stress view: it exposes failures within one sigma that a derivative cannot see.
-  drop_speed: {key: initial.speed_mps, mean: 65.0, sigma: 6.5, step: 0.65}     # sigma 10 % of the mean
-  gust: {key: gust.speed_mps, mean: 30.0, sigma: 6.0, step: 0.6}                # 20 %
-  pitch: {key: initial.pitch_deg, mean: 0.0, sigma: 10.0, step: 1.0}            # 10 deg
-  height: {key: initial.height_m, mean: 8000.0, sigma: 1600.0, step: 160.0}     # 20 %
+  # perturbed run of Eq. 6; also mean - step with central differences), step =
+  # robustness.step_sigma x sigma. The means override the keys' own values in robustness runs.
+  drop_speed: {key: initial.speed_mps, mean: 65.0, sigma: 6.5}     # sigma 10 % of the mean
+  gust: {key: gust.speed_mps, mean: 30.0, sigma: 6.0}              # 20 %
+  pitch: {key: initial.pitch_deg, mean: 0.0, sigma: 10.0}          # 10 deg
+  height: {key: initial.height_m, mean: 8000.0, sigma: 1600.0}     # 20 %
 
 robustness:
   difference: forward                 # Eq. (6) forward differences, as the paper; or central
+  step_sigma: 0.1                     # assumption (the paper gives no step; range 0.05-1): Eq. (6)
+                                      # is a derivative, so the step must be small next to sigma,
+                                      # yet its effect on a margin must dwarf the margins'
+                                      # integration error. 1 is the stress view (a secant).
   sigma_target: 5.0                   # sigma level the recommended design point must hold

@@ -8,9 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
+from ..evaluation import margins_from_extrema
 from .runner import Job, fmt, nominal_inputs, sensitivity_jobs
 from .sigma import (
+    DANGER,
     EVALUATIONS,
+    FAILURE,
     SUCCESS,
     Outcome,
     PointSigma,
@@ -21,24 +24,33 @@ from .sigma import (
 from .store import RunRecord
 
 
-def outcome(rec: RunRecord) -> Outcome:
-    return Outcome(rec.status, rec.margins)
+def outcome(rec: RunRecord, cfg: Config | None = None) -> Outcome:
+    """A stored run's status and margins, re-scored under ``cfg``'s evaluation-only choices
+    (limits, evaluation.load_factor) from its extrema: no simulation is repeated. Failures stay
+    failures; a run stored without the extrema keeps its stored margins."""
+    if cfg is None or rec.status == FAILURE or not rec.extrema:
+        return Outcome(rec.status, rec.margins)
+    try:
+        m = margins_from_extrema(rec.extrema, cfg.limits, cfg.evaluation.load_factor)
+    except KeyError:
+        return Outcome(rec.status, rec.margins)
+    return Outcome(DANGER if any(v < 0 for v in m.values()) else SUCCESS, m)
 
 
 def point_sigma(cfg: Config, F: float, T_SR: float, by_key: dict[str, RunRecord]) -> PointSigma:
     """Sigma levels at one design point; KeyError if a run is missing from the store."""
     jobs = sensitivity_jobs(cfg, F, T_SR)
-    nominal = outcome(by_key[jobs[0].run_key])
+    nominal = outcome(by_key[jobs[0].run_key], cfg)
     perturbed: dict[str, list] = {}
     for j in jobs[1:]:
         pair = perturbed.setdefault(j.dispersion, [None, None])
-        pair[0 if j.side > 0 else 1] = outcome(by_key[j.run_key])
+        pair[0 if j.side > 0 else 1] = outcome(by_key[j.run_key], cfg)
     disp = dict(cfg.dispersions.items())
     return analyse_point(
         nominal,
         {d: (p[0], p[1]) for d, p in perturbed.items()},
         {d: disp[d].sigma for d in perturbed},
-        {d: disp[d].step for d in perturbed},
+        {d: cfg.step(d) for d in perturbed},
     )
 
 
@@ -101,15 +113,18 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     den = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # the interval contains p by construction; clamp the rounding (p = 0 or 1 exactly)
+    return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
-def mc_summary(records: list[RunRecord], n_sigma: float) -> dict:
-    """Empirical success probability with its 95 % interval, beside the sigma level's."""
+def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = None) -> dict:
+    """Empirical success probability with its 95 % interval, beside the sigma level's (runs
+    re-scored under ``cfg``'s evaluation-only choices)."""
+    outs = [outcome(r, cfg) for r in records]
     n = len(records)
-    k = sum(1 for r in records if r.status == SUCCESS)
+    k = sum(1 for o in outs if o.status == SUCCESS)
     lo, hi = wilson_interval(k, n)
-    margins = {e: np.array([r.margins[e] for r in records], float) for e in EVALUATIONS}
+    margins = {e: np.array([o.margins[e] for o in outs], float) for e in EVALUATIONS}
     return {
         "samples": n,
         "successes": k,
@@ -120,7 +135,7 @@ def mc_summary(records: list[RunRecord], n_sigma: float) -> dict:
         "p_sigma": p_one_sided(n_sigma),
         "p_sigma_two_sided": p_two_sided(n_sigma),
         "status_counts": {
-            s: sum(1 for r in records if r.status == s) for s in ("success", "danger", "failure")
+            s: sum(1 for o in outs if o.status == s) for s in (SUCCESS, DANGER, FAILURE)
         },
         "margin_mean": {e: float(np.nanmean(v)) if n else math.nan for e, v in margins.items()},
         "margin_std": {

@@ -26,6 +26,7 @@ def design_point_rows(grid: GridResult) -> list[dict]:
                 "F": float(f),
                 "T_SR": float(t),
                 "status": p.overall_status,
+                "danger_point": p.danger_point,
                 "n_min_total": p.n_min_total,
                 "V_contributing": p.V_contributing,
                 "E_contributing": p.E_contributing,
@@ -171,6 +172,13 @@ def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[
     ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), idx.T, cmap=cmap, vmin=-0.5,
                   vmax=len(categories) - 0.5, shading="flat")  # fmt: skip
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i)) for i in range(len(categories))]
+    danger = grid.array(lambda p: p.danger_point).astype(bool)
+    if danger.any():  # danger points apart: their contribution follows the danger rule
+        FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
+        ax.scatter(FF[danger], TT[danger], marker="^", s=14, c="orange", edgecolors="black",
+                   linewidths=0.5)  # fmt: skip
+        handles.append(plt.Line2D([], [], marker="^", ls="", mfc="orange", mec="black"))
+        categories = [*categories, "danger point"]
     ax.legend(handles, categories, fontsize=7, loc="upper right", framealpha=0.8)
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("deployment torque scale F")
@@ -233,7 +241,8 @@ def _n(x: float) -> str:
     return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:.2f}")
 
 
-def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float) -> str:
+def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float,
+                    statements: list | None = None) -> str:  # fmt: skip
     dp = checks["design_point"]
     hs = checks["high_sigma_region"]
     lines = [
@@ -265,6 +274,22 @@ def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float) ->
         "",
         "## Against the paper's statements",
         "",
+    ]
+    if statements:
+        n = sum(s.passed for s in statements)
+        lines += [
+            f"`mars-deploy grid paper-check` (docs/paper_check.md): {n} of "
+            f"{len(statements)} statements hold (`paper_check.json`, `paper_check.png`).",
+            "",
+            "| id | paper | measured | threshold | holds |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {s.id} | {s.paper} | {s.measured} | {s.threshold} | {'yes' if s.passed else 'no'} |"
+            for s in statements
+        ]
+        lines += ["", "Quantities of the grid:", ""]
+    lines += [
         "| statement (paper Sec. 6) | this model |",
         "|---|---|",
         f"| n_min_total at (0.7, 1.0) above 5 | {_n(dp['n_min_total'])} |",
@@ -284,7 +309,9 @@ def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float) ->
         f"median n_min per dispersion {({k: (round(v, 2) if v is not None else None) for k, v in checks['median_n_min_by_dispersion'].items()})} |",
         f"| load factor and hinge moment contribute | E_contributing counts {checks['E_contributing_counts']} |",
         "",
-        f"Status of the design points (worst of their runs): {checks['status_counts']}.",
+        f"Status of the design points (worst of their runs): {checks['status_counts']}. Danger "
+        f"points (a nominal margin negative) are hatched in the V/E maps: their contributing "
+        f"dispersion is the one that moves the violated margin most (robustness/sigma.py).",
         "",
         "Figures: " + ", ".join(f"`{d}`" for d in
                                 [f"sigma_{d}.png" for d in grid.dispersions]
@@ -308,5 +335,17 @@ def write_report(
         write_figures(grid, out)
     rec = recommend(grid, target)
     checks = paper_checks(grid, target, paper_point)
-    atomic_write_text(out / "report.md", report_markdown(grid, rec, checks, target))
-    return {"recommended": rec, "checks": checks}
+    result: dict = {"recommended": rec, "checks": checks}
+    statements = None
+    if paper_point is not None:
+        import json
+
+        from .paper_check import as_dicts, paper_check, write_figure
+
+        statements = paper_check(grid, paper_point)
+        result["paper_check"] = as_dicts(statements)
+        atomic_write_text(out / "paper_check.json", json.dumps(result["paper_check"], indent=2))
+        if figures:
+            write_figure(grid, statements, out / "paper_check.png")
+    atomic_write_text(out / "report.md", report_markdown(grid, rec, checks, target, statements))
+    return result

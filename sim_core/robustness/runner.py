@@ -73,7 +73,7 @@ def sensitivity_jobs(cfg: Config, F: float, T_SR: float) -> list[Job]:
     for name, d in cfg.dispersions.items():
         for s in sides:
             inputs = dict(base)
-            inputs[d.key] = d.mean + s * d.step
+            inputs[d.key] = d.mean + s * cfg.step(name)
             jobs.append(Job(f"{pre}|{name}|{s:+d}", "sens", F, T_SR, name, s, None, inputs))
     return jobs
 

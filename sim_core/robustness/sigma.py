@@ -8,6 +8,15 @@ design point: ``n_min_total``, ``V_contributing``, ``E_contributing`` (Eqs. 10-1
 the paper: ``n_combined`` with ``sigma_e = sqrt(sum_i sigma_e,i^2)``, all four dispersions acting
 together.
 
+Danger points (a nominal margin negative): Eq. (2) still gives each sigma level, now negative,
+but its minimum over the dispersions picks the one with the *smallest* spread (the surest to stay
+unsafe), which says nothing about what contributes. There the contributing evaluation is the
+violated one that is least recoverable, the smallest ``mu_e / max_i sigma_e,i``;
+``V_contributing`` is the dispersion that moves it most (the largest ``sigma_e,i``); and
+``n_min_total`` is its sigma level under that dispersion, ``mu_e / max_i sigma_e,i`` (negative:
+Phi(n) is the best chance any one dispersion gives of a safe deployment). ``danger_point`` marks
+these points; reports and figures show them apart.
+
 Failed runs are not dropped:
 
 * a failed nominal run makes every sigma level of the point -inf (status failure);
@@ -70,6 +79,7 @@ class PointSigma:
     n_combined: float = math.nan
     E_combined: str = ""
     overall_status: str = SUCCESS
+    danger_point: bool = False  # a nominal margin is negative (the rule above)
 
 
 def analyse_point(
@@ -118,6 +128,10 @@ def analyse_point(
     d_min = min(out.n_min, key=lambda d: out.n_min[d])
     out.n_min_total, out.V_contributing, out.E_contributing = (
         out.n_min[d_min], d_min, out.E_star[d_min])  # fmt: skip
+    violated = [e for e in EVALUATIONS if mu[e] < 0]
+    if violated and nominal.status != FAILURE:
+        out.danger_point = True
+        _danger_contributions(out, mu, violated)
     if nominal.status == FAILURE:
         out.n_combined, out.E_combined = -math.inf, FAILURE
         return out
@@ -128,6 +142,24 @@ def analyse_point(
         if b < out.n_combined:
             out.n_combined, out.E_combined = b, why
     return out
+
+
+def _danger_contributions(out: PointSigma, mu: dict[str, float], violated: list[str]) -> None:
+    """The contributing evaluation and dispersion of a danger point (module docstring)."""
+
+    def largest(e: str) -> tuple[str, float]:
+        spreads = {d: s[e] for d, s in out.sigma_e.items() if math.isfinite(s.get(e, math.nan))}
+        if not spreads:  # every perturbed run failed: the bounds decide, as elsewhere
+            return min(out.n_min, key=out.n_min.__getitem__), 0.0
+        d = max(spreads, key=spreads.__getitem__)
+        return d, spreads[d]
+
+    def level(e: str) -> float:
+        return sigma_level(mu[e], largest(e)[1])
+
+    e = min(violated, key=level)
+    d, _ = largest(e)
+    out.n_min_total, out.V_contributing, out.E_contributing = level(e), d, e
 
 
 def normal_cdf(x: float) -> float:

@@ -71,6 +71,9 @@ COLUMNS = (
 )  # fmt: skip
 
 
+EVALUATION_ONLY = ("evaluation.", "limits.", "robustness.sigma_target")  # not in the hash
+
+
 class StoreError(ConfigError):
     """The store cannot be used with this configuration (exit 2)."""
 
@@ -126,7 +129,9 @@ def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
     tree = cfg.to_dict()
     tree["deployment"] = {k: v for k, v in tree["deployment"].items() if k not in ("F", "T_SR")}
     tree.pop("output")  # sampling of written time series only
-    tree.pop("robustness")  # analysis settings, not simulation inputs
+    tree.pop("evaluation")  # evaluation-only: a store is re-scored with other values
+    tree.pop("limits")
+    tree["robustness"] = {k: v for k, v in tree["robustness"].items() if k != "sigma_target"}
     table = Path(cfg.table_path()).read_bytes()
     h = hashlib.sha256()
     h.update(json.dumps(tree, sort_keys=True).encode())
@@ -180,8 +185,15 @@ class Store:
             )
 
     @classmethod
-    def open_existing(cls, out: str | Path) -> Store:
-        """Open an existing store with the configuration it was made with (for reports)."""
+    def open_existing(cls, out: str | Path, overrides: dict[str, Any] | None = None) -> Store:
+        """Open an existing store with the configuration it was made with (for reports), changed
+        only in evaluation-only keys (``overrides``: evaluation.*, limits.*,
+        robustness.sigma_target), which re-score its runs without simulating them again."""
+        bad = [k for k in (overrides or {}) if not k.startswith(EVALUATION_ONLY)]
+        if bad:
+            raise StoreError(f"--set {bad[0]}: a stored grid can only be re-scored in evaluation-"
+                             f"only keys ({', '.join(EVALUATION_ONLY)}); '{bad[0]}' changes the "
+                             "simulations: run a new grid")  # fmt: skip
         path = Path(out) / FILENAME
         if not path.is_file():
             raise StoreError(f"no results store at '{path}'")
@@ -192,6 +204,8 @@ class Store:
             cfg = from_dict(json.loads(meta["config_full"]), meta.get("source_dir", ""))
         except (sqlite3.DatabaseError, KeyError, ValueError) as exc:
             raise StoreError(f"'{path}' is not a results store of this version: {exc}") from None
+        if overrides:
+            cfg = cfg.replace(**overrides)
         return cls(out, cfg)
 
     def meta(self) -> dict[str, str]:

@@ -156,7 +156,7 @@ def evaluate(rec: Recording) -> dict[str, Any]:
             failure = e.get("detail") or "numerical divergence"
     failure = finished.get("failure") or failure
     t_end = finished.get("t", float(t[-1]))
-    ev = evaluate_series(t, series, cfg.limits, lock, t_end, failure)
+    ev = evaluate_series(t, series, cfg.limits, lock, t_end, failure, cfg.evaluation.load_factor)
     out = ev.to_dict()
     out["samples"] = len(t)
     recorded = rec.verdict()

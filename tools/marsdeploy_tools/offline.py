@@ -71,7 +71,7 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
                 if e.kind == "release":
                     put(C.RELEASE_APPLIED[e.wing], _header(e.t, e.wing), e.t)
                 event(e.kind, e.t, wing=e.wing, detail=e.detail)  # "contact" ends the run
-            s = sample(result.model.P, y[k], aux[k], bs)
+            s = sample(result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor)
             put(C.CLOCK, {"clock": _time(tk)}, tk)
             for i, b in enumerate(C.BODY_FRAMES):
                 p, o, v, wv = s.position[i], s.orientation[i], s.linear[i], s.angular[i]
@@ -118,7 +118,8 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         from sim_core.evaluation import evaluate_series
 
         series = {n: np.array([row[i] for row in loads_rows]) for i, n in enumerate(C.LOAD_NAMES)}
-        mon = evaluate_series(t, series, cfg.limits, ev.lock_time, t_end, failure)
+        mon = evaluate_series(t, series, cfg.limits, ev.lock_time, t_end, failure,
+                              cfg.evaluation.load_factor)  # fmt: skip
         verdict = mon.to_dict()
         verdict.update({"t_end": t_end, "samples": len(t), "release_time": rel,
                         "F": cfg.deployment.F, "source": "simulate --mcap",

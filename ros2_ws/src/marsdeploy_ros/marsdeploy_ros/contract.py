@@ -34,13 +34,15 @@ DIAGNOSTICS = "/diagnostics"
 
 # the named scalar channels of LOADS (sensor_msgs/JointState: name[i] -> position[i])
 LOAD_NAMES = (
-    "load_factor",  # -, accelerometer on A
+    "load_factor",  # -, the evaluated definition (evaluation.load_factor of the configuration)
     "M_hinge_B",  # N m, right hinge, positive into the stop
     "M_hinge_C",  # N m, left hinge, negative into the stop
     "hinge_moment",  # N m, max(M_hinge_B, -M_hinge_C), the evaluated value
     "M_bending",  # N m, Eq. (15)
     "F_ZAw",  # N, upward aerodynamic force on the centre wing
-    "load_factor_aero",  # -, aerodynamic force alone
+    "load_factor_aero",  # -, total aerodynamic force along -Z_A / total weight (aero_normal)
+    "load_factor_lift",  # -, total aerodynamic force normal to A's airflow / total weight
+    "load_factor_accel",  # -, accelerometer at A's CG along -Z_A / g
     "h",  # m, height
     "airspeed",  # m/s
     "alpha_A",  # deg

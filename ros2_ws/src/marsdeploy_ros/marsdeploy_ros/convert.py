@@ -13,7 +13,7 @@ import numpy as np
 
 from sim_core import layout as L
 from sim_core.dynamics import body_states
-from sim_core.evaluation import hinge_moment
+from sim_core.evaluation import AUX_SERIES, LOAD_FACTOR_SERIES, hinge_moment
 
 
 def rotate_to_body(q, v) -> tuple[float, float, float]:
@@ -43,7 +43,9 @@ class Sample:
     loads: list[float]
 
 
-def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None = None) -> Sample:
+def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None = None,
+           load_factor: str = "aero_normal") -> Sample:  # fmt: skip
+    """The message contents of one state; ``load_factor`` is the evaluated definition."""
     bs = np.empty((3, 13)) if bs is None else bs
     body_states(y, P, bs)
     pos, ori, lin, ang = [], [], [], []
@@ -55,9 +57,10 @@ def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None 
         ang.append((s[10], s[11], s[12]))
     yl, a = y.tolist(), aux.tolist()
     loads = [
-        a[L.A_LOAD_FACTOR], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
+        a[AUX_SERIES[LOAD_FACTOR_SERIES[load_factor]]], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
         float(hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C])), a[L.A_M_BENDING], a[L.A_F_ZAW],
-        a[L.A_LOAD_FACTOR_AERO], a[L.A_HEIGHT], a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
+        a[L.A_LOAD_FACTOR_AERO], a[L.A_LOAD_FACTOR_LIFT], a[L.A_LOAD_FACTOR_ACCEL], a[L.A_HEIGHT],
+        a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
     ]  # fmt: skip
     return Sample(pos, ori, lin, ang, [yl[L.Y_THETA_B], yl[L.Y_THETA_C]],
                   [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]], [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]],

@@ -36,7 +36,7 @@ from .common import (
 )
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")
+REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")  # and all LOAD_NAMES kept
 
 
 class Monitor(Node):
@@ -183,7 +183,8 @@ class Monitor(Node):
 
     # ---- checks ------------------------------------------------------------------------------
     def _margins(self) -> dict[str, float]:
-        return live_margins(self.t, {k: self.series[k] for k in REQUIRED}, self.limits)
+        return live_margins(self.t, self.series, self.limits,
+                            self.cfg.evaluation.load_factor)  # fmt: skip
 
     def _level(self, name: str, m: float) -> int:
         span = {"load_factor": self.limits.load_factor_max - self.limits.load_factor_min,
@@ -252,7 +253,8 @@ class Monitor(Node):
                 "config": self.config_check(),
             }
         t_end = self.finished["t"] if self.finished else self.t[-1]
-        ev = evaluate_series(self.t, self.series, self.limits, self.lock_time, t_end, self.failure)
+        ev = evaluate_series(self.t, self.series, self.limits, self.lock_time, t_end, self.failure,
+                             self.cfg.evaluation.load_factor)  # fmt: skip
         d = ev.to_dict()
         d.update({"t_end": t_end, "samples": len(self.t), "release_time": self.release_time,
                   "F": (self.finished or {}).get("F"),

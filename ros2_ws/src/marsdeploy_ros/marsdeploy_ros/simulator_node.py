@@ -127,7 +127,7 @@ class Simulator(Node):
         st = stamp(self.dep.t)
         self.m_clock.clock = st
         self._pub(self.pub_clock, C.CLOCK, self.m_clock)
-        smp = sample(self.model.P, y, aux, self._bs)
+        smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor)
         for i, b in enumerate(C.BODY_FRAMES):
             m = self.m_odom[b]
             m.header.stamp = st
