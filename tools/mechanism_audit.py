@@ -23,10 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from results_io import write_results  # noqa: E402
+from results_io import write_results
 
-from sim_core import layout as L  # noqa: E402
-from sim_core import load_config, simulate  # noqa: E402
+from sim_core import layout as L
+from sim_core import load_config, simulate
 
 BASE = {
     "gust.model": "one_minus_cos",
