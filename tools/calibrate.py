@@ -73,8 +73,8 @@ def score(cfg, store) -> dict:
 
     by_key = {r.run_key: r for r in store.records("sens")}
     design = point_sigma(cfg, *DESIGN, by_key)
-    Fs = parse_range("0:1.5:21")
-    Ts = parse_range("0:2:21")
+    Fs = parse_range("0:1.5:21", "--F")
+    Ts = parse_range("0:2:21", "--t-sr")
     deploys = []
     for f in Fs:
         ok = 0
@@ -99,7 +99,7 @@ def score(cfg, store) -> dict:
 def jobs_for(cfg) -> list:
     from sim_core.robustness.runner import grid_jobs, parse_range, sensitivity_jobs, unique
 
-    grid = [j for j in grid_jobs(cfg, parse_range("0:1.5:21"), parse_range("0:2:21"))
+    grid = [j for j in grid_jobs(cfg, parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"))
             if j.dispersion in ("nominal", "pitch")]  # fmt: skip
     return unique(sensitivity_jobs(cfg, *DESIGN) + grid)
 
