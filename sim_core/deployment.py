@@ -146,6 +146,14 @@ class Deployment:
         return (t[keep].copy(), self._buf_y[:n][keep].copy(), self._buf_aux[:n][keep].copy(),
                 self._buf_mode[:n][keep].copy())  # fmt: skip
 
+    def loads_between(self, t0: float, t1: float) -> np.ndarray:
+        """The loads (layout.A_*) of the accepted steps and event points with t0 < t <= t1."""
+        n = int(self.ist[I.I_NBUF])
+        t = self._buf_t[:n]
+        i0 = int(np.searchsorted(t, t0, side="right"))
+        i1 = int(np.searchsorted(t, t1 + 1e-12, side="right"))
+        return self._buf_aux[i0:i1].copy()
+
     # ---- internals ------------------------------------------------------------------------
     def _append(self, t: float, y: np.ndarray, aux: np.ndarray) -> None:
         if self.ist[I.I_NBUF] >= self._buf_t.shape[0]:

@@ -24,6 +24,7 @@ or the integration diverged; danger if any margin is negative; success otherwise
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +40,9 @@ LOAD_FACTOR_SERIES = {
     "aero_lift": "load_factor_lift",
     "accelerometer": "load_factor_accel",
 }
+# Series whose extremes between two published samples travel with each sample as <name>_min and
+# <name>_max (peak hold: a latch's impact rings faster than a 200 Hz stream samples it).
+PEAK_HOLD = ("load_factor", "hinge_moment", "M_bending")
 AUX_SERIES = {  # named series of a loads array (layout.A_*)
     "load_factor_accel": L.A_LOAD_FACTOR_ACCEL,
     "load_factor_aero": L.A_LOAD_FACTOR_AERO,
@@ -168,8 +172,28 @@ def _with_evaluated(series: dict, load_factor: str) -> dict[str, np.ndarray]:
 
 
 def extrema_of(t: np.ndarray, series: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-    """Peak-refined min and max of every series."""
-    return {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+    """Peak-refined min and max of every series; a PEAK_HOLD series' ``<name>_min`` and
+    ``<name>_max`` companions (the extremes between samples), where present, widen its own."""
+    ex = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+    for k in PEAK_HOLD:
+        if k in ex and f"{k}_max" in series and len(series[f"{k}_max"]):
+            ex[k]["max"] = max(ex[k]["max"], float(np.max(series[f"{k}_max"])))
+            ex[k]["min"] = min(ex[k]["min"], float(np.min(series[f"{k}_min"])))
+    return ex
+
+
+def interval_extremes(aux: np.ndarray, load_factor: str = "aero_normal") -> dict[str, float]:
+    """``<name>_min`` and ``<name>_max`` of the PEAK_HOLD series over a block of loads rows
+    (the integrator's steps between two published samples); NaN for an empty block."""
+    if len(aux) == 0:
+        return {f"{k}_{m}": math.nan for k in PEAK_HOLD for m in ("min", "max")}
+    cols = {"load_factor": aux[:, AUX_SERIES[LOAD_FACTOR_SERIES[load_factor]]],
+            "hinge_moment": hinge_moment(aux[:, L.A_M_HINGE_B], aux[:, L.A_M_HINGE_C]),
+            "M_bending": aux[:, L.A_M_BENDING]}  # fmt: skip
+    out = {}
+    for k, v in cols.items():
+        out[f"{k}_min"], out[f"{k}_max"] = float(np.min(v)), float(np.max(v))
+    return out
 
 
 def live_margins(
@@ -178,8 +202,9 @@ def live_margins(
     """Eq. (13) margins of the series so far (for a live monitor)."""
     t = np.asarray(t, float)
     s = _with_evaluated(series, load_factor)
-    keys = ("load_factor", "hinge_moment", "M_bending")
-    return margins_from_extrema(extrema_of(t, {k: s[k] for k in keys}), limits, load_factor)
+    keys = [*PEAK_HOLD, *(f"{k}_{m}" for k in PEAK_HOLD for m in ("min", "max"))]
+    return margins_from_extrema(extrema_of(t, {k: s[k] for k in keys if k in s}), limits,
+                                load_factor)  # fmt: skip
 
 
 def evaluate_series(

@@ -47,3 +47,61 @@ def test_T_aero_eq1(cfg):
     assert T_aero(cfg) == pytest.approx(q * 0.51 * 0.8 * 0.8 * 1.0 / 2)
     assert T_aero(cfg) == pytest.approx(2.65, abs=0.02)
     assert build_model(cfg).T_deploy == pytest.approx(0.7 * T_aero(cfg))
+
+
+@pytest.mark.parametrize(
+    ("model", "fallen", "fraction"),
+    [
+        # 1-cos (CS-25.341 shape): U/2 (1 - cos(pi s / H)), H = 45 m; zero outside 0..2H
+        ("one_minus_cos", 0.0, 0.0),
+        ("one_minus_cos", 22.5, 0.5),  # s = H/2: (1 - cos(pi/2)) / 2
+        ("one_minus_cos", 45.0, 1.0),  # s = H: the peak
+        ("one_minus_cos", 67.5, 0.5),
+        ("one_minus_cos", 90.0, 0.0),  # s = 2H: the gust has passed
+        ("one_minus_cos", 150.0, 0.0),
+        ("ramp_hold", 22.5, 0.5),
+        ("ramp_hold", 90.0, 1.0),  # held at U after H
+        ("steady", 0.0, 1.0),
+        ("steady", 150.0, 1.0),
+    ],
+)
+def test_gust_profiles(cfg, model, fallen, fraction):
+    """The wind the kernel applies after falling s m (aux A_WIND, inertial frame): towards -Y0,
+    U = 30 m/s times the profile's fraction."""
+    import math as m
+
+    from sim_core import layout as L
+    from sim_core.dynamics import WORK_SIZE, rhs
+
+    c = cfg.replace(**{"gust.model": model, "gust.gradient_m": 45.0})
+    model_ = build_model(c)
+    y = np.zeros(L.N_STATE)
+    y[L.Y_POS] = -(8000.0 - fallen)
+    y[L.Y_QUAT] = 1.0
+    y[L.Y_VEL] = 65.0
+    aux = np.empty(L.N_AUX)
+    rhs(y, np.zeros(2, dtype=np.int64), model_.P, model_.plates, model_.table, np.empty(L.N_STATE),
+        aux, np.empty(WORK_SIZE))  # fmt: skip
+    assert aux[L.A_WIND : L.A_WIND + 3] == pytest.approx([0.0, -30.0 * fraction, 0.0], abs=1e-12)
+    assert aux[L.A_BETA] == pytest.approx(m.degrees(m.atan2(30.0 * fraction, 65.0)), abs=1e-9)
+
+
+def test_gust_along_the_body_axis_turns_with_the_aircraft(cfg):
+    """axis body: the gust stays along A's -Y. Rolled 90 deg about X, A's Y axis points along
+    N's Z0 (south), so the side wind blows towards -Z0: (0, 0, -30) m/s in N, still 24.78 deg of
+    sideslip from the right."""
+    import math as m
+
+    from sim_core import layout as L
+    from sim_core.dynamics import WORK_SIZE, rhs
+
+    model_ = build_model(cfg.replace(**{"gust.axis": "body", "gust.model": "steady"}))
+    y = np.zeros(L.N_STATE)
+    y[L.Y_POS] = -8000.0
+    y[L.Y_QUAT : L.Y_QUAT + 4] = [m.cos(m.pi / 4), m.sin(m.pi / 4), 0.0, 0.0]  # roll 90 deg
+    y[L.Y_VEL] = 65.0
+    aux = np.empty(L.N_AUX)
+    rhs(y, np.zeros(2, dtype=np.int64), model_.P, model_.plates, model_.table, np.empty(L.N_STATE),
+        aux, np.empty(WORK_SIZE))  # fmt: skip
+    assert aux[L.A_WIND : L.A_WIND + 3] == pytest.approx([0.0, 0.0, -30.0], abs=1e-9)
+    assert aux[L.A_BETA] == pytest.approx(m.degrees(m.asin(30 / m.hypot(65, 30))), abs=1e-9)

@@ -35,7 +35,7 @@ M_TOTAL = 4.3 + 2 * 0.16  # kg, Table 3
 S_PLATE = 0.51 * 0.80  # m^2, chord x span of the centre wing and of each outer wing (Table 3)
 B_A = 0.80  # m, centre-wing span (Table 3)
 S_HT, S_VT, CF_SPAN, CDA_FUS = 0.233, 0.131, 0.0175, 0.003  # shipped tail areas, friction, drag
-# the shipped table's rows (data/flat_plate_360.csv): alpha_deg -> (CL, CD)
+# the shipped sharp-stall table's rows (data/flat_plate_360.csv): alpha_deg -> (CL, CD)
 TABLE_ROWS = {
     10: (0.871259, 0.173626),
     5: (0.458674, 0.060129),
@@ -100,7 +100,9 @@ def _normal_force_coefficient(alpha_deg):
 
 @pytest.fixture(scope="module")
 def still_air():
-    return load_config(overrides={"gust.speed_mps": 0.0})
+    """No wind; the shipped sharp-stall table, whose rows TABLE_ROWS quotes (the gentle table is
+    the same below the stall, 13 deg; the tail's -15 deg row differs)."""
+    return load_config(overrides={"gust.speed_mps": 0.0, "aero.table_file": "flat_plate_360.csv"})
 
 
 @pytest.mark.parametrize("alpha_deg", [10, -10])
@@ -288,13 +290,15 @@ def test_pure_roll_rate_is_damped_and_lifts_the_downgoing_wing(still_air):
 
 
 def test_gust_meets_the_aircraft_from_the_right(cfg):
-    """t = 0: nose down, right wing east; a 30 m/s gust towards -Y0 (west), Sec. 5.4.
+    """Nose down, right wing east; a 30 m/s gust towards -Y0 (west), Sec. 5.4 (the steady model:
+    the full gust at t = 0; the 1-cos model meets the same wind after falling H).
 
     Hand derivation. Velocity relative to the air in A's frame: (65, 0, 0) - (0, -30, 0) =
     (65, 30, 0): 71.589 m/s, sideslip asin(30 / 71.589) = +24.78 deg (air from the right).
     """
     y = _state(0.0)
-    aux, _, _ = _eval_state(cfg, y, [L.MODE_HELD, L.MODE_HELD])
+    aux, _, _ = _eval_state(cfg.replace(**{"gust.model": "steady"}), y,
+                            [L.MODE_HELD, L.MODE_HELD])  # fmt: skip
     assert aux[L.A_AIRSPEED] == pytest.approx(math.hypot(65.0, 30.0))
     assert aux[L.A_BETA] == pytest.approx(math.degrees(math.asin(30.0 / math.hypot(65.0, 30.0))))
     assert aux[L.A_BETA] == pytest.approx(24.78, abs=0.01)

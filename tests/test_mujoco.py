@@ -89,7 +89,9 @@ def test_vacuum_deployment_through_absorber_and_latch_matches_mujoco(cfg):
     """Both strokes, both arrivals through the absorber and the latched ringing, 0.8 s."""
     c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False,
                        "simulation.contact_enabled": False, "deployment.T_SR": 0.0,
-                       "hinges.lock.model": "latch", "integrator.rtol": 1e-10,
+                       "hinges.lock.model": "latch", "hinges.absorber.c_max_Nms_per_rad": 1.0,
+                       "hinges.absorber.stroke_deg": 80.0, "hinges.absorber.exponent": 2.0,
+                       "hinges.latch.stiffness_Nm_per_rad": 2000.0, "integrator.rtol": 1e-10,
                        "integrator.atol": 1e-10, "integrator.h_max_s": 1e-3})  # fmt: skip
     r = simulate(c)
     model = build_model(c)

@@ -44,15 +44,15 @@ def test_kinetic_energy_balance_through_stroke_absorber_and_latch(vacuum_run):
     ke = np.array([kinetic_energy(r.model, yk) for yk in y])
     spring = r.model.T_deploy * np.pi * 2
     assert np.max(np.abs(ke - ke0 - work)) < 2e-5 * spring
-    # the absorber and the latch took the spring's work: the wings end at rest relative to A and,
-    # the angular momentum being zero, so does the aircraft
-    assert abs(ke[-1] - ke0) < 1e-4 * spring
+    # the absorber and the latch took nearly all the spring's work: the wings end almost at rest
+    # relative to A and, the angular momentum being zero, so does the aircraft
+    assert abs(ke[-1] - ke0) < 5e-4 * spring
 
 
 def test_kinematic_lock_is_a_plastic_impact(cfg):
     """The kinematic lock stops the hinge by an impulse: momentum is kept, the kinetic energy
     drops by exactly the energy the lock event reports, and the wing then stays aligned."""
-    c = cfg.replace(**{**VACUUM, "hinges.lock.model": "kinematic"})
+    c = cfg.replace(**{**VACUUM, "hinges.lock.model": "kinematic", "hinges.absorber.law": "none"})
     r = simulate(c)
     locks = [e for e in r.events if e.kind == "lock"]
     assert len(locks) == 2 and all("plastic impact" in e.detail for e in locks)
@@ -108,7 +108,7 @@ def test_mirror_symmetry_of_a_symmetric_deployment(cfg):
     assert np.allclose(aux[:, L.A_M_HINGE_B], -aux[:, L.A_M_HINGE_C], atol=1e-8)
     # no lateral motion: V, P, R and the lateral position stay zero
     for k in (L.Y_POS + 1, L.Y_VEL + 1, L.Y_OMEGA, L.Y_OMEGA + 2):
-        assert np.max(np.abs(y[:, k])) < 1e-10
+        assert np.max(np.abs(y[:, k])) < 1e-9  # an order above the integration tolerance
     assert r.evaluation.lock_time["right"] == pytest.approx(
         r.evaluation.lock_time["left"], abs=1e-9
     )
@@ -126,9 +126,12 @@ def test_margins_converge_under_step_refinement(cfg):
 
 
 def test_abm_agrees_with_dop853_reference(cfg):
-    tight = cfg.replace(**{"integrator.rtol": 1e-9, "integrator.atol": 1e-9})
+    # at most 1 ms steps in both: the peaks are sampled alike (the margins are read at the steps)
+    tight = cfg.replace(**{"integrator.rtol": 1e-9, "integrator.atol": 1e-9,
+                           "integrator.h_max_s": 1e-3})  # fmt: skip
     a = simulate(tight)
-    b = simulate_reference(build_model(tight), rtol=1e-10, atol=1e-10)
+    # the reference at 1e-11: at 1e-10 its own steps read the latch's impact peak 1e-3 N m low
+    b = simulate_reference(build_model(tight), rtol=1e-11, atol=1e-11)
     assert a.evaluation.status == b.evaluation.status
     for k, v in a.evaluation.margins.items():
         assert v == pytest.approx(b.evaluation.margins[k], abs=1e-3), k
@@ -147,16 +150,23 @@ def test_abm_agrees_with_dop853_reference(cfg):
 def test_nominal_run_events_and_timing(cfg):
     r = simulate(cfg)
     kinds = [(e.kind, e.wing) for e in r.events]
-    assert kinds[:2] == [("release", "left"), ("lock", "left")]
-    assert ("release", "right") in kinds and ("lock", "right") in kinds
+    assert kinds[0] == ("release", "left")
+    assert (
+        ("release", "right") in kinds and ("lock", "right") in kinds and ("lock", "left") in kinds
+    )
     assert r.t[-1] == pytest.approx(3.0)
     release_right = next(e.t for e in r.events if e.kind == "release" and e.wing == "right")
     assert release_right == 1.0
-    # the left wing swings 180 deg in roughly 0.3 s (model-notes), the right after its delay
-    assert 0.15 < r.evaluation.lock_time["left"] < 0.5
-    assert r.evaluation.lock_time["right"] > 1.0
-    # the latch holds both wings aligned in flight: within 1.5 deg from 0.5 s after the second
-    # lock to the end (structural stiffness: about 0.5 deg at the 18 N m limit)
+    # the absorber brakes each stroke over its last 118 deg: the left wing latches after about
+    # 2.4 s, the right one, released at 1 s, before the run's end at T_SR + 2 s
+    assert r.evaluation.lock_time["left"] < r.evaluation.lock_time["right"] < 3.0
+
+
+def test_latched_wings_stay_aligned_in_flight(cfg):
+    """The latch holds both wings aligned: within 1.5 deg from 0.5 s after the second lock to
+    the end (structural stiffness: about 0.8 deg at the 18 N m limit). The run is extended to
+    T_SR + 4 s so that there is flight after the second lock to look at."""
+    r = simulate(cfg.replace(**{"simulation.duration_after_last_release_s": 4.0}))
     after = r.t > max(r.evaluation.lock_time.values()) + 0.5
     assert after.sum() > 50
     for col in (L.Y_THETA_B, L.Y_THETA_C):

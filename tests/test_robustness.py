@@ -370,7 +370,7 @@ def test_store_schema(small_grid, cfg):
     assert {"schema_version", "config_hash", "config", "config_full", "grid"} <= set(meta)
     recs = s.records("sens")
     assert {r.dispersion for r in recs} == {"nominal", "drop_speed", "gust", "pitch", "height"}
-    assert all(r.inputs["initial.height_m"] in (8000.0, 8160.0) for r in recs)
+    assert all(r.inputs["initial.height_m"] in (8000.0, 8000.0 + cfg.step("height")) for r in recs)
     s.close()
 
 

@@ -38,14 +38,12 @@ def domain() -> int:
     return _DOMAIN[0]
 
 
-# 200 Hz samples against every integrator step, at the nominal point: a smooth peak between samples
-# is read low by at most ~ |d2M/dt2| (dt/2)^2 / 2 before the parabola refinement; the hinge
-# moment's stop oscillation (k = 22 N m/rad, ~25 rad/s, 17 N m) gives 17 x 25^2 x 0.0025^2 / 2 =
-# 0.03 N m, the load factor's lock spike (~3, ~100 rad/s) 0.02. Not a general bound: Eq. (15)'s
-# min(|M_B|, |M_C|) has a kinked peak where the two cross, which a parabola through 5 ms samples
-# can over-read (0.075 N m at T_SR = 0.5 s). The monitor's margins equal sim_core's evaluation of
-# the same 200 Hz samples exactly.
-TOL = {"load_factor": 0.05, "hinge_moment": 0.05, "wing_bending": 0.05}
+# The published loads carry, besides each 200 Hz sample, the extremes of the integrator's steps
+# since the previous sample (peak hold), so the monitor sees every step's extremes, as simulate
+# does; what remains is simulate's parabola refinement of a peak between its own steps, which the
+# peak hold does not repeat: at most a few 1e-4 (N m for the moments) at the latch's impact
+# (measured at the design point: 4.6e-4 N m, 2e-5, 1e-5).
+TOL = {"load_factor": 1e-3, "hinge_moment": 2e-3, "wing_bending": 1e-3}
 
 
 @pytest.fixture(scope="module")
@@ -74,35 +72,22 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     assert (share / "marsdeploy_ros" / "config" / "deployment.yaml").exists()
 
 
-def _evaluated_at(cfg, rate_hz=200.0):
-    """simulate's run evaluated on the samples the graph publishes (every 1 / rate_hz s)."""
-    from sim_core.evaluation import evaluate
-
-    r = simulate(cfg)
-    t, _, aux = r.resample(1.0 / rate_hz)
-    return r.evaluation, evaluate(t, aux, cfg.limits, r.evaluation.lock_time, r.t_end,
-                                  r.evaluation.failure_reason)  # fmt: skip
-
-
-def _agrees_with_simulate(v, cfg, sampling_tol=None):
+def _agrees_with_simulate(v, cfg):
     """The graph's verdict is simulate's on the same configuration: the same status, release and
-    lock times; margins equal to simulate's evaluated on the 200 Hz samples the monitor sees, and
-    (``sampling_tol``) near simulate's own from every integrator step."""
-    ref, ref_200hz = _evaluated_at(cfg)
+    lock times; the margins within TOL of simulate's, from every integrator step."""
+    ref = simulate(cfg).evaluation
     assert v["status"] == ref.status
     d = cfg.deployment
     assert v["release_time"] == {"right": d.T_SR, "left": d.T_SL}  # as scheduled, not a step late
     for w in ("left", "right"):
         assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9), w
     for k in TOL:
-        assert v["margins"][k] == pytest.approx(ref_200hz.margins[k], abs=1e-9), k
-    for k, tol in (sampling_tol or {}).items():
-        assert v["margins"][k] == pytest.approx(ref.margins[k], abs=tol), k
+        assert v["margins"][k] == pytest.approx(ref.margins[k], abs=TOL[k]), k
 
 
 def test_graph_verdict_agrees_with_simulate(nominal_run):
     v, _ = nominal_run
-    _agrees_with_simulate(v, load_config(), sampling_tol=TOL)
+    _agrees_with_simulate(v, load_config())
     assert v["config"]["agree"] is True
 
 

@@ -61,10 +61,13 @@ def test_release_is_idempotent_and_validated(cfg):
         dep.advance_to(0.01)
 
 
-def test_wing_never_released_is_a_failure(cfg):
+def test_no_spring_is_a_failure(cfg):
+    """F = 0: released wings with no spring never deploy (the air swings them about; the right
+    tip meets the left wing, or neither locks): a failure, never a crash."""
     r = simulate(cfg.replace(**{"deployment.F": 0.0}))
     assert r.evaluation.status == "failure"
-    assert "not locked" in r.evaluation.failure_reason
+    assert "not locked" in r.evaluation.failure_reason or "contact" in r.evaluation.failure_reason
+    assert r.evaluation.lock_time == {"right": None, "left": None}
 
 
 def test_simultaneous_release_hits_the_left_wing(cfg):

@@ -80,7 +80,7 @@ def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):
 
 
 def test_limit_violations_are_events(tmp_path):
-    assert main(["view", "--set", "hinges.stop.stiffness_Nm_per_rad=500", "--save",
+    assert main(["view", "--set", "hinges.absorber.law=none", "--save",
                  str(tmp_path / "v.rrd")]) == 0  # fmt: skip
     r = RrdReader(str(tmp_path / "v.rrd"))
     texts = []

@@ -86,76 +86,107 @@ def cases() -> str:
                   rows) + _source(d)  # fmt: skip
 
 
-def stop_sensitivity() -> str:
-    d = load("docs/results/model.json")
+# ---- the paper check, the calibration, the sensitivity --------------------------------------------
+FITTED = ("S01", "S08")  # docs/calibration_plan.md
+
+
+def _mark(st: dict) -> str:
+    return f"{st['measured']} ({'holds' if st['passed'] else 'fails'})"
+
+
+def paper_check() -> str:
+    d = load("docs/results/assumption_sensitivity.json")
+    cal = {s["id"]: s for s in d["variants"]["defaults"]["statements"]}
+    old = {s["id"]: s for s in d["variants"]["previous_model"]["statements"]}
+    rows = [[k, cal[k]["paper"], cal[k]["threshold"], _mark(old[k]), _mark(cal[k]),
+             "fitted" if k in FITTED else "validated"] for k in cal]  # fmt: skip
+    n_cal = sum(s["passed"] for s in cal.values())
+    n_val = sum(s["passed"] for k, s in cal.items() if k not in FITTED)
+    n_old = sum(s["passed"] for s in old.values())
+    return (_table(["id", "the paper (Sec. 6)", "threshold", "previous model", "calibrated model",
+                    "role"], rows)
+            + f"\nThe calibrated model: {n_cal} of {len(cal)} statements hold ({n_val} of "
+            f"{len(cal) - len(FITTED)} validated); the previous model: {n_old}.\n" + _source(d))  # fmt: skip
+
+
+def sensitivity() -> str:
+    d = load("docs/results/assumption_sensitivity.json")
     rows = []
-    for c in d["stop_sensitivity"]:
-        m = c["margins"]
-        rows.append([f"{c['stiffness_Nm_per_rad']:g}", f"{c['damping_ratio']:g}", c["status"],
-                     f"{m['load_factor']:+.2f}", f"{m['hinge_moment']:+.2f}",
-                     f"{m['wing_bending']:+.2f}", f"{c['peak_hinge_moment_Nm']:.1f}",
-                     f"{c['peak_load_factor']:.2f}"])  # fmt: skip
-    return _table(["k (N m/rad)", "zeta", "status", "load factor", "hinge moment (N m)",
-                   "bending (N m)", "peak hinge moment (N m)", "peak n"], rows) + _source(d)  # fmt: skip
+    for v in d["variants"].values():
+        rows.append([v["label"] + (" (re-scored)" if v.get("rescored") else ""),
+                     v["design_status"], v["n_min_total_design"], str(v["count"]),
+                     ", ".join(v["passed"]) or "-"])  # fmt: skip
+    return _table(["option (one change from the defaults)", "design point, per dispersion",
+                   "n_min_total at (0.7, 1.0)", "statements held", "which"], rows) + _source(d)  # fmt: skip
 
 
-# ---- the paper comparison -------------------------------------------------------------------------
-def _counts(c: dict) -> str:
-    return ", ".join(f"{k} {v}" for k, v in c.items())
-
-
-def paper_comparison() -> str:
-    d = load("docs/results/paper_comparison.json")
+def blockers() -> str:
+    """For each statement the calibrated model fails: the one-change options under which it holds."""
+    d = load("docs/results/assumption_sensitivity.json")
     vs = d["variants"]
-    names = list(vs)
+    cal = {x["id"]: x for x in vs["defaults"]["statements"]}
+    rows = []
+    for k, st in cal.items():
+        if st["passed"]:
+            continue
+        fixes = [v["label"] for n, v in vs.items()
+                 if n not in ("defaults", "previous_model") and k in v["passed"]]  # fmt: skip
+        rows.append([k, st["paper"], st["measured"], "; ".join(fixes) or "none of the options"])
+    return _table(["id", "the paper", "calibrated model", "holds instead with"], rows) + _source(d)
 
-    def row(label: str, fn: Callable[[dict], str]) -> list[str]:
-        return [label] + [fn(vs[n]) for n in names]
 
-    def design(v: dict) -> str:
-        p = v["checks"]["design_point"]
-        return f"{p['n_min_total']:.2f} ({p['V_contributing']} / {p['E_contributing']})"
+def calibration_search() -> str:
+    d = load("docs/results/calibration.json")
+    cands = d["candidates"]
+    w = d["winner"]
+    ranked = sorted(cands, key=lambda r: (*r["score"], -r["index"]), reverse=True)[:5]
+    keys = [p["key"] for p in d["parameters"]]
+    rows = [[str(r["index"]), *(f"{r['parameters'][k]:.3g}" for k in keys),
+             _s(r["n_min_total_design"], "{:.2f}"), _s(r["F_min"], "{:.3g}"),
+             f"{int(r['S01']) + int(r['S08'])}"] for r in ranked]  # fmt: skip
+    short = [k.split(".")[-1] for k in keys]
+    return (f"{len(cands)} candidates in {d['wall_s'] / 60:.1f} min; the winner is candidate "
+            f"{w['index']}. The five best:\n\n"
+            + _table(["candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"],
+                     rows) + _source(d))  # fmt: skip
 
-    def high(v: dict) -> str:
-        h = v["checks"]["high_sigma_region"]
-        if not h["count"]:
-            return "no point reaches the target"
-        return (f"{h['count']} points, F {h['F_range'][0]:g}-{h['F_range'][1]:g}, "
-                f"T_SR {h['T_SR_range'][0]:g}-{h['T_SR_range'][1]:g}")  # fmt: skip
 
-    def rec(v: dict) -> str:
-        r = v["recommended"]
-        where = f"F {r['F']:g}, T_SR {r['T_SR']:g} (n {r['n_min_total']:.2f})"
-        return where if r["meets_target"] else f"none; best {where}"
+def mechanism_audit() -> str:
+    d = load("docs/results/mechanism_audit.json")
+    rows = []
+    for name, v in d["variants"].items():
+        nom = v["nominal"]
 
-    rows = [
-        row("n_min_total at (0.7, 1.0) above 5", design),
-        row("smallest F deploying under the pitch dispersion about 0.5",
-            lambda v: _s(v["checks"]["min_F_deploying_under_pitch"], "{:g}")),
-        row("high-sigma region F < 0.8, T_SR 0.4-1.3 s", high),
-        row("recommended point (target 5, whole neighbourhood)", rec),
-        row("gust contributes most, height least (V_contributing)",
-            lambda v: _counts(v["checks"]["V_contributing_counts"])),
-        row("load factor and hinge moment contribute (E_contributing)",
-            lambda v: _counts(v["checks"]["E_contributing_counts"])),
-    ]  # fmt: skip
-    return _table(["paper, Sec. 6"] + [vs[n]["label"] for n in names], rows) + _source(d)
+        def dm(k: str, key: str, v=v, nom=nom) -> str:
+            a, b = v[f"{k}-1sigma"], v[f"{k}+1sigma"]
+            if key == "rate":
+                x = [r["left_entry_rate"] for r in (a, nom, b)]
+                return " / ".join("-" if z is None else f"{z:.1f}" for z in x)
+            if key == "hinge":
+                return " / ".join(f"{r['hinge_moment']['max']:.1f}" for r in (a, nom, b))
+            if key == "alpha":
+                return " / ".join(f"{r['alpha_A']['max']:.0f}" for r in (a, nom, b))
+            return " / ".join(r["status"][0] for r in (a, nom, b))
+
+        rows.append([name, dm("gust", "rate"), dm("gust", "hinge"), dm("pitch", "alpha"),
+                     dm("pitch", "status"), dm("drop_speed", "hinge")])  # fmt: skip
+    return (_table(["option", "gust -/0/+1 sigma: left wing entering the absorber (rad/s)",
+                    "gust: peak hinge moment (N m)", "pitch: largest angle of attack (deg)",
+                    "pitch: status (s/d/f)", "drop speed: peak hinge moment (N m)"], rows)
+            + _source(d))  # fmt: skip
 
 
 def montecarlo() -> str:
-    d = load("docs/results/paper_comparison.json")
-    mc = d["montecarlo"]
+    d = load("docs/results/montecarlo.json")
     rows = []
-    for name, per in mc["one_at_a_time"]["per_dispersion"].items():
+    for name, per in d["one_at_a_time"]["per_dispersion"].items():
         rows.append([name, str(per["samples"]),
                      f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
                      f"{per['n_sigma']:.2f}", f"{per['p_sigma']:.3f}"])  # fmt: skip
-    for name in ("joint", "joint_k10"):
-        j = mc[name]
-        label = "joint" + ("" if name == "joint" else f", {j['label']}")
-        rows.append([label, str(j["samples"]),
-                     f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
-                     f"{j['n_sigma']:.2f} (combined)", f"{j['p_sigma']:.3f}"])  # fmt: skip
+    j = d["joint"]
+    rows.append(["joint", str(j["samples"]),
+                 f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
+                 f"{j['n_sigma']:.2f} (combined)", f"{j['p_sigma']:.3f}"])  # fmt: skip
     return _table(["dispersion", "samples", "P(success) [95 % CI]", "sigma level", "Phi(n)"],
                   rows) + _source(d)  # fmt: skip
 
@@ -238,8 +269,11 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "verdict-line": verdict_line,
     "model-numbers": model_numbers,
     "cases": cases,
-    "stop-sensitivity": stop_sensitivity,
-    "paper-comparison": paper_comparison,
+    "paper-check": paper_check,
+    "sensitivity": sensitivity,
+    "calibration-search": calibration_search,
+    "blockers": blockers,
+    "mechanism-audit": mechanism_audit,
     "montecarlo": montecarlo,
     "bench-simulate": bench_simulate,
     "bench-refinement": bench_refinement,

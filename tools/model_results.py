@@ -1,5 +1,5 @@
-"""The model's results the docs quote: the design-point verdict, Eq. (1), the trim, a set of
-characteristic cases and the stop's sensitivity.
+"""The model's results the docs quote: the design-point verdict, Eq. (1), the trim and a set of
+characteristic cases.
 
     python tools/model_results.py        (make results)
 
@@ -32,8 +32,6 @@ CASES = {
     "initial pitch +10 deg": {"initial.pitch_deg": 10.0},
     "initial pitch -10 deg": {"initial.pitch_deg": -10.0},
 }
-STOP_STIFFNESS = (10.0, 22.0, 50.0, 100.0, 200.0, 500.0, 1000.0)  # N m / rad
-STOP_DAMPING = (0.05, 0.2, 0.5)
 
 
 def _case(cfg, over: dict) -> dict:
@@ -55,17 +53,6 @@ def main() -> int:
         "T_deploy_Nm": build_model(cfg).T_deploy,
         "trim": tr.to_dict(),
         "cases": {label: _case(cfg, over) for label, over in CASES.items()},
-        "stop_sensitivity": [
-            {
-                "stiffness_Nm_per_rad": k,
-                "damping_ratio": z,
-                **_case(
-                    cfg, {"hinges.stop.stiffness_Nm_per_rad": k, "hinges.stop.damping_ratio": z}
-                ),
-            }
-            for k in STOP_STIFFNESS
-            for z in STOP_DAMPING
-        ],
     }
     path = write_results("docs/results/model.json", "tools/model_results.py", out)
     print(f"wrote {path}")

@@ -47,13 +47,16 @@ hinges:
   lock:
     model: latch                      # assumption: latch | kinematic (a rigid lock after a plastic
                                       # impact) | linear_stop (the two-sided stop below, alone)
+  # The values marked "calibrated" here and in gust and robustness come from docs/calibration.md (the search of
+  # docs/calibration_plan.md over the stated ranges, fitted on the paper's S01 and S08 only).
   absorber:
     law: progressive_damper           # assumption: progressive_damper | none
-    stroke_deg: 80.0                  # assumption (range 30-120): engaged over the last 80 deg
-    c_max_Nms_per_rad: 1.0            # assumption (range 0.2-5): coefficient at full engagement
-    exponent: 2.0                     # assumption (range 0.5-4): c = c_max x^p, x the engagement
+    stroke_deg: 118.3                 # calibrated (range 45-120): engaged over the last 118 deg;
+                                      # the energy bound asks for at least 45-60 deg
+    c_max_Nms_per_rad: 4.424          # calibrated (range 0.5-5): coefficient at full engagement
+    exponent: 1.505                   # calibrated (range 0.5-3): c = c_max x^p, x the engagement
   latch:
-    stiffness_Nm_per_rad: 2000.0      # assumption (range 1000-10000): 0.5 deg under 18 N m; a
+    stiffness_Nm_per_rad: 1259.0      # calibrated (range 1000-5000): 0.8 deg under 18 N m; a
                                       # latch may give no more than about 1 deg at the limit
     damping_ratio: 0.1                # assumption (range 0.02-0.3): structural damping of the
                                       # latched wing, of the critical 2 sqrt(k I_hinge)
@@ -92,8 +95,11 @@ tail:
 
 aero:
   enabled: true                       # false turns every aerodynamic force and moment off
-  table_file: flat_plate_360.csv      # shipped substitute for Okamoto et al.; a path replaces it;
-                                      # flat_plate_360_gentle.csv: the same with no post-stall drop
+  table_file: flat_plate_360_gentle.csv  # assumption: the shipped substitute for Okamoto et al.
+                                      # with no post-stall loss of normal force (their plates at
+                                      # Re 1e3-1e4 and low-aspect-ratio plates stall gently);
+                                      # flat_plate_360.csv: the same with the post-stall dip; a
+                                      # path replaces it
   sideslip: crossflow                 # assumption: crossflow (independence principle) | isotropic
   spanwise_friction_cd: 0.0175        # assumption: sideslip by the cross-flow principle; the
                                       # spanwise velocity adds laminar friction only (2 x 1.328/sqrt(Re), Re ~ 2.3e4)
@@ -125,12 +131,14 @@ gust:
   # Sec. 5.4: horizontal, from the right-wing side to the left-wing side of the aircraft at t = 0
   # (the paper's worst case). How it meets the aircraft is not in the paper (docs/model.md):
   speed_mps: 30.0                     # Sec. 5.4 mean; the amplitude U
-  model: steady                       # assumption: steady (U from t = 0, the aircraft at rest
+  model: one_minus_cos                # assumption: steady (U from t = 0, the aircraft at rest
                                       # sideways) | one_minus_cos (the aircraft drifts with the air
                                       # and meets a discrete gust U/2 (1 - cos(pi s / H)), s the
                                       # distance fallen, 0 <= s <= 2 H; CS-25.341's shape) |
-                                      # ramp_hold (the same rise over H, then U held)
-  gradient_m: 45.0                    # assumption (range 10-100): H, m of fall
+                                      # ramp_hold (the same rise over H, then U held). Default
+                                      # one_minus_cos: released from a parachute-borne capsule,
+                                      # the aircraft drifts with the mean wind
+  gradient_m: 80.64                   # calibrated (range 15-90): H, m of fall
   axis: inertial                      # assumption: inertial | body (along A's current -Y)
 
 deployment:
@@ -181,7 +189,7 @@ dispersions:
 
 robustness:
   difference: forward                 # Eq. (6) forward differences, as the paper; or central
-  step_sigma: 0.1                     # assumption (the paper gives no step; range 0.05-1): Eq. (6)
+  step_sigma: 0.168                   # calibrated (the paper gives no step; range 0.1-1): Eq. (6)
                                       # is a derivative, so the step must be small next to sigma,
                                       # yet its effect on a margin must dwarf the margins'
                                       # integration error. 1 is the stress view (a secant).

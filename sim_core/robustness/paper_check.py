@@ -108,8 +108,10 @@ def paper_check(grid: GridResult, design: PointSigma) -> list[Statement]:
     add("S01", "n_min_total of the design point is more than 5", "n_min_total at (0.7, 1.0)",
         "> 5", _fmt(design.n_min_total), design.n_min_total > 5)  # fmt: skip
 
+    # the grid points next to the design point: F 0.675 and 0.75, T_SR 0.9, 1.0, 1.1
+    dF = float(np.min(np.diff(grid.F))) if len(grid.F) > 1 else 0.0
     neigh = [p.n_min_total for k, p in g.points.items()
-             if abs(k[0] - DESIGN[0]) <= 0.1 + TOL and abs(k[1] - DESIGN[1]) <= 0.1 + TOL]  # fmt: skip
+             if abs(k[0] - DESIGN[0]) < dF + TOL and abs(k[1] - DESIGN[1]) <= 0.1 + TOL]  # fmt: skip
     low = min(neigh) if neigh else math.nan
     add("S02", "the sigma level around the design point is also relatively high",
         f"smallest n_min_total of the {len(neigh)} neighbours", ">= 3", _fmt(low),

@@ -71,7 +71,10 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
                 if e.kind == "release":
                     put(C.RELEASE_APPLIED[e.wing], _header(e.t, e.wing), e.t)
                 event(e.kind, e.t, wing=e.wing, detail=e.detail)  # "contact" ends the run
-            s = sample(result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor)
+            t_prev = float(t[k - 1]) if k else -1.0
+            between = result.aux[(result.t > t_prev) & (result.t <= tk + 1e-12)]  # peak hold
+            s = sample(result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor,
+                       between)  # fmt: skip
             put(C.CLOCK, {"clock": _time(tk)}, tk)
             for i, b in enumerate(C.BODY_FRAMES):
                 p, o, v, wv = s.position[i], s.orientation[i], s.linear[i], s.angular[i]

@@ -47,6 +47,13 @@ LOAD_NAMES = (
     "airspeed",  # m/s
     "alpha_A",  # deg
     "beta_A",  # deg
+    # peak hold: the extremes over the integrator's steps since the previous sample (NaN: none)
+    "load_factor_min",
+    "load_factor_max",
+    "hinge_moment_min",
+    "hinge_moment_max",  # N m
+    "M_bending_min",
+    "M_bending_max",  # N m
 )
 HINGE_NAMES = ("right_hinge", "left_hinge")  # JointState: position rad, velocity rad/s, effort N m
 

@@ -13,7 +13,13 @@ import numpy as np
 
 from sim_core import layout as L
 from sim_core.dynamics import body_states
-from sim_core.evaluation import AUX_SERIES, LOAD_FACTOR_SERIES, hinge_moment
+from sim_core.evaluation import (
+    AUX_SERIES,
+    LOAD_FACTOR_SERIES,
+    PEAK_HOLD,
+    hinge_moment,
+    interval_extremes,
+)
 
 
 def rotate_to_body(q, v) -> tuple[float, float, float]:
@@ -44,8 +50,9 @@ class Sample:
 
 
 def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None = None,
-           load_factor: str = "aero_normal") -> Sample:  # fmt: skip
-    """The message contents of one state; ``load_factor`` is the evaluated definition."""
+           load_factor: str = "aero_normal", between: np.ndarray | None = None) -> Sample:  # fmt: skip
+    """The message contents of one state; ``load_factor`` is the evaluated definition;
+    ``between``: the loads of the integrator's steps since the previous sample (peak hold)."""
     bs = np.empty((3, 13)) if bs is None else bs
     body_states(y, P, bs)
     pos, ori, lin, ang = [], [], [], []
@@ -62,6 +69,9 @@ def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None 
         a[L.A_LOAD_FACTOR_AERO], a[L.A_LOAD_FACTOR_LIFT], a[L.A_LOAD_FACTOR_ACCEL], a[L.A_HEIGHT],
         a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
     ]  # fmt: skip
+    rows = aux[None, :] if between is None or len(between) == 0 else np.vstack([between, aux])
+    ext = interval_extremes(rows, load_factor)
+    loads += [ext[f"{k}_{m}"] for k in PEAK_HOLD for m in ("min", "max")]
     return Sample(pos, ori, lin, ang, [yl[L.Y_THETA_B], yl[L.Y_THETA_C]],
                   [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]], [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]],
                   loads)  # fmt: skip

@@ -90,6 +90,7 @@ class Simulator(Node):
         self.m_hinges = JointState(name=list(C.HINGE_NAMES))
         self.m_loads = JointState(name=list(C.LOAD_NAMES))
         self._bs = np.empty((3, 13))
+        self._t_published = -1.0  # sim time of the last published sample
 
     @staticmethod
     def _published_topics() -> list[str]:
@@ -127,7 +128,9 @@ class Simulator(Node):
         st = stamp(self.dep.t)
         self.m_clock.clock = st
         self._pub(self.pub_clock, C.CLOCK, self.m_clock)
-        smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor)
+        between = self.dep.loads_between(self._t_published, self.dep.t)  # peak hold
+        self._t_published = self.dep.t
+        smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor, between)
         for i, b in enumerate(C.BODY_FRAMES):
             m = self.m_odom[b]
             m.header.stamp = st

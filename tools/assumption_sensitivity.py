@@ -1,0 +1,107 @@
+"""Which unpublished assumption decides which verdict: the full grid and the paper check under
+each modelling option, changed one at a time from the defaults (docs/calibration_plan.md).
+
+    python tools/assumption_sensitivity.py [--workers N] [--out runs/sensitivity]   (make results)
+
+Each variant runs the 21 x 21 grid (plus the design point) into its own resumable store, then
+`grid paper-check`; the evaluation-only options re-score the defaults' store without new runs.
+Also the model as it was before the end of stroke was split in two ("previous model"). Writes
+docs/results/assumption_sensitivity.json and the defaults' n_min_total map to docs/figures/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from results_io import write_results  # noqa: E402
+
+# name -> (label, overrides of simulation inputs)
+VARIANTS = {
+    "defaults": ("the calibrated defaults", []),
+    "gust_steady": ("gust.model steady (from rest sideways)", ["gust.model=steady"]),
+    "gust_ramp_hold": ("gust.model ramp_hold", ["gust.model=ramp_hold"]),
+    "gust_H20": ("gust.gradient_m 20", ["gust.gradient_m=20"]),
+    "gust_H80": ("gust.gradient_m 80", ["gust.gradient_m=80"]),
+    "gust_body": ("gust.axis body", ["gust.axis=body"]),
+    "table_sharp": ("sharp-stall table", ["aero.table_file=flat_plate_360.csv"]),
+    "sideslip_isotropic": ("aero.sideslip isotropic", ["aero.sideslip=isotropic"]),
+    "lock_kinematic": ("hinges.lock.model kinematic", ["hinges.lock.model=kinematic"]),
+    "lock_linear_stop": ("hinges.lock.model linear_stop (k 22, no absorber)",
+                         ["hinges.lock.model=linear_stop"]),
+    "absorber_none": ("hinges.absorber.law none (latch only)", ["hinges.absorber.law=none"]),
+    "step_0.1": ("robustness.step_sigma 0.1", ["robustness.step_sigma=0.1"]),
+    "step_1": ("robustness.step_sigma 1.0", ["robustness.step_sigma=1.0"]),
+    "previous_model": ("the previous model (linear stop k 22, steady gust, sharp table, step "
+                       "0.1, accelerometer)",
+                       ["hinges.lock.model=linear_stop", "gust.model=steady",
+                        "aero.table_file=flat_plate_360.csv", "robustness.step_sigma=0.1",
+                        "evaluation.load_factor=accelerometer"]),
+}  # fmt: skip
+RESCORED = {  # name -> (label, evaluation-only overrides of the defaults' store)
+    "lf_aero_lift": ("evaluation.load_factor aero_lift", ["evaluation.load_factor=aero_lift"]),
+    "lf_accelerometer": ("evaluation.load_factor accelerometer",
+                         ["evaluation.load_factor=accelerometer"]),
+}  # fmt: skip
+
+
+def _cli(args: list[str]) -> str:
+    return subprocess.run([sys.executable, "-m", "sim_core.cli", *args], check=True, text=True,
+                          capture_output=True).stdout  # fmt: skip
+
+
+def _sets(overrides: list[str]) -> list[str]:
+    return [a for o in overrides for a in ("--set", o)]
+
+
+def _summary(statements: list[dict]) -> dict:
+    st = {s["id"]: s for s in statements}
+    return {"n_min_total_design": st["S01"]["measured"], "design_status": st["S16"]["measured"],
+            "passed": [s["id"] for s in statements if s["passed"]],
+            "count": sum(s["passed"] for s in statements), "statements": statements}  # fmt: skip
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--workers", type=int, default=os.cpu_count())
+    ap.add_argument("--out", default=str(ROOT / "runs" / "sensitivity"))
+    ap.add_argument("--only", nargs="+", help="variants to run (default: all)")
+    args = ap.parse_args()
+    out = Path(args.out)
+    res: dict = {"variants": {}}
+    for name, (label, overrides) in VARIANTS.items():
+        if args.only and name not in args.only:
+            continue
+        print(f"grid: {label}", flush=True)
+        d = out / name
+        _cli(["grid", "--workers", str(args.workers), "--out", str(d), *_sets(overrides)])
+        st = json.loads(_cli(["grid", "paper-check", str(d), "--json"]))
+        res["variants"][name] = {"label": label, "overrides": overrides, **_summary(st)}
+        if name == "defaults":
+            shutil.copyfile(
+                d / "n_min_total.png", ROOT / "docs" / "figures" / "n_min_total_default.png"
+            )
+            shutil.copyfile(d / "paper_check.png", ROOT / "docs" / "figures" / "paper_check.png")
+    for name, (label, overrides) in RESCORED.items():
+        if args.only and name not in args.only:
+            continue
+        st = json.loads(_cli(["grid", "paper-check", str(out / "defaults"), "--json",
+                              *_sets(overrides)]))  # fmt: skip
+        res["variants"][name] = {"label": label, "overrides": overrides, "rescored": True,
+                                 **_summary(st)}  # fmt: skip
+    path = write_results("docs/results/assumption_sensitivity.json",
+                         "tools/assumption_sensitivity.py", res)  # fmt: skip
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
