@@ -45,12 +45,18 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_grid.py
 	$(BIN)/python benchmarks/bench_graph.py
 	$(BIN)/python benchmarks/bench_view.py
+	$(BIN)/python benchmarks/bench_compare.py
 	$(BIN)/python tools/docs_results.py --write
 
-# the model's quoted results and the paper comparison (a few minutes), then the docs' tables
+# the model's quoted results, the mechanism audit, the assumption-sensitivity grids and the Monte
+# Carlo check (about ten minutes), then the docs' tables. The calibration search itself
+# (tools/calibrate.py, about fifteen minutes) is run on purpose, not by this target.
 results: $(STAMP)
 	$(BIN)/python tools/model_results.py
-	$(BIN)/python tools/paper_comparison.py
+	$(BIN)/python tools/mechanism_audit.py
+	$(BIN)/python tools/assumption_sensitivity.py
+	$(BIN)/python tools/montecarlo_check.py
+	$(BIN)/python tools/readme_figures.py
 	$(BIN)/python tools/docs_results.py --write
 
 clean:

@@ -265,6 +265,19 @@ def bench_grid() -> str:
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
+def bench_compare() -> str:
+    d = load("benchmarks/results_compare.json")
+    rows = [
+        [f"nominal run, median of 40 calls ({d['steps']['new']} vs {d['steps']['old']} steps)",
+         f"{d['nominal_new_s'] * 1e3:.1f} ms", f"{d['nominal_old_s'] * 1e3:.1f} ms",
+         f"{d['nominal_ratio']:.2f}"],
+        ["full paper grid, 2 processes, whole command", f"{d['grid_new_s']:.1f} s",
+         f"{d['grid_old_s']:.1f} s", f"{d['grid_ratio']:.2f}"],
+    ]  # fmt: skip
+    return _table(["quantity", "this tree", f"revision {d['base']}", "ratio (median of pairs)"],
+                  rows) + _source(d)  # fmt: skip
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "verdict-line": verdict_line,
     "model-numbers": model_numbers,
@@ -280,6 +293,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-graph": bench_graph,
     "bench-view": bench_view,
     "bench-grid": bench_grid,
+    "bench-compare": bench_compare,
 }
 
 
