@@ -311,16 +311,13 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
 
 def _paper_check(result, paper, out_dir: Path, as_json: bool) -> int:
-    from .robustness.paper_check import as_dicts, paper_check, text_table, write_figure
+    from .robustness.paper_check import as_dicts, text_table, write_check
 
     if paper is None:
         raise ConfigError("the store has no runs at the design point (0.7, 1.0): run the grid")
-    statements = paper_check(result, paper)
-    d = as_dicts(statements)
-    write_files_atomically(out_dir, {"paper_check.json": json.dumps(d, indent=2) + "\n"})
-    write_figure(result, statements, out_dir / "paper_check.png")
+    statements = write_check(result, paper, out_dir)
     if as_json:
-        print(json.dumps(d, indent=2))
+        print(json.dumps(as_dicts(statements), indent=2))
     else:
         print(text_table(statements))
         print(f"wrote {out_dir / 'paper_check.json'} and {out_dir / 'paper_check.png'}")

@@ -88,14 +88,20 @@ def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
     return sign * best
 
 
-def margin(t: np.ndarray, values: np.ndarray, low: float | None, high: float | None) -> float:
-    """Eq. (13) for one time series; the margin must be positive for a safe deployment."""
+def eq13(lowest: float, highest: float, low: float | None, high: float | None) -> float:
+    """Eq. (13) from a series' extremes: min(min(value) - low, high - max(value)) over the one or
+    two limits given; the margin must be positive for a safe deployment."""
     parts = []
     if low is not None:
-        parts.append(peak(t, values, -1.0) - low)
+        parts.append(lowest - low)
     if high is not None:
-        parts.append(high - peak(t, values, 1.0))
+        parts.append(high - highest)
     return min(parts)
+
+
+def margin(t: np.ndarray, values: np.ndarray, low: float | None, high: float | None) -> float:
+    """Eq. (13) for one sampled time series (peak-refined extremes)."""
+    return eq13(peak(t, values, -1.0), peak(t, values, 1.0), low, high)
 
 
 def bending_moment(F_ZAw: float, M_B: float, M_C: float, b_A: float) -> float:
@@ -144,8 +150,12 @@ def evaluate(
 ) -> Evaluation:
     """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX);
     ``load_factor`` is the evaluated definition (evaluation.load_factor)."""
-    series = {name: aux[:, i] for name, i in AUX_SERIES.items()}
-    return evaluate_series(t, series, limits, lock_time, t_end, failure, load_factor)
+    return evaluate_series(t, aux_series(aux), limits, lock_time, t_end, failure, load_factor)
+
+
+def aux_series(aux: np.ndarray) -> dict[str, np.ndarray]:
+    """The named series (AUX_SERIES) of a loads array (n, layout.N_AUX)."""
+    return {name: aux[:, i] for name, i in AUX_SERIES.items()}
 
 
 def margins_from_extrema(
@@ -154,11 +164,12 @@ def margins_from_extrema(
     """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
     LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
     lf = extrema.get(LOAD_FACTOR_SERIES[load_factor]) or extrema["load_factor"]
+    hm = extrema["hinge_moment"]
     b = extrema["M_bending"]
     return {
-        "load_factor": min(lf["min"] - limits.load_factor_min, limits.load_factor_max - lf["max"]),
-        "hinge_moment": limits.hinge_moment_max_Nm - extrema["hinge_moment"]["max"],
-        "wing_bending": min(b["min"] - limits.bending_min_Nm, limits.bending_max_Nm - b["max"]),
+        "load_factor": eq13(lf["min"], lf["max"], limits.load_factor_min, limits.load_factor_max),
+        "hinge_moment": eq13(hm["min"], hm["max"], None, limits.hinge_moment_max_Nm),
+        "wing_bending": eq13(b["min"], b["max"], limits.bending_min_Nm, limits.bending_max_Nm),
     }
 
 
@@ -187,12 +198,10 @@ def interval_extremes(aux: np.ndarray, load_factor: str = "aero_normal") -> dict
     (the integrator's steps between two published samples); NaN for an empty block."""
     if len(aux) == 0:
         return {f"{k}_{m}": math.nan for k in PEAK_HOLD for m in ("min", "max")}
-    cols = {"load_factor": aux[:, AUX_SERIES[LOAD_FACTOR_SERIES[load_factor]]],
-            "hinge_moment": hinge_moment(aux[:, L.A_M_HINGE_B], aux[:, L.A_M_HINGE_C]),
-            "M_bending": aux[:, L.A_M_BENDING]}  # fmt: skip
+    s = _with_evaluated(aux_series(aux), load_factor)
     out = {}
-    for k, v in cols.items():
-        out[f"{k}_min"], out[f"{k}_max"] = float(np.min(v)), float(np.max(v))
+    for k in PEAK_HOLD:
+        out[f"{k}_min"], out[f"{k}_max"] = float(np.min(s[k])), float(np.max(s[k]))
     return out
 
 

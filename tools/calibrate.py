@@ -68,29 +68,21 @@ def candidates() -> list[dict]:
 def score(cfg, store) -> dict:
     """S01 and S08 from the candidate's runs, and the lexicographic score."""
     from sim_core.robustness.analysis import outcome, point_sigma
+    from sim_core.robustness.paper_check import lowest_deploying_F, s01_holds, s08_holds
     from sim_core.robustness.runner import grid_jobs, parse_range
-    from sim_core.robustness.sigma import FAILURE, worst
+    from sim_core.robustness.sigma import worst
 
     by_key = {r.run_key: r for r in store.records("sens")}
     design = point_sigma(cfg, *DESIGN, by_key)
-    Fs = parse_range("0:1.5:21", "--F")
-    Ts = parse_range("0:2:21", "--t-sr")
-    deploys = []
-    for f in Fs:
-        ok = 0
-        for t in Ts:
-            jobs = [j for j in grid_jobs(cfg, [f], [t]) if j.dispersion in ("nominal", "pitch")]
-            st = worst(*(outcome(by_key[j.run_key], cfg).status for j in jobs))
-            ok += st != FAILURE
-        deploys.append(ok >= len(Ts) / 2)
-    f_min = None
-    for f, ok in zip(Fs[::-1], deploys[::-1], strict=True):
-        if not ok:
-            break
-        f_min = float(f)
+
+    def pitch_status(f: float, t: float) -> str:
+        jobs = [j for j in grid_jobs(cfg, [f], [t]) if j.dispersion in ("nominal", "pitch")]
+        return worst(*(outcome(by_key[j.run_key], cfg).status for j in jobs))
+
+    f_min = lowest_deploying_F(parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"),
+                               pitch_status)  # fmt: skip
     n = design.n_min_total
-    s01 = n > 5
-    s08 = f_min is not None and 0.35 - 1e-9 <= f_min <= 0.65 + 1e-9
+    s01, s08 = s01_holds(n), s08_holds(f_min)
     return {"n_min_total_design": n, "F_min": f_min, "S01": s01, "S08": s08,
             "score": [int(s01) + int(s08), min(n, 10.0) if not math.isnan(n) else -math.inf,
                       -abs(f_min - 0.5) if f_min is not None else -math.inf]}  # fmt: skip

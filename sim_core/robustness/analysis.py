@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import Config
-from ..evaluation import margins_from_extrema
+from ..evaluation import margins_from_extrema, status_of
 from .runner import Job, fmt, nominal_inputs, sensitivity_jobs
 from .sigma import (
     DANGER,
@@ -34,7 +34,7 @@ def outcome(rec: RunRecord, cfg: Config | None = None) -> Outcome:
         m = margins_from_extrema(rec.extrema, cfg.limits, cfg.evaluation.load_factor)
     except KeyError:
         return Outcome(rec.status, rec.margins)
-    return Outcome(DANGER if any(v < 0 for v in m.values()) else SUCCESS, m)
+    return Outcome(status_of(m, rec.lock_time, math.nan)[0], m)
 
 
 def point_sigma(cfg: Config, F: float, T_SR: float, by_key: dict[str, RunRecord]) -> PointSigma:

@@ -8,18 +8,23 @@ grid was checked; this module implements them, it does not choose them.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
+from ..fileio import atomic_write_text
 from .analysis import GridResult
 from .report import PAPER_CHOICE
 from .sigma import FAILURE, SUCCESS, PointSigma
 
 DESIGN = PAPER_CHOICE  # (F, T_SR) = (0.7, 1.0 s)
 TOL = 1e-9
+S01_LEVEL = 5.0  # n_min_total at the design point above this
+S08_RANGE = (0.35, 0.65)  # the smallest F deploying under pitch within this
 
 
 @dataclass(frozen=True)
@@ -80,21 +85,30 @@ def _counts(values: list[str]) -> list[tuple[str, int]]:
     return sorted(c.items(), key=lambda kv: (-kv[1], kv[0]))
 
 
-def f_min_under_pitch(grid: GridResult) -> float | None:
-    """The smallest grid F from which every larger F deploys under pitch: at least half of the
-    T_SR values without a failure of the pitch dispersion's runs."""
-    deploys = []
-    for f in grid.F:
-        ok = sum(
-            grid.points[(float(f), float(t))].status.get("pitch") != FAILURE for t in grid.T_SR
-        )
-        deploys.append(ok >= len(grid.T_SR) / 2)
+def lowest_deploying_F(Fs, T_SRs, pitch_status: Callable[[float, float], str]) -> float | None:
+    """The smallest F of the grid from which every larger F deploys under pitch: at least half
+    of the T_SR values without a failure of the pitch dispersion's runs (pitch_status(F, T_SR))."""
     f_min = None
-    for f, ok in zip(grid.F[::-1], deploys[::-1], strict=True):
-        if not ok:
+    for f in sorted((float(x) for x in Fs), reverse=True):
+        ok = sum(pitch_status(f, float(t)) != FAILURE for t in T_SRs)
+        if ok < len(T_SRs) / 2:
             break
-        f_min = float(f)
+        f_min = f
     return f_min
+
+
+def f_min_under_pitch(grid: GridResult) -> float | None:
+    """lowest_deploying_F of a grid result."""
+    return lowest_deploying_F(grid.F, grid.T_SR,
+                              lambda f, t: grid.points[(f, t)].status.get("pitch"))  # fmt: skip
+
+
+def s01_holds(n_min_total: float) -> bool:
+    return n_min_total > S01_LEVEL
+
+
+def s08_holds(f_min: float | None) -> bool:
+    return f_min is not None and S08_RANGE[0] - TOL <= f_min <= S08_RANGE[1] + TOL
 
 
 def paper_check(grid: GridResult, design: PointSigma) -> list[Statement]:
@@ -106,7 +120,7 @@ def paper_check(grid: GridResult, design: PointSigma) -> list[Statement]:
         out.append(Statement(id_, paper, checked, threshold, measured, bool(ok)))
 
     add("S01", "n_min_total of the design point is more than 5", "n_min_total at (0.7, 1.0)",
-        "> 5", _fmt(design.n_min_total), design.n_min_total > 5)  # fmt: skip
+        f"> {S01_LEVEL:g}", _fmt(design.n_min_total), s01_holds(design.n_min_total))  # fmt: skip
 
     # the grid points next to the design point: F 0.675 and 0.75, T_SR 0.9, 1.0, 1.1
     dF = float(np.min(np.diff(grid.F))) if len(grid.F) > 1 else 0.0
@@ -150,9 +164,8 @@ def paper_check(grid: GridResult, design: PointSigma) -> list[Statement]:
 
     f_min = f_min_under_pitch(grid)
     add("S08", "pitch: the lower limit of the successful F increased to 0.5",
-        "smallest F deploying under pitch", "0.35 <= F_min <= 0.65",
-        "none" if f_min is None else f"{f_min:g}",
-        f_min is not None and 0.35 - TOL <= f_min <= 0.65 + TOL)  # fmt: skip
+        "smallest F deploying under pitch", f"{S08_RANGE[0]:g} <= F_min <= {S08_RANGE[1]:g}",
+        "none" if f_min is None else f"{f_min:g}", s08_holds(f_min))  # fmt: skip
 
     low_f = [p for k, p in g.points.items() if k[0] <= 0.3 + TOL]
     share = np.mean([p.status.get("pitch") == FAILURE for p in low_f]) if low_f else math.nan
@@ -220,6 +233,16 @@ def paper_check(grid: GridResult, design: PointSigma) -> list[Statement]:
 
 def as_dicts(statements: list[Statement]) -> list[dict]:
     return [asdict(s) for s in statements]
+
+
+def write_check(grid: GridResult, design: PointSigma, out: Path, figure: bool = True
+                ) -> list[Statement]:  # fmt: skip
+    """Check S01-S16 and write ``paper_check.json`` (and ``paper_check.png``) into ``out``."""
+    statements = paper_check(grid, design)
+    atomic_write_text(out / "paper_check.json", json.dumps(as_dicts(statements), indent=2) + "\n")
+    if figure:
+        write_figure(grid, statements, out / "paper_check.png")
+    return statements
 
 
 def text_table(statements: list[Statement]) -> str:

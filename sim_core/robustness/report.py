@@ -338,14 +338,9 @@ def write_report(
     result: dict = {"recommended": rec, "checks": checks}
     statements = None
     if paper_point is not None:
-        import json
+        from .paper_check import as_dicts, write_check
 
-        from .paper_check import as_dicts, paper_check, write_figure
-
-        statements = paper_check(grid, paper_point)
+        statements = write_check(grid, paper_point, out, figures)
         result["paper_check"] = as_dicts(statements)
-        atomic_write_text(out / "paper_check.json", json.dumps(result["paper_check"], indent=2))
-        if figures:
-            write_figure(grid, statements, out / "paper_check.png")
     atomic_write_text(out / "report.md", report_markdown(grid, rec, checks, target, statements))
     return result

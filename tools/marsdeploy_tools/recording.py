@@ -111,11 +111,6 @@ def _check_file(path: Path) -> None:
         raise RecordingError(f"'{path}' is not an MCAP file (bad magic)")
 
 
-def _chunk_records(chunk: Any) -> list:
-    """The records inside a chunk; raises if it does not decompress or its CRC does not match."""
-    return breakup_chunk(chunk, validate_crc=True)
-
-
 def read_recording(path: str | Path, decode: bool = True) -> Recording:
     """Read every message of a recording (decoded with its ros2msg schema when ``decode``),
     salvaging what a damaged file still holds (module docstring)."""
@@ -180,9 +175,8 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
                 elif kind == "Chunk":
                     chunk_no += 1
                     try:
-                        inner = _chunk_records(rec)
-                    except RecordingError:
-                        raise
+                        # raises if it does not decompress or its CRC does not match
+                        inner = breakup_chunk(rec, validate_crc=True)
                     except Exception as exc:
                         damaged_chunk = True
                         problems.append(f"chunk {chunk_no} is damaged and was dropped "
