@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sim_core
-from sim_core.flat_plate import coefficients, table_text
+from sim_core.flat_plate import TABLES, coefficients, table_text
 from sim_core.trim import size_horizontal_tail
 
 
@@ -16,9 +16,10 @@ def test_shipped_tail_area_is_the_sized_one(cfg):
     assert size_horizontal_tail(cfg) == pytest.approx(cfg.tail.horizontal.area_m2, abs=0.002)
 
 
-def test_shipped_table_matches_generator():
-    shipped = (Path(sim_core.__file__).parent / "data" / "flat_plate_360.csv").read_text()
-    assert shipped == table_text()
+@pytest.mark.parametrize("name", sorted(TABLES))
+def test_shipped_table_matches_generator(name):
+    shipped = (Path(sim_core.__file__).parent / "data" / name).read_text()
+    assert shipped == table_text(TABLES[name])
 
 
 def test_flat_plate_table_shape():
