@@ -35,6 +35,10 @@ BASE = {
     "hinges.absorber.c_max_Nms_per_rad": 2.0,
     "hinges.absorber.stroke_deg": 100.0,
     "hinges.absorber.exponent": 1.0,
+    # the audit ran before the calibration, on the latch stiffness of the time; pinned, so that
+    # the audit the calibration plan rests on stays what it was whatever the defaults become
+    "hinges.latch.stiffness_Nm_per_rad": 2000.0,
+    "hinges.latch.damping_ratio": 0.1,
 }
 VARIANTS = {  # name -> overrides on top of BASE
     "base (1-cos gust H 45 m, gentle table, latch, absorber 2 N m s, 100 deg, p 1)": {},
