@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 from results_io import write_results
 
+from sim_core.interface.contract import CLOCK
+
 SIM_TIME_S = 3.0  # T_SR + 2 s at the design point
 
 
@@ -45,15 +47,16 @@ def clock_periods(path: Path) -> np.ndarray:
     from mcap.reader import make_reader
 
     with open(path, "rb") as fh:
-        t = [m.log_time for _, ch, m in make_reader(fh).iter_messages(topics=["/clock"])]
+        t = [m.log_time for _, ch, m in make_reader(fh).iter_messages(topics=[CLOCK])]
     return np.diff(np.array(t, dtype=np.int64)) * 1e-9
 
 
 def mcap_throughput(n: int = 20000) -> tuple[float, float]:
-    from marsdeploy_ros.contract import STREAM
-    from marsdeploy_ros.mcap_recording import McapRos2Writer
+    from marsdeploy_ros.qos import STREAM
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
+
+    from sim_core.interface.mcap_writer import McapRos2Writer
 
     data = serialize_message(Odometry())
     with tempfile.TemporaryDirectory() as d:

@@ -193,11 +193,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise ConfigError(f"--mcap: directory '{Path(args.mcap).parent}' does not exist")
     result = simulate(cfg)
     if args.mcap:
+        from .interface.ros2msg import DefinitionNotFoundError
+        from .recording import write_mcap
+
         try:
-            from marsdeploy_tools.offline import write_mcap
-        except ImportError as exc:
-            raise ConfigError(f"--mcap needs the tools and ROS message packages: {exc}") from None
-        write_mcap(result, args.mcap)
+            write_mcap(result, args.mcap)
+        except DefinitionNotFoundError as exc:
+            raise ConfigError(f"--mcap needs the ROS 2 message packages: {exc}") from None
     if args.out:
         summary = full_summary(result)
         write_files_atomically(
@@ -242,8 +244,8 @@ def _rescored_dir(store_dir: Path, overrides: dict[str, Any]) -> Path:
 
 
 def cmd_grid(args: argparse.Namespace) -> int:
-    from .robustness.analysis import analyse_grid, point_sigma
-    from .robustness.report import PAPER_CHOICE, write_report
+    from .robustness.analysis import PAPER_CHOICE, analyse_grid, point_sigma
+    from .robustness.report import write_report
     from .robustness.runner import execute, grid_jobs, parse_range, sensitivity_jobs, unique
     from .robustness.store import Store
 

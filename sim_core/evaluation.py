@@ -31,9 +31,8 @@ import numpy as np
 
 from . import layout as L
 from .config import Limits
+from .interface.names import DANGER, FAILURE, SUCCESS
 
-SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
-MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
 # evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
 LOAD_FACTOR_SERIES = {
     "aero_normal": "load_factor_aero",
@@ -158,18 +157,29 @@ def aux_series(aux: np.ndarray) -> dict[str, np.ndarray]:
     return {name: aux[:, i] for name, i in AUX_SERIES.items()}
 
 
+def limit_bounds(limits: Limits) -> dict[str, tuple[float | None, float | None]]:
+    """(lower, upper) limit of each evaluated item (MARGIN_NAMES; None: no bound): load factor
+    (-), hinge reaction moment (N m, upper only), centre-wing bending M_b/2 (N m)."""
+    return {
+        "load_factor": (limits.load_factor_min, limits.load_factor_max),
+        "hinge_moment": (None, limits.hinge_moment_max_Nm),
+        "wing_bending": (limits.bending_min_Nm, limits.bending_max_Nm),
+    }
+
+
 def margins_from_extrema(
     extrema: dict[str, dict[str, float]], limits: Limits, load_factor: str = "aero_normal"
 ) -> dict[str, float]:
     """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
     LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
-    lf = extrema.get(LOAD_FACTOR_SERIES[load_factor]) or extrema["load_factor"]
-    hm = extrema["hinge_moment"]
-    b = extrema["M_bending"]
+    ext = {
+        "load_factor": extrema.get(LOAD_FACTOR_SERIES[load_factor]) or extrema["load_factor"],
+        "hinge_moment": extrema["hinge_moment"],
+        "wing_bending": extrema["M_bending"],
+    }
     return {
-        "load_factor": eq13(lf["min"], lf["max"], limits.load_factor_min, limits.load_factor_max),
-        "hinge_moment": eq13(hm["min"], hm["max"], None, limits.hinge_moment_max_Nm),
-        "wing_bending": eq13(b["min"], b["max"], limits.bending_min_Nm, limits.bending_max_Nm),
+        name: eq13(ext[name]["min"], ext[name]["max"], lo, hi)
+        for name, (lo, hi) in limit_bounds(limits).items()
     }
 
 

@@ -199,7 +199,8 @@ def small_grid(tmp_path_factory):
 def test_grid_report_files(small_grid, capsys):
     d = small_grid
     rows = list(csv.DictReader(open(d / "design_points.csv")))
-    assert len(rows) == 4
+    assert len(rows) == 4  # (0.7, 1.0) is a node here: no added row
+    assert all(r["on_grid"] == "True" for r in rows)
     for col in ("F", "T_SR", "status", "n_min_total", "V_contributing", "E_contributing",
                 "n_combined", "n_min_drop_speed", "n_min_gust", "n_min_pitch", "n_min_height"):  # fmt: skip
         assert col in rows[0]
@@ -212,6 +213,17 @@ def test_grid_report_files(small_grid, capsys):
     # report again from the store alone
     assert main(["grid", "report", str(d)]) == 0
     assert "recommended" in capsys.readouterr().out
+
+
+def test_design_point_row_off_the_grid(tmp_path):
+    """A grid whose nodes miss (0.7, 1.0) still has the paper's design point as a row, marked
+    off the grid, in (F, T_SR) order; a grid node at it is not repeated."""
+    assert main(["grid", "--F", "0.6,0.8", "--t-sr", "1.0", "--workers", "1", "--out",
+                 str(tmp_path)]) == 0  # fmt: skip
+    rows = list(csv.DictReader(open(tmp_path / "design_points.csv")))
+    assert [(float(r["F"]), float(r["T_SR"]), r["on_grid"]) for r in rows] == [
+        (0.6, 1.0, "True"), (0.7, 1.0, "False"), (0.8, 1.0, "True")]  # fmt: skip
+    assert rows[1]["n_min_total"] not in ("", "nan")
 
 
 def test_rescore_changes_the_evaluation_not_the_runs(small_grid, capsys):

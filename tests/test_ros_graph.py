@@ -19,13 +19,14 @@ from conftest import require
 rclpy = require("rclpy")
 require("marsdeploy_ros")
 
-from marsdeploy_ros import contract as C  # noqa: E402
+from marsdeploy_ros import qos as Q  # noqa: E402
 from marsdeploy_ros.graph import dds_environment, run_graph  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.stream_reader import StreamReader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 
 from sim_core import load_config, simulate  # noqa: E402
+from sim_core.interface import contract as C  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("simulator", "release_sequencer", "monitor", "recorder")
@@ -156,7 +157,7 @@ def test_recording_is_a_ros2_bag(nominal_run):
     v, rec = nominal_run
     header, s, meta, _counts, decoded = _mcap_summary(rec)
     assert header.profile == "ros2"
-    types = dict((t, ty) for t, ty, _ in C.topic_table())
+    types = dict((t, ty) for t, ty, _ in Q.topic_table())
     for ch in s.channels.values():
         schema = s.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr"
@@ -272,10 +273,10 @@ def _recorder_with_traffic(tmp_path, n_msgs):
                                            "RMW_IMPLEMENTATION")})  # fmt: skip
     rclpy.init()
     node = Node("test_publisher")
-    pub = node.create_publisher(Header, C.CLOCK.replace("clock", "test_topic"), C.STREAM)
+    pub = node.create_publisher(Header, C.CLOCK.replace("clock", "test_topic"), Q.STREAM)
     from rosgraph_msgs.msg import Clock
 
-    clock = node.create_publisher(Clock, C.CLOCK, C.STREAM)
+    clock = node.create_publisher(Clock, C.CLOCK, Q.STREAM)
     deadline = time.time() + 60
     while clock.get_subscription_count() < 1 and time.time() < deadline:
         time.sleep(0.05)
@@ -358,11 +359,12 @@ def test_replay_into_a_live_monitor_gives_the_same_verdict(nominal_run, tmp_path
 _COUNTING_SUBSCRIBER = """
 import sys, time, rclpy
 from sensor_msgs.msg import JointState
-from marsdeploy_ros import contract as C
+from marsdeploy_ros import qos as Q
+from sim_core.interface import contract as C
 rclpy.init()
 node = rclpy.create_node("counting_subscriber")
 got = []
-node.create_subscription(JointState, C.LOADS, lambda m: got.append(m), C.STREAM)
+node.create_subscription(JointState, C.LOADS, lambda m: got.append(m), Q.STREAM)
 deadline = time.monotonic() + float(sys.argv[2])
 while time.monotonic() < deadline and len(got) < int(sys.argv[1]):
     rclpy.spin_once(node, timeout_sec=0.05)

@@ -9,12 +9,13 @@ from conftest import require
 require("mcap_ros2")
 require("marsdeploy_tools")
 
-from marsdeploy_ros import contract as C  # noqa: E402
-from marsdeploy_ros.mcap_recording import McapRos2Writer, qos_from_spec  # noqa: E402
 from marsdeploy_tools.recording import read_recording  # noqa: E402
 from mcap.writer import Writer  # noqa: E402
 
 from sim_core.cli import main  # noqa: E402
+from sim_core.interface import contract as C  # noqa: E402
+from sim_core.interface.cdr import encoder  # noqa: E402
+from sim_core.interface.mcap_writer import McapRos2Writer, qos_from_spec  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -83,15 +84,9 @@ def test_mismatch_is_reported(tmp_path, offline, capsys):
             w.add_topic(m.topic, ty, [qos_from_spec(C.QOS_SPEC[q])])
             data = m.data
             if m.topic == C.VERDICT:
-                from marsdeploy_ros.ros2msg import full_definition
-                from mcap_ros2._dynamic import serialize_dynamic
-
                 v = json.loads(m.msg.data)
                 v["margins"]["hinge_moment"] += 1.0
-                enc = serialize_dynamic(
-                    "std_msgs/msg/String", full_definition("std_msgs/msg/String")
-                )
-                data = next(iter(enc.values()))({"data": json.dumps(v)})
+                data = encoder("std_msgs/msg/String")({"data": json.dumps(v)})
             w.write(m.topic, data, m.log_ns, m.publish_ns)
     assert main(["mcap", "evaluate", str(bad)]) == 3
     assert "MISMATCH" in capsys.readouterr().out

@@ -140,3 +140,16 @@ def test_connect_streams_to_a_running_server(tmp_path, capsys):
     finally:
         srv.kill()
         srv.wait(30)
+
+
+def test_limit_lines_are_labelled_from_the_configuration(tmp_path):
+    """The limit lines carry the configured values, not the paper's numbers."""
+    path = tmp_path / "limits.rrd"
+    args = ["view", "--save", str(path), "--set", "limits.hinge_moment_max_Nm=12.5",
+            "--set", "limits.load_factor_max=4"]  # fmt: skip
+    assert main(args) == 0
+    ents, _ = read_rrd(path)
+    assert "/plots/hinge_moment/limit_max_12_5_n_m" in ents
+    assert "/plots/load_factor/limit_max_4" in ents
+    assert "/plots/hinge_moment/limit_max_18_n_m" not in ents
+    assert {"/plots/bending/limit_min__16_n_m", "/plots/bending/limit_max_26_n_m"} <= set(ents)

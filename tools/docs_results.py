@@ -22,6 +22,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from sim_core.interface.names import MARGIN_NAMES
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- results:([\w-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
@@ -214,7 +216,7 @@ def bench_simulate() -> str:
 def bench_refinement() -> str:
     d = load("benchmarks/results.json")
     rows = [[tol + (" (default)" if tol == "1e-06" else "")]
-            + [f"{e[k]:+.1e}" for k in ("load_factor", "hinge_moment", "wing_bending")]
+            + [f"{e[k]:+.1e}" for k in MARGIN_NAMES]
             for tol, e in d["margin_error_vs_tolerance"].items()]  # fmt: skip
     return _table(["ABM rtol = atol", "load_factor", "hinge_moment (N m)", "wing_bending (N m)"],
                   rows) + _source(d)  # fmt: skip

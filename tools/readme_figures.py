@@ -18,10 +18,11 @@ def main() -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from marsdeploy_tools.viewer import BODY, from_simulation, plates, poses, quat_to_matrix
+    from marsdeploy_tools.viewer import BODY, from_simulation, plates, poses
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     from sim_core import load_config
+    from sim_core.interface.messages import quat_to_matrix
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="docs/figures")

@@ -23,6 +23,8 @@ from .sigma import (
 )
 from .store import RunRecord
 
+PAPER_CHOICE = (0.7, 1.0)  # (F, T_SR s): the design point the paper picks (Section 6)
+
 
 def outcome(rec: RunRecord, cfg: Config | None = None) -> Outcome:
     """A stored run's status and margins, re-scored under ``cfg``'s evaluation-only choices

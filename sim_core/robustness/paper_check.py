@@ -17,8 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import atomic_write_text
-from .analysis import GridResult
-from .report import PAPER_CHOICE
+from .analysis import PAPER_CHOICE, GridResult
 from .sigma import FAILURE, SUCCESS, PointSigma
 
 DESIGN = PAPER_CHOICE  # (F, T_SR) = (0.7, 1.0 s)
@@ -264,12 +263,12 @@ def write_figure(grid: GridResult, statements: list[Statement], path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
 
-    from .report import _save, _sigma_map
+    from .figures import save_figure, sigma_map
 
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 5.2), constrained_layout=True,
                                   gridspec_kw={"width_ratios": [1.1, 1]})  # fmt: skip
     status = grid.array(lambda p: p.overall_status)
-    im = _sigma_map(ax, grid, grid.array(lambda p: p.n_min_total), status,
+    im = sigma_map(ax, grid, grid.array(lambda p: p.n_min_total), status,
                     "n_min_total with the paper's regions")  # fmt: skip
     fig.colorbar(im, ax=ax, label="sigma level n")
     dF = float(np.min(np.diff(grid.F))) if len(grid.F) > 1 else 0.1
@@ -294,4 +293,4 @@ def write_figure(grid: GridResult, statements: list[Statement], path) -> None:
         tab[i, 1].set_facecolor("#c8e6c9" if s.passed else "#ffcdd2")
     n = sum(s.passed for s in statements)
     ax2.set_title(f"{n} of {len(statements)} of the paper's statements hold", fontsize=9)
-    _save(fig, path)
+    save_figure(fig, path)

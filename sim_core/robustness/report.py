@@ -4,43 +4,51 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
 from ..fileio import atomic_write_text
-from .analysis import GridResult
-from .sigma import DANGER, EVALUATIONS, FAILURE, SUCCESS, PointSigma
-
-PAPER_CHOICE = (0.7, 1.0)
-SIGMA_CLIP = (-2.0, 10.0)  # colour range of the sigma-level maps
+from .analysis import PAPER_CHOICE, GridResult
+from .figures import write_figures
+from .sigma import EVALUATIONS, FAILURE, PointSigma
 
 
-def design_point_rows(grid: GridResult) -> list[dict]:
-    rows = []
-    for f in grid.F:
-        for t in grid.T_SR:
-            p = grid.points[(float(f), float(t))]
-            row = {
-                "F": float(f),
-                "T_SR": float(t),
-                "status": p.overall_status,
-                "danger_point": p.danger_point,
-                "n_min_total": p.n_min_total,
-                "V_contributing": p.V_contributing,
-                "E_contributing": p.E_contributing,
-                "n_combined": p.n_combined,
-                "E_combined": p.E_combined,
-            }
-            for d in grid.dispersions:
-                row[f"n_min_{d}"] = p.n_min[d]
-                row[f"E_star_{d}"] = p.E_star[d]
-                row[f"status_{d}"] = p.status[d]
-            for d in grid.dispersions:
-                for e in EVALUATIONS:
-                    row[f"n_{d}_{e}"] = p.n[d][e]
-            rows.append(row)
+def _row(F: float, T_SR: float, p: PointSigma, dispersions: list[str], on_grid: bool) -> dict:
+    row = {
+        "F": F,
+        "T_SR": T_SR,
+        "on_grid": on_grid,
+        "status": p.overall_status,
+        "danger_point": p.danger_point,
+        "n_min_total": p.n_min_total,
+        "V_contributing": p.V_contributing,
+        "E_contributing": p.E_contributing,
+        "n_combined": p.n_combined,
+        "E_combined": p.E_combined,
+    }
+    for d in dispersions:
+        row[f"n_min_{d}"] = p.n_min[d]
+        row[f"E_star_{d}"] = p.E_star[d]
+        row[f"status_{d}"] = p.status[d]
+    for d in dispersions:
+        for e in EVALUATIONS:
+            row[f"n_{d}_{e}"] = p.n[d][e]
+    return row
+
+
+def design_point_rows(grid: GridResult, paper_point: PointSigma | None = None) -> list[dict]:
+    """One row per grid point, in (F, T_SR) order; the paper's design point PAPER_CHOICE, when
+    given and not itself a grid node, is added in its place with ``on_grid`` False (the default
+    grid's F step of 0.075 does not hit F = 0.7)."""
+    rows = [
+        _row(float(f), float(t), grid.points[(float(f), float(t))], grid.dispersions, True)
+        for f in grid.F
+        for t in grid.T_SR
+    ]
+    if paper_point is not None and PAPER_CHOICE not in grid.points:
+        rows.append(_row(*PAPER_CHOICE, paper_point, grid.dispersions, False))
+        rows.sort(key=lambda r: (r["F"], r["T_SR"]))
     return rows
 
 
@@ -132,110 +140,6 @@ def write_csv(rows: list[dict], path: Path) -> None:
 
 
 # ---- figures -------------------------------------------------------------------------------------
-def _mesh_edges(v: np.ndarray) -> np.ndarray:
-    if len(v) == 1:
-        return np.array([v[0] - 0.5, v[0] + 0.5])
-    mid = (v[:-1] + v[1:]) / 2
-    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
-
-
-def _status_markers(ax, grid: GridResult, status: np.ndarray) -> None:
-    FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
-    for st, marker, colour in ((SUCCESS, "o", "white"), (DANGER, "^", "orange"),
-                               (FAILURE, "x", "black")):  # fmt: skip
-        m = status == st
-        if m.any():
-            edge = {} if marker == "x" else {"edgecolors": "black", "linewidths": 0.5}
-            ax.scatter(FF[m], TT[m], marker=marker, s=14, c=colour, label=st.capitalize(), **edge)
-
-
-def _sigma_map(ax, grid: GridResult, values: np.ndarray, status: np.ndarray, title: str):
-    import matplotlib.pyplot as plt
-
-    v = np.clip(values.astype(float), *SIGMA_CLIP)
-    cmap = plt.get_cmap("viridis").copy()
-    im = ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), v.T, cmap=cmap,
-                       vmin=SIGMA_CLIP[0], vmax=SIGMA_CLIP[1], shading="flat")  # fmt: skip
-    _status_markers(ax, grid, status)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
-    return im
-
-
-def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[str], title: str):
-    import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
-
-    idx = np.array([[categories.index(x) for x in row] for row in labels], float)
-    cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(categories)])
-    ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), idx.T, cmap=cmap, vmin=-0.5,
-                  vmax=len(categories) - 0.5, shading="flat")  # fmt: skip
-    handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i)) for i in range(len(categories))]
-    danger = grid.array(lambda p: p.danger_point).astype(bool)
-    if danger.any():  # danger points apart: their contribution follows the danger rule
-        FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
-        ax.scatter(FF[danger], TT[danger], marker="^", s=14, c="orange", edgecolors="black",
-                   linewidths=0.5)  # fmt: skip
-        handles.append(plt.Line2D([], [], marker="^", ls="", mfc="orange", mec="black"))
-        categories = [*categories, "danger point"]
-    ax.legend(handles, categories, fontsize=7, loc="upper right", framealpha=0.8)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
-
-
-def write_figures(grid: GridResult, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    written = []
-    for d in grid.dispersions:
-        status = grid.array(lambda p, d=d: p.status[d])
-        fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), constrained_layout=True)
-        for ax, e in zip(axes[:3], EVALUATIONS, strict=True):
-            im = _sigma_map(ax, grid, grid.array(lambda p, d=d, e=e: p.n[d][e]), status,
-                            f"sigma level of the {e.replace('_', ' ')} margin")  # fmt: skip
-        im = _sigma_map(ax=axes[3], grid=grid, values=grid.array(lambda p, d=d: p.n_min[d]),
-                        status=status, title=f"n_min ({d.replace('_', ' ')})")  # fmt: skip
-        axes[3].legend(fontsize=7, loc="upper right", framealpha=0.8)
-        fig.colorbar(im, ax=axes, shrink=0.9, label="sigma level n")
-        fig.suptitle(f"Sigma levels for the dispersion of {d.replace('_', ' ')}")
-        written.append(_save(fig, out / f"sigma_{d}.png"))
-    status = grid.array(lambda p: p.overall_status)
-    for name, get, title in (
-        ("n_min_total", lambda p: p.n_min_total, "total minimum sigma level n_min_total"),
-        ("n_combined", lambda p: p.n_combined, "combined sigma level (all dispersions together)"),
-    ):
-        fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
-        im = _sigma_map(ax, grid, grid.array(get), status, title)
-        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
-        fig.colorbar(im, ax=ax, label="sigma level n")
-        written.append(_save(fig, out / f"{name}.png"))
-    for name, get, cats, title in (
-        ("V_contributing", lambda p: p.V_contributing, [*grid.dispersions, FAILURE],
-         "dispersion contributing to n_min_total (V_contributing)"),
-        ("E_contributing", lambda p: p.E_contributing, [*EVALUATIONS, FAILURE],
-         "safe-deployment condition contributing (E_contributing)"),
-    ):  # fmt: skip
-        fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
-        _categorical_map(ax, grid, grid.array(get), cats, title)
-        written.append(_save(fig, out / f"{name}.png"))
-    return written
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
-
-
 # ---- markdown ----------------------------------------------------------------------------------
 def _n(x: float) -> str:
     return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:.2f}")
@@ -330,7 +234,7 @@ def write_report(
 ) -> dict:
     """Write design_points.csv, the figures and report.md into ``out``; returns the checks."""
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(design_point_rows(grid), out / "design_points.csv")
+    write_csv(design_point_rows(grid, paper_point), out / "design_points.csv")
     if figures:
         write_figures(grid, out)
     rec = recommend(grid, target)

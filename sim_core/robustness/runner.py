@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, ConfigError, from_dict
+from ..interface.names import FAILURE, MARGIN_NAMES
 from .store import RunRecord, Store
 
 
@@ -116,8 +117,8 @@ def run_job(cfg: Config, job: Job) -> RunRecord:
         status, reason, margins = ev.status, ev.failure_reason, ev.margins
         lock, extrema = ev.lock_time, ev.extrema
     except Exception as exc:  # a crash is a failed run with its reason; the grid goes on
-        status, reason = "failure", f"simulation error: {type(exc).__name__}: {exc}"
-        margins = dict.fromkeys(("load_factor", "hinge_moment", "wing_bending"), math.nan)
+        status, reason = FAILURE, f"simulation error: {type(exc).__name__}: {exc}"
+        margins = dict.fromkeys(MARGIN_NAMES, math.nan)
         lock, extrema = {"right": None, "left": None}, {}
     return RunRecord(job.run_key, job.kind, job.F, job.T_SR, job.dispersion, job.side, job.seed,
                      job.inputs, status, reason, margins, lock, extrema,

@@ -31,8 +31,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-EVALUATIONS = ("load_factor", "hinge_moment", "wing_bending")
-SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
+from ..interface.names import DANGER, FAILURE, SUCCESS
+from ..interface.names import MARGIN_NAMES as EVALUATIONS
+
 _RANK = {SUCCESS: 0, DANGER: 1, FAILURE: 2}
 
 

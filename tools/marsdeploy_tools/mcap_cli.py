@@ -22,8 +22,11 @@ from typing import Any
 import numpy as np
 
 from sim_core.fileio import atomic_write_text
+from sim_core.interface import contract as C
+from sim_core.interface import names as N
+from sim_core.interface.mcap_writer import RecordingError
 
-from .recording import Recording, RecordingError, read_recording
+from .recording import Recording, read_recording, stamp_seconds, timeseries_columns
 
 EXIT_MISMATCH = 3
 EXIT_DAMAGED = 4
@@ -34,13 +37,6 @@ class NoSubscriberError(RuntimeError):
     """A topic named in --wait-for had no subscriber in time."""
 
 
-LOADS, HINGES, CLOCK = "/aircraft/loads", "/aircraft/hinges", "/clock"
-ODOM = {b: f"/aircraft/{b}/odom" for b in "ABC"}
-MONITOR_OUTPUTS = ("/deployment/verdict", "/diagnostics")
-
-
-def _stamp(h) -> float:
-    return h.stamp.sec + h.stamp.nanosec * 1e-9
 
 
 def _open(path: str) -> Recording:
@@ -68,8 +64,8 @@ def _done(rec: Recording, code: int = 0) -> int:
 
 # ---- info ------------------------------------------------------------------------------------------
 def info(rec: Recording) -> dict[str, Any]:
-    started = rec.event("started") or {}
-    finished = rec.event("finished") or {}
+    started = rec.event(N.STARTED) or {}
+    finished = rec.event(N.FINISHED) or {}
     span = [t.first_ns for t in rec.topics.values() if t.first_ns is not None]
     end = [t.last_ns for t in rec.topics.values() if t.last_ns is not None]
     return {
@@ -135,25 +131,23 @@ def evaluate(rec: Recording) -> dict[str, Any]:
     from sim_core.config import from_dict, load_config
     from sim_core.evaluation import evaluate_series
 
-    loads = rec.of(LOADS)
+    loads = rec.of(C.LOADS)
     if not loads:
-        raise RecordingError(f"'{rec.path}' has no {LOADS} messages to evaluate")
-    t = np.array([_stamp(m.msg.header) for m in loads])
+        raise RecordingError(f"'{rec.path}' has no {C.LOADS} messages to evaluate")
+    t = np.array([stamp_seconds(m.msg.header) for m in loads])
     names = list(loads[0].msg.name)
     vals = np.array([list(m.msg.position) for m in loads])
     series = {n: vals[:, i] for i, n in enumerate(names)}
-    started = rec.event("started")
+    started = rec.event(N.STARTED)
     cfg = from_dict(started["config"]) if started and started.get("config") else load_config()
-    finished = rec.event("finished") or {}
-    lock = {"right": None, "left": None}
+    finished = rec.event(N.FINISHED) or {}
+    lock = dict.fromkeys(N.WING_NAMES)
     failure = None
     for e in rec.events():
-        if e.get("kind") == "lock":
+        if e.get("kind") == N.LOCK:
             lock[e["wing"]] = e["t"]
-        elif e.get("kind") == "contact":
-            failure = "wing contact: right wing tip touched the left wing"
-        elif e.get("kind") == "diverged":
-            failure = e.get("detail") or "numerical divergence"
+        elif e.get("kind") in N.RUN_ENDING:
+            failure = N.failure_text(e["kind"], e.get("detail", ""))
     failure = finished.get("failure") or failure
     t_end = finished.get("t", float(t[-1]))
     ev = evaluate_series(t, series, cfg.limits, lock, t_end, failure, cfg.evaluation.load_factor)
@@ -191,50 +185,6 @@ def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
             out.update(_flatten(v, f"{prefix}{i}."))
         return out
     return {prefix.rstrip("."): obj}
-
-
-def timeseries_columns(rec: Recording) -> dict[str, list]:
-    """The recording as the columns of ``simulate --out``'s timeseries.csv (joined on stamps)."""
-    from sim_core.simulation import euler_angles
-
-    from .viewer import quat_to_matrix
-
-    by_t: dict[float, dict] = {}
-    for b, topic in ODOM.items():
-        for m in rec.of(topic):
-            row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
-            p, o = m.msg.pose.pose.position, m.msg.pose.pose.orientation
-            lin, ang = m.msg.twist.twist.linear, m.msg.twist.twist.angular
-            R = quat_to_matrix(np.array([[o.w, o.x, o.y, o.z]]))[0]
-            v = R @ np.array([lin.x, lin.y, lin.z])  # body frame -> inertial, as simulate
-            row.update({f"{b}_px": p.x, f"{b}_py": p.y, f"{b}_pz": p.z, f"{b}_vx": v[0],
-                        f"{b}_vy": v[1], f"{b}_vz": v[2], f"{b}_qw": o.w, f"{b}_qx": o.x,
-                        f"{b}_qy": o.y, f"{b}_qz": o.z, f"{b}_wx": ang.x, f"{b}_wy": ang.y,
-                        f"{b}_wz": ang.z})  # fmt: skip
-    for m in rec.of(HINGES):
-        row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
-        pos, vel, eff = list(m.msg.position), list(m.msg.velocity), list(m.msg.effort)
-        row.update({"theta_B": math.degrees(pos[0]), "theta_C": math.degrees(pos[1]),
-                    "thetadot_B": math.degrees(vel[0]), "thetadot_C": math.degrees(vel[1])})  # fmt: skip
-        row.setdefault("M_hinge_B", eff[0])
-        row.setdefault("M_hinge_C", eff[1])
-    for m in rec.of(LOADS):
-        row = by_t.setdefault(round(_stamp(m.msg.header), 9), {})
-        row.update(dict(zip(m.msg.name, m.msg.position, strict=False)))
-    times = sorted(t for t, r in by_t.items() if "A_qw" in r and "load_factor" in r)
-    cols: dict[str, list] = {"t": times}
-    keys = [k for k in by_t[times[0]] if k not in ("t",)] if times else []
-    for k in keys:
-        cols[k] = [by_t[t].get(k, math.nan) for t in times]
-    if times:
-        q = np.array([[by_t[t][f"A_q{c}"] for c in "wxyz"] for t in times])
-        eul = euler_angles(q)
-        cols["phi"], cols["theta"], cols["psi"] = (
-            eul[:, 0].tolist(),
-            eul[:, 1].tolist(),
-            eul[:, 2].tolist(),
-        )
-    return cols
 
 
 def export(rec: Recording, out: Path) -> list[Path]:
@@ -299,7 +249,7 @@ def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
 
     from sim_core.config import ConfigError
 
-    chosen = topics or [t for t in rec.topics if t not in MONITOR_OUTPUTS]
+    chosen = topics or [t for t in rec.topics if t not in C.MONITOR_OUTPUTS]
     missing = [t for t in chosen if t not in rec.topics]
     if missing:
         raise ConfigError(f"--topics: not in the recording: {', '.join(missing)}")

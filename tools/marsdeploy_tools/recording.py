@@ -16,20 +16,22 @@ chunk by chunk and says what was lost (:attr:`Recording.damaged`, ``problems``,
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
+from sim_core.interface import contract as C
+from sim_core.interface.mcap_writer import RecordingError
+from sim_core.interface.messages import quat_to_matrix
+
 MAGIC = b"\x89MCAP0\r\n"
-
-
-class RecordingError(ValueError):
-    """The file is not a usable deployment recording (message says why)."""
 
 
 @dataclass
@@ -85,17 +87,17 @@ class Recording:
         return [m for m in self.messages if m.topic == topic]
 
     def events(self) -> list[dict]:
-        return [json.loads(m.msg.data) for m in self.of("/deployment/events")]
+        return [json.loads(m.msg.data) for m in self.of(C.EVENTS)]
 
     def event(self, kind: str) -> dict | None:
         return next((e for e in self.events() if e.get("kind") == kind), None)
 
     def verdict(self) -> dict | None:
-        v = self.of("/deployment/verdict")
+        v = self.of(C.VERDICT)
         return json.loads(v[-1].msg.data) if v else None
 
     def sim_time_range(self) -> tuple[float, float] | None:
-        c = self.of("/clock")
+        c = self.of(C.CLOCK)
         if not c:
             return None
         t = [m.msg.clock.sec + m.msg.clock.nanosec * 1e-9 for m in c]
@@ -239,3 +241,50 @@ def summary_counts(path: str | Path) -> dict[str, int]:
     with open(path, "rb") as fh:
         s = make_reader(fh).get_summary()
     return {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
+
+
+def stamp_seconds(h) -> float:
+    """The stamp of a decoded std_msgs/Header in seconds."""
+    return h.stamp.sec + h.stamp.nanosec * 1e-9
+
+
+def timeseries_columns(rec: Recording) -> dict[str, list]:
+    """The recording as the columns of ``simulate --out``'s timeseries.csv (joined on stamps)."""
+    from sim_core.simulation import euler_angles
+
+    by_t: dict[float, dict] = {}
+    for b, topic in C.ODOM.items():
+        for m in rec.of(topic):
+            row = by_t.setdefault(round(stamp_seconds(m.msg.header), 9), {})
+            p, o = m.msg.pose.pose.position, m.msg.pose.pose.orientation
+            lin, ang = m.msg.twist.twist.linear, m.msg.twist.twist.angular
+            R = quat_to_matrix(np.array([[o.w, o.x, o.y, o.z]]))[0]
+            v = R @ np.array([lin.x, lin.y, lin.z])  # body frame -> inertial, as simulate
+            row.update({f"{b}_px": p.x, f"{b}_py": p.y, f"{b}_pz": p.z, f"{b}_vx": v[0],
+                        f"{b}_vy": v[1], f"{b}_vz": v[2], f"{b}_qw": o.w, f"{b}_qx": o.x,
+                        f"{b}_qy": o.y, f"{b}_qz": o.z, f"{b}_wx": ang.x, f"{b}_wy": ang.y,
+                        f"{b}_wz": ang.z})  # fmt: skip
+    for m in rec.of(C.HINGES):
+        row = by_t.setdefault(round(stamp_seconds(m.msg.header), 9), {})
+        pos, vel, eff = list(m.msg.position), list(m.msg.velocity), list(m.msg.effort)
+        row.update({"theta_B": math.degrees(pos[0]), "theta_C": math.degrees(pos[1]),
+                    "thetadot_B": math.degrees(vel[0]), "thetadot_C": math.degrees(vel[1])})  # fmt: skip
+        row.setdefault("M_hinge_B", eff[0])
+        row.setdefault("M_hinge_C", eff[1])
+    for m in rec.of(C.LOADS):
+        row = by_t.setdefault(round(stamp_seconds(m.msg.header), 9), {})
+        row.update(dict(zip(m.msg.name, m.msg.position, strict=False)))
+    times = sorted(t for t, r in by_t.items() if "A_qw" in r and "load_factor" in r)
+    cols: dict[str, list] = {"t": times}
+    keys = [k for k in by_t[times[0]] if k not in ("t",)] if times else []
+    for k in keys:
+        cols[k] = [by_t[t].get(k, math.nan) for t in times]
+    if times:
+        q = np.array([[by_t[t][f"A_q{c}"] for c in "wxyz"] for t in times])
+        eul = euler_angles(q)
+        cols["phi"], cols["theta"], cols["psi"] = (
+            eul[:, 0].tolist(),
+            eul[:, 1].tolist(),
+            eul[:, 2].tolist(),
+        )
+    return cols

@@ -22,14 +22,27 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_core.interface.mcap_writer import RecordingError
+from sim_core.interface.messages import quat_to_matrix
+from sim_core.interface.names import (
+    BODY_NAMES,
+    FAILURE,
+    FINISHED,
+    LIMIT_VIOLATED,
+    MARGIN_NAMES,
+    RUN_ENDING,
+    STARTED,
+)
+
 FRAMES = ("follow", "body", "inertial")
-BODY = ("A", "B", "C")
+BODY = BODY_NAMES
 COLOURS = {"A": (160, 160, 170), "B": (230, 120, 60), "C": (70, 140, 230)}
 
 
 # ---- data ------------------------------------------------------------------------------------
-class Deployment:
-    """Columns with simulate's time-series names, the config, and the events."""
+class ViewedRun:
+    """One deployment loaded for viewing (a fresh simulation, a ``simulate --out`` directory or a
+    recording): columns with simulate's time-series names, the config, and the events."""
 
     def __init__(self, cols: dict, config, events: list[dict], label: str):
         self.cols = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
@@ -42,17 +55,17 @@ class Deployment:
         return self.cols["t"]
 
 
-def from_simulation(cfg, F=None, T_SR=None, dt: float | None = None) -> Deployment:
+def from_simulation(cfg, F=None, T_SR=None, dt: float | None = None) -> ViewedRun:
     from sim_core.simulation import simulate
 
     r = simulate(cfg, F, T_SR)
     cols = r.timeseries(dt)
     ev = [{"t": e.t, "kind": e.kind, "wing": e.wing, "detail": e.detail} for e in r.events]
     d = r.config.deployment
-    return Deployment(cols, r.config, ev, f"F={d.F:g} T_SR={d.T_SR:g}")
+    return ViewedRun(cols, r.config, ev, f"F={d.F:g} T_SR={d.T_SR:g}")
 
 
-def from_run_dir(path: str | Path) -> Deployment:
+def from_run_dir(path: str | Path) -> ViewedRun:
     from sim_core.config import ConfigError, from_dict
 
     p = Path(path)
@@ -66,14 +79,13 @@ def from_run_dir(path: str | Path) -> Deployment:
     data = np.array(rows[1:], dtype=float)
     cols = {h: data[:, i] for i, h in enumerate(header)}
     cfg = from_dict(summary["config"])
-    return Deployment(cols, cfg, summary.get("events", []), f"{p.name}")
+    return ViewedRun(cols, cfg, summary.get("events", []), f"{p.name}")
 
 
-def from_mcap(path: str | Path) -> Deployment:
+def from_mcap(path: str | Path) -> ViewedRun:
     from sim_core.config import ConfigError, from_dict, load_config
 
-    from .mcap_cli import timeseries_columns
-    from .recording import RecordingError, read_recording
+    from .recording import read_recording, timeseries_columns
 
     try:
         rec = read_recording(path)
@@ -86,10 +98,10 @@ def from_mcap(path: str | Path) -> Deployment:
     cols = timeseries_columns(rec)
     if not len(cols.get("t", [])):
         raise ConfigError(f"'{path}' holds no aircraft states to view")
-    started = rec.event("started")
+    started = rec.event(STARTED)
     cfg = from_dict(started["config"]) if started and started.get("config") else load_config()
-    events = [e for e in rec.events() if e.get("kind") not in ("started", "finished")]
-    return Deployment(cols, cfg, events, Path(path).stem)
+    events = [e for e in rec.events() if e.get("kind") not in (STARTED, FINISHED)]
+    return ViewedRun(cols, cfg, events, Path(path).stem)
 
 
 # ---- geometry ----------------------------------------------------------------------------------
@@ -152,16 +164,6 @@ def plates(cfg) -> dict[str, list[dict]]:
     return out, hinges
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices (n, 3, 3) of quaternions (n, 4) in (w, x, y, z)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)  # fmt: skip
-
-
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     w1, x1, y1, z1 = a.T
     w2, x2, y2, z2 = b.T
@@ -169,7 +171,7 @@ def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)  # fmt: skip
 
 
-def poses(dep: Deployment, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def poses(dep: ViewedRun, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per body: translations (n, 3) and quaternions (n, 4; w, x, y, z) in the chosen frame."""
     c = dep.cols
     p = {b: np.column_stack([c[f"{b}_px"], c[f"{b}_py"], c[f"{b}_pz"]]) for b in BODY}
@@ -184,11 +186,11 @@ def poses(dep: Deployment, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray
 
 
 # ---- logging -------------------------------------------------------------------------------------
-def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec=None) -> None:
+def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=None) -> None:
     """Log one deployment under ``prefix`` (entity paths world/..., plots/..., events)."""
     import rerun as rr
 
-    from sim_core.evaluation import hinge_moment
+    from sim_core.evaluation import hinge_moment, limit_bounds
 
     t = dep.t
     n = len(t)
@@ -254,12 +256,15 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
         "bending": {"M_b/2": c["M_bending"]},
         "deployment_angle": {"theta_B (right)": c["theta_B"], "theta_C (left)": c["theta_C"]},
     }
-    limits = {
-        "load_factor": {"min -3": lim.load_factor_min, "max 5": lim.load_factor_max},
-        "hinge_moment": {"max 18 N m": lim.hinge_moment_max_Nm},
-        "bending": {"min": lim.bending_min_Nm, "max": lim.bending_max_Nm},
-        "deployment_angle": {"deployed 180 deg": 180.0},
-    }
+    bounds = limit_bounds(lim)
+    units = {"load_factor": "", "hinge_moment": " N m", "wing_bending": " N m"}
+    limits = {  # plot group -> {label: value}, the labels read from the configuration
+        group: {f"{side} {v:g}{units[item]}": v for side, v in zip(("min", "max"), bounds[item],
+                                                                   strict=True) if v is not None}
+        for group, item in (("load_factor", "load_factor"), ("hinge_moment", "hinge_moment"),
+                            ("bending", "wing_bending"))
+    }  # fmt: skip
+    limits["deployment_angle"] = {"deployed 180 deg": 180.0}
     p = f"{prefix}plots"
     for group, lines in series.items():
         for name, v in lines.items():
@@ -276,10 +281,13 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
                             columns=rr.Scalars.columns(scalars=[value, value]), recording=rec)  # fmt: skip
     # events: releases, locks, contact, and the first violation of each limit
     evs = list(dep.events)
-    hm = hinge_moment(c["M_hinge_B"], c["M_hinge_C"])
-    for name, v, lo, hi in (("load factor", c["load_factor"], lim.load_factor_min, lim.load_factor_max),
-                            ("hinge moment", hm, None, lim.hinge_moment_max_Nm),
-                            ("wing bending", c["M_bending"], lim.bending_min_Nm, lim.bending_max_Nm)):  # fmt: skip
+    values = {
+        "load_factor": c["load_factor"],
+        "hinge_moment": hinge_moment(c["M_hinge_B"], c["M_hinge_C"]),
+        "wing_bending": c["M_bending"],
+    }
+    for item, (lo, hi) in bounds.items():
+        name, v = item.replace("_", " "), values[item]
         bad = np.zeros(n, bool)
         if lo is not None:
             bad |= v < lo
@@ -288,13 +296,13 @@ def log_deployment(dep: Deployment, frame: str = "follow", prefix: str = "", rec
         if bad.any():
             k = int(np.argmax(bad))
             evs.append(
-                {"t": float(t[k]), "kind": "limit violated", "detail": f"{name} = {v[k]:.3g}"}
+                {"t": float(t[k]), "kind": LIMIT_VIOLATED, "detail": f"{name} = {v[k]:.3g}"}
             )
     for e in sorted(evs, key=lambda e: e["t"]):
         rr.set_time("sim_time", duration=float(e["t"]), recording=rec)
         text = f"{e['kind']}" + (f" {e['wing']} wing" if e.get("wing") else "") + (
             f": {e['detail']}" if e.get("detail") else "")  # fmt: skip
-        level = "ERROR" if e["kind"] in ("contact", "diverged", "limit violated") else "INFO"
+        level = "ERROR" if e["kind"] in (*RUN_ENDING, LIMIT_VIOLATED) else "INFO"
         rr.log(f"{prefix}events", rr.TextLog(text, level=level), recording=rec)
 
 
@@ -348,8 +356,10 @@ def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 
                                             labels=[f"{v:.2f}" for v in n]),
            static=True, recording=rec)  # fmt: skip
     palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
-    for key, cats in (("V_contributing", [*res.dispersions, "failure"]),
-                      ("E_contributing", ["load_factor", "hinge_moment", "wing_bending", "failure"])):  # fmt: skip
+    for key, cats in (
+        ("V_contributing", [*res.dispersions, FAILURE]),
+        ("E_contributing", [*MARGIN_NAMES, FAILURE]),
+    ):
         labels = [getattr(res.points[(float(f), float(t))], key) for f, t in pts]
         rr.log(f"grid/{key}", rr.Points2D(xy, colors=[palette[cats.index(x) % 5] for x in labels],
                                           radii=0.02, labels=labels), static=True, recording=rec)  # fmt: skip

@@ -18,8 +18,9 @@ from std_msgs.msg import String
 
 from sim_core import Config, ConfigError, load_config
 from sim_core.config import config_hash, parse_set
+from sim_core.interface import contract as C
 
-from . import contract as C
+from . import qos as Q
 
 EXIT_BAD_PARAMETER = 2
 
@@ -88,7 +89,7 @@ def declare_config(node: Node) -> Config:
 
 def announce_config(node: Node, cfg: Config):
     """Publish, once and latched, which configuration this node runs (topic NODE_CONFIG)."""
-    pub = node.create_publisher(String, C.NODE_CONFIG, C.EVENT_LOG)
+    pub = node.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
     d = cfg.deployment
     pub.publish(String(data=json.dumps({"node": node.get_name(), "config_hash": config_hash(cfg),
                                         "F": d.F, "T_SL": d.T_SL, "T_SR": d.T_SR})))  # fmt: skip

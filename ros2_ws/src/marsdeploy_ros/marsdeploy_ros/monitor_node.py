@@ -21,10 +21,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from sim_core.config import config_hash
-from sim_core.evaluation import evaluate_series, live_margins
+from sim_core.evaluation import evaluate_series, hinge_moment, limit_bounds, live_margins
 from sim_core.fileio import atomic_write_text
+from sim_core.interface import contract as C
+from sim_core.interface import names as N
 
-from . import contract as C
+from . import qos as Q
 from .common import (
     ParameterError,
     announce_config,
@@ -79,8 +81,8 @@ class Monitor(Node):
         self.done = False
         self.exit_code = 0
         self.diag_count = 0
-        self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.STREAM)
-        self.pub_verdict = self.create_publisher(String, C.VERDICT, C.LATCHED)
+        self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, Q.STREAM)
+        self.pub_verdict = self.create_publisher(String, C.VERDICT, Q.LATCHED)
         # Subscribe only once our own outputs are matched: the simulator waits for these
         # subscriptions, so nothing the monitor says can be lost to a late-discovered recorder.
         deadline = time.monotonic() + self.startup_timeout
@@ -92,14 +94,14 @@ class Monitor(Node):
             < self.wait_subscribers
         ):
             time.sleep(0.02)
-        self.create_subscription(JointState, C.LOADS, self.on_loads, C.STREAM)
-        self.create_subscription(String, C.EVENTS, self.on_event, C.EVENT_LOG)
-        self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, C.EVENT_LOG)
+        self.create_subscription(JointState, C.LOADS, self.on_loads, Q.STREAM)
+        self.create_subscription(String, C.EVENTS, self.on_event, Q.EVENT_LOG)
+        self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
         self.pub_config = announce_config(self, self.cfg)
         for w in C.WINGS:
             self.create_subscription(Header, C.RELEASE_APPLIED[w],
                                      lambda m, w=w: self.release_time.__setitem__(w, seconds(m.stamp)),
-                                     C.LATCHED)  # fmt: skip
+                                     Q.LATCHED)  # fmt: skip
         self.create_timer(0.1, self.check_stall)
 
     # ---- data ------------------------------------------------------------------------------
@@ -123,13 +125,11 @@ class Monitor(Node):
     def on_event(self, msg: String) -> None:
         e = json.loads(msg.data)
         kind = e.get("kind")
-        if kind == "lock":
+        if kind == N.LOCK:
             self.lock_time[e["wing"]] = e["t"]
-        elif kind in ("contact", "diverged"):
-            self.failure = e.get("detail") or kind
-            if kind == "contact":
-                self.failure = "wing contact: right wing tip touched the left wing"
-        elif kind == "finished" and self.finished is None:
+        elif kind in N.RUN_ENDING:
+            self.failure = N.failure_text(kind, e.get("detail", ""))
+        elif kind == N.FINISHED and self.finished is None:
             self.finished = e
             self.release_time.update({k: v for k, v in e.get("release_time", {}).items()})
             self.lock_time.update(
@@ -187,9 +187,8 @@ class Monitor(Node):
                             self.cfg.evaluation.load_factor)  # fmt: skip
 
     def _level(self, name: str, m: float) -> int:
-        span = {"load_factor": self.limits.load_factor_max - self.limits.load_factor_min,
-                "hinge_moment": self.limits.hinge_moment_max_Nm,
-                "wing_bending": self.limits.bending_max_Nm - self.limits.bending_min_Nm}[name]  # fmt: skip
+        lo, hi = limit_bounds(self.limits)[name]
+        span = hi - (lo or 0.0)  # the hinge moment's range runs from zero
         if m < 0:
             return ERROR
         return WARN if m < self.warn_fraction * span else OK
@@ -199,7 +198,7 @@ class Monitor(Node):
         arr.header.stamp = stamp(self.t[-1]) if self.t else stamp(0.0)
         if self.t:
             cur = {k: self.series[k][-1] for k in REQUIRED}
-            cur["hinge_moment"] = max(cur["M_hinge_B"], -cur["M_hinge_C"])
+            cur["hinge_moment"] = float(hinge_moment(cur["M_hinge_B"], cur["M_hinge_C"]))
             cur["wing_bending"] = cur["M_bending"]
             for name, m in self._margins().items():
                 lvl = self._level(name, m)
@@ -247,7 +246,7 @@ class Monitor(Node):
     def verdict(self) -> dict:
         if not self.t:
             return {
-                "status": "failure",
+                "status": N.FAILURE,
                 "failure_reason": "no data received",
                 "margins": {},
                 "config": self.config_check(),

@@ -19,9 +19,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
-from . import contract as C
+from sim_core.interface import contract as C
+from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError
+
+from . import qos as Q
 from .common import ParameterError, declare, run_node
-from .mcap_recording import McapRos2Writer, RecordingError
 
 
 def get_message(type_name: str):
@@ -64,7 +66,7 @@ class Recorder(Node):
         self.verdict_seen = False
         self.done = False
         self.exit_code = 0
-        for topic, type_name, qos in C.topic_table():
+        for topic, type_name, qos in Q.topic_table():
             self._subscribe(topic, type_name, qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
         if self.discover:
             self.create_timer(0.5, self.poll_topics)

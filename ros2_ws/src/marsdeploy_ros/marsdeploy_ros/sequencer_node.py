@@ -13,7 +13,9 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from . import contract as C
+from sim_core.interface import contract as C
+
+from . import qos as Q
 from .common import (
     ParameterError,
     announce_config,
@@ -42,11 +44,11 @@ class ReleaseSequencer(Node):
             self.schedule.pop("right")
         self.heartbeat = declare(self, "heartbeat", True,
                                  "publish /deployment/fsw_heartbeat after each /clock (lockstep)")  # fmt: skip
-        self.pubs = {w: self.create_publisher(Header, C.RELEASE[w], C.LATCHED) for w in C.WINGS}
-        self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, C.STREAM)
+        self.pubs = {w: self.create_publisher(Header, C.RELEASE[w], Q.LATCHED) for w in C.WINGS}
+        self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, Q.STREAM)
         self.sent: set[str] = set()
         self.last_beat: tuple[float, str] | None = None
-        self.create_subscription(Clock, C.CLOCK, self.on_clock, C.STREAM)
+        self.create_subscription(Clock, C.CLOCK, self.on_clock, Q.STREAM)
         self.pub_config = announce_config(self, self.cfg)
 
     def on_clock(self, msg: Clock) -> None:

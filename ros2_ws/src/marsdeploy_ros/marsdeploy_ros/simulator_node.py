@@ -26,10 +26,12 @@ from std_msgs.msg import Header, String
 
 from sim_core import Deployment, build_model
 from sim_core.config import config_hash
+from sim_core.interface import contract as C
+from sim_core.interface import names as N
+from sim_core.sampling import sample
 
-from . import contract as C
+from . import qos as Q
 from .common import announce_config, declare, declare_config, run_node, seconds, stamp
-from .convert import sample
 
 
 class Simulator(Node):
@@ -58,15 +60,15 @@ class Simulator(Node):
         self.dt = 1.0 / self.rate
         self.exit_code = 0
 
-        self.pub_clock = self.create_publisher(Clock, C.CLOCK, C.STREAM)
+        self.pub_clock = self.create_publisher(Clock, C.CLOCK, Q.STREAM)
         self.pub_odom = {
-            b: self.create_publisher(Odometry, C.ODOM[b], C.STREAM) for b in C.BODY_FRAMES
+            b: self.create_publisher(Odometry, C.ODOM[b], Q.STREAM) for b in C.BODY_FRAMES
         }
-        self.pub_hinges = self.create_publisher(JointState, C.HINGES, C.STREAM)
-        self.pub_loads = self.create_publisher(JointState, C.LOADS, C.STREAM)
-        self.pub_applied = {w: self.create_publisher(Header, C.RELEASE_APPLIED[w], C.LATCHED)
+        self.pub_hinges = self.create_publisher(JointState, C.HINGES, Q.STREAM)
+        self.pub_loads = self.create_publisher(JointState, C.LOADS, Q.STREAM)
+        self.pub_applied = {w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED)
                             for w in C.WINGS}  # fmt: skip
-        self.pub_events = self.create_publisher(String, C.EVENTS, C.EVENT_LOG)
+        self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
         self.config_hash = config_hash(self.cfg)
         self.pub_config = announce_config(self, self.cfg)
         self.pending: set[str] = set()
@@ -75,11 +77,11 @@ class Simulator(Node):
         self._spinner: threading.Thread | None = None
         for w in C.WINGS:
             self.create_subscription(Header, C.RELEASE[w], lambda m, w=w: self.on_release(w, m),
-                                     C.LATCHED)  # fmt: skip
+                                     Q.LATCHED)  # fmt: skip
         self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.beat = threading.Condition()
-        self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, C.STREAM)
-        self.counts = {t: 0 for t, _, _ in C.topic_table() if t in self._published_topics()}
+        self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, Q.STREAM)
+        self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
         self._events_sent = 0
         # reusable messages (mutated in place each step)
         self.m_clock = Clock()
@@ -156,7 +158,7 @@ class Simulator(Node):
 
     def flush_events(self) -> None:
         for e in self.dep.events[self._events_sent :]:
-            if e.kind != "release":  # releases are announced when applied
+            if e.kind != N.RELEASE:  # releases are announced when applied
                 self.publish_event(e.kind, e.t, wing=e.wing, detail=e.detail)
         self._events_sent = len(self.dep.events)
 
@@ -169,7 +171,7 @@ class Simulator(Node):
                 t = self.dep.release(w)
                 self._pub(self.pub_applied[w], C.RELEASE_APPLIED[w],
                           Header(stamp=stamp(t), frame_id=w))  # fmt: skip
-                self.publish_event("release", t, wing=w)
+                self.publish_event(N.RELEASE, t, wing=w)
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
@@ -221,7 +223,7 @@ class Simulator(Node):
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
         d = self.cfg.deployment
-        self.publish_event("started", 0.0, F=d.F, T_SL=d.T_SL, T_SR=d.T_SR, rate_hz=self.rate,
+        self.publish_event(N.STARTED, 0.0, F=d.F, T_SL=d.T_SL, T_SR=d.T_SR, rate_hz=self.rate,
                            real_time_factor=self.rtf, config_hash=self.config_hash,
                            config=self.cfg.to_dict())  # fmt: skip
         wall0 = time.monotonic()
@@ -257,7 +259,7 @@ class Simulator(Node):
     def publish_event_finished(self, wall: float) -> None:
         counts = dict(self.counts)
         msg = String(data=json.dumps({
-            "t": self.dep.t, "kind": "finished", "wall_time": wall, "failure": self.dep.failure,
+            "t": self.dep.t, "kind": N.FINISHED, "wall_time": wall, "failure": self.dep.failure,
             "release_time": self.dep.release_time, "lock_time": self.dep.lock_time,
             "published": counts, "F": self.cfg.deployment.F, "config_hash": self.config_hash,
         }))  # fmt: skip

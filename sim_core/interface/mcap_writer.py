@@ -44,8 +44,8 @@ _LIVELINESS = {
 }
 
 
-class RecordingError(RuntimeError):
-    """The recording cannot be written."""
+class RecordingError(ValueError):
+    """A recording cannot be written, or a file is not a usable recording (the message says why)."""
 
 
 def _duration(d: Any) -> dict:
@@ -83,7 +83,7 @@ def qos_dict(profile: Any) -> dict:
 
 
 def qos_from_spec(spec: dict) -> dict:
-    """A contract.QOS_SPEC entry as a full rosbag2 QoS mapping (no rclpy needed)."""
+    """A ``contract.QOS_SPEC`` entry as a full rosbag2 QoS mapping (no rclpy needed)."""
     return {
         "history": spec["history"], "depth": spec["depth"], "reliability": spec["reliability"],
         "durability": spec["durability"], "deadline": dict(INFINITE), "lifespan": dict(INFINITE),

@@ -7,6 +7,7 @@ Works without rclpy: it reads the .msg files installed under ``<prefix>/share/<p
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 from functools import cache
@@ -26,14 +27,13 @@ class DefinitionNotFoundError(LookupError):
 
 
 def share_dir(package: str) -> Path:
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory(package))
-    except Exception:  # not indexed: look beside the interpreter
-        for base in (Path(sys.prefix), Path(sys.base_prefix), Path("/opt/ros/jazzy")):
-            if (base / "share" / package).is_dir():
-                return base / "share" / package
+    """``<prefix>/share/<package>`` of an installed ROS 2 package: the prefixes of
+    ``AMENT_PREFIX_PATH`` (as the ament index searches them), then this interpreter's prefixes
+    (the PyPI message packages install there), then /opt/ros/jazzy."""
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for base in (*prefixes, Path(sys.prefix), Path(sys.base_prefix), Path("/opt/ros/jazzy")):
+        if (base / "share" / package).is_dir():
+            return base / "share" / package
     raise DefinitionNotFoundError(f"package '{package}' is not installed (no share/{package})")
 
 

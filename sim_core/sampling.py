@@ -1,52 +1,24 @@
-"""From sim_core's state and loads to the graph's message contents, as plain Python values.
+"""From the simulation's state and loads to one published instant (:class:`interface.messages.Sample`).
 
-Shared by the simulator node (which fills ROS messages) and the offline MCAP writer (which fills
-dicts), so a recording made offline and one made through the graph carry the same numbers.
-No rclpy here.
+Shared by the simulator node (which fills ROS messages from it) and the offline MCAP writer
+(:mod:`sim_core.recording`), so a recording made offline and one made through the graph carry the
+same numbers.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from sim_core import layout as L
-from sim_core.dynamics import body_states
-from sim_core.evaluation import (
+from . import layout as L
+from .dynamics import body_states
+from .evaluation import (
     AUX_SERIES,
     LOAD_FACTOR_SERIES,
     PEAK_HOLD,
     hinge_moment,
     interval_extremes,
 )
-
-
-def rotate_to_body(q, v) -> tuple[float, float, float]:
-    """R(q)^T v for a body-to-inertial unit quaternion q = (w, x, y, z) (plain floats)."""
-    w, x, y, z = q
-    a, b, c = v
-    return (
-        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
-        2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
-        2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c,
-    )
-
-
-@dataclass
-class Sample:
-    """One published instant: per body (A, B, C) position (m, inertial), quaternion (w, x, y, z,
-    body to inertial), linear and angular velocity in the body frame; hinge angles (rad), rates
-    (rad/s) and moments (N m); the named loads of contract.LOAD_NAMES."""
-
-    position: list[tuple[float, float, float]]
-    orientation: list[tuple[float, float, float, float]]
-    linear: list[tuple[float, float, float]]
-    angular: list[tuple[float, float, float]]
-    hinge_position: list[float]
-    hinge_velocity: list[float]
-    hinge_effort: list[float]
-    loads: list[float]
+from .interface.messages import Sample, rotate_to_body
 
 
 def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None = None,

@@ -1,5 +1,6 @@
 """The graph's interface in one place: topics, message types and QoS.
 
+Plain data, no rclpy: the nodes, the offline MCAP writer and the readers all import it.
 A replacement flight-software node must only honour this contract (README, "Replacing the
 release sequencer"): subscribe to ``/clock`` and publish one ``std_msgs/msg/Header`` on
 ``/deployment/release/left`` and ``/deployment/release/right`` (reliable, transient local); and,
@@ -13,9 +14,11 @@ flight software may act.
 
 from __future__ import annotations
 
+from .names import BODY_NAMES, WING_NAMES
+
 FRAME_INERTIAL = "deploy_inertial"  # X0 down, Y0 east, Z0 south (the paper's Euler reference)
-BODY_FRAMES = ("A", "B", "C")  # body frames: origin at the CG, X forward, Y right, Z down
-WINGS = ("left", "right")
+BODY_FRAMES = BODY_NAMES  # body frames: origin at the CG, X forward, Y right, Z down
+WINGS = WING_NAMES
 
 CLOCK = "/clock"
 ODOM = {b: f"/aircraft/{b}/odom" for b in BODY_FRAMES}
@@ -58,8 +61,8 @@ LOAD_NAMES = (
 HINGE_NAMES = ("right_hinge", "left_hinge")  # JointState: position rad, velocity rad/s, effort N m
 
 # QoS ---------------------------------------------------------------------------------------------
-# Plain data (so offline tools need no rclpy); STREAM, LATCHED and EVENT_LOG are the rclpy
-# QoSProfiles built from it on first use.
+# Plain data (so offline tools need no rclpy); marsdeploy_ros.qos builds the rclpy QoSProfiles
+# STREAM, LATCHED and EVENT_LOG from it.
 QOS_SPEC = {
     # states, loads, clock: nothing may be lost. Transient local although a stream: discovery is
     # asymmetric, and a reader that has not yet matched a writer which already sees it would
@@ -87,39 +90,14 @@ TOPIC_SPECS = (
 )  # fmt: skip
 
 
-def qos_profile(name: str):
-    """The rclpy QoSProfile of a QOS_SPEC entry."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    q = QOS_SPEC[name]
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL if q["history"] == "keep_all" else HistoryPolicy.KEEP_LAST,
-        depth=q["depth"],
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL
-        if q["durability"] == "transient_local" else DurabilityPolicy.VOLATILE,
-    )  # fmt: skip
-
-
-_PROFILES: dict = {}
-
-
-def __getattr__(name: str):
-    if name in QOS_SPEC:
-        if name not in _PROFILES:
-            _PROFILES[name] = qos_profile(name)
-        return _PROFILES[name]
-    raise AttributeError(name)
-
-
-def topic_table() -> list:
-    """Every topic of the graph: (name, type, rclpy QoS of its publisher)."""
-    return [(t, ty, qos_profile(q)) for t, ty, q in TOPIC_SPECS]
-
-
 # which topics each node of the shipped graph subscribes to (the simulator waits for them)
 SUBSCRIBES = {
     "release_sequencer": [CLOCK],
     "monitor": [LOADS, EVENTS, NODE_CONFIG, *RELEASE_APPLIED.values()],
     "recorder": [t for t, _, _ in TOPIC_SPECS],
 }
+
+
+TOPIC_TYPES = {name: type_name for name, type_name, _ in TOPIC_SPECS}
+TOPIC_QOS = {name: qos for name, _, qos in TOPIC_SPECS}
+MONITOR_OUTPUTS = (VERDICT, DIAGNOSTICS)  # what the monitor publishes (a replay leaves them out)

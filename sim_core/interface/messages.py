@@ -1,0 +1,105 @@
+"""One published instant as plain data, and the ROS 2 message contents built from it.
+
+:class:`Sample` is what the simulator node and the offline MCAP writer publish for one state
+(:func:`sim_core.sampling.sample` fills it from the simulation's arrays); the functions below give
+the message contents as dicts in the layout of their ROS 2 types, for the CDR encoder
+(:mod:`.cdr`). The rclpy nodes fill their messages from the same :class:`Sample`, so a recording
+made offline and one made through the graph carry the same numbers. Frames: positions in the
+inertial frame ``contract.FRAME_INERTIAL`` (X0 down, Y0 east, Z0 south), velocities in each
+body's frame (REP 103 twist convention), quaternions (w, x, y, z) body to inertial.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import contract as C
+
+
+@dataclass
+class Sample:
+    """One published instant: per body (A, B, C) position (m, inertial), quaternion (w, x, y, z,
+    body to inertial), linear and angular velocity in the body frame (m/s, rad/s); hinge angles
+    (rad), rates (rad/s) and moments (N m); the named loads of ``contract.LOAD_NAMES``."""
+
+    position: list[tuple[float, float, float]]
+    orientation: list[tuple[float, float, float, float]]
+    linear: list[tuple[float, float, float]]
+    angular: list[tuple[float, float, float]]
+    hinge_position: list[float]
+    hinge_velocity: list[float]
+    hinge_effort: list[float]
+    loads: list[float]
+
+
+def rotate_to_body(q, v) -> tuple[float, float, float]:
+    """R(q)^T v for a body-to-inertial unit quaternion q = (w, x, y, z) (plain floats)."""
+    w, x, y, z = q
+    a, b, c = v
+    return (
+        (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + w * z) * b + 2 * (x * z - w * y) * c,
+        2 * (x * y - w * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + w * x) * c,
+        2 * (x * z + w * y) * a + 2 * (y * z - w * x) * b + (1 - 2 * (x * x + y * y)) * c,
+    )
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3), body to inertial, of unit quaternions q (N, 4) = (w, x, y, z)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
+
+
+def stamp(t: float) -> dict:
+    """builtin_interfaces/Time of a sim time t (s)."""
+    ns = int(round(t * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def header(t: float, frame: str = "") -> dict:
+    """std_msgs/Header at sim time t (s)."""
+    return {"stamp": stamp(t), "frame_id": frame}
+
+
+def odometry(s: Sample, i: int, t: float) -> dict:
+    """nav_msgs/Odometry of body ``i`` (0 = A, 1 = B, 2 = C)."""
+    p, o, v, w = s.position[i], s.orientation[i], s.linear[i], s.angular[i]
+    return {
+        "header": header(t, C.FRAME_INERTIAL),
+        "child_frame_id": C.BODY_FRAMES[i],
+        "pose": {
+            "pose": {
+                "position": dict(zip("xyz", p, strict=True)),
+                "orientation": dict(zip("wxyz", o, strict=True)),
+            },
+            "covariance": [0.0] * 36,
+        },
+        "twist": {
+            "twist": {
+                "linear": dict(zip("xyz", v, strict=True)),
+                "angular": dict(zip("xyz", w, strict=True)),
+            },
+            "covariance": [0.0] * 36,
+        },
+    }
+
+
+def hinges(s: Sample, t: float) -> dict:
+    """sensor_msgs/JointState of the hinges (truth): angle rad, rate rad/s, moment N m."""
+    return {
+        "header": header(t),
+        "name": list(C.HINGE_NAMES),
+        "position": s.hinge_position,
+        "velocity": s.hinge_velocity,
+        "effort": s.hinge_effort,
+    }
+
+
+def loads(s: Sample, t: float) -> dict:
+    """sensor_msgs/JointState of the named loads (``contract.LOAD_NAMES`` -> position)."""
+    return {"header": header(t), "name": list(C.LOAD_NAMES), "position": s.loads}

@@ -1,0 +1,38 @@
+"""Names used across the simulation, the graph, the recordings and the reports, each defined once."""
+
+from __future__ import annotations
+
+# the bodies (the paper's A, B, C) and the wings; hinge j carries body j + 1
+BODY_NAMES = ("A", "B", "C")  # A centre body, B right wing, C left wing
+WING_NAMES = ("right", "left")  # hinge 0 carries B (right wing), hinge 1 carries C (left wing)
+
+# the status of one evaluated run (evaluation.status_of): all limits met with margin, a margin
+# below zero somewhere inside the deployment window, or a run that did not deploy
+SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
+STATUSES = (SUCCESS, DANGER, FAILURE)
+
+# the three evaluated items (Eq. 13 margins): load factor, hinge reaction moment, centre-wing
+# bending (Eq. 15)
+MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
+
+# event kinds: what a run reports on /deployment/events and in SimulationResult.events
+RELEASE = "release"  # a wing's hinge released (the command took effect)
+LOCK = "lock"  # a free wing reached 180 deg and locked
+CONTACT = "contact"  # the right wing's tip touched the left wing: the run ends
+DIVERGED = "diverged"  # the state became non-finite or the step size collapsed: the run ends
+STARTED, FINISHED = "started", "finished"  # first and last event of a recording
+LIMIT_VIOLATED = "limit violated"  # shown by the viewer where a margin drops below zero
+RUN_ENDING = (CONTACT, DIVERGED)
+
+# failure texts (a run's ``failure``; the evaluation's ``failure_reason``)
+CONTACT_FAILURE = "wing contact: right wing tip touched the left wing"
+DIVERGED_FAILURE = "numerical divergence"
+
+
+def failure_text(kind: str, detail: str = "") -> str | None:
+    """The failure text a run-ending event gives its run (None for any other event)."""
+    if kind == CONTACT:
+        return CONTACT_FAILURE
+    if kind == DIVERGED:
+        return detail or DIVERGED_FAILURE
+    return None

@@ -1,0 +1,101 @@
+"""Write an offline simulation (``simulate --mcap FILE``) as MCAP with the graph's topics and types.
+
+Same channels, schemas and QoS metadata as a recording of the ROS graph, so every run can be
+inspected, evaluated, exported and replayed with the same tools. Messages are encoded to CDR by
+:mod:`sim_core.interface.cdr` from the ros2msg definitions (the .msg files of the installed
+message packages; no rclpy). Log and publish times are the sim time (nanoseconds from the drop),
+the rate is the config's ``output.dt_s``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .evaluation import evaluate_series
+from .interface import contract as C
+from .interface import messages as M
+from .interface.cdr import encoder
+from .interface.mcap_writer import McapRos2Writer, qos_from_spec
+from .interface.names import FINISHED, RELEASE, RUN_ENDING, STARTED, WING_NAMES, failure_text
+from .sampling import sample
+from .simulation import SimulationResult
+
+
+def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = None) -> dict:
+    """Write ``result`` to ``path``; returns per-topic message counts."""
+    cfg = result.config
+    dt = cfg.output.dt_s if dt is None else dt
+    if dt <= 0:
+        dt = 0.005
+    t, y, aux = result.resample(dt)
+    with McapRos2Writer(path) as w:
+        w.custom_data["source"] = "mars-deploy simulate --mcap"
+
+        def put(topic: str, msg: dict, t_s: float) -> None:
+            ty = C.TOPIC_TYPES[topic]
+            w.add_topic(topic, ty, [qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])])
+            ns = int(round(t_s * 1e9))
+            w.write(topic, encoder(ty)(msg), log_time_ns=ns, publish_time_ns=ns)
+
+        def event(kind: str, t_s: float, **extra) -> None:
+            put(C.EVENTS, {"data": json.dumps({"t": t_s, "kind": kind, **extra})}, t_s)
+
+        event(STARTED, 0.0, F=cfg.deployment.F, rate_hz=1.0 / dt, real_time_factor=0.0,
+              config=cfg.to_dict(), offline=True)  # fmt: skip
+        pending = sorted(result.events, key=lambda e: e.t)
+        bs = np.empty((3, 13))
+        loads_rows: list[list[float]] = []
+        for k in range(len(t)):
+            tk = float(t[k])
+            while pending and pending[0].t <= tk + 1e-12:
+                e = pending.pop(0)
+                if e.kind == RELEASE:
+                    put(C.RELEASE_APPLIED[e.wing], M.header(e.t, e.wing), e.t)
+                event(e.kind, e.t, wing=e.wing, detail=e.detail)  # "contact" ends the run
+            t_prev = float(t[k - 1]) if k else -1.0
+            between = result.aux[(result.t > t_prev) & (result.t <= tk + 1e-12)]  # peak hold
+            s = sample(result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor,
+                       between)  # fmt: skip
+            put(C.CLOCK, {"clock": M.stamp(tk)}, tk)
+            for i, b in enumerate(C.BODY_FRAMES):
+                put(C.ODOM[b], M.odometry(s, i, tk), tk)
+            put(C.HINGES, M.hinges(s, tk), tk)
+            put(C.LOADS, M.loads(s, tk), tk)
+            loads_rows.append(s.loads)
+        for e in pending:
+            event(e.kind, e.t, wing=e.wing, detail=e.detail)
+        t_end = float(t[-1])
+        ev = result.evaluation
+        published = {name: topic.count for name, topic in w.topics.items()}
+        published[C.EVENTS] = published.get(C.EVENTS, 0) + 1
+        rel = {
+            w_: next((e.t for e in result.events if e.kind == RELEASE and e.wing == w_), None)
+            for w_ in WING_NAMES
+        }
+        stop = next((e for e in result.events if e.kind in RUN_ENDING), None)
+        # the run's own end, as the simulator node reports it
+        failure = None if stop is None else failure_text(stop.kind, stop.detail)
+        event(
+            FINISHED,
+            t_end,
+            wall_time=result.wall_time,
+            failure=failure,
+            release_time=rel,
+            lock_time=ev.lock_time,
+            published=published,
+            F=cfg.deployment.F,
+        )
+        # the verdict a monitor would give from these samples (simulate's own, from every
+        # integrator step, is kept beside it)
+        series = {n: np.array([row[i] for row in loads_rows]) for i, n in enumerate(C.LOAD_NAMES)}
+        mon = evaluate_series(t, series, cfg.limits, ev.lock_time, t_end, failure,
+                              cfg.evaluation.load_factor)  # fmt: skip
+        verdict = mon.to_dict()
+        verdict.update({"t_end": t_end, "samples": len(t), "release_time": rel,
+                        "F": cfg.deployment.F, "source": "simulate --mcap",
+                        "simulate_margins": ev.margins, "simulate_status": ev.status})  # fmt: skip
+        put(C.VERDICT, {"data": json.dumps(verdict)}, t_end)
+        return {name: topic.count for name, topic in w.topics.items()}
