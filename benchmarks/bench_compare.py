@@ -41,8 +41,9 @@ def _env(tree: Path) -> dict:
 
 
 def nominal(tree: Path) -> tuple[float, int]:
-    out = subprocess.run([sys.executable, "-c", NOMINAL], env=_env(tree), capture_output=True,
-                         text=True, check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", NOMINAL], env=_env(tree), capture_output=True, text=True, check=True
+    )
     wall, steps = out.stdout.split()
     return float(wall), int(steps)
 
@@ -50,8 +51,22 @@ def nominal(tree: Path) -> tuple[float, int]:
 def grid(tree: Path) -> float:
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "sim_core.cli", "grid", "--no-report", "--workers",
-                        "2", "--out", d], env=_env(tree), capture_output=True, check=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sim_core.cli",
+                "grid",
+                "--no-report",
+                "--workers",
+                "2",
+                "--out",
+                d,
+            ],
+            env=_env(tree),
+            capture_output=True,
+            check=True,
+        )
         return time.perf_counter() - t0
 
 
@@ -62,11 +77,19 @@ def main() -> int:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         old = Path(d) / "old"
-        subprocess.run(["git", "worktree", "add", "--detach", str(old), args.base], cwd=ROOT,
-                       check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(old), args.base],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         try:
-            rows: dict[str, list] = {"nominal_new": [], "nominal_old": [], "grid_new": [],
-                                     "grid_old": []}  # fmt: skip
+            rows: dict[str, list] = {
+                "nominal_new": [],
+                "nominal_old": [],
+                "grid_new": [],
+                "grid_old": [],
+            }
             nominal(ROOT), nominal(old)  # compile both trees' kernels first
             steps = {}
             for _ in range(args.repeat):
@@ -77,8 +100,9 @@ def main() -> int:
                 for name, tree in (("new", ROOT), ("old", old)):
                     rows[f"grid_{name}"].append(grid(tree))
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT,
-                           capture_output=True)  # fmt: skip
+            subprocess.run(
+                ["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True
+            )
     res = {"base": args.base, "repeat": args.repeat, "steps": steps}
     for k in ("nominal", "grid"):
         new, oldv = rows[f"{k}_new"], rows[f"{k}_old"]

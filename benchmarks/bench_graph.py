@@ -34,8 +34,19 @@ SIM_TIME_S = 3.0  # T_SR + 2 s at the design point
 
 def scenario(domain: int, work: Path, record: bool) -> tuple[float, dict]:
     """One ``mars-deploy graph`` as a user types it; (wall s from start to exit, verdict)."""
-    cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json",
-           "--domain-id", str(domain), "--logs", str(work / f"logs{domain}")]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "sim_core.cli",
+        "graph",
+        "--rtf",
+        "0",
+        "--json",
+        "--domain-id",
+        str(domain),
+        "--logs",
+        str(work / f"logs{domain}"),
+    ]
     if record:
         cmd += ["--record", str(work / f"run{domain}.mcap")]
     t0 = time.perf_counter()
@@ -81,8 +92,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)
         scenario(dom, work, record=False)  # warm-up: caches, first DDS start
-        rows: dict[str, list] = {"scenario_s": [], "scenario_recorded_s": [], "node_work_s": [],
-                                 "node_work_recorded_s": []}  # fmt: skip
+        rows: dict[str, list] = {
+            "scenario_s": [],
+            "scenario_recorded_s": [],
+            "node_work_s": [],
+            "node_work_recorded_s": [],
+        }
         for _ in range(args.repeat):
             dom += 2
             wall, v = scenario(dom, work, record=False)
@@ -97,14 +112,18 @@ def main() -> int:
         res["node_work_recorded_rtf"] = SIM_TIME_S / med["node_work_recorded_s"]
         res["scenario_rtf"] = SIM_TIME_S / med["scenario_s"]
         res["scenario_recorded_rtf"] = SIM_TIME_S / med["scenario_recorded_s"]
-        v = run_graph(rtf=1.0, domain_id=dom + 10, record=str(work / "rt.mcap"),
-                      log_dir=str(work / "rt"))  # fmt: skip
+        v = run_graph(
+            rtf=1.0, domain_id=dom + 10, record=str(work / "rt.mcap"), log_dir=str(work / "rt")
+        )
         p = clock_periods(work / "rt.mcap")
         dev = np.abs(p - 0.005) * 1e3
-        res["rtf1"] = {"clock_messages": int(len(p) + 1), "rate_hz": float(1.0 / np.median(p)),
-                       "mean_rate_hz": float(len(p) / (p.sum())),
-                       "jitter_p50_ms": float(np.percentile(dev, 50)),
-                       "jitter_p99_ms": float(np.percentile(dev, 99))}  # fmt: skip
+        res["rtf1"] = {
+            "clock_messages": int(len(p) + 1),
+            "rate_hz": float(1.0 / np.median(p)),
+            "mean_rate_hz": float(len(p) / (p.sum())),
+            "jitter_p50_ms": float(np.percentile(dev, 50)),
+            "jitter_p99_ms": float(np.percentile(dev, 99)),
+        }
     mps, mbps = mcap_throughput()
     res["mcap_write_msgs_per_s"], res["mcap_write_MB_per_s"] = mps, mbps
     path = write_results("benchmarks/results_graph.json", "benchmarks/bench_graph.py", res)

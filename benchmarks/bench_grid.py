@@ -40,8 +40,9 @@ def main() -> int:
         for k in range(args.repeat):
             grid.append(timed([*exe, "grid", *w, "--out", f"{d}/g{k}"]))
             grid_no_report.append(timed([*exe, "grid", *w, "--no-report", "--out", f"{d}/n{k}"]))
-            mc.append(timed([*exe, "montecarlo", "--samples", "400", "--joint", *w,
-                             "--out", f"{d}/m{k}"]))  # fmt: skip
+            mc.append(
+                timed([*exe, "montecarlo", "--samples", "400", "--joint", *w, "--out", f"{d}/m{k}"])
+            )
     g, gn, m = statistics.median(grid), statistics.median(grid_no_report), statistics.median(mc)
     out = {
         "grid_runs": 2205 + 5,

@@ -35,8 +35,9 @@ print(t1 - t0, t2 - t1)
 
 def first_call(cache_dir: str) -> tuple[float, float]:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, check=True,
-                         capture_output=True, text=True).stdout.split()  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL], env=env, check=True, capture_output=True, text=True
+    ).stdout.split()
     return float(out[0]), float(out[1])
 
 
@@ -88,8 +89,9 @@ def main() -> int:
             dop = (tol, max_margin_error(ev, ref))
             break
     dop_tol = dop[0] if dop else 1e-10
-    dop_wall = median_wall(lambda: simulate_reference(model, rtol=dop_tol, atol=dop_tol),
-                           max(3, args.repeat // 6))  # fmt: skip
+    dop_wall = median_wall(
+        lambda: simulate_reference(model, rtol=dop_tol, atol=dop_tol), max(3, args.repeat // 6)
+    )
     out = {
         "median_wall_ms": wall * 1e3,
         "runs_per_s_one_core": 1.0 / wall,

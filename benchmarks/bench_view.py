@@ -44,15 +44,34 @@ def main() -> int:
             times.append(time.perf_counter() - t0)
         size = (Path(d) / "d0.rrd").stat().st_size
         store = Path(d) / "grid"
-        subprocess.run([sys.executable, "-m", "sim_core.cli", "grid", "--no-report", "--out",
-                        str(store)], check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [sys.executable, "-m", "sim_core.cli", "grid", "--no-report", "--out", str(store)],
+            check=True,
+            capture_output=True,
+        )
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "sim_core.cli", "view", "--grid", str(store),
-                        "--save", str(Path(d) / "g.rrd")], check=True, capture_output=True)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sim_core.cli",
+                "view",
+                "--grid",
+                str(store),
+                "--save",
+                str(Path(d) / "g.rrd"),
+            ],
+            check=True,
+            capture_output=True,
+        )
         grid_s = time.perf_counter() - t0
         grid_size = (Path(d) / "g.rrd").stat().st_size
-    res = {"deployment_log_s": statistics.median(times), "deployment_rrd_bytes": size,
-           "grid_441_s": grid_s, "grid_rrd_bytes": grid_size}  # fmt: skip
+    res = {
+        "deployment_log_s": statistics.median(times),
+        "deployment_rrd_bytes": size,
+        "grid_441_s": grid_s,
+        "grid_rrd_bytes": grid_size,
+    }
     write_results("benchmarks/results_view.json", "benchmarks/bench_view.py", res)
     print(json.dumps(res, indent=2))
     return 0

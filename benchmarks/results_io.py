@@ -20,11 +20,22 @@ ROOT = Path(__file__).resolve().parents[1]
 def provenance(script: str) -> dict:
     """The script, the commit and the machine behind a results file."""
     try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
-                                capture_output=True, timeout=10).stdout.strip()  # fmt: skip
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "sim_core", "ros2_ws", "tools"],
-                                    cwd=ROOT, text=True, capture_output=True,
-                                    timeout=10).stdout.strip())  # fmt: skip
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=ROOT,
+            text=True,
+            capture_output=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = bool(
+            subprocess.run(
+                ["git", "status", "--porcelain", "sim_core", "ros2_ws", "tools"],
+                cwd=ROOT,
+                text=True,
+                capture_output=True,
+                timeout=10,
+            ).stdout.strip()
+        )
     except (OSError, subprocess.SubprocessError):
         commit, dirty = "", False
     return {

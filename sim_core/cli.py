@@ -69,8 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
         "another evaluation-only choice without simulating again, into DIR/rescored/...; "
         "'grid paper-check DIR' checks the paper's Sec. 6 statements (docs/paper_check.md).",
     )
-    g.add_argument("action", nargs="?", choices=["run", "report", "rescore", "paper-check"],
-                   default="run")  # fmt: skip
+    g.add_argument(
+        "action", nargs="?", choices=["run", "report", "rescore", "paper-check"], default="run"
+    )
     g.add_argument("dir", nargs="?", help="with 'report': the store directory")
     _config_args(g)
     g.add_argument("--F", dest="F_range", default="0:1.5:21", help="start:stop:count or list")
@@ -252,15 +253,20 @@ def cmd_grid(args: argparse.Namespace) -> int:
     out_dir = None
     if args.action in ("report", "rescore", "paper-check"):
         if not args.dir:
-            raise ConfigError(f"grid {args.action} needs the store directory: "
-                              f"mars-deploy grid {args.action} DIR")  # fmt: skip
+            raise ConfigError(
+                f"grid {args.action} needs the store directory: mars-deploy grid {args.action} DIR"
+            )
         overrides = parse_set(args.overrides)
         if args.config:
-            raise ConfigError(f"grid {args.action}: --config does not apply to a stored grid; "
-                              "give evaluation-only changes with --set")  # fmt: skip
+            raise ConfigError(
+                f"grid {args.action}: --config does not apply to a stored grid; "
+                "give evaluation-only changes with --set"
+            )
         if args.action == "report" and overrides:
-            raise ConfigError("grid report writes the store's own report; use 'grid rescore DIR "
-                              "--set ...' for another evaluation choice")  # fmt: skip
+            raise ConfigError(
+                "grid report writes the store's own report; use 'grid rescore DIR "
+                "--set ...' for another evaluation choice"
+            )
         store = Store.open_existing(args.dir, overrides)
         cfg = store.cfg
         grid = json.loads(store.meta().get("grid", "null") or "null")
@@ -300,15 +306,21 @@ def cmd_grid(args: argparse.Namespace) -> int:
     rec = summary["recommended"]
     dp = summary["checks"]["design_point"]
     print(f"report: {out_dir / 'report.md'}, {out_dir / 'design_points.csv'} and figures")
-    print(f"recommended (sigma target {cfg.robustness.sigma_target:g}): F={rec['F']:g}, "
-          f"T_SR={rec['T_SR']:g} s, n_min_total {rec['n_min_total']:.2f}"
-          + ("" if rec["meets_target"] else " (target not met anywhere)"))  # fmt: skip
-    print(f"paper's choice F={dp['F']:g}, T_SR={dp['T_SR']:g} s: n_min_total "
-          f"{dp['n_min_total']:.2f} ({dp['V_contributing']} / {dp['E_contributing']})")  # fmt: skip
+    print(
+        f"recommended (sigma target {cfg.robustness.sigma_target:g}): F={rec['F']:g}, "
+        f"T_SR={rec['T_SR']:g} s, n_min_total {rec['n_min_total']:.2f}"
+        + ("" if rec["meets_target"] else " (target not met anywhere)")
+    )
+    print(
+        f"paper's choice F={dp['F']:g}, T_SR={dp['T_SR']:g} s: n_min_total "
+        f"{dp['n_min_total']:.2f} ({dp['V_contributing']} / {dp['E_contributing']})"
+    )
     checks = summary.get("paper_check")
     if checks:
-        print(f"paper check: {sum(c['passed'] for c in checks)} of {len(checks)} statements hold "
-              f"({out_dir / 'paper_check.json'})")  # fmt: skip
+        print(
+            f"paper check: {sum(c['passed'] for c in checks)} of {len(checks)} statements hold "
+            f"({out_dir / 'paper_check.json'})"
+        )
     return EXIT_OK
 
 
@@ -351,17 +363,25 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             per[name] = mc_summary([r for r in recs if r.dispersion == name], ps.n_min[name], cfg)
         worst_d = min(per, key=lambda d: per[d]["p_success"])
         out = dict(per[worst_d])
-        out.update({"mode": "one-at-a-time", "dispersion": worst_d, "n_sigma_kind": "n_min",
-                    "per_dispersion": per})  # fmt: skip
+        out.update(
+            {
+                "mode": "one-at-a-time",
+                "dispersion": worst_d,
+                "n_sigma_kind": "n_min",
+                "per_dispersion": per,
+            }
+        )
     out.update({"F": args.F, "T_SR": args.T_SR, "seed": args.seed, "store": str(store.path)})
     if args.json:
         print(json.dumps(out, indent=2, default=_json_default))
     else:
-        print(f"F={args.F:g} T_SR={args.T_SR:g} s, {out['mode']}"
-              + (f" (worst: {out['dispersion']})" if not args.joint else "")
-              + f": P(success) = {out['p_success']:.4f} [{out['ci_low']:.4f}, {out['ci_high']:.4f}] "
-              f"from {out['samples']} samples; sigma level {out['n_sigma']:.2f} implies "
-              f"{out['p_sigma']:.4f}")  # fmt: skip
+        print(
+            f"F={args.F:g} T_SR={args.T_SR:g} s, {out['mode']}"
+            + (f" (worst: {out['dispersion']})" if not args.joint else "")
+            + f": P(success) = {out['p_success']:.4f} [{out['ci_low']:.4f}, {out['ci_high']:.4f}] "
+            f"from {out['samples']} samples; sigma level {out['n_sigma']:.2f} implies "
+            f"{out['p_sigma']:.4f}"
+        )
     return EXIT_OK
 
 

@@ -79,8 +79,9 @@ def _first_quadrant(alpha: np.ndarray, p: FlatPlateParams) -> tuple[np.ndarray, 
 def _peak(p: FlatPlateParams) -> tuple[float, float]:
     """(alpha [rad], CN) of the blended normal force's first maximum (the stall)."""
     a = np.radians(np.arange(0.0, 45.0, 0.01))
-    cn, _ = _first_quadrant(a, FlatPlateParams(p.a0_per_rad, p.alpha_stall_deg,
-                                               p.blend_width_deg, p.CD90, p.CD0))  # fmt: skip
+    cn, _ = _first_quadrant(
+        a, FlatPlateParams(p.a0_per_rad, p.alpha_stall_deg, p.blend_width_deg, p.CD90, p.CD0)
+    )
     i = int(np.argmax(cn))
     return float(a[i]), float(cn[i])
 
@@ -123,8 +124,9 @@ def table_text(p: FlatPlateParams = FlatPlateParams(), step_deg: float = 1.0) ->
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Write a substitute flat-plate table as CSV.")
     parser.add_argument("--out", help="file to write (default: stdout)")
-    parser.add_argument("--table", choices=sorted(TABLES), default="flat_plate_360.csv",
-                        help="which shipped table")  # fmt: skip
+    parser.add_argument(
+        "--table", choices=sorted(TABLES), default="flat_plate_360.csv", help="which shipped table"
+    )
     args = parser.parse_args(argv)
     text = table_text(TABLES[args.table])
     if args.out:

@@ -43,8 +43,15 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         def event(kind: str, t_s: float, **extra) -> None:
             put(C.EVENTS, {"data": json.dumps({"t": t_s, "kind": kind, **extra})}, t_s)
 
-        event(STARTED, 0.0, F=cfg.deployment.F, rate_hz=1.0 / dt, real_time_factor=0.0,
-              config=cfg.to_dict(), offline=True)  # fmt: skip
+        event(
+            STARTED,
+            0.0,
+            F=cfg.deployment.F,
+            rate_hz=1.0 / dt,
+            real_time_factor=0.0,
+            config=cfg.to_dict(),
+            offline=True,
+        )
         pending = sorted(result.events, key=lambda e: e.t)
         bs = np.empty((3, 13))
         loads_rows: list[list[float]] = []
@@ -57,8 +64,9 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
                 event(e.kind, e.t, wing=e.wing, detail=e.detail)  # "contact" ends the run
             t_prev = float(t[k - 1]) if k else -1.0
             between = result.aux[(result.t > t_prev) & (result.t <= tk + 1e-12)]  # peak hold
-            s = sample(result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor,
-                       between)  # fmt: skip
+            s = sample(
+                result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor, between
+            )
             put(C.CLOCK, {"clock": M.stamp(tk)}, tk)
             for i, b in enumerate(C.BODY_FRAMES):
                 put(C.ODOM[b], M.odometry(s, i, tk), tk)
@@ -91,11 +99,20 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         # the verdict a monitor would give from these samples (simulate's own, from every
         # integrator step, is kept beside it)
         series = {n: np.array([row[i] for row in loads_rows]) for i, n in enumerate(C.LOAD_NAMES)}
-        mon = evaluate_series(t, series, cfg.limits, ev.lock_time, t_end, failure,
-                              cfg.evaluation.load_factor)  # fmt: skip
+        mon = evaluate_series(
+            t, series, cfg.limits, ev.lock_time, t_end, failure, cfg.evaluation.load_factor
+        )
         verdict = mon.to_dict()
-        verdict.update({"t_end": t_end, "samples": len(t), "release_time": rel,
-                        "F": cfg.deployment.F, "source": "simulate --mcap",
-                        "simulate_margins": ev.margins, "simulate_status": ev.status})  # fmt: skip
+        verdict.update(
+            {
+                "t_end": t_end,
+                "samples": len(t),
+                "release_time": rel,
+                "F": cfg.deployment.F,
+                "source": "simulate --mcap",
+                "simulate_margins": ev.margins,
+                "simulate_status": ev.status,
+            }
+        )
         put(C.VERDICT, {"data": json.dumps(verdict)}, t_end)
         return {name: topic.count for name, topic in w.topics.items()}

@@ -21,8 +21,14 @@ from .evaluation import (
 from .interface.messages import Sample, rotate_to_body
 
 
-def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None = None,
-           load_factor: str = "aero_normal", between: np.ndarray | None = None) -> Sample:  # fmt: skip
+def sample(
+    P: np.ndarray,
+    y: np.ndarray,
+    aux: np.ndarray,
+    bs: np.ndarray | None = None,
+    load_factor: str = "aero_normal",
+    between: np.ndarray | None = None,
+) -> Sample:
     """The message contents of one state; ``load_factor`` is the evaluated definition;
     ``between``: the loads of the integrator's steps since the previous sample (peak hold)."""
     bs = np.empty((3, 13)) if bs is None else bs
@@ -36,14 +42,30 @@ def sample(P: np.ndarray, y: np.ndarray, aux: np.ndarray, bs: np.ndarray | None 
         ang.append((s[10], s[11], s[12]))
     yl, a = y.tolist(), aux.tolist()
     loads = [
-        a[AUX_SERIES[LOAD_FACTOR_SERIES[load_factor]]], a[L.A_M_HINGE_B], a[L.A_M_HINGE_C],
-        float(hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C])), a[L.A_M_BENDING], a[L.A_F_ZAW],
-        a[L.A_LOAD_FACTOR_AERO], a[L.A_LOAD_FACTOR_LIFT], a[L.A_LOAD_FACTOR_ACCEL], a[L.A_HEIGHT],
-        a[L.A_AIRSPEED], a[L.A_ALPHA], a[L.A_BETA],
-    ]  # fmt: skip
+        a[AUX_SERIES[LOAD_FACTOR_SERIES[load_factor]]],
+        a[L.A_M_HINGE_B],
+        a[L.A_M_HINGE_C],
+        float(hinge_moment(a[L.A_M_HINGE_B], a[L.A_M_HINGE_C])),
+        a[L.A_M_BENDING],
+        a[L.A_F_ZAW],
+        a[L.A_LOAD_FACTOR_AERO],
+        a[L.A_LOAD_FACTOR_LIFT],
+        a[L.A_LOAD_FACTOR_ACCEL],
+        a[L.A_HEIGHT],
+        a[L.A_AIRSPEED],
+        a[L.A_ALPHA],
+        a[L.A_BETA],
+    ]
     rows = aux[None, :] if between is None or len(between) == 0 else np.vstack([between, aux])
     ext = interval_extremes(rows, load_factor)
     loads += [ext[f"{k}_{m}"] for k in PEAK_HOLD for m in ("min", "max")]
-    return Sample(pos, ori, lin, ang, [yl[L.Y_THETA_B], yl[L.Y_THETA_C]],
-                  [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]], [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]],
-                  loads)  # fmt: skip
+    return Sample(
+        pos,
+        ori,
+        lin,
+        ang,
+        [yl[L.Y_THETA_B], yl[L.Y_THETA_C]],
+        [yl[L.Y_THETADOT_B], yl[L.Y_THETADOT_C]],
+        [a[L.A_M_HINGE_B], a[L.A_M_HINGE_C]],
+        loads,
+    )

@@ -32,8 +32,11 @@ def pytest_sessionfinish(session, exitstatus):
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     skipped = reporter.stats.get("skipped", []) if reporter else []
     if skipped:
-        reporter.write_line(f"MARSDEPLOY_REQUIRE_ALL=1 and {len(skipped)} test(s) skipped: every "
-                            "independent check must run here", red=True)  # fmt: skip
+        reporter.write_line(
+            f"MARSDEPLOY_REQUIRE_ALL=1 and {len(skipped)} test(s) skipped: every "
+            "independent check must run here",
+            red=True,
+        )
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 

@@ -80,8 +80,16 @@ def test_gust_profiles(cfg, model, fallen, fraction):
     y[L.Y_QUAT] = 1.0
     y[L.Y_VEL] = 65.0
     aux = np.empty(L.N_AUX)
-    rhs(y, np.zeros(2, dtype=np.int64), model_.P, model_.plates, model_.table, np.empty(L.N_STATE),
-        aux, np.empty(WORK_SIZE))  # fmt: skip
+    rhs(
+        y,
+        np.zeros(2, dtype=np.int64),
+        model_.P,
+        model_.plates,
+        model_.table,
+        np.empty(L.N_STATE),
+        aux,
+        np.empty(WORK_SIZE),
+    )
     assert aux[L.A_WIND : L.A_WIND + 3] == pytest.approx([0.0, -30.0 * fraction, 0.0], abs=1e-12)
     assert aux[L.A_BETA] == pytest.approx(m.degrees(m.atan2(30.0 * fraction, 65.0)), abs=1e-9)
 
@@ -101,7 +109,15 @@ def test_gust_along_the_body_axis_turns_with_the_aircraft(cfg):
     y[L.Y_QUAT : L.Y_QUAT + 4] = [m.cos(m.pi / 4), m.sin(m.pi / 4), 0.0, 0.0]  # roll 90 deg
     y[L.Y_VEL] = 65.0
     aux = np.empty(L.N_AUX)
-    rhs(y, np.zeros(2, dtype=np.int64), model_.P, model_.plates, model_.table, np.empty(L.N_STATE),
-        aux, np.empty(WORK_SIZE))  # fmt: skip
+    rhs(
+        y,
+        np.zeros(2, dtype=np.int64),
+        model_.P,
+        model_.plates,
+        model_.table,
+        np.empty(L.N_STATE),
+        aux,
+        np.empty(WORK_SIZE),
+    )
     assert aux[L.A_WIND : L.A_WIND + 3] == pytest.approx([0.0, 0.0, -30.0], abs=1e-9)
     assert aux[L.A_BETA] == pytest.approx(m.degrees(m.asin(30 / m.hypot(65, 30))), abs=1e-9)

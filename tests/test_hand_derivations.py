@@ -63,8 +63,9 @@ def _eval_state(cfg, y, modes):
     m = build_model(cfg)
     f = np.empty(L.N_STATE)
     aux = np.empty(L.N_AUX)
-    code = rhs(y, np.array(modes, dtype=np.int64), m.P, m.plates, m.table, f, aux,
-               np.empty(WORK_SIZE))  # fmt: skip
+    code = rhs(
+        y, np.array(modes, dtype=np.int64), m.P, m.plates, m.table, f, aux, np.empty(WORK_SIZE)
+    )
     assert code == 0
     return aux, f, m
 
@@ -85,8 +86,12 @@ def _state(alpha_deg=0.0, theta_B=0.0, theta_C=0.0, omega=(0.0, 0.0, 0.0), speed
 
 def _held(aux, n):
     """The evaluated series of a run that stays n samples at the state whose loads are aux."""
-    names = {"load_factor_aero": L.A_LOAD_FACTOR_AERO, "M_hinge_B": L.A_M_HINGE_B,
-             "M_hinge_C": L.A_M_HINGE_C, "M_bending": L.A_M_BENDING}  # fmt: skip
+    names = {
+        "load_factor_aero": L.A_LOAD_FACTOR_AERO,
+        "M_hinge_B": L.A_M_HINGE_B,
+        "M_hinge_C": L.A_M_HINGE_C,
+        "M_bending": L.A_M_BENDING,
+    }
     return {k: np.full(n, aux[i]) for k, i in names.items()}
 
 
@@ -128,9 +133,11 @@ def test_load_factor_of_the_rigid_folded_aircraft(still_air, alpha_deg):
     a = math.radians(alpha_deg)
     q = 0.5 * RHO_8KM * V**2
     CL_t, CD_t = TABLE_ROWS[alpha_deg - 5]
-    N = q * (3 * S_PLATE * _normal_force_coefficient(alpha_deg)
-             + S_HT * (CL_t * math.cos(a) + CD_t * math.sin(a))
-             + (S_VT * CF_SPAN + CDA_FUS) * math.sin(a))  # fmt: skip
+    N = q * (
+        3 * S_PLATE * _normal_force_coefficient(alpha_deg)
+        + S_HT * (CL_t * math.cos(a) + CD_t * math.sin(a))
+        + (S_VT * CF_SPAN + CDA_FUS) * math.sin(a)
+    )
     n_hand = N / (M_TOTAL * G_8KM)
     assert n_hand == pytest.approx({10: 1.1307, -10: -1.2432}[alpha_deg], abs=1e-4)
     assert aux[L.A_LOAD_FACTOR_ACCEL] == pytest.approx(n_hand, rel=1e-9)
@@ -138,13 +145,17 @@ def test_load_factor_of_the_rigid_folded_aircraft(still_air, alpha_deg):
     assert math.copysign(1.0, aux[L.A_LOAD_FACTOR_AERO]) == math.copysign(1.0, alpha_deg)
     # lift, normal to the airflow: every plate's L; the fin's spanwise friction (along -Z) and its
     # chordwise drag q_x S_vt CD(0), q_x = q cos^2 a, tilt with the wind; the fuselage's drag does not
-    lift = q * (3 * S_PLATE * TABLE_ROWS[alpha_deg][0] + S_HT * CL_t
-                + S_VT * CF_SPAN * math.sin(a) * math.cos(a)
-                - S_VT * TABLE_ROWS[0][1] * math.cos(a) ** 2 * math.sin(a))  # fmt: skip
+    lift = q * (
+        3 * S_PLATE * TABLE_ROWS[alpha_deg][0]
+        + S_HT * CL_t
+        + S_VT * CF_SPAN * math.sin(a) * math.cos(a)
+        - S_VT * TABLE_ROWS[0][1] * math.cos(a) ** 2 * math.sin(a)
+    )
     assert aux[L.A_LOAD_FACTOR_LIFT] == pytest.approx(lift / (M_TOTAL * G_8KM), rel=1e-9)
     # F_ZAw of Eq. (15): the centre wing's upward normal force, q S CN(a) = +5.8457 N at +10 deg
-    assert aux[L.A_F_ZAW] == pytest.approx(q * S_PLATE * _normal_force_coefficient(alpha_deg),
-                                           rel=1e-9)  # fmt: skip
+    assert aux[L.A_F_ZAW] == pytest.approx(
+        q * S_PLATE * _normal_force_coefficient(alpha_deg), rel=1e-9
+    )
     assert aux[L.A_F_ZAW] == pytest.approx(5.8457 * alpha_deg / 10, abs=1e-4)
     assert aux[L.A_ALPHA] == pytest.approx(alpha_deg, abs=1e-9)
     assert aux[L.A_AIRSPEED] == pytest.approx(V)
@@ -179,8 +190,9 @@ def test_hinge_moments_of_wings_held_on_the_stop(cfg):
     assert aux[L.A_M_BENDING] == pytest.approx(2.5571, abs=1e-4)
     assert aux[L.A_F_ZAW] == 0.0
     # the margins of a run that held this state throughout (Eq. 13)
-    ev = evaluate_series(np.array([0.0, 1.0, 2.0]), _held(aux, 3), c.limits,
-                         {"right": 0.5, "left": 0.2}, 2.0)  # fmt: skip
+    ev = evaluate_series(
+        np.array([0.0, 1.0, 2.0]), _held(aux, 3), c.limits, {"right": 0.5, "left": 0.2}, 2.0
+    )
     assert ev.margins["hinge_moment"] == pytest.approx(18.0 - 4.7571, abs=1e-4)
     assert ev.margins["wing_bending"] == pytest.approx(min(2.5571 + 16.0, 26.0 - 2.5571), abs=1e-4)
     assert ev.status == "success"
@@ -191,13 +203,15 @@ def test_mirror_case_swaps_the_signs(cfg):
     M_C = 1.8429 - 22 x 0.3 = -4.7571; Eq. (15) gives sgn(M_B) min = +2.5571 again. Now the left
     hinge carries the evaluated moment, max(M_B, -M_C) = 4.7571 N m: margin 13.2429 N m."""
     c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False, **LINEAR_STOP})
-    aux, _, _ = _eval_state(c, _state(0.0, math.pi + 0.2, math.pi + 0.3),
-                            [L.MODE_LOCKED, L.MODE_LOCKED])  # fmt: skip
+    aux, _, _ = _eval_state(
+        c, _state(0.0, math.pi + 0.2, math.pi + 0.3), [L.MODE_LOCKED, L.MODE_LOCKED]
+    )
     assert aux[L.A_M_HINGE_B] == pytest.approx(2.5571, abs=1e-4)
     assert aux[L.A_M_HINGE_C] == pytest.approx(-4.7571, abs=1e-4)
     assert aux[L.A_M_BENDING] == pytest.approx(2.5571, abs=1e-4)
-    ev = evaluate_series(np.array([0.0, 1.0]), _held(aux, 2), c.limits,
-                         {"right": 0.5, "left": 0.2}, 1.0)  # fmt: skip
+    ev = evaluate_series(
+        np.array([0.0, 1.0]), _held(aux, 2), c.limits, {"right": 0.5, "left": 0.2}, 1.0
+    )
     assert ev.margins["hinge_moment"] == pytest.approx(18.0 - 4.7571, abs=1e-4)
     assert ev.extrema["hinge_moment"]["max"] == pytest.approx(4.7571, abs=1e-4)
 
@@ -214,10 +228,17 @@ def test_latch_and_absorber_torques(cfg):
     (+X_A for the left wing): the hinge pushes it back towards folding, the sense Sec. 5.2 makes
     negative on the left (as when it resists lift into the latch), so M_C = -0.6571 N m.
     """
-    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False,
-                       "hinges.lock.model": "latch", "hinges.latch.stiffness_Nm_per_rad": 2000.0,
-                       "hinges.absorber.stroke_deg": 80.0, "hinges.absorber.c_max_Nms_per_rad": 1.0,
-                       "hinges.absorber.exponent": 2.0})  # fmt: skip
+    c = cfg.replace(
+        **{
+            "aero.enabled": False,
+            "gravity.enabled": False,
+            "hinges.lock.model": "latch",
+            "hinges.latch.stiffness_Nm_per_rad": 2000.0,
+            "hinges.absorber.stroke_deg": 80.0,
+            "hinges.absorber.c_max_Nms_per_rad": 1.0,
+            "hinges.absorber.exponent": 2.0,
+        }
+    )
     y = _state(0.0, math.pi + math.radians(0.1), math.pi - math.radians(40.0))
     y[L.Y_THETADOT_C] = 10.0
     aux, _, model = _eval_state(c, y, [L.MODE_LOCKED, L.MODE_FREE])
@@ -239,8 +260,9 @@ def test_bending_of_the_deployed_wing_in_a_pull_up(still_air):
     signs: M_b/2 = F_ZAw b_A / 8 + sgn(M_B) min(|M_B|, |M_C|) = 0.58457 - 1.8429 = -1.2583 N m.
     The standard load factor is the folded aircraft's (all three wing plates at 10 deg): 1.1307.
     """
-    aux, _, _ = _eval_state(still_air, _state(10.0, math.pi, math.pi),
-                            [L.MODE_LOCKED, L.MODE_LOCKED])  # fmt: skip
+    aux, _, _ = _eval_state(
+        still_air, _state(10.0, math.pi, math.pi), [L.MODE_LOCKED, L.MODE_LOCKED]
+    )
     T_deploy = 0.7 * T_AERO
     F_ZAw = Q_DESIGN * S_PLATE * _normal_force_coefficient(10)
     assert aux[L.A_M_HINGE_B] == pytest.approx(-T_deploy, rel=1e-9)
@@ -263,8 +285,13 @@ def test_pure_roll_rate_is_damped_and_lifts_the_downgoing_wing(still_air):
     The centre plate (y = 0) sees no change: F_ZAw = 0 at zero angle of attack. The normal forces
     cancel: the standard load factor is zero. A roll rate raises no load factor of its own.
     """
-    c = still_air.replace(**{"tail.horizontal.area_m2": 0.0, "tail.vertical.area_m2": 0.0,
-                             "aero.fuselage_drag_area_m2": 0.0})  # fmt: skip
+    c = still_air.replace(
+        **{
+            "tail.horizontal.area_m2": 0.0,
+            "tail.vertical.area_m2": 0.0,
+            "aero.fuselage_drag_area_m2": 0.0,
+        }
+    )
     p = V * math.tan(math.radians(5.0)) / 0.8
     y = _state(0.0, math.pi, math.pi, omega=(p, 0.0, 0.0))
     aux, _, _ = _eval_state(c, y, [L.MODE_LOCKED, L.MODE_LOCKED])
@@ -297,8 +324,7 @@ def test_gust_meets_the_aircraft_from_the_right(cfg):
     (65, 30, 0): 71.589 m/s, sideslip asin(30 / 71.589) = +24.78 deg (air from the right).
     """
     y = _state(0.0)
-    aux, _, _ = _eval_state(cfg.replace(**{"gust.model": "steady"}), y,
-                            [L.MODE_HELD, L.MODE_HELD])  # fmt: skip
+    aux, _, _ = _eval_state(cfg.replace(**{"gust.model": "steady"}), y, [L.MODE_HELD, L.MODE_HELD])
     assert aux[L.A_AIRSPEED] == pytest.approx(math.hypot(65.0, 30.0))
     assert aux[L.A_BETA] == pytest.approx(math.degrees(math.asin(30.0 / math.hypot(65.0, 30.0))))
     assert aux[L.A_BETA] == pytest.approx(24.78, abs=0.01)
@@ -375,8 +401,13 @@ def test_trim_is_an_equilibrium_glide(cfg):
     # fin: zero incidence, drag q S CD(0) along -x at its local wind component V cos a, and
     # spanwise friction q S_vt cf sin a along -Z (the fin's span axis is -Z); centre at 0.15 m up
     CD0 = coeffs(0.0)[1]
-    F_fin = np.array([-0.5 * rho * (tr.airspeed * math.cos(a)) ** 2 * S_VT * CD0, 0.0,
-                      -q * S_VT * CF_SPAN * math.sin(a)])  # fmt: skip
+    F_fin = np.array(
+        [
+            -0.5 * rho * (tr.airspeed * math.cos(a)) ** 2 * S_VT * CD0,
+            0.0,
+            -q * S_VT * CF_SPAN * math.sin(a),
+        ]
+    )
     F_fus = -q * CDA_FUS * vhat
     moment += (-0.15) * F_fin[0] - (-(1.10 - 0.2)) * F_fin[2]
     for F in (F_fin, F_fus):

@@ -35,10 +35,20 @@ def messages() -> dict[str, dict]:
         "diagnostic_msgs/msg/DiagnosticArray": {
             "header": M.header(T),
             "status": [
-                {"level": b"\x02", "name": "monitor: hinge_moment", "message": "violated",
-                 "hardware_id": "", "values": [{"key": "margin", "value": "-1.5"}]},
-                {"level": b"\x00", "name": "monitor: load_factor", "message": "ok",
-                 "hardware_id": "", "values": []},
+                {
+                    "level": b"\x02",
+                    "name": "monitor: hinge_moment",
+                    "message": "violated",
+                    "hardware_id": "",
+                    "values": [{"key": "margin", "value": "-1.5"}],
+                },
+                {
+                    "level": b"\x00",
+                    "name": "monitor: load_factor",
+                    "message": "ok",
+                    "hardware_id": "",
+                    "values": [],
+                },
             ],
         },
     }
@@ -73,8 +83,9 @@ def test_mcap_reader_decodes_what_we_encode(type_name):
 
     from sim_core.interface.ros2msg import full_definition
 
-    schema = Schema(id=1, name=type_name, encoding="ros2msg",
-                    data=full_definition(type_name).encode())  # fmt: skip
+    schema = Schema(
+        id=1, name=type_name, encoding="ros2msg", data=full_definition(type_name).encode()
+    )
     decode = DecoderFactory().decoder_for("cdr", schema)
     msg = messages()[type_name]
     _same(decode(encoder(type_name)(msg)), msg)

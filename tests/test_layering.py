@@ -20,9 +20,20 @@ PACKAGES = {  # import name -> source folder
     "marsdeploy_tools": ROOT / "tools" / "marsdeploy_tools",
     "marsdeploy_ros": ROOT / "ros2_ws" / "src" / "marsdeploy_ros" / "marsdeploy_ros",
 }
-ROS = ("rclpy", "rosidl", "rosgraph_msgs", "std_msgs", "sensor_msgs", "nav_msgs",
-       "geometry_msgs", "diagnostic_msgs", "visualization_msgs", "builtin_interfaces",
-       "rcl_interfaces", "ament_index_python")  # fmt: skip
+ROS = (
+    "rclpy",
+    "rosidl",
+    "rosgraph_msgs",
+    "std_msgs",
+    "sensor_msgs",
+    "nav_msgs",
+    "geometry_msgs",
+    "diagnostic_msgs",
+    "visualization_msgs",
+    "builtin_interfaces",
+    "rcl_interfaces",
+    "ament_index_python",
+)
 
 
 def _modules() -> dict[str, Path]:
@@ -70,20 +81,28 @@ def _under(mod: str, top: str) -> bool:
 
 @pytest.mark.parametrize("name", sorted(n for n in MODULES if _under(n, "sim_core")))
 def test_sim_core_imports_nothing_above_it(name):
-    bad = [m for m in GRAPH[name] if any(_under(m, top) for top in
-           ("marsdeploy_ros", "marsdeploy_tools", *ROS))]  # fmt: skip
+    bad = [
+        m
+        for m in GRAPH[name]
+        if any(_under(m, top) for top in ("marsdeploy_ros", "marsdeploy_tools", *ROS))
+    ]
     assert not bad, f"{name} imports {bad}"
 
 
 def test_the_vocabulary_stands_alone():
     for name in (n for n in MODULES if _under(n, "sim_core.interface")):
-        bad = [m for m in GRAPH[name] if _under(m, "sim_core") and not _under(m, "sim_core.interface")]
+        bad = [
+            m for m in GRAPH[name] if _under(m, "sim_core") and not _under(m, "sim_core.interface")
+        ]
         assert not bad, f"{name} imports {bad}"
 
 
 def test_tools_and_ros_nodes_do_not_import_each_other():
     for name, imported in GRAPH.items():
-        for a, b in (("marsdeploy_tools", "marsdeploy_ros"), ("marsdeploy_ros", "marsdeploy_tools")):
+        for a, b in (
+            ("marsdeploy_tools", "marsdeploy_ros"),
+            ("marsdeploy_ros", "marsdeploy_tools"),
+        ):
             if _under(name, a):
                 bad = [m for m in imported if _under(m, b)]
                 assert not bad, f"{name} imports {bad}"
@@ -92,8 +111,12 @@ def test_tools_and_ros_nodes_do_not_import_each_other():
 def test_no_private_modules_of_other_packages():
     for name, imported in GRAPH.items():
         own = name.split(".")[0]
-        bad = [m for m in imported if not _under(m, own) and any(
-               p.startswith("_") and not p.startswith("__") for p in m.split(".")[1:])]  # fmt: skip
+        bad = [
+            m
+            for m in imported
+            if not _under(m, own)
+            and any(p.startswith("_") and not p.startswith("__") for p in m.split(".")[1:])
+        ]
         assert not bad, f"{name} imports private {bad}"
 
 

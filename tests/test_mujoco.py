@@ -87,12 +87,22 @@ def _hinge_torques(model, latched):
 
 def test_vacuum_deployment_through_absorber_and_latch_matches_mujoco(cfg):
     """Both strokes, both arrivals through the absorber and the latched ringing, 0.8 s."""
-    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False,
-                       "simulation.contact_enabled": False, "deployment.T_SR": 0.0,
-                       "hinges.lock.model": "latch", "hinges.absorber.c_max_Nms_per_rad": 1.0,
-                       "hinges.absorber.stroke_deg": 80.0, "hinges.absorber.exponent": 2.0,
-                       "hinges.latch.stiffness_Nm_per_rad": 2000.0, "integrator.rtol": 1e-10,
-                       "integrator.atol": 1e-10, "integrator.h_max_s": 1e-3})  # fmt: skip
+    c = cfg.replace(
+        **{
+            "aero.enabled": False,
+            "gravity.enabled": False,
+            "simulation.contact_enabled": False,
+            "deployment.T_SR": 0.0,
+            "hinges.lock.model": "latch",
+            "hinges.absorber.c_max_Nms_per_rad": 1.0,
+            "hinges.absorber.stroke_deg": 80.0,
+            "hinges.absorber.exponent": 2.0,
+            "hinges.latch.stiffness_Nm_per_rad": 2000.0,
+            "integrator.rtol": 1e-10,
+            "integrator.atol": 1e-10,
+            "integrator.h_max_s": 1e-3,
+        }
+    )
     r = simulate(c)
     model = build_model(c)
     mj = mujoco.MjModel.from_xml_string(mjcf(model).replace('timestep="1e-4"', 'timestep="2e-5"'))
@@ -125,10 +135,17 @@ def _start(data, y0):
 
 def test_vacuum_stroke_matches_mujoco(cfg):
     """The spring alone (no absorber), until the first wing reaches 180 deg."""
-    c = cfg.replace(**{"aero.enabled": False, "gravity.enabled": False,
-                       "simulation.contact_enabled": False, "deployment.T_SR": 0.0,
-                       "hinges.absorber.law": "none",
-                       "integrator.rtol": 1e-10, "integrator.atol": 1e-10})  # fmt: skip
+    c = cfg.replace(
+        **{
+            "aero.enabled": False,
+            "gravity.enabled": False,
+            "simulation.contact_enabled": False,
+            "deployment.T_SR": 0.0,
+            "hinges.absorber.law": "none",
+            "integrator.rtol": 1e-10,
+            "integrator.atol": 1e-10,
+        }
+    )
     r = simulate(c)
     t_lock = min(v for v in r.evaluation.lock_time.values() if v is not None)
     model = build_model(c)

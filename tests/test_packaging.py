@@ -27,8 +27,11 @@ print("ok", here.parent)
 
 def test_wheel_installs_with_its_data(tmp_path):
     wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w",
-                    str(wheels)], check=True, cwd=tmp_path)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(wheels)],
+        check=True,
+        cwd=tmp_path,
+    )
     (wheel,) = wheels.glob("marsdeploy-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for data in ("defaults.yaml", "flat_plate_360.csv", "flat_plate_360_gentle.csv"):
@@ -42,7 +45,12 @@ def test_wheel_installs_with_its_data(tmp_path):
     # the dependencies (numpy, scipy, numba, yaml) from this interpreter's site-packages on
     # PYTHONPATH: a path entry runs no .pth file, so the checkout's editable install stays out
     deps = sysconfig.get_paths()["purelib"]
-    out = subprocess.run([py, "-c", _CHECK], cwd=tmp_path, env={"PYTHONPATH": deps, "HOME":
-                         str(Path.home())}, capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [py, "-c", _CHECK],
+        cwd=tmp_path,
+        env={"PYTHONPATH": deps, "HOME": str(Path.home())},
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("ok")

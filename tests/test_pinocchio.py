@@ -20,15 +20,17 @@ pin = require("pinocchio")
 def pinocchio_model(model):
     pm = pin.Model()
     ff = pm.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "A")
-    pm.appendBodyToJoint(ff, pin.Inertia(model.masses[0], np.zeros(3), model.inertia(0)),
-                         pin.SE3.Identity())  # fmt: skip
+    pm.appendBodyToJoint(
+        ff, pin.Inertia(model.masses[0], np.zeros(3), model.inertia(0)), pin.SE3.Identity()
+    )
     for j in range(2):
         point_A, axis = model.hinge(j)
         o = L.P_HINGE + L.HINGE_STRIDE * j
         point_W = model.P[o + L.H_POINT_W : o + L.H_POINT_W + 3]
         # joint frame at the hinge point, wing axes; q = theta - pi (0 when deployed)
-        jid = pm.addJoint(ff, pin.JointModelRevoluteUnaligned(axis),
-                          pin.SE3(np.eye(3), point_A), "BC"[j])  # fmt: skip
+        jid = pm.addJoint(
+            ff, pin.JointModelRevoluteUnaligned(axis), pin.SE3(np.eye(3), point_A), "BC"[j]
+        )
         inertia = pin.Inertia(model.masses[1 + j], -point_W, model.inertia(1 + j))
         pm.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
     return pm

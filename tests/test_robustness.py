@@ -100,8 +100,9 @@ def test_failed_runs_are_not_dropped():
 
 
 def test_danger_nominal_gives_negative_sigma():
-    p = analyse_point(ok(-1.0, 4, 10, "danger"), {"a": (ok(-1.5, 4, 10), None)}, {"a": 1.0},
-                      {"a": 1.0})  # fmt: skip
+    p = analyse_point(
+        ok(-1.0, 4, 10, "danger"), {"a": (ok(-1.5, 4, 10), None)}, {"a": 1.0}, {"a": 1.0}
+    )
     assert p.n_min["a"] == pytest.approx(-2.0)
     assert p.overall_status == "danger"
     assert p.danger_point
@@ -114,8 +115,12 @@ def test_danger_point_contributions_follow_the_largest_spread():
     minimum would pick height, the dispersion with the least effect. The danger rule picks the
     one that moves the violated margin most: gust, hinge moment, n_min_total = -2 / 4 = -0.5."""
     nominal = ok(1.0, -2.0, 5.0, "danger")
-    plus = {"drop_speed": ok(1.0, -1.5, 5.0, "danger"), "gust": ok(1.0, 2.0, 5.0),
-            "pitch": ok(1.0, -1.0, 5.0, "danger"), "height": ok(1.0, -1.9, 5.0, "danger")}  # fmt: skip
+    plus = {
+        "drop_speed": ok(1.0, -1.5, 5.0, "danger"),
+        "gust": ok(1.0, 2.0, 5.0),
+        "pitch": ok(1.0, -1.0, 5.0, "danger"),
+        "height": ok(1.0, -1.9, 5.0, "danger"),
+    }
     ones = dict.fromkeys(plus, 1.0)
     p = analyse_point(nominal, {d: (o, None) for d, o in plus.items()}, ones, ones)
     assert p.n["height"]["hinge_moment"] == pytest.approx(-20.0)  # Eq. (2), unchanged
@@ -125,8 +130,12 @@ def test_danger_point_contributions_follow_the_largest_spread():
     assert p.n_min_total == pytest.approx(-0.5)
     assert normal_cdf(p.n_min_total) == pytest.approx(0.3085, abs=1e-4)  # the best chance
     # a safe point keeps Eq. (10): the smallest sigma level
-    safe = analyse_point(ok(1.0, 2.0, 5.0), {d: (ok(1.0, 2.0 - 0.5 * k, 5.0), None) for k, d in
-                                             enumerate(plus, start=1)}, ones, ones)  # fmt: skip
+    safe = analyse_point(
+        ok(1.0, 2.0, 5.0),
+        {d: (ok(1.0, 2.0 - 0.5 * k, 5.0), None) for k, d in enumerate(plus, start=1)},
+        ones,
+        ones,
+    )
     assert not safe.danger_point and safe.V_contributing == "height"
     assert safe.n_min_total == pytest.approx(2.0 / 2.0)
 
@@ -161,8 +170,12 @@ def test_first_order_moments_match_openturns():
         xm[i] -= h
         perturbed[n] = ok(e(xp), 5.0, 5.0)
         minus[n] = ok(e(xm), 5.0, 5.0)
-    p = analyse_point(ok(base, 5.0, 5.0), {n: (perturbed[n], minus[n]) for n in names},
-                      dict(zip(names, sd, strict=True)), dict.fromkeys(names, h))  # fmt: skip
+    p = analyse_point(
+        ok(base, 5.0, 5.0),
+        {n: (perturbed[n], minus[n]) for n in names},
+        dict(zip(names, sd, strict=True)),
+        dict.fromkeys(names, h),
+    )
     dist = ot.Normal(ot.Point(mu), ot.Point(sd), ot.CorrelationMatrix(4))
     tay = ot.TaylorExpansionMoments(ot.CompositeRandomVector(f, ot.RandomVector(dist)))
     mean_ot = tay.getMeanFirstOrder()[0]
@@ -170,11 +183,13 @@ def test_first_order_moments_match_openturns():
     assert base == pytest.approx(mean_ot)  # Eq. (4)
     assert p.n_combined == pytest.approx(mean_ot / sd_ot, rel=1e-6)
     for i, n in enumerate(names):  # each dispersion alone (Eq. 5)
-        d1 = ot.Normal(ot.Point(mu), ot.Point(np.where(np.arange(4) == i, sd, 1e-12)),
-                       ot.CorrelationMatrix(4))  # fmt: skip
+        d1 = ot.Normal(
+            ot.Point(mu), ot.Point(np.where(np.arange(4) == i, sd, 1e-12)), ot.CorrelationMatrix(4)
+        )
         t1 = ot.TaylorExpansionMoments(ot.CompositeRandomVector(f, ot.RandomVector(d1)))
-        assert p.n[n]["load_factor"] == pytest.approx(mean_ot / math.sqrt(t1.getCovariance()[0, 0]),
-                                                      rel=1e-5)  # fmt: skip
+        assert p.n[n]["load_factor"] == pytest.approx(
+            mean_ot / math.sqrt(t1.getCovariance()[0, 0]), rel=1e-5
+        )
 
 
 # ---- grids, store, resume -----------------------------------------------------------------------
@@ -183,8 +198,10 @@ SMALL = ["--F", "0.7,0.9", "--t-sr", "0.9,1.0"]
 
 def _rows(d):
     db = sqlite3.connect(os.path.join(d, "results.sqlite"))
-    rows = db.execute("SELECT run_key, status, m_load_factor, m_hinge_moment, m_wing_bending, "
-                      "lock_right, lock_left FROM runs ORDER BY run_key").fetchall()  # fmt: skip
+    rows = db.execute(
+        "SELECT run_key, status, m_load_factor, m_hinge_moment, m_wing_bending, "
+        "lock_right, lock_left FROM runs ORDER BY run_key"
+    ).fetchall()
     db.close()
     return rows
 
@@ -201,11 +218,30 @@ def test_grid_report_files(small_grid, capsys):
     rows = list(csv.DictReader(open(d / "design_points.csv")))
     assert len(rows) == 4  # (0.7, 1.0) is a node here: no added row
     assert all(r["on_grid"] == "True" for r in rows)
-    for col in ("F", "T_SR", "status", "n_min_total", "V_contributing", "E_contributing",
-                "n_combined", "n_min_drop_speed", "n_min_gust", "n_min_pitch", "n_min_height"):  # fmt: skip
+    for col in (
+        "F",
+        "T_SR",
+        "status",
+        "n_min_total",
+        "V_contributing",
+        "E_contributing",
+        "n_combined",
+        "n_min_drop_speed",
+        "n_min_gust",
+        "n_min_pitch",
+        "n_min_height",
+    ):
         assert col in rows[0]
-    for png in ("sigma_drop_speed", "sigma_gust", "sigma_pitch", "sigma_height", "n_min_total",
-                "V_contributing", "E_contributing", "n_combined"):  # fmt: skip
+    for png in (
+        "sigma_drop_speed",
+        "sigma_gust",
+        "sigma_pitch",
+        "sigma_height",
+        "n_min_total",
+        "V_contributing",
+        "E_contributing",
+        "n_combined",
+    ):
         assert (d / f"{png}.png").stat().st_size > 10_000
     text = (d / "report.md").read_text()
     assert "## Recommended design point" in text and "F = 0.7, T_SR = 1.0 s" in text
@@ -218,11 +254,16 @@ def test_grid_report_files(small_grid, capsys):
 def test_design_point_row_off_the_grid(tmp_path):
     """A grid whose nodes miss (0.7, 1.0) still has the paper's design point as a row, marked
     off the grid, in (F, T_SR) order; a grid node at it is not repeated."""
-    assert main(["grid", "--F", "0.6,0.8", "--t-sr", "1.0", "--workers", "1", "--out",
-                 str(tmp_path)]) == 0  # fmt: skip
+    assert (
+        main(["grid", "--F", "0.6,0.8", "--t-sr", "1.0", "--workers", "1", "--out", str(tmp_path)])
+        == 0
+    )
     rows = list(csv.DictReader(open(tmp_path / "design_points.csv")))
     assert [(float(r["F"]), float(r["T_SR"]), r["on_grid"]) for r in rows] == [
-        (0.6, 1.0, "True"), (0.7, 1.0, "False"), (0.8, 1.0, "True")]  # fmt: skip
+        (0.6, 1.0, "True"),
+        (0.7, 1.0, "False"),
+        (0.8, 1.0, "True"),
+    ]
     assert rows[1]["n_min_total"] not in ("", "nan")
 
 
@@ -243,14 +284,16 @@ def test_rescore_changes_the_evaluation_not_the_runs(small_grid, capsys):
     }
     assert len(rows) == 4 and (d / "report.md").exists() and (d / "paper_check.json").exists()
     # the nominal run at (0.7, 1.0), simulated with the new evaluation, has the rescored margins
-    cfg = load_config(overrides={"evaluation.load_factor": "accelerometer",
-                                 "limits.load_factor_max": 4.0})  # fmt: skip
+    cfg = load_config(
+        overrides={"evaluation.load_factor": "accelerometer", "limits.load_factor_max": 4.0}
+    )
     ev = simulate(cfg, 0.7, 1.0).evaluation
     from sim_core.robustness.analysis import outcome
     from sim_core.robustness.store import Store
 
-    store = Store.open_existing(small_grid, {"evaluation.load_factor": "accelerometer",
-                                             "limits.load_factor_max": 4.0})  # fmt: skip
+    store = Store.open_existing(
+        small_grid, {"evaluation.load_factor": "accelerometer", "limits.load_factor_max": 4.0}
+    )
     rec = next(r for r in store.records("sens") if r.run_key == "sens|F=0.7|T_SR=1|nominal|0")
     o = outcome(rec, store.cfg)
     for k, v in ev.margins.items():
@@ -284,9 +327,25 @@ def test_changed_config_is_not_mixed(small_grid, capsys):
 
 
 def _grid_cmd(out, workers=1):
-    return [sys.executable, "-m", "sim_core.cli", "grid", "--F", "0.6,0.7,0.8", "--t-sr",
-            "0.5:1.4:10", "--workers", str(workers), "--out", str(out), "--no-report",
-            "--set", "integrator.rtol=1e-8", "--set", "integrator.atol=1e-8"]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "sim_core.cli",
+        "grid",
+        "--F",
+        "0.6,0.7,0.8",
+        "--t-sr",
+        "0.5:1.4:10",
+        "--workers",
+        str(workers),
+        "--out",
+        str(out),
+        "--no-report",
+        "--set",
+        "integrator.rtol=1e-8",
+        "--set",
+        "integrator.atol=1e-8",
+    ]
 
 
 def _wait_for_rows(db_path, n_min, proc, timeout=120):
@@ -323,8 +382,9 @@ def test_resume_after_kill_loses_and_recomputes_nothing(tmp_path):
 
 def test_ctrl_c_keeps_finished_runs(tmp_path):
     d = tmp_path / "int"
-    proc = subprocess.Popen(_grid_cmd(d, workers=2), stderr=subprocess.PIPE,
-                            stdout=subprocess.DEVNULL, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        _grid_cmd(d, workers=2), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True
+    )
     _wait_for_rows(d / "results.sqlite", 5, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -335,14 +395,31 @@ def test_ctrl_c_keeps_finished_runs(tmp_path):
 
 def test_dask_gives_the_same_store_as_local(tmp_path, small_grid):
     distributed = require("dask.distributed")
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                       protocol="tcp://", host="127.0.0.1",
-                                       dashboard_address=None)  # fmt: skip
+    cluster = distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
     try:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         d = tmp_path / "dask"
-        assert main(["grid", *SMALL, "--scheduler", cluster.scheduler_address, "--out", str(d),
-                     "--no-report"]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "grid",
+                    *SMALL,
+                    "--scheduler",
+                    cluster.scheduler_address,
+                    "--out",
+                    str(d),
+                    "--no-report",
+                ]
+            )
+            == 0
+        )
     finally:
         cluster.close()
     assert _rows(d) == _rows(small_grid)
@@ -390,8 +467,24 @@ def test_store_schema(small_grid, cfg):
 def test_montecarlo_reproducible_with_seed(tmp_path, capsys, cfg):
     outs = []
     for k in range(2):
-        assert main(["montecarlo", "--samples", "12", "--joint", "--seed", "5", "--json",
-                     "--workers", "1", "--out", str(tmp_path / f"mc{k}")]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "montecarlo",
+                    "--samples",
+                    "12",
+                    "--joint",
+                    "--seed",
+                    "5",
+                    "--json",
+                    "--workers",
+                    "1",
+                    "--out",
+                    str(tmp_path / f"mc{k}"),
+                ]
+            )
+            == 0
+        )
         outs.append(json.loads(capsys.readouterr().out))
     for key in ("samples", "p_success", "ci_low", "ci_high", "p_sigma"):
         assert key in outs[0]
@@ -415,8 +508,10 @@ def test_montecarlo_reproducible_with_seed(tmp_path, capsys, cfg):
 
 
 def test_montecarlo_one_at_a_time(tmp_path, capsys):
-    assert main(["montecarlo", "--samples", "6", "--json", "--workers", "1", "--out",
-                 str(tmp_path)]) == 0  # fmt: skip
+    assert (
+        main(["montecarlo", "--samples", "6", "--json", "--workers", "1", "--out", str(tmp_path)])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["mode"] == "one-at-a-time"
     assert set(out["per_dispersion"]) == {"drop_speed", "gust", "pitch", "height"}
@@ -463,23 +558,30 @@ def _hand_grid():
             if f <= 0.375:  # the low-torque designs fail under pitch: F_min = 0.45
                 p.status["pitch"] = FAILURE
             p.overall_status = FAILURE if f <= 0.375 else SUCCESS
-            p.n = {"drop_speed": {"load_factor": 8.0, "hinge_moment": 9.0, "wing_bending": 12.0},
-                   "gust": {"load_factor": 7.0, "hinge_moment": 4.0 if in6 else 3.0,
-                            "wing_bending": 12.0},
-                   "pitch": {"load_factor": 2.0, "hinge_moment": 9.0, "wing_bending": 12.0},
-                   "height": {"load_factor": 20.0, "hinge_moment": 20.0, "wing_bending": 20.0}}  # fmt: skip
+            p.n = {
+                "drop_speed": {"load_factor": 8.0, "hinge_moment": 9.0, "wing_bending": 12.0},
+                "gust": {
+                    "load_factor": 7.0,
+                    "hinge_moment": 4.0 if in6 else 3.0,
+                    "wing_bending": 12.0,
+                },
+                "pitch": {"load_factor": 2.0, "hinge_moment": 9.0, "wing_bending": 12.0},
+                "height": {"load_factor": 20.0, "hinge_moment": 20.0, "wing_bending": 20.0},
+            }
             p.n_min = {d: min(v.values()) for d, v in p.n.items()}
             p.E_star = {d: min(v, key=v.__getitem__) for d, v in p.n.items()}
             p.n_min_total = 10.0 - 5.0 * f + (3.0 if in11 else 0.0)
             k = int(round(t * 10))
             if in11:
-                p.V_contributing, p.E_contributing = (("pitch", "load_factor") if k % 2 else
-                                                      ("gust", "hinge_moment"))  # fmt: skip
+                p.V_contributing, p.E_contributing = (
+                    ("pitch", "load_factor") if k % 2 else ("gust", "hinge_moment")
+                )
             elif k % 7 == 0:
                 p.V_contributing, p.E_contributing = "drop_speed", "wing_bending"
             else:
-                p.V_contributing, p.E_contributing = (("gust", "hinge_moment") if k % 3 else
-                                                      ("pitch", "load_factor"))  # fmt: skip
+                p.V_contributing, p.E_contributing = (
+                    ("gust", "hinge_moment") if k % 3 else ("pitch", "load_factor")
+                )
             pts[(float(f), float(t))] = p
     design = PointSigma()
     design.status = dict.fromkeys(("drop_speed", "gust", "pitch", "height"), SUCCESS)

@@ -60,9 +60,21 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     if not Path(colcon).exists():
         pytest.skip("colcon not installed")
     out = subprocess.run(
-        [colcon, "build", "--base-paths", str(ROOT / "ros2_ws" / "src"), "--build-base",
-         str(tmp_path / "build"), "--install-base", str(tmp_path / "install")],
-        cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+        [
+            colcon,
+            "build",
+            "--base-paths",
+            str(ROOT / "ros2_ws" / "src"),
+            "--build-base",
+            str(tmp_path / "build"),
+            "--install-base",
+            str(tmp_path / "install"),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     lib = tmp_path / "install" / "marsdeploy_ros" / "lib" / "marsdeploy_ros"
     for exe in NODES:
@@ -105,8 +117,19 @@ def test_one_configuration_reaches_every_node(how, tmp_path, capsys):
         f = tmp_path / "late.yaml"
         f.write_text("deployment:\n  T_SR: 0.5\n")
         args = ["--config", str(f)]
-    code = main(["graph", *args, "--json", "--domain-id", str(domain()), "--timeout", "240",
-                 "--logs", str(tmp_path / "logs")])  # fmt: skip
+    code = main(
+        [
+            "graph",
+            *args,
+            "--json",
+            "--domain-id",
+            str(domain()),
+            "--timeout",
+            "240",
+            "--logs",
+            str(tmp_path / "logs"),
+        ]
+    )
     out = capsys.readouterr()
     assert code == 0, out.err
     v = json.loads(out.out)
@@ -131,8 +154,13 @@ def test_a_node_on_another_configuration_fails_the_run(tmp_path):
     from marsdeploy_ros.graph import GraphError
 
     with pytest.raises(GraphError, match="release_sequencer") as exc:
-        run_graph(rtf=0.0, domain_id=domain(), timeout=240, log_dir=str(tmp_path),
-                  extra={"release_sequencer": {"T_SR": 0.7}})  # fmt: skip
+        run_graph(
+            rtf=0.0,
+            domain_id=domain(),
+            timeout=240,
+            log_dir=str(tmp_path),
+            extra={"release_sequencer": {"T_SR": 0.7}},
+        )
     assert "T_SR 0.7" in str(exc.value)
     verdict = json.loads((tmp_path / "verdict.json").read_text())
     assert verdict["config"]["agree"] is False
@@ -171,8 +199,10 @@ def test_recording_is_a_ros2_bag(nominal_run):
     assert "=" * 80 + "\nMSG: std_msgs/Header" in text
     assert "MSG: geometry_msgs/PoseWithCovariance" in text
     bag = next(m for m in meta if m.name == "rosbag2")
-    assert "serialized_metadata" in bag.metadata and "ros_distro: jazzy" in bag.metadata[
-        "serialized_metadata"]  # fmt: skip
+    assert (
+        "serialized_metadata" in bag.metadata
+        and "ros_distro: jazzy" in bag.metadata["serialized_metadata"]
+    )
     # decodable, and the right physics in it
     assert decoded[C.ODOM["A"]].child_frame_id == "A"
     assert list(decoded[C.LOADS].name) == list(C.LOAD_NAMES)
@@ -192,8 +222,10 @@ def test_no_message_lost(nominal_run):
     assert counts[C.DIAGNOSTICS] == v["diagnostics_published"]
 
 
-@pytest.mark.parametrize(("fault", "reason"), [("both_at_once", "wing contact"),
-                                               ("never_right", "right wing not locked")])  # fmt: skip
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [("both_at_once", "wing contact"), ("never_right", "right wing not locked")],
+)
 def test_faulty_sequencer_is_caught(fault, reason, tmp_path):
     v = run_graph(rtf=0.0, fault=fault, domain_id=domain(), timeout=240, log_dir=str(tmp_path))
     assert v["status"] == "failure"
@@ -213,12 +245,19 @@ def _launch(module, params, env, log):
 
 def test_monitor_flags_a_stalled_simulator(tmp_path):
     env = dds_environment(domain())
-    mon = _launch("marsdeploy_ros.monitor_node", ["stall_timeout:=0.5", "diagnostics_every:=1"],
-                  env, tmp_path / "monitor.log")  # fmt: skip
+    mon = _launch(
+        "marsdeploy_ros.monitor_node",
+        ["stall_timeout:=0.5", "diagnostics_every:=1"],
+        env,
+        tmp_path / "monitor.log",
+    )
     seq = _launch("marsdeploy_ros.sequencer_node", ["T_SR:=100.0"], env, tmp_path / "seq.log")
-    sim = _launch("marsdeploy_ros.simulator_node", ["real_time_factor:=1.0",
-                                                    "wait_for:=['monitor','release_sequencer']"],
-                  env, tmp_path / "sim.log")  # fmt: skip
+    sim = _launch(
+        "marsdeploy_ros.simulator_node",
+        ["real_time_factor:=1.0", "wait_for:=['monitor','release_sequencer']"],
+        env,
+        tmp_path / "sim.log",
+    )
     try:
         deadline = time.time() + 60
         while time.time() < deadline and "F=" not in (tmp_path / "sim.log").read_text():
@@ -254,8 +293,13 @@ def test_monitor_flags_a_stalled_simulator(tmp_path):
 )
 def test_bad_parameter_is_a_clear_error(module, param, needle):
     env = dds_environment(domain())
-    out = subprocess.run([sys.executable, "-m", module, "--ros-args", "-p", param], env=env,
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", module, "--ros-args", "-p", param],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 2, out.stdout + out.stderr
     assert needle in out.stderr
 
@@ -267,10 +311,18 @@ def _recorder_with_traffic(tmp_path, n_msgs):
 
     env = dds_environment(domain())
     path = tmp_path / "rec.mcap"
-    rec = _launch("marsdeploy_ros.recorder_node", [f"output:={path}", "chunk_size:=4096"], env,
-                  tmp_path / "rec.log")  # fmt: skip
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
-                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    rec = _launch(
+        "marsdeploy_ros.recorder_node",
+        [f"output:={path}", "chunk_size:=4096"],
+        env,
+        tmp_path / "rec.log",
+    )
+    os.environ.update(
+        {
+            k: env[k]
+            for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION")
+        }
+    )
     rclpy.init()
     node = Node("test_publisher")
     pub = node.create_publisher(Header, C.CLOCK.replace("clock", "test_topic"), Q.STREAM)
@@ -337,13 +389,26 @@ def test_replay_into_a_live_monitor_gives_the_same_verdict(nominal_run, tmp_path
     v, rec = nominal_run
     env = dds_environment(domain())
     verdict_file = tmp_path / "verdict.json"
-    mon = _launch("marsdeploy_ros.monitor_node", [f"verdict_file:={verdict_file}"], env,
-                  tmp_path / "monitor.log")  # fmt: skip
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
-                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    mon = _launch(
+        "marsdeploy_ros.monitor_node",
+        [f"verdict_file:={verdict_file}"],
+        env,
+        tmp_path / "monitor.log",
+    )
+    os.environ.update(
+        {
+            k: env[k]
+            for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION")
+        }
+    )
     try:
-        counts = replay(read_recording(rec), rate=1.0, wait_s=60.0, linger_s=1.0,
-                        wait_for=[C.LOADS, C.EVENTS, *C.RELEASE_APPLIED.values()])  # fmt: skip
+        counts = replay(
+            read_recording(rec),
+            rate=1.0,
+            wait_s=60.0,
+            linger_s=1.0,
+            wait_for=[C.LOADS, C.EVENTS, *C.RELEASE_APPLIED.values()],
+        )
         assert counts[C.LOADS] == v["published"][C.LOADS]
         assert C.VERDICT not in counts  # the live monitor makes its own
         mon.wait(60)
@@ -381,19 +446,31 @@ def test_replay_waits_for_a_named_subscriber(tmp_path, capsys):
     assert main(["simulate", "--mcap", str(rec)]) == 0
     capsys.readouterr()
     env = dds_environment(domain())
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE",
-                                           "RMW_IMPLEMENTATION")})  # fmt: skip
+    os.environ.update(
+        {
+            k: env[k]
+            for k in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "RMW_IMPLEMENTATION")
+        }
+    )
     t0 = time.monotonic()
-    assert main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "1.5",
-                 "--wait-for", C.LOADS]) == 5  # fmt: skip
+    assert (
+        main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "1.5", "--wait-for", C.LOADS])
+        == 5
+    )
     assert 1.4 < time.monotonic() - t0 < 30
     assert f"no subscriber on {C.LOADS} within 1.5 s" in capsys.readouterr().err
     n_loads = 601
-    sub = subprocess.Popen([sys.executable, "-c", _COUNTING_SUBSCRIBER, str(n_loads), "120"],
-                           env=env, stdout=subprocess.PIPE, text=True)  # fmt: skip
+    sub = subprocess.Popen(
+        [sys.executable, "-c", _COUNTING_SUBSCRIBER, str(n_loads), "120"],
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
-        assert main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "60",
-                     "--wait-for", C.LOADS]) == 0  # fmt: skip
+        assert (
+            main(["mcap", "replay", str(rec), "--rate", "0", "--wait", "60", "--wait-for", C.LOADS])
+            == 0
+        )
         out, _ = sub.communicate(timeout=120)
     finally:
         if sub.poll() is None:

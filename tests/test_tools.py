@@ -31,8 +31,15 @@ def test_offline_recording_has_the_graphs_topics(offline):
     rec = read_recording(path)
     assert rec.profile == "ros2" and not rec.partial
     types = {t: ty for t, ty, _ in C.TOPIC_SPECS}
-    for name in [C.CLOCK, *C.ODOM.values(), C.HINGES, C.LOADS, C.EVENTS, C.VERDICT,
-                 *C.RELEASE_APPLIED.values()]:  # fmt: skip
+    for name in [
+        C.CLOCK,
+        *C.ODOM.values(),
+        C.HINGES,
+        C.LOADS,
+        C.EVENTS,
+        C.VERDICT,
+        *C.RELEASE_APPLIED.values(),
+    ]:
         assert rec.topics[name].type == types[name]
     assert rec.topics[C.CLOCK].count == 601
     assert rec.event("started")["config"]["deployment"]["F"] == 0.7
@@ -155,8 +162,7 @@ def _expect_damage(path, capsys, tmp_path):
     return d
 
 
-def test_flipped_bytes_in_a_chunk_drop_that_chunk_and_count_its_messages(offline, tmp_path,
-                                                                         capsys):  # fmt: skip
+def test_flipped_bytes_in_a_chunk_drop_that_chunk_and_count_its_messages(offline, tmp_path, capsys):
     path, _ = offline
     chunks, total = _chunks(path)
     start, length, n_lost = chunks[len(chunks) // 2]

@@ -9,14 +9,26 @@ from rerun.chunk import RrdReader  # noqa: E402
 from sim_core.cli import main  # noqa: E402
 
 DEPLOYMENT_ENTITIES = {
-    "/world/A", "/world/B", "/world/C", "/world/A/plates", "/world/B/plates", "/world/C/plates",
-    "/world/A/hinge_lines", "/world/gust", "/world/air_velocity",
-    "/plots/load_factor/load_factor", "/plots/load_factor/limit_min__3",
-    "/plots/load_factor/limit_max_5", "/plots/hinge_moment/m_hinge_b__right",
-    "/plots/hinge_moment/m_hinge_c__left", "/plots/hinge_moment/limit_max_18_n_m",
-    "/plots/bending/m_b_2", "/plots/deployment_angle/theta_b__right",
-    "/plots/deployment_angle/theta_c__left", "/events",
-}  # fmt: skip
+    "/world/A",
+    "/world/B",
+    "/world/C",
+    "/world/A/plates",
+    "/world/B/plates",
+    "/world/C/plates",
+    "/world/A/hinge_lines",
+    "/world/gust",
+    "/world/air_velocity",
+    "/plots/load_factor/load_factor",
+    "/plots/load_factor/limit_min__3",
+    "/plots/load_factor/limit_max_5",
+    "/plots/hinge_moment/m_hinge_b__right",
+    "/plots/hinge_moment/m_hinge_c__left",
+    "/plots/hinge_moment/limit_max_18_n_m",
+    "/plots/bending/m_b_2",
+    "/plots/deployment_angle/theta_b__right",
+    "/plots/deployment_angle/theta_c__left",
+    "/events",
+}
 
 
 def read_rrd(path):
@@ -80,8 +92,9 @@ def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):
 
 
 def test_limit_violations_are_events(tmp_path):
-    assert main(["view", "--set", "hinges.absorber.law=none", "--save",
-                 str(tmp_path / "v.rrd")]) == 0  # fmt: skip
+    assert (
+        main(["view", "--set", "hinges.absorber.law=none", "--save", str(tmp_path / "v.rrd")]) == 0
+    )
     r = RrdReader(str(tmp_path / "v.rrd"))
     texts = []
     for ch in r.store().stream():
@@ -92,8 +105,23 @@ def test_limit_violations_are_events(tmp_path):
 
 def test_grid_maps_and_trajectories(tmp_path):
     store = tmp_path / "grid"
-    assert main(["grid", "--F", "0.6,0.7", "--t-sr", "0.9,1.0", "--workers", "1", "--no-report",
-                 "--out", str(store)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "grid",
+                "--F",
+                "0.6,0.7",
+                "--t-sr",
+                "0.9,1.0",
+                "--workers",
+                "1",
+                "--no-report",
+                "--out",
+                str(store),
+            ]
+        )
+        == 0
+    )
     assert main(["view", "--grid", str(store), "--save", str(tmp_path / "g.rrd")]) == 0
     ents, _ = read_rrd(tmp_path / "g.rrd")
     for name in ("n_min_total", "V_contributing", "E_contributing"):
@@ -128,8 +156,10 @@ def test_connect_streams_to_a_running_server(tmp_path, capsys):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    code = ("import rerun as rr, time; rr.init('srv', spawn=False); "
-            f"print(rr.serve_grpc(grpc_port={port}), flush=True); time.sleep(60)")  # fmt: skip
+    code = (
+        "import rerun as rr, time; rr.init('srv', spawn=False); "
+        f"print(rr.serve_grpc(grpc_port={port}), flush=True); time.sleep(60)"
+    )
     srv = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     try:
         url = srv.stdout.readline().strip()
@@ -145,8 +175,15 @@ def test_connect_streams_to_a_running_server(tmp_path, capsys):
 def test_limit_lines_are_labelled_from_the_configuration(tmp_path):
     """The limit lines carry the configured values, not the paper's numbers."""
     path = tmp_path / "limits.rrd"
-    args = ["view", "--save", str(path), "--set", "limits.hinge_moment_max_Nm=12.5",
-            "--set", "limits.load_factor_max=4"]  # fmt: skip
+    args = [
+        "view",
+        "--save",
+        str(path),
+        "--set",
+        "limits.hinge_moment_max_Nm=12.5",
+        "--set",
+        "limits.load_factor_max=4",
+    ]
     assert main(args) == 0
     ents, _ = read_rrd(path)
     assert "/plots/hinge_moment/limit_max_12_5_n_m" in ents

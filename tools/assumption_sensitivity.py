@@ -35,27 +35,37 @@ VARIANTS = {
     "table_sharp": ("sharp-stall table", ["aero.table_file=flat_plate_360.csv"]),
     "sideslip_isotropic": ("aero.sideslip isotropic", ["aero.sideslip=isotropic"]),
     "lock_kinematic": ("hinges.lock.model kinematic", ["hinges.lock.model=kinematic"]),
-    "lock_linear_stop": ("hinges.lock.model linear_stop (k 22, no absorber)",
-                         ["hinges.lock.model=linear_stop"]),
+    "lock_linear_stop": (
+        "hinges.lock.model linear_stop (k 22, no absorber)",
+        ["hinges.lock.model=linear_stop"],
+    ),
     "absorber_none": ("hinges.absorber.law none (latch only)", ["hinges.absorber.law=none"]),
     "step_0.1": ("robustness.step_sigma 0.1", ["robustness.step_sigma=0.1"]),
     "step_1": ("robustness.step_sigma 1.0", ["robustness.step_sigma=1.0"]),
-    "previous_model": ("the previous model (linear stop k 22, steady gust, sharp table, step "
-                       "0.1, accelerometer)",
-                       ["hinges.lock.model=linear_stop", "gust.model=steady",
-                        "aero.table_file=flat_plate_360.csv", "robustness.step_sigma=0.1",
-                        "evaluation.load_factor=accelerometer"]),
-}  # fmt: skip
+    "previous_model": (
+        "the previous model (linear stop k 22, steady gust, sharp table, step 0.1, accelerometer)",
+        [
+            "hinges.lock.model=linear_stop",
+            "gust.model=steady",
+            "aero.table_file=flat_plate_360.csv",
+            "robustness.step_sigma=0.1",
+            "evaluation.load_factor=accelerometer",
+        ],
+    ),
+}
 RESCORED = {  # name -> (label, evaluation-only overrides of the defaults' store)
     "lf_aero_lift": ("evaluation.load_factor aero_lift", ["evaluation.load_factor=aero_lift"]),
-    "lf_accelerometer": ("evaluation.load_factor accelerometer",
-                         ["evaluation.load_factor=accelerometer"]),
-}  # fmt: skip
+    "lf_accelerometer": (
+        "evaluation.load_factor accelerometer",
+        ["evaluation.load_factor=accelerometer"],
+    ),
+}
 
 
 def _cli(args: list[str]) -> str:
-    return subprocess.run([sys.executable, "-m", "sim_core.cli", *args], check=True, text=True,
-                          capture_output=True).stdout  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "sim_core.cli", *args], check=True, text=True, capture_output=True
+    ).stdout
 
 
 def _sets(overrides: list[str]) -> list[str]:
@@ -64,9 +74,13 @@ def _sets(overrides: list[str]) -> list[str]:
 
 def _summary(statements: list[dict]) -> dict:
     st = {s["id"]: s for s in statements}
-    return {"n_min_total_design": st["S01"]["measured"], "design_status": st["S16"]["measured"],
-            "passed": [s["id"] for s in statements if s["passed"]],
-            "count": sum(s["passed"] for s in statements), "statements": statements}  # fmt: skip
+    return {
+        "n_min_total_design": st["S01"]["measured"],
+        "design_status": st["S16"]["measured"],
+        "passed": [s["id"] for s in statements if s["passed"]],
+        "count": sum(s["passed"] for s in statements),
+        "statements": statements,
+    }
 
 
 def main() -> int:
@@ -93,12 +107,18 @@ def main() -> int:
     for name, (label, overrides) in RESCORED.items():
         if args.only and name not in args.only:
             continue
-        st = json.loads(_cli(["grid", "paper-check", str(out / "defaults"), "--json",
-                              *_sets(overrides)]))  # fmt: skip
-        res["variants"][name] = {"label": label, "overrides": overrides, "rescored": True,
-                                 **_summary(st)}  # fmt: skip
-    path = write_results("docs/results/assumption_sensitivity.json",
-                         "tools/assumption_sensitivity.py", res)  # fmt: skip
+        st = json.loads(
+            _cli(["grid", "paper-check", str(out / "defaults"), "--json", *_sets(overrides)])
+        )
+        res["variants"][name] = {
+            "label": label,
+            "overrides": overrides,
+            "rescored": True,
+            **_summary(st),
+        }
+    path = write_results(
+        "docs/results/assumption_sensitivity.json", "tools/assumption_sensitivity.py", res
+    )
     print(f"wrote {path}")
     return 0
 

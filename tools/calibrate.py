@@ -59,8 +59,9 @@ def candidates() -> list[dict]:
     for row in u:
         c = {}
         for x, (key, lo, hi, log) in zip(row, PARAMETERS, strict=True):
-            c[key] = float(math.exp(math.log(lo) + x * math.log(hi / lo)) if log
-                           else lo + x * (hi - lo))  # fmt: skip
+            c[key] = float(
+                math.exp(math.log(lo) + x * math.log(hi / lo)) if log else lo + x * (hi - lo)
+            )
         out.append(c)
     return out
 
@@ -79,20 +80,32 @@ def score(cfg, store) -> dict:
         jobs = [j for j in grid_jobs(cfg, [f], [t]) if j.dispersion in ("nominal", "pitch")]
         return worst(*(outcome(by_key[j.run_key], cfg).status for j in jobs))
 
-    f_min = lowest_deploying_F(parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"),
-                               pitch_status)  # fmt: skip
+    f_min = lowest_deploying_F(
+        parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"), pitch_status
+    )
     n = design.n_min_total
     s01, s08 = s01_holds(n), s08_holds(f_min)
-    return {"n_min_total_design": n, "F_min": f_min, "S01": s01, "S08": s08,
-            "score": [int(s01) + int(s08), min(n, 10.0) if not math.isnan(n) else -math.inf,
-                      -abs(f_min - 0.5) if f_min is not None else -math.inf]}  # fmt: skip
+    return {
+        "n_min_total_design": n,
+        "F_min": f_min,
+        "S01": s01,
+        "S08": s08,
+        "score": [
+            int(s01) + int(s08),
+            min(n, 10.0) if not math.isnan(n) else -math.inf,
+            -abs(f_min - 0.5) if f_min is not None else -math.inf,
+        ],
+    }
 
 
 def jobs_for(cfg) -> list:
     from sim_core.robustness.runner import grid_jobs, parse_range, sensitivity_jobs, unique
 
-    grid = [j for j in grid_jobs(cfg, parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"))
-            if j.dispersion in ("nominal", "pitch")]  # fmt: skip
+    grid = [
+        j
+        for j in grid_jobs(cfg, parse_range("0:1.5:21", "--F"), parse_range("0:2:21", "--t-sr"))
+        if j.dispersion in ("nominal", "pitch")
+    ]
     return unique(sensitivity_jobs(cfg, *DESIGN) + grid)
 
 
@@ -127,8 +140,11 @@ def main() -> int:
         r = {"index": i, "parameters": c, **score(cfg, store)}
         store.db.close()
         results.append(r)
-        print(f"candidate {i}: S01 {r['S01']} (n {r['n_min_total_design']:.2f}), S08 {r['S08']} "
-              f"(F_min {r['F_min']}), {time.monotonic() - t0:.0f} s", flush=True)  # fmt: skip
+        print(
+            f"candidate {i}: S01 {r['S01']} (n {r['n_min_total_design']:.2f}), S08 {r['S08']} "
+            f"(F_min {r['F_min']}), {time.monotonic() - t0:.0f} s",
+            flush=True,
+        )
         _write(path, results, None, time.monotonic() - t0)
     best = max(results, key=lambda r: (*r["score"], -r["index"]))
     _write(path, results, best, time.monotonic() - t0)
@@ -137,11 +153,21 @@ def main() -> int:
 
 
 def _write(path: Path, results: list, best: dict | None, wall: float) -> None:
-    write_results(RESULTS, "tools/calibrate.py", {
-        "plan": "docs/calibration_plan.md", "seed": SEED, "a_priori": A_PRIORI,
-        "parameters": [{"key": k, "low": lo, "high": hi, "log": lg} for k, lo, hi, lg in PARAMETERS],
-        "wall_s": wall, "candidates": results, "winner": best,
-    })  # fmt: skip
+    write_results(
+        RESULTS,
+        "tools/calibrate.py",
+        {
+            "plan": "docs/calibration_plan.md",
+            "seed": SEED,
+            "a_priori": A_PRIORI,
+            "parameters": [
+                {"key": k, "low": lo, "high": hi, "log": lg} for k, lo, hi, lg in PARAMETERS
+            ],
+            "wall_s": wall,
+            "candidates": results,
+            "winner": best,
+        },
+    )
 
 
 if __name__ == "__main__":

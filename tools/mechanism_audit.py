@@ -61,8 +61,10 @@ def _row(r) -> dict:
     c = r.config
     start = np.pi - np.radians(c.hinges.absorber.stroke_deg)
     out = {"status": e.status, "failure_reason": e.failure_reason, "margins": e.margins}
-    for wing, th, thd in (("right", L.Y_THETA_B, L.Y_THETADOT_B),
-                          ("left", L.Y_THETA_C, L.Y_THETADOT_C)):  # fmt: skip
+    for wing, th, thd in (
+        ("right", L.Y_THETA_B, L.Y_THETADOT_B),
+        ("left", L.Y_THETA_C, L.Y_THETADOT_C),
+    ):
         theta = r.y[:, th]
         i_abs = int(np.argmax(theta >= start)) if np.any(theta >= start) else None
         lt = e.lock_time[wing]
@@ -70,8 +72,14 @@ def _row(r) -> dict:
         out[f"{wing}_entry_rate"] = None if i_abs is None else float(r.y[i_abs, thd])
         out[f"{wing}_lock_rate"] = None if i_lock is None else float(r.y[max(i_lock - 1, 0), thd])
         out[f"{wing}_lock_time"] = lt
-    for k in ("alpha_A", "load_factor_aero", "load_factor_lift", "load_factor_accel",
-              "hinge_moment", "M_bending"):  # fmt: skip
+    for k in (
+        "alpha_A",
+        "load_factor_aero",
+        "load_factor_lift",
+        "load_factor_accel",
+        "hinge_moment",
+        "M_bending",
+    ):
         out[k] = e.extrema[k]
     return out
 
@@ -87,8 +95,11 @@ def audit(overrides: dict) -> dict:
 
 
 def main() -> int:
-    out = {"base": BASE, "design_point": {"F": 0.7, "T_SR": 1.0},
-           "variants": {name: {"overrides": o, **audit(o)} for name, o in VARIANTS.items()}}  # fmt: skip
+    out = {
+        "base": BASE,
+        "design_point": {"F": 0.7, "T_SR": 1.0},
+        "variants": {name: {"overrides": o, **audit(o)} for name, o in VARIANTS.items()},
+    }
     path = write_results("docs/results/mechanism_audit.json", "tools/mechanism_audit.py", out)
     print(f"wrote {path}")
     return 0

@@ -37,10 +37,15 @@ CASES = {
 def _case(cfg, over: dict) -> dict:
     r = simulate(cfg.replace(**over) if over else cfg)
     e = r.evaluation
-    return {"overrides": over, "status": e.status, "failure_reason": e.failure_reason,
-            "margins": e.margins, "lock_time": e.lock_time,
-            "peak_hinge_moment_Nm": e.extrema["hinge_moment"]["max"],
-            "peak_load_factor": e.extrema["load_factor"]["max"]}  # fmt: skip
+    return {
+        "overrides": over,
+        "status": e.status,
+        "failure_reason": e.failure_reason,
+        "margins": e.margins,
+        "lock_time": e.lock_time,
+        "peak_hinge_moment_Nm": e.extrema["hinge_moment"]["max"],
+        "peak_load_factor": e.extrema["load_factor"]["max"],
+    }
 
 
 def main() -> int:

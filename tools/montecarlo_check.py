@@ -34,9 +34,23 @@ def main() -> int:
     args = ap.parse_args()
     res = {}
     for name, extra in RUNS.items():
-        p = subprocess.run([sys.executable, "-m", "sim_core.cli", "montecarlo", "--json",
-                            "--workers", str(args.workers), "--out", f"{args.out}/{name}", *extra],
-                           check=True, text=True, capture_output=True)  # fmt: skip
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "sim_core.cli",
+                "montecarlo",
+                "--json",
+                "--workers",
+                str(args.workers),
+                "--out",
+                f"{args.out}/{name}",
+                *extra,
+            ],
+            check=True,
+            text=True,
+            capture_output=True,
+        )
         res[name] = json.loads(p.stdout)
     path = write_results("docs/results/montecarlo.json", "tools/montecarlo_check.py", res)
     print(f"wrote {path}")

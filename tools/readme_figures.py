@@ -49,8 +49,15 @@ def main() -> int:
                 corners = np.array([[hx, hy, 0], [hx, -hy, 0], [-hx, -hy, 0], [-hx, hy, 0]])
                 pts = (R @ (np.array(s["center"])[:, None] + Rp @ corners.T)).T + trans
                 # show in a view with z up: plot (x fwd, y right, -z)
-                ax.add_collection3d(Poly3DCollection([pts * [1, 1, -1]], facecolor=colours[b],
-                                                     edgecolor="k", alpha=0.8, linewidth=0.4))  # fmt: skip
+                ax.add_collection3d(
+                    Poly3DCollection(
+                        [pts * [1, 1, -1]],
+                        facecolor=colours[b],
+                        edgecolor="k",
+                        alpha=0.8,
+                        linewidth=0.4,
+                    )
+                )
         ax.set_xlim(-1.2, 0.6)
         ax.set_ylim(-1.3, 1.3)
         ax.set_zlim(-1.0, 0.4)
@@ -67,11 +74,16 @@ def main() -> int:
     plt.close(fig)
     c, lim = dep.cols, dep.config.limits
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
-    rows = [("load factor", [("n", c["load_factor"])], [lim.load_factor_min, lim.load_factor_max]),
-            ("hinge moment [N m]", [("M_hinge_B", c["M_hinge_B"]), ("-M_hinge_C", -c["M_hinge_C"])],
-             [lim.hinge_moment_max_Nm]),
-            ("bending [N m]", [("M_b/2", c["M_bending"])], [lim.bending_min_Nm, lim.bending_max_Nm]),
-            ("deployment angle [deg]", [("theta_B", c["theta_B"]), ("theta_C", c["theta_C"])], [180])]  # fmt: skip
+    rows = [
+        ("load factor", [("n", c["load_factor"])], [lim.load_factor_min, lim.load_factor_max]),
+        (
+            "hinge moment [N m]",
+            [("M_hinge_B", c["M_hinge_B"]), ("-M_hinge_C", -c["M_hinge_C"])],
+            [lim.hinge_moment_max_Nm],
+        ),
+        ("bending [N m]", [("M_b/2", c["M_bending"])], [lim.bending_min_Nm, lim.bending_max_Nm]),
+        ("deployment angle [deg]", [("theta_B", c["theta_B"]), ("theta_C", c["theta_C"])], [180]),
+    ]
     for ax, (name, lines, limits) in zip(axes, rows, strict=True):
         for label, v in lines:
             ax.plot(t, v, label=label)

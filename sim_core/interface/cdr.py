@@ -115,7 +115,11 @@ def _resolve(types: dict[str, list[_Field]], type_: str, package: str) -> tuple[
     ``pkg/msg/T``; ``Header`` alone is std_msgs' (the ROS 1 shorthand kept by ROS 2)."""
     t = type_.replace("/msg/", "/")
     if "/" not in t:
-        t = "std_msgs/Header" if t == "Header" and f"{package}/Header" not in types else f"{package}/{t}"
+        t = (
+            "std_msgs/Header"
+            if t == "Header" and f"{package}/Header" not in types
+            else f"{package}/{t}"
+        )
     if t not in types:
         raise KeyError(f"definition of '{t}' not found")
     return t, t.split("/")[0]

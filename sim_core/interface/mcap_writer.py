@@ -85,17 +85,23 @@ def qos_dict(profile: Any) -> dict:
 def qos_from_spec(spec: dict) -> dict:
     """A ``contract.QOS_SPEC`` entry as a full rosbag2 QoS mapping (no rclpy needed)."""
     return {
-        "history": spec["history"], "depth": spec["depth"], "reliability": spec["reliability"],
-        "durability": spec["durability"], "deadline": dict(INFINITE), "lifespan": dict(INFINITE),
-        "liveliness": "automatic", "liveliness_lease_duration": dict(INFINITE),
+        "history": spec["history"],
+        "depth": spec["depth"],
+        "reliability": spec["reliability"],
+        "durability": spec["durability"],
+        "deadline": dict(INFINITE),
+        "lifespan": dict(INFINITE),
+        "liveliness": "automatic",
+        "liveliness_lease_duration": dict(INFINITE),
         "avoid_ros_namespace_conventions": False,
-    }  # fmt: skip
+    }
 
 
 def qos_yaml(profiles: list[Any]) -> str:
     """The ``offered_qos_profiles`` channel metadata for a list of publisher QoS profiles."""
-    return yaml.safe_dump([p if isinstance(p, dict) else qos_dict(p) for p in profiles],
-                          sort_keys=False)  # fmt: skip
+    return yaml.safe_dump(
+        [p if isinstance(p, dict) else qos_dict(p) for p in profiles], sort_keys=False
+    )
 
 
 class _UnbufferedFile:
@@ -136,8 +142,13 @@ class McapRos2Writer:
     when known). ``close`` writes the rosbag2 metadata and the summary.
     """
 
-    def __init__(self, path: str | Path, chunk_size: int = 64 * 1024,
-                 compression: CompressionType = CompressionType.ZSTD, library: str = "marsdeploy"):  # fmt: skip
+    def __init__(
+        self,
+        path: str | Path,
+        chunk_size: int = 64 * 1024,
+        compression: CompressionType = CompressionType.ZSTD,
+        library: str = "marsdeploy",
+    ):
         self.path = Path(path)
         try:
             self._fh = _UnbufferedFile(self.path)
@@ -172,18 +183,31 @@ class McapRos2Writer:
             )
         qos = offered_qos if isinstance(offered_qos, str) else qos_yaml(offered_qos)
         cid = self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos, "topic_type_hash": ""})  # fmt: skip
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": qos, "topic_type_hash": ""},
+        )
         self._topics[topic] = _Topic(cid, type_name, qos)
 
-    def write(self, topic: str, data: bytes, log_time_ns: int | None = None,
-              publish_time_ns: int | None = None) -> None:  # fmt: skip
+    def write(
+        self,
+        topic: str,
+        data: bytes,
+        log_time_ns: int | None = None,
+        publish_time_ns: int | None = None,
+    ) -> None:
         """Append one serialized message on a registered topic."""
         t = self._topics[topic]
         log_ns = time.time_ns() if log_time_ns is None else int(log_time_ns)
         pub_ns = log_ns if publish_time_ns is None else int(publish_time_ns)
-        self._writer.add_message(channel_id=t.channel_id, log_time=log_ns, data=data,
-                                 publish_time=pub_ns, sequence=t.count)  # fmt: skip
+        self._writer.add_message(
+            channel_id=t.channel_id,
+            log_time=log_ns,
+            data=data,
+            publish_time=pub_ns,
+            sequence=t.count,
+        )
         t.count += 1
         if self._first_ns is None or log_ns < self._first_ns:
             self._first_ns = log_ns
@@ -230,9 +254,12 @@ class McapRos2Writer:
         if self._closed:
             return
         self._closed = True
-        self._writer.add_metadata("rosbag2", {
-            "serialized_metadata": yaml.safe_dump(self.bag_metadata(), sort_keys=False),
-            "ROS_DISTRO": ROS_DISTRO,
-        })  # fmt: skip
+        self._writer.add_metadata(
+            "rosbag2",
+            {
+                "serialized_metadata": yaml.safe_dump(self.bag_metadata(), sort_keys=False),
+                "ROS_DISTRO": ROS_DISTRO,
+            },
+        )
         self._writer.finish()
         self._fh.close()

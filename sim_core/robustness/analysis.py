@@ -73,8 +73,12 @@ class GridResult:
 def analyse_grid(cfg: Config, records: list[RunRecord], Fs, T_SRs) -> GridResult:
     by_key = {r.run_key: r for r in records}
     pts = {(float(f), float(t)): point_sigma(cfg, f, t, by_key) for f in Fs for t in T_SRs}
-    return GridResult(np.asarray(Fs, float), np.asarray(T_SRs, float), pts,
-                      [n for n, _ in cfg.dispersions.items()])  # fmt: skip
+    return GridResult(
+        np.asarray(Fs, float),
+        np.asarray(T_SRs, float),
+        pts,
+        [n for n, _ in cfg.dispersions.items()],
+    )
 
 
 # ---- Monte Carlo -------------------------------------------------------------------------------

@@ -23,8 +23,11 @@ def _mesh_edges(v: np.ndarray) -> np.ndarray:
 
 def _status_markers(ax, grid: GridResult, status: np.ndarray) -> None:
     FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
-    for st, marker, colour in ((SUCCESS, "o", "white"), (DANGER, "^", "orange"),
-                               (FAILURE, "x", "black")):  # fmt: skip
+    for st, marker, colour in (
+        (SUCCESS, "o", "white"),
+        (DANGER, "^", "orange"),
+        (FAILURE, "x", "black"),
+    ):
         m = status == st
         if m.any():
             edge = {} if marker == "x" else {"edgecolors": "black", "linewidths": 0.5}
@@ -36,8 +39,15 @@ def sigma_map(ax, grid: GridResult, values: np.ndarray, status: np.ndarray, titl
 
     v = np.clip(values.astype(float), *SIGMA_CLIP)
     cmap = plt.get_cmap("viridis").copy()
-    im = ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), v.T, cmap=cmap,
-                       vmin=SIGMA_CLIP[0], vmax=SIGMA_CLIP[1], shading="flat")  # fmt: skip
+    im = ax.pcolormesh(
+        _mesh_edges(grid.F),
+        _mesh_edges(grid.T_SR),
+        v.T,
+        cmap=cmap,
+        vmin=SIGMA_CLIP[0],
+        vmax=SIGMA_CLIP[1],
+        shading="flat",
+    )
     _status_markers(ax, grid, status)
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("deployment torque scale F")
@@ -51,14 +61,22 @@ def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[
 
     idx = np.array([[categories.index(x) for x in row] for row in labels], float)
     cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(categories)])
-    ax.pcolormesh(_mesh_edges(grid.F), _mesh_edges(grid.T_SR), idx.T, cmap=cmap, vmin=-0.5,
-                  vmax=len(categories) - 0.5, shading="flat")  # fmt: skip
+    ax.pcolormesh(
+        _mesh_edges(grid.F),
+        _mesh_edges(grid.T_SR),
+        idx.T,
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=len(categories) - 0.5,
+        shading="flat",
+    )
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i)) for i in range(len(categories))]
     danger = grid.array(lambda p: p.danger_point).astype(bool)
     if danger.any():  # danger points apart: their contribution follows the danger rule
         FF, TT = np.meshgrid(grid.F, grid.T_SR, indexing="ij")
-        ax.scatter(FF[danger], TT[danger], marker="^", s=14, c="orange", edgecolors="black",
-                   linewidths=0.5)  # fmt: skip
+        ax.scatter(
+            FF[danger], TT[danger], marker="^", s=14, c="orange", edgecolors="black", linewidths=0.5
+        )
         handles.append(plt.Line2D([], [], marker="^", ls="", mfc="orange", mec="black"))
         categories = [*categories, "danger point"]
     ax.legend(handles, categories, fontsize=7, loc="upper right", framealpha=0.8)
@@ -78,10 +96,20 @@ def write_figures(grid: GridResult, out: Path) -> list[Path]:
         status = grid.array(lambda p, d=d: p.status[d])
         fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), constrained_layout=True)
         for ax, e in zip(axes[:3], EVALUATIONS, strict=True):
-            im = sigma_map(ax, grid, grid.array(lambda p, d=d, e=e: p.n[d][e]), status,
-                            f"sigma level of the {e.replace('_', ' ')} margin")  # fmt: skip
-        im = sigma_map(ax=axes[3], grid=grid, values=grid.array(lambda p, d=d: p.n_min[d]),
-                        status=status, title=f"n_min ({d.replace('_', ' ')})")  # fmt: skip
+            im = sigma_map(
+                ax,
+                grid,
+                grid.array(lambda p, d=d, e=e: p.n[d][e]),
+                status,
+                f"sigma level of the {e.replace('_', ' ')} margin",
+            )
+        im = sigma_map(
+            ax=axes[3],
+            grid=grid,
+            values=grid.array(lambda p, d=d: p.n_min[d]),
+            status=status,
+            title=f"n_min ({d.replace('_', ' ')})",
+        )
         axes[3].legend(fontsize=7, loc="upper right", framealpha=0.8)
         fig.colorbar(im, ax=axes, shrink=0.9, label="sigma level n")
         fig.suptitle(f"Sigma levels for the dispersion of {d.replace('_', ' ')}")
@@ -97,11 +125,19 @@ def write_figures(grid: GridResult, out: Path) -> list[Path]:
         fig.colorbar(im, ax=ax, label="sigma level n")
         written.append(save_figure(fig, out / f"{name}.png"))
     for name, get, cats, title in (
-        ("V_contributing", lambda p: p.V_contributing, [*grid.dispersions, FAILURE],
-         "dispersion contributing to n_min_total (V_contributing)"),
-        ("E_contributing", lambda p: p.E_contributing, [*EVALUATIONS, FAILURE],
-         "safe-deployment condition contributing (E_contributing)"),
-    ):  # fmt: skip
+        (
+            "V_contributing",
+            lambda p: p.V_contributing,
+            [*grid.dispersions, FAILURE],
+            "dispersion contributing to n_min_total (V_contributing)",
+        ),
+        (
+            "E_contributing",
+            lambda p: p.E_contributing,
+            [*EVALUATIONS, FAILURE],
+            "safe-deployment condition contributing (E_contributing)",
+        ),
+    ):
         fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
         _categorical_map(ax, grid, grid.array(get), cats, title)
         written.append(save_figure(fig, out / f"{name}.png"))

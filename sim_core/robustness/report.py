@@ -96,18 +96,30 @@ def paper_checks(grid: GridResult, target: float, paper_point: PointSigma | None
     p = grid.points[key]
     if paper_point is not None:
         key, p = PAPER_CHOICE, paper_point
-    out["design_point"] = {"F": key[0], "T_SR": key[1], "n_min_total": p.n_min_total,
-                           "V_contributing": p.V_contributing, "E_contributing": p.E_contributing,
-                           "n_combined": p.n_combined, "status": p.overall_status}  # fmt: skip
-    pitch = [f for f in grid.F if any(grid.points[(float(f), float(t))].status.get("pitch") != FAILURE
-                                       for t in grid.T_SR)]  # fmt: skip
+    out["design_point"] = {
+        "F": key[0],
+        "T_SR": key[1],
+        "n_min_total": p.n_min_total,
+        "V_contributing": p.V_contributing,
+        "E_contributing": p.E_contributing,
+        "n_combined": p.n_combined,
+        "status": p.overall_status,
+    }
+    pitch = [
+        f
+        for f in grid.F
+        if any(grid.points[(float(f), float(t))].status.get("pitch") != FAILURE for t in grid.T_SR)
+    ]
     out["min_F_deploying_under_pitch"] = float(min(pitch)) if pitch else None
     high = [(k, v) for k, v in grid.points.items() if v.n_min_total >= target]
     if high:
         fs = [k[0] for k, _ in high]
         ts = [k[1] for k, _ in high]
-        out["high_sigma_region"] = {"count": len(high), "F_range": [min(fs), max(fs)],
-                                    "T_SR_range": [min(ts), max(ts)]}  # fmt: skip
+        out["high_sigma_region"] = {
+            "count": len(high),
+            "F_range": [min(fs), max(fs)],
+            "T_SR_range": [min(ts), max(ts)],
+        }
     else:
         out["high_sigma_region"] = {"count": 0}
     finite = [v for v in grid.points.values() if v.overall_status != FAILURE]
@@ -145,8 +157,9 @@ def _n(x: float) -> str:
     return "inf" if x == math.inf else ("-inf" if x == -math.inf else f"{x:.2f}")
 
 
-def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float,
-                    statements: list | None = None) -> str:  # fmt: skip
+def report_markdown(
+    grid: GridResult, rec: dict, checks: dict, target: float, statements: list | None = None
+) -> str:
     dp = checks["design_point"]
     hs = checks["high_sigma_region"]
     lines = [
@@ -162,13 +175,17 @@ def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float,
         "",
     ]
     if rec["meets_target"]:
-        lines.append(f"**F = {rec['F']:g}, T_SR = {rec['T_SR']:g} s**: n_min_total "
-                     f"{_n(rec['n_min_total'])}, neighbourhood minimum {_n(rec['neighbourhood_min'])}, "
-                     f"limited by {rec['V_contributing']} / {rec['E_contributing']}.")  # fmt: skip
+        lines.append(
+            f"**F = {rec['F']:g}, T_SR = {rec['T_SR']:g} s**: n_min_total "
+            f"{_n(rec['n_min_total'])}, neighbourhood minimum {_n(rec['neighbourhood_min'])}, "
+            f"limited by {rec['V_contributing']} / {rec['E_contributing']}."
+        )
     else:
-        lines.append(f"No design point meets the target. Best neighbourhood: F = {rec['F']:g}, "
-                     f"T_SR = {rec['T_SR']:g} s (neighbourhood minimum "
-                     f"{_n(rec['neighbourhood_min'])}, n_min_total {_n(rec['n_min_total'])}).")  # fmt: skip
+        lines.append(
+            f"No design point meets the target. Best neighbourhood: F = {rec['F']:g}, "
+            f"T_SR = {rec['T_SR']:g} s (neighbourhood minimum "
+            f"{_n(rec['neighbourhood_min'])}, n_min_total {_n(rec['n_min_total'])})."
+        )
     lines += [
         "",
         f"The paper's choice: F = {PAPER_CHOICE[0]}, T_SR = {PAPER_CHOICE[1]} s (n_min_total above 5). "
@@ -201,27 +218,32 @@ def report_markdown(grid: GridResult, rec: dict, checks: dict, target: float,
         f"{checks['min_F_deploying_under_pitch']} |",
     ]
     if hs["count"]:
-        lines.append(f"| high-sigma region F < 0.8, T_SR 0.4 .. 1.3 s | {hs['count']} points with "
-                     f"n_min_total >= {target:g}: F {hs['F_range'][0]:g} .. {hs['F_range'][1]:g}, "
-                     f"T_SR {hs['T_SR_range'][0]:g} .. {hs['T_SR_range'][1]:g} s |")  # fmt: skip
+        lines.append(
+            f"| high-sigma region F < 0.8, T_SR 0.4 .. 1.3 s | {hs['count']} points with "
+            f"n_min_total >= {target:g}: F {hs['F_range'][0]:g} .. {hs['F_range'][1]:g}, "
+            f"T_SR {hs['T_SR_range'][0]:g} .. {hs['T_SR_range'][1]:g} s |"
+        )
     else:
         lines.append(
             f"| high-sigma region F < 0.8, T_SR 0.4 .. 1.3 s | no point reaches {target:g} |"
         )
     lines += [
         f"| gust contributes most, height least | V_contributing counts {checks['V_contributing_counts']}; "
-        f"median n_min per dispersion {({k: (round(v, 2) if v is not None else None) for k, v in checks['median_n_min_by_dispersion'].items()})} |",
+        f"median n_min per dispersion { ({k: (round(v, 2) if v is not None else None) for k, v in checks['median_n_min_by_dispersion'].items()}) } |",
         f"| load factor and hinge moment contribute | E_contributing counts {checks['E_contributing_counts']} |",
         "",
         f"Status of the design points (worst of their runs): {checks['status_counts']}. Danger "
         f"points (a nominal margin negative) are hatched in the V/E maps: their contributing "
         f"dispersion is the one that moves the violated margin most (robustness/sigma.py).",
         "",
-        "Figures: " + ", ".join(f"`{d}`" for d in
-                                [f"sigma_{d}.png" for d in grid.dispersions]
-                                + ["n_min_total.png", "V_contributing.png", "E_contributing.png",
-                                   "n_combined.png"]) + "; table: `design_points.csv`.",
-    ]  # fmt: skip
+        "Figures: "
+        + ", ".join(
+            f"`{d}`"
+            for d in [f"sigma_{d}.png" for d in grid.dispersions]
+            + ["n_min_total.png", "V_contributing.png", "E_contributing.png", "n_combined.png"]
+        )
+        + "; table: `design_points.csv`.",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -120,9 +120,22 @@ def run_job(cfg: Config, job: Job) -> RunRecord:
         status, reason = FAILURE, f"simulation error: {type(exc).__name__}: {exc}"
         margins = dict.fromkeys(MARGIN_NAMES, math.nan)
         lock, extrema = {"right": None, "left": None}, {}
-    return RunRecord(job.run_key, job.kind, job.F, job.T_SR, job.dispersion, job.side, job.seed,
-                     job.inputs, status, reason, margins, lock, extrema,
-                     time.perf_counter() - t0)  # fmt: skip
+    return RunRecord(
+        job.run_key,
+        job.kind,
+        job.F,
+        job.T_SR,
+        job.dispersion,
+        job.side,
+        job.seed,
+        job.inputs,
+        status,
+        reason,
+        margins,
+        lock,
+        extrema,
+        time.perf_counter() - t0,
+    )
 
 
 def run_batch(cfg_tree: dict, source_dir: str, jobs: list[Job]) -> list[RunRecord]:
@@ -156,8 +169,10 @@ class Progress:
         rate = self.done / el
         eta = (self.total - self.done) / rate if rate > 0 else math.inf
         pct = 100.0 * self.done / self.total if self.total else 100.0
-        line = (f"{self.label}: {self.done}/{self.total} runs ({pct:.0f} %), {rate:.1f} runs/s, "
-                f"elapsed {el:.0f} s, ETA {eta:.0f} s")  # fmt: skip
+        line = (
+            f"{self.label}: {self.done}/{self.total} runs ({pct:.0f} %), {rate:.1f} runs/s, "
+            f"elapsed {el:.0f} s, ETA {eta:.0f} s"
+        )
         end = "\r" if self.tty and self.done < self.total else "\n"
         print(line, end=end, file=self.stream, flush=True)
 
@@ -236,8 +251,11 @@ def execute(
         print(f"{label}: all {len(jobs)} runs already in {store.path}", file=stream)
         return 0, already
     where = f"Dask scheduler {scheduler}" if scheduler else f"{workers} local process(es)"
-    print(f"{label}: computing {len(missing)} of {len(jobs)} runs ({already} already in "
-          f"{store.path}) on {where}", file=stream)  # fmt: skip
+    print(
+        f"{label}: computing {len(missing)} of {len(jobs)} runs ({already} already in "
+        f"{store.path}) on {where}",
+        file=stream,
+    )
     batches = _batches(missing, workers, batch_size)
     prog = Progress(len(missing), label, stream)
     source = _dask(cfg, batches, scheduler) if scheduler else _local(cfg, batches, workers)
@@ -250,7 +268,10 @@ def execute(
             if on_batch:
                 on_batch(records)
     except KeyboardInterrupt:
-        print(f"\n{label}: interrupted; {already + computed} of {len(jobs)} runs are stored in "
-              f"{store.path}; run the same command again to resume", file=stream)  # fmt: skip
+        print(
+            f"\n{label}: interrupted; {already + computed} of {len(jobs)} runs are stored in "
+            f"{store.path}; run the same command again to resume",
+            file=stream,
+        )
         raise
     return computed, already

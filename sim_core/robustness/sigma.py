@@ -128,7 +128,10 @@ def analyse_point(
     out.overall_status = worst(*statuses)
     d_min = min(out.n_min, key=lambda d: out.n_min[d])
     out.n_min_total, out.V_contributing, out.E_contributing = (
-        out.n_min[d_min], d_min, out.E_star[d_min])  # fmt: skip
+        out.n_min[d_min],
+        d_min,
+        out.E_star[d_min],
+    )
     violated = [e for e in EVALUATIONS if mu[e] < 0]
     if violated and nominal.status != FAILURE:
         out.danger_point = True

@@ -65,10 +65,25 @@ CREATE TABLE IF NOT EXISTS runs (
 """
 
 COLUMNS = (
-    "run_key", "kind", "F", "T_SR", "dispersion", "side", "seed", "inputs", "status",
-    "failure_reason", "m_load_factor", "m_hinge_moment", "m_wing_bending", "lock_right",
-    "lock_left", "extrema", "wall_time", "finished_at",
-)  # fmt: skip
+    "run_key",
+    "kind",
+    "F",
+    "T_SR",
+    "dispersion",
+    "side",
+    "seed",
+    "inputs",
+    "status",
+    "failure_reason",
+    "m_load_factor",
+    "m_hinge_moment",
+    "m_wing_bending",
+    "lock_right",
+    "lock_left",
+    "extrema",
+    "wall_time",
+    "finished_at",
+)
 
 
 EVALUATION_ONLY = ("evaluation.", "limits.", "robustness.sigma_target")  # not in the hash
@@ -99,26 +114,48 @@ class RunRecord:
 
     def row(self) -> tuple:
         return (
-            self.run_key, self.kind, self.F, self.T_SR, self.dispersion, self.side, self.seed,
-            json.dumps(self.inputs, sort_keys=True), self.status, self.failure_reason,
-            self.margins["load_factor"], self.margins["hinge_moment"],
-            self.margins["wing_bending"], self.lock_time["right"], self.lock_time["left"],
-            json.dumps(self.extrema, sort_keys=True), self.wall_time,
+            self.run_key,
+            self.kind,
+            self.F,
+            self.T_SR,
+            self.dispersion,
+            self.side,
+            self.seed,
+            json.dumps(self.inputs, sort_keys=True),
+            self.status,
+            self.failure_reason,
+            self.margins["load_factor"],
+            self.margins["hinge_moment"],
+            self.margins["wing_bending"],
+            self.lock_time["right"],
+            self.lock_time["left"],
+            json.dumps(self.extrema, sort_keys=True),
+            self.wall_time,
             time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        )  # fmt: skip
+        )
 
     @classmethod
     def from_row(cls, r: sqlite3.Row) -> RunRecord:
         return cls(
-            run_key=r["run_key"], kind=r["kind"], F=r["F"], T_SR=r["T_SR"],
-            dispersion=r["dispersion"], side=r["side"], seed=r["seed"],
-            inputs=json.loads(r["inputs"]), status=r["status"],
+            run_key=r["run_key"],
+            kind=r["kind"],
+            F=r["F"],
+            T_SR=r["T_SR"],
+            dispersion=r["dispersion"],
+            side=r["side"],
+            seed=r["seed"],
+            inputs=json.loads(r["inputs"]),
+            status=r["status"],
             failure_reason=r["failure_reason"],
-            margins={"load_factor": r["m_load_factor"], "hinge_moment": r["m_hinge_moment"],
-                     "wing_bending": r["m_wing_bending"]},
+            margins={
+                "load_factor": r["m_load_factor"],
+                "hinge_moment": r["m_hinge_moment"],
+                "wing_bending": r["m_wing_bending"],
+            },
             lock_time={"right": r["lock_right"], "left": r["lock_left"]},
-            extrema=json.loads(r["extrema"] or "{}"), wall_time=r["wall_time"],
-        )  # fmt: skip
+            extrema=json.loads(r["extrema"] or "{}"),
+            wall_time=r["wall_time"],
+        )
 
 
 def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
@@ -191,9 +228,11 @@ class Store:
         robustness.sigma_target), which re-score its runs without simulating them again."""
         bad = [k for k in (overrides or {}) if not k.startswith(EVALUATION_ONLY)]
         if bad:
-            raise StoreError(f"--set {bad[0]}: a stored grid can only be re-scored in evaluation-"
-                             f"only keys ({', '.join(EVALUATION_ONLY)}); '{bad[0]}' changes the "
-                             "simulations: run a new grid")  # fmt: skip
+            raise StoreError(
+                f"--set {bad[0]}: a stored grid can only be re-scored in evaluation-"
+                f"only keys ({', '.join(EVALUATION_ONLY)}); '{bad[0]}' changes the "
+                "simulations: run a new grid"
+            )
         path = Path(out) / FILENAME
         if not path.is_file():
             raise StoreError(f"no results store at '{path}'")

@@ -37,8 +37,6 @@ class NoSubscriberError(RuntimeError):
     """A topic named in --wait-for had no subscriber in time."""
 
 
-
-
 def _open(path: str) -> Recording:
     from sim_core.config import ConfigError
 
@@ -102,9 +100,11 @@ def info(rec: Recording) -> dict[str, Any]:
 
 def _print_info(d: dict) -> None:
     lost = "unknown" if d["lost_messages"] is None else d["lost_messages"]
-    print(f"{d['file']}: {d['messages']} messages, {d['duration_s']:.3f} s"
-          + (" (PARTIAL: the file ends early)" if d["partial"] else "")
-          + (f" (DAMAGED: {lost} messages lost)" if d["damaged"] else ""))  # fmt: skip
+    print(
+        f"{d['file']}: {d['messages']} messages, {d['duration_s']:.3f} s"
+        + (" (PARTIAL: the file ends early)" if d["partial"] else "")
+        + (f" (DAMAGED: {lost} messages lost)" if d["damaged"] else "")
+    )
     if d["sim_time"]:
         print(f"sim time {d['sim_time'][0]:.3f} .. {d['sim_time'][1]:.3f} s")
     print(f"{'topic':40s} {'type':38s} {'count':>6s} {'rate Hz':>8s}  qos")
@@ -114,13 +114,18 @@ def _print_info(d: dict) -> None:
             f"{n:40s} {t['type']:38s} {t['count']:6d} {r:>8s}  {t['reliability']}, {t['durability']}"
         )
     p = d["parameters"]
-    print(f"F = {p['F']}, right released at {p['T_SR_applied']}, left at {p['T_SL_applied']}, "
-          f"rate {p['rate_hz']} Hz, real-time factor {p['real_time_factor']}"
-          + ("" if p["config"] else " (no config recorded)"))  # fmt: skip
+    print(
+        f"F = {p['F']}, right released at {p['T_SR_applied']}, left at {p['T_SL_applied']}, "
+        f"rate {p['rate_hz']} Hz, real-time factor {p['real_time_factor']}"
+        + ("" if p["config"] else " (no config recorded)")
+    )
     v = d["verdict"]
     if v:
-        print(f"verdict: {v['status']}" + (f" ({v['failure_reason']})" if v.get("failure_reason") else "")
-              + f", margins {json.dumps(v.get('margins'))}")  # fmt: skip
+        print(
+            f"verdict: {v['status']}"
+            + (f" ({v['failure_reason']})" if v.get("failure_reason") else "")
+            + f", margins {json.dumps(v.get('margins'))}"
+        )
     else:
         print("verdict: none recorded")
 
@@ -226,16 +231,23 @@ def _qos(spec: list[dict]):
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
         depth=max(1, int(q.get("depth", 10) or 10)),
-        reliability=ReliabilityPolicy.BEST_EFFORT if q.get("reliability") == "best_effort"
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if q.get("reliability") == "best_effort"
         else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if q.get("durability") == "transient_local"
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if q.get("durability") == "transient_local"
         else DurabilityPolicy.VOLATILE,
-    )  # fmt: skip
+    )
 
 
-def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
-           wait_s: float = 5.0, linger_s: float = 2.0,
-           wait_for: list[str] | None = None) -> dict[str, int]:  # fmt: skip
+def replay(
+    rec: Recording,
+    rate: float = 1.0,
+    topics: list[str] | None = None,
+    wait_s: float = 5.0,
+    linger_s: float = 2.0,
+    wait_for: list[str] | None = None,
+) -> dict[str, int]:
     """Republish the recording with its timing (scaled by ``rate``; 0 = as fast as possible) and
     each topic's recorded QoS, /clock included. Monitor outputs are left out unless asked for.
 
@@ -272,8 +284,10 @@ def replay(rec: Recording, rate: float = 1.0, topics: list[str] | None = None,
                 if not waiting:
                     break
                 if time.monotonic() > deadline:
-                    raise NoSubscriberError(f"--wait-for: no subscriber on {', '.join(waiting)} "
-                                            f"within {wait_s:g} s; nothing was replayed")  # fmt: skip
+                    raise NoSubscriberError(
+                        f"--wait-for: no subscriber on {', '.join(waiting)} "
+                        f"within {wait_s:g} s; nothing was replayed"
+                    )
             elif any(p.get_subscription_count() for p in pubs.values()):
                 break
             elif time.monotonic() > deadline:
@@ -322,11 +336,19 @@ def register(sub: argparse._SubParsersAction):
     r.add_argument("file")
     r.add_argument("--rate", type=float, default=1.0, help="time scale (0 = as fast as possible)")
     r.add_argument("--topics", nargs="+", help="topics to replay (default: all but the monitor's)")
-    r.add_argument("--wait", type=float, default=5.0,
-                   help="s to wait for subscribers first (with --wait-for: then exit 4)")  # fmt: skip
-    r.add_argument("--wait-for", nargs="+", metavar="TOPIC",
-                   help="topics that must each have a subscriber before the replay starts; "
-                   "exit 4 if one has none within --wait s")  # fmt: skip
+    r.add_argument(
+        "--wait",
+        type=float,
+        default=5.0,
+        help="s to wait for subscribers first (with --wait-for: then exit 4)",
+    )
+    r.add_argument(
+        "--wait-for",
+        nargs="+",
+        metavar="TOPIC",
+        help="topics that must each have a subscriber before the replay starts; "
+        "exit 4 if one has none within --wait s",
+    )
     return cmd_mcap
 
 
@@ -347,11 +369,14 @@ def cmd_mcap(args: argparse.Namespace) -> int:
             print(json.dumps(d, indent=2))
         else:
             m = d["margins"]
-            print(f"recomputed: {d['status']}" + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
-                  + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
-                  f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
-                  f"from {d['samples']} samples"
-                  + (" (DAMAGED recording: salvaged samples only)" if d["damaged"] else ""))  # fmt: skip
+            print(
+                f"recomputed: {d['status']}"
+                + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
+                + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
+                f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
+                f"from {d['samples']} samples"
+                + (" (DAMAGED recording: salvaged samples only)" if d["damaged"] else "")
+            )
             if d["match"] is None:
                 print("no verdict recorded to compare with")
             elif d["match"]:

@@ -77,8 +77,7 @@ class Recording:
 
     def damage_report(self) -> str:
         """One line saying what was lost."""
-        lost = ("an unknown number of" if self.lost_messages is None
-                else str(self.lost_messages))  # fmt: skip
+        lost = "an unknown number of" if self.lost_messages is None else str(self.lost_messages)
         return f"'{self.path}' is damaged: {lost} messages lost, {len(self.messages)} salvaged" + (
             " (cut short)" if self.partial else ""
         )
@@ -181,8 +180,10 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
                         inner = breakup_chunk(rec, validate_crc=True)
                     except Exception as exc:
                         damaged_chunk = True
-                        problems.append(f"chunk {chunk_no} is damaged and was dropped "
-                                        f"({type(exc).__name__}: {exc})")  # fmt: skip
+                        problems.append(
+                            f"chunk {chunk_no} is damaged and was dropped "
+                            f"({type(exc).__name__}: {exc})"
+                        )
                         continue
                     damaged_chunk = False
                     for r in inner:
@@ -208,8 +209,9 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
         except Exception as exc:  # cut short or a damaged record outside any chunk
             lost_unknown = not in_summary
             where = "in the summary section" if in_summary else f"after chunk {chunk_no}"
-            problems.append(f"the file ends early or is corrupt {where}: "
-                            f"{type(exc).__name__}: {exc}")  # fmt: skip
+            problems.append(
+                f"the file ends early or is corrupt {where}: {type(exc).__name__}: {exc}"
+            )
     if not profile:
         raise RecordingError(f"'{path}' has no MCAP header (empty or truncated file)")
     lost: int | None = lost_known
@@ -218,8 +220,10 @@ def read_recording(path: str | Path, decode: bool = True) -> Recording:
     elif lost_unknown:
         lost = None
     if footer is None or statistics is None:
-        problems.append("no summary section (statistics and indexes): the recording was not "
-                        "closed, or the file was cut")  # fmt: skip
+        problems.append(
+            "no summary section (statistics and indexes): the recording was not "
+            "closed, or the file was cut"
+        )
     topics: dict[str, TopicInfo] = {}
     for ch in channels.values():
         sc = schemas.get(ch.schema_id)
@@ -260,15 +264,34 @@ def timeseries_columns(rec: Recording) -> dict[str, list]:
             lin, ang = m.msg.twist.twist.linear, m.msg.twist.twist.angular
             R = quat_to_matrix(np.array([[o.w, o.x, o.y, o.z]]))[0]
             v = R @ np.array([lin.x, lin.y, lin.z])  # body frame -> inertial, as simulate
-            row.update({f"{b}_px": p.x, f"{b}_py": p.y, f"{b}_pz": p.z, f"{b}_vx": v[0],
-                        f"{b}_vy": v[1], f"{b}_vz": v[2], f"{b}_qw": o.w, f"{b}_qx": o.x,
-                        f"{b}_qy": o.y, f"{b}_qz": o.z, f"{b}_wx": ang.x, f"{b}_wy": ang.y,
-                        f"{b}_wz": ang.z})  # fmt: skip
+            row.update(
+                {
+                    f"{b}_px": p.x,
+                    f"{b}_py": p.y,
+                    f"{b}_pz": p.z,
+                    f"{b}_vx": v[0],
+                    f"{b}_vy": v[1],
+                    f"{b}_vz": v[2],
+                    f"{b}_qw": o.w,
+                    f"{b}_qx": o.x,
+                    f"{b}_qy": o.y,
+                    f"{b}_qz": o.z,
+                    f"{b}_wx": ang.x,
+                    f"{b}_wy": ang.y,
+                    f"{b}_wz": ang.z,
+                }
+            )
     for m in rec.of(C.HINGES):
         row = by_t.setdefault(round(stamp_seconds(m.msg.header), 9), {})
         pos, vel, eff = list(m.msg.position), list(m.msg.velocity), list(m.msg.effort)
-        row.update({"theta_B": math.degrees(pos[0]), "theta_C": math.degrees(pos[1]),
-                    "thetadot_B": math.degrees(vel[0]), "thetadot_C": math.degrees(vel[1])})  # fmt: skip
+        row.update(
+            {
+                "theta_B": math.degrees(pos[0]),
+                "theta_C": math.degrees(pos[1]),
+                "thetadot_B": math.degrees(vel[0]),
+                "thetadot_C": math.degrees(vel[1]),
+            }
+        )
         row.setdefault("M_hinge_B", eff[0])
         row.setdefault("M_hinge_C", eff[1])
     for m in rec.of(C.LOADS):

@@ -157,9 +157,14 @@ def plates(cfg) -> dict[str, list[dict]]:
         R = np.column_stack(
             [row[L.PL_X : L.PL_X + 3], row[L.PL_Y : L.PL_Y + 3], row[L.PL_Z : L.PL_Z + 3]]
         )
-        out[BODY[int(row[L.PL_BODY])]].append({
-            "name": name, "center": row[L.PL_REF : L.PL_REF + 3].tolist(),
-            "half_size": [chord / 2, span / 2, t / 2], "quat": _quat_from_matrix(R)})  # fmt: skip
+        out[BODY[int(row[L.PL_BODY])]].append(
+            {
+                "name": name,
+                "center": row[L.PL_REF : L.PL_REF + 3].tolist(),
+                "half_size": [chord / 2, span / 2, t / 2],
+                "quat": _quat_from_matrix(R),
+            }
+        )
     hinges = [m.hinge(j) for j in range(2)]
     return out, hinges
 
@@ -167,8 +172,15 @@ def plates(cfg) -> dict[str, list[dict]]:
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     w1, x1, y1, z1 = a.T
     w2, x2, y2, z2 = b.T
-    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], -1)  # fmt: skip
+    return np.stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ],
+        -1,
+    )
 
 
 def poses(dep: ViewedRun, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -200,37 +212,64 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
     w = f"{prefix}world"
     # body frame: X forward, Y right, Z down; inertial axes: X0 down, Y0 east (right when facing
     # north), Z0 south (back)
-    rr.log(w, rr.ViewCoordinates.FRD if frame == "body" else rr.ViewCoordinates.DRB,
-           static=True, recording=rec)  # fmt: skip
+    rr.log(
+        w,
+        rr.ViewCoordinates.FRD if frame == "body" else rr.ViewCoordinates.DRB,
+        static=True,
+        recording=rec,
+    )
     for b in BODY:
         trans, quat = P[b]
-        rr.send_columns(f"{w}/{b}", indexes=times, columns=rr.Transform3D.columns(
-            translation=trans, quaternion=quat[:, [1, 2, 3, 0]]), recording=rec)  # fmt: skip
+        rr.send_columns(
+            f"{w}/{b}",
+            indexes=times,
+            columns=rr.Transform3D.columns(translation=trans, quaternion=quat[:, [1, 2, 3, 0]]),
+            recording=rec,
+        )
         boxes = shapes[b]
-        rr.log(f"{w}/{b}/plates", rr.Boxes3D(
-            centers=[s["center"] for s in boxes], half_sizes=[s["half_size"] for s in boxes],
-            quaternions=[rr.Quaternion(xyzw=s["quat"]) for s in boxes],
-            colors=[COLOURS[b]] * len(boxes), labels=[s["name"] for s in boxes],
-            fill_mode="solid"), static=True, recording=rec)  # fmt: skip
+        rr.log(
+            f"{w}/{b}/plates",
+            rr.Boxes3D(
+                centers=[s["center"] for s in boxes],
+                half_sizes=[s["half_size"] for s in boxes],
+                quaternions=[rr.Quaternion(xyzw=s["quat"]) for s in boxes],
+                colors=[COLOURS[b]] * len(boxes),
+                labels=[s["name"] for s in boxes],
+                fill_mode="solid",
+            ),
+            static=True,
+            recording=rec,
+        )
     strips = []
     for point, axis in hinges:
         strips.append([(point - 0.3 * axis).tolist(), (point + 0.6 * axis).tolist()])
-    rr.log(f"{w}/A/hinge_lines", rr.LineStrips3D(strips, colors=[(255, 220, 0)], radii=0.005,
-                                                  labels=["right hinge", "left hinge"]),
-           static=True, recording=rec)  # fmt: skip
+    rr.log(
+        f"{w}/A/hinge_lines",
+        rr.LineStrips3D(
+            strips, colors=[(255, 220, 0)], radii=0.005, labels=["right hinge", "left hinge"]
+        ),
+        static=True,
+        recording=rec,
+    )
     # trajectory of A (every 10th sample, growing), gust and air velocity at A
     tA = P["A"][0]
     if frame == "inertial":
         for k in range(0, n, 10):
             rr.set_time("sim_time", duration=float(t[k]), recording=rec)
-            rr.log(f"{w}/trajectory", rr.LineStrips3D([tA[: k + 1]], colors=[(200, 200, 200)]),
-                   recording=rec)  # fmt: skip
+            rr.log(
+                f"{w}/trajectory",
+                rr.LineStrips3D([tA[: k + 1]], colors=[(200, 200, 200)]),
+                recording=rec,
+            )
     elif frame == "follow":
         pA = np.column_stack([dep.cols["A_px"], dep.cols["A_py"], dep.cols["A_pz"]])
         for k in range(0, n, 10):
             rr.set_time("sim_time", duration=float(t[k]), recording=rec)
-            rr.log(f"{w}/trajectory", rr.LineStrips3D([pA[: k + 1] - pA[k]], colors=[(200, 200, 200)]),
-                   recording=rec)  # fmt: skip
+            rr.log(
+                f"{w}/trajectory",
+                rr.LineStrips3D([pA[: k + 1] - pA[k]], colors=[(200, 200, 200)]),
+                recording=rec,
+            )
     wind = np.array([0.0, -dep.config.gust.speed_mps, 0.0])
     vA = np.column_stack([dep.cols["A_vx"], dep.cols["A_vy"], dep.cols["A_vz"]])
     air = wind[None, :] - vA  # the air's velocity seen by A (inertial axes)
@@ -242,11 +281,20 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
     scale = 0.02  # m per m/s
     origin = tA if frame != "body" else np.zeros((n, 3))
     for name, vec, colour in (("gust", gust, (80, 200, 255)), ("air_velocity", air, (255, 90, 90))):
-        rr.send_columns(f"{w}/{name}", indexes=times, columns=[
-            *rr.Arrows3D.columns(origins=origin, vectors=vec * scale),
-            ], recording=rec)  # fmt: skip
-        rr.log(f"{w}/{name}", rr.Arrows3D.from_fields(colors=[colour], labels=[name]), static=True,
-               recording=rec)  # fmt: skip
+        rr.send_columns(
+            f"{w}/{name}",
+            indexes=times,
+            columns=[
+                *rr.Arrows3D.columns(origins=origin, vectors=vec * scale),
+            ],
+            recording=rec,
+        )
+        rr.log(
+            f"{w}/{name}",
+            rr.Arrows3D.from_fields(colors=[colour], labels=[name]),
+            static=True,
+            recording=rec,
+        )
     # time series with the limits
     lim = dep.config.limits
     c = dep.cols
@@ -259,11 +307,17 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
     bounds = limit_bounds(lim)
     units = {"load_factor": "", "hinge_moment": " N m", "wing_bending": " N m"}
     limits = {  # plot group -> {label: value}, the labels read from the configuration
-        group: {f"{side} {v:g}{units[item]}": v for side, v in zip(("min", "max"), bounds[item],
-                                                                   strict=True) if v is not None}
-        for group, item in (("load_factor", "load_factor"), ("hinge_moment", "hinge_moment"),
-                            ("bending", "wing_bending"))
-    }  # fmt: skip
+        group: {
+            f"{side} {v:g}{units[item]}": v
+            for side, v in zip(("min", "max"), bounds[item], strict=True)
+            if v is not None
+        }
+        for group, item in (
+            ("load_factor", "load_factor"),
+            ("hinge_moment", "hinge_moment"),
+            ("bending", "wing_bending"),
+        )
+    }
     limits["deployment_angle"] = {"deployed 180 deg": 180.0}
     p = f"{prefix}plots"
     for group, lines in series.items():
@@ -275,10 +329,18 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
             )
         for name, value in limits[group].items():
             path = f"{p}/{group}/limit_{_slug(name)}"
-            rr.log(path, rr.SeriesLines(names=f"limit {name}", colors=[(220, 40, 40)], widths=1.0),
-                   static=True, recording=rec)  # fmt: skip
-            rr.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=[t[0], t[-1]])],
-                            columns=rr.Scalars.columns(scalars=[value, value]), recording=rec)  # fmt: skip
+            rr.log(
+                path,
+                rr.SeriesLines(names=f"limit {name}", colors=[(220, 40, 40)], widths=1.0),
+                static=True,
+                recording=rec,
+            )
+            rr.send_columns(
+                path,
+                indexes=[rr.TimeColumn("sim_time", duration=[t[0], t[-1]])],
+                columns=rr.Scalars.columns(scalars=[value, value]),
+                recording=rec,
+            )
     # events: releases, locks, contact, and the first violation of each limit
     evs = list(dep.events)
     values = {
@@ -295,13 +357,14 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
             bad |= v > hi
         if bad.any():
             k = int(np.argmax(bad))
-            evs.append(
-                {"t": float(t[k]), "kind": LIMIT_VIOLATED, "detail": f"{name} = {v[k]:.3g}"}
-            )
+            evs.append({"t": float(t[k]), "kind": LIMIT_VIOLATED, "detail": f"{name} = {v[k]:.3g}"})
     for e in sorted(evs, key=lambda e: e["t"]):
         rr.set_time("sim_time", duration=float(e["t"]), recording=rec)
-        text = f"{e['kind']}" + (f" {e['wing']} wing" if e.get("wing") else "") + (
-            f": {e['detail']}" if e.get("detail") else "")  # fmt: skip
+        text = (
+            f"{e['kind']}"
+            + (f" {e['wing']} wing" if e.get("wing") else "")
+            + (f": {e['detail']}" if e.get("detail") else "")
+        )
         level = "ERROR" if e["kind"] in (*RUN_ENDING, LIMIT_VIOLATED) else "INFO"
         rr.log(f"{prefix}events", rr.TextLog(text, level=level), recording=rec)
 
@@ -315,18 +378,26 @@ def blueprint(prefix: str = ""):
 
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(name="deployment (3-D)", origin=f"/{prefix}world"),
-                         rrb.TextLogView(name="events", origin=f"/{prefix}events"),
-                         row_shares=[4, 1]),
-            rrb.Vertical(*[rrb.TimeSeriesView(name=n, origin=f"/{prefix}plots/{g}")
-                           for g, n in (("load_factor", "load factor"),
-                                        ("hinge_moment", "hinge reaction moment [N m]"),
-                                        ("bending", "centre-wing bending [N m]"),
-                                        ("deployment_angle", "deployment angle [deg]"))]),
+            rrb.Vertical(
+                rrb.Spatial3DView(name="deployment (3-D)", origin=f"/{prefix}world"),
+                rrb.TextLogView(name="events", origin=f"/{prefix}events"),
+                row_shares=[4, 1],
+            ),
+            rrb.Vertical(
+                *[
+                    rrb.TimeSeriesView(name=n, origin=f"/{prefix}plots/{g}")
+                    for g, n in (
+                        ("load_factor", "load factor"),
+                        ("hinge_moment", "hinge reaction moment [N m]"),
+                        ("bending", "centre-wing bending [N m]"),
+                        ("deployment_angle", "deployment angle [deg]"),
+                    )
+                ]
+            ),
             column_shares=[3, 2],
         ),
         collapse_panels=True,
-    )  # fmt: skip
+    )
 
 
 # ---- grid ----------------------------------------------------------------------------------------
@@ -352,17 +423,26 @@ def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 
     n = np.array([res.points[(float(f), float(t))].n_min_total for f, t in pts], float)
     nc = np.clip(np.nan_to_num(n, neginf=-2, posinf=10), -2, 10)
     colours = [(int(255 * (1 - (v + 2) / 12)), int(255 * (v + 2) / 12), 80) for v in nc]
-    rr.log("grid/n_min_total", rr.Points2D(xy, colors=colours, radii=0.02,
-                                            labels=[f"{v:.2f}" for v in n]),
-           static=True, recording=rec)  # fmt: skip
+    rr.log(
+        "grid/n_min_total",
+        rr.Points2D(xy, colors=colours, radii=0.02, labels=[f"{v:.2f}" for v in n]),
+        static=True,
+        recording=rec,
+    )
     palette = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189)]
     for key, cats in (
         ("V_contributing", [*res.dispersions, FAILURE]),
         ("E_contributing", [*MARGIN_NAMES, FAILURE]),
     ):
         labels = [getattr(res.points[(float(f), float(t))], key) for f, t in pts]
-        rr.log(f"grid/{key}", rr.Points2D(xy, colors=[palette[cats.index(x) % 5] for x in labels],
-                                          radii=0.02, labels=labels), static=True, recording=rec)  # fmt: skip
+        rr.log(
+            f"grid/{key}",
+            rr.Points2D(
+                xy, colors=[palette[cats.index(x) % 5] for x in labels], radii=0.02, labels=labels
+            ),
+            static=True,
+            recording=rec,
+        )
     if trajectories:
         for f, t in pts:
             r = simulate(cfg, float(f), float(t))
@@ -370,9 +450,12 @@ def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 
             tt = np.asarray(cols["t"])[::stride]
             base = f"grid/trajectories/F_{f:.3f}/T_SR_{t:.3f}"
             for name in ("theta_B", "theta_C"):
-                rr.send_columns(f"{base}/{name}", indexes=[rr.TimeColumn("sim_time", duration=tt)],
-                                columns=rr.Scalars.columns(scalars=np.asarray(cols[name])[::stride]),
-                                recording=rec)  # fmt: skip
+                rr.send_columns(
+                    f"{base}/{name}",
+                    indexes=[rr.TimeColumn("sim_time", duration=tt)],
+                    columns=rr.Scalars.columns(scalars=np.asarray(cols[name])[::stride]),
+                    recording=rec,
+                )
     return len(pts)
 
 

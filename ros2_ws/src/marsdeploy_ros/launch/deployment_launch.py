@@ -45,16 +45,43 @@ def generate_launch_description() -> LaunchDescription:
         "F": LaunchConfiguration("F"),
         "T_SR": LaunchConfiguration("T_SR"),
     }
-    return LaunchDescription([
-        *args,
-        SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", LaunchConfiguration("fastdds_profile")),
-        Node(package="marsdeploy_ros", executable="monitor", name="monitor", output="screen",
-             parameters=[params, deployment]),
-        Node(package="marsdeploy_ros", executable="recorder", name="recorder", output="screen",
-             parameters=[params, {"output": LaunchConfiguration("record")}]),
-        Node(package="marsdeploy_ros", executable="release_sequencer", name="release_sequencer",
-             output="screen", parameters=[params, deployment]),
-        Node(package="marsdeploy_ros", executable="simulator", name="simulator", output="screen",
-             parameters=[params, deployment,
-                         {"real_time_factor": LaunchConfiguration("real_time_factor")}]),
-    ])  # fmt: skip
+    return LaunchDescription(
+        [
+            *args,
+            SetEnvironmentVariable(
+                "FASTRTPS_DEFAULT_PROFILES_FILE", LaunchConfiguration("fastdds_profile")
+            ),
+            Node(
+                package="marsdeploy_ros",
+                executable="monitor",
+                name="monitor",
+                output="screen",
+                parameters=[params, deployment],
+            ),
+            Node(
+                package="marsdeploy_ros",
+                executable="recorder",
+                name="recorder",
+                output="screen",
+                parameters=[params, {"output": LaunchConfiguration("record")}],
+            ),
+            Node(
+                package="marsdeploy_ros",
+                executable="release_sequencer",
+                name="release_sequencer",
+                output="screen",
+                parameters=[params, deployment],
+            ),
+            Node(
+                package="marsdeploy_ros",
+                executable="simulator",
+                name="simulator",
+                output="screen",
+                parameters=[
+                    params,
+                    deployment,
+                    {"real_time_factor": LaunchConfiguration("real_time_factor")},
+                ],
+            ),
+        ]
+    )

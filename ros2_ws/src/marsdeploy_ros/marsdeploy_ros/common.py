@@ -43,15 +43,25 @@ class ParameterError(ValueError):
     """A parameter has a bad value; the message names it."""
 
 
-def declare(node: Node, name: str, default, description: str, low: float | None = None,
-            high: float | None = None):  # fmt: skip
+def declare(
+    node: Node,
+    name: str,
+    default,
+    description: str,
+    low: float | None = None,
+    high: float | None = None,
+):
     """Declare a parameter with a descriptor (and a range for floats) and return its value."""
     desc = ParameterDescriptor(description=description)
     ranged = isinstance(default, float) and not math.isnan(default)
     if ranged and (low is not None or high is not None):
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=-1e300 if low is None else low, to_value=1e300 if high is None else high,
-            step=0.0)]  # fmt: skip
+        desc.floating_point_range = [
+            FloatingPointRange(
+                from_value=-1e300 if low is None else low,
+                to_value=1e300 if high is None else high,
+                step=0.0,
+            )
+        ]
     try:
         value = node.declare_parameter(name, default, desc).value
     except Exception as exc:  # rclpy raises several types for a bad override
@@ -63,8 +73,9 @@ def declare(node: Node, name: str, default, description: str, low: float | None 
             raise ParameterError(f"parameter '{name}' must be a number, got {value!r}")
         if math.isinf(value) or (math.isnan(value) and not math.isnan(default)):
             raise ParameterError(f"parameter '{name}' must be a finite number, got {value!r}")
-        if not math.isnan(value) and ((low is not None and value < low)
-                                      or (high is not None and value > high)):  # fmt: skip
+        if not math.isnan(value) and (
+            (low is not None and value < low) or (high is not None and value > high)
+        ):
             raise ParameterError(f"parameter '{name}' must lie in [{low}, {high}], got {value}")
     return value
 
@@ -75,8 +86,10 @@ def declare_config(node: Node) -> Config:
     ParameterError naming the key."""
     config_file = declare(node, "config_file", "", "sim_core YAML config ('' = shipped defaults)")
     overrides = declare(node, "overrides", [""], "config overrides, 'section.key=value' each")
-    short = {p: declare(node, p, math.nan, f"shorthand for overrides {key}=... (NaN: config)")
-             for p, key in CONFIG_SHORTHANDS.items()}  # fmt: skip
+    short = {
+        p: declare(node, p, math.nan, f"shorthand for overrides {key}=... (NaN: config)")
+        for p, key in CONFIG_SHORTHANDS.items()
+    }
     try:
         over = parse_set([o for o in overrides if o])
         for p, key in CONFIG_SHORTHANDS.items():
@@ -91,8 +104,19 @@ def announce_config(node: Node, cfg: Config):
     """Publish, once and latched, which configuration this node runs (topic NODE_CONFIG)."""
     pub = node.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
     d = cfg.deployment
-    pub.publish(String(data=json.dumps({"node": node.get_name(), "config_hash": config_hash(cfg),
-                                        "F": d.F, "T_SL": d.T_SL, "T_SR": d.T_SR})))  # fmt: skip
+    pub.publish(
+        String(
+            data=json.dumps(
+                {
+                    "node": node.get_name(),
+                    "config_hash": config_hash(cfg),
+                    "F": d.F,
+                    "T_SL": d.T_SL,
+                    "T_SR": d.T_SR,
+                }
+            )
+        )
+    )
     return pub
 
 

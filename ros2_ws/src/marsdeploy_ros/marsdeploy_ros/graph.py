@@ -66,15 +66,28 @@ def _ros_args(params: dict) -> list[str]:
 class Graph:
     """The running graph: four processes with their logs."""
 
-    def __init__(self, params: dict[str, dict], params_file: Path, env: dict, log_dir: Path,
-                 nodes: tuple[str, ...] = NODES):  # fmt: skip
+    def __init__(
+        self,
+        params: dict[str, dict],
+        params_file: Path,
+        env: dict,
+        log_dir: Path,
+        nodes: tuple[str, ...] = NODES,
+    ):
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         for name in nodes:
             self.logs[name] = log_dir / f"{name}.log"
             fh = open(self.logs[name], "w")
-            cmd = [sys.executable, "-m", MODULES[name], "--ros-args", "--params-file",
-                   str(params_file), *_ros_args(params.get(name, {}))]  # fmt: skip
+            cmd = [
+                sys.executable,
+                "-m",
+                MODULES[name],
+                "--ros-args",
+                "--params-file",
+                str(params_file),
+                *_ros_args(params.get(name, {})),
+            ]
             self.procs[name] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
             fh.close()
 
@@ -117,9 +130,13 @@ class GraphError(RuntimeError):
     """The graph produced no verdict, or its nodes did not all run the requested configuration."""
 
 
-def resolve_config(config: str | None = None, overrides: list[str] | None = None,
-                   F: float | None = None, T_SR: float | None = None,
-                   T_SL: float | None = None):  # fmt: skip
+def resolve_config(
+    config: str | None = None,
+    overrides: list[str] | None = None,
+    F: float | None = None,
+    T_SR: float | None = None,
+    T_SL: float | None = None,
+):
     """The one configuration of a graph run: defaults, the file, the overrides, then the
     shorthands F / T_SR / T_SL (each only an override of its deployment.* key)."""
     from sim_core.config import load_config, parse_set
@@ -131,11 +148,21 @@ def resolve_config(config: str | None = None, overrides: list[str] | None = None
     return load_config(config, over)
 
 
-def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | None = None,
-              record: str | None = None, rtf: float = 0.0, config: str | None = None,
-              overrides: list[str] | None = None, fault: str = "none",
-              domain_id: int | None = None, timeout: float = 300.0, rate_hz: float | None = None,
-              log_dir: str | None = None, extra: dict | None = None) -> dict:  # fmt: skip
+def run_graph(
+    F: float | None = None,
+    T_SR: float | None = None,
+    T_SL: float | None = None,
+    record: str | None = None,
+    rtf: float = 0.0,
+    config: str | None = None,
+    overrides: list[str] | None = None,
+    fault: str = "none",
+    domain_id: int | None = None,
+    timeout: float = 300.0,
+    rate_hz: float | None = None,
+    log_dir: str | None = None,
+    extra: dict | None = None,
+) -> dict:
     """Run one deployment through the graph; returns the monitor's verdict (plus run details).
 
     The configuration is resolved once here (:func:`resolve_config`), written whole to
@@ -151,8 +178,10 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
     log_path = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-graph-"))
     log_path.mkdir(parents=True, exist_ok=True)
     config_file = log_path / "config.yaml"
-    atomic_write_text(config_file, "# the resolved configuration of this graph run (every key)\n"
-                      + resolved_yaml(cfg))  # fmt: skip
+    atomic_write_text(
+        config_file,
+        "# the resolved configuration of this graph run (every key)\n" + resolved_yaml(cfg),
+    )
     verdict_file = log_path / "verdict.json"
     if verdict_file.exists():
         verdict_file.unlink()
@@ -189,39 +218,64 @@ def run_graph(F: float | None = None, T_SR: float | None = None, T_SL: float | N
     finally:
         graph.stop_all()
     verdict = json.loads(verdict_file.read_text())
-    verdict["graph"] = {"domain_id": int(env["ROS_DOMAIN_ID"]), "logs": str(log_path),
-                        "recording": str(Path(record).resolve()) if record else None,
-                        "wall_time": time.monotonic() - t0,
-                        "exit_codes": {n: p.returncode for n, p in graph.procs.items()},
-                        "config_file": str(config_file), "config_hash": expected_hash}  # fmt: skip
+    verdict["graph"] = {
+        "domain_id": int(env["ROS_DOMAIN_ID"]),
+        "logs": str(log_path),
+        "recording": str(Path(record).resolve()) if record else None,
+        "wall_time": time.monotonic() - t0,
+        "exit_codes": {n: p.returncode for n, p in graph.procs.items()},
+        "config_file": str(config_file),
+        "config_hash": expected_hash,
+    }
     check = verdict.get("config") or {}
     confirmed = check.get("confirmed", {})
-    wrong = [f"{n} ran configuration {confirmed.get(n)}" for n in ("simulator", "release_sequencer",
-             "monitor") if confirmed.get(n) != expected_hash]  # fmt: skip
+    wrong = [
+        f"{n} ran configuration {confirmed.get(n)}"
+        for n in ("simulator", "release_sequencer", "monitor")
+        if confirmed.get(n) != expected_hash
+    ]
     if wrong or not check.get("agree"):
         detail = "; ".join(wrong + check.get("problems", []))
-        raise GraphError(f"the nodes did not all run the requested configuration {expected_hash} "
-                         f"({detail}); the verdict is not of the scenario asked for. Logs and the "
-                         f"verdict: {log_path}")  # fmt: skip
+        raise GraphError(
+            f"the nodes did not all run the requested configuration {expected_hash} "
+            f"({detail}); the verdict is not of the scenario asked for. Logs and the "
+            f"verdict: {log_path}"
+        )
     return verdict
 
 
 # ---- the mars-deploy sub-command ---------------------------------------------------------------
 def register(sub: argparse._SubParsersAction):
-    p = sub.add_parser("graph", help="run a deployment through the ROS 2 node graph",
-                       description=__doc__.split("\n")[0])  # fmt: skip
-    p.add_argument("--F", type=float, default=None,
-                   help="shorthand for --set deployment.F=...")  # fmt: skip
-    p.add_argument("--t-sr", dest="T_SR", type=float, default=None,
-                   help="shorthand for --set deployment.T_SR=... (s)")  # fmt: skip
+    p = sub.add_parser(
+        "graph",
+        help="run a deployment through the ROS 2 node graph",
+        description=__doc__.split("\n")[0],
+    )
+    p.add_argument("--F", type=float, default=None, help="shorthand for --set deployment.F=...")
+    p.add_argument(
+        "--t-sr",
+        dest="T_SR",
+        type=float,
+        default=None,
+        help="shorthand for --set deployment.T_SR=... (s)",
+    )
     p.add_argument("--record", metavar="FILE", help="record every topic to this MCAP file")
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
     p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="SECTION.KEY=VALUE",
-                   help="override one config value (repeatable); every node gets the same")  # fmt: skip
-    p.add_argument("--fault", default="none", choices=["none", "both_at_once", "never_right"],
-                   help="fault injected into the release sequencer")  # fmt: skip
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value (repeatable); every node gets the same",
+    )
+    p.add_argument(
+        "--fault",
+        default="none",
+        choices=["none", "both_at_once", "never_right"],
+        help="fault injected into the release sequencer",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
     p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
     p.add_argument("--logs", metavar="DIR", help="keep the node logs here")
@@ -242,9 +296,18 @@ def cmd_graph(args: argparse.Namespace) -> int:
         if not rec.parent.exists():
             raise ConfigError(f"--record: directory '{rec.parent}' does not exist")
     try:
-        v = run_graph(F=args.F, T_SR=args.T_SR, record=args.record, rtf=args.rtf,
-                      config=args.config, overrides=args.overrides, fault=args.fault,
-                      domain_id=args.domain_id, timeout=args.timeout, log_dir=args.logs)  # fmt: skip
+        v = run_graph(
+            F=args.F,
+            T_SR=args.T_SR,
+            record=args.record,
+            rtf=args.rtf,
+            config=args.config,
+            overrides=args.overrides,
+            fault=args.fault,
+            domain_id=args.domain_id,
+            timeout=args.timeout,
+            log_dir=args.logs,
+        )
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         return 1
@@ -254,15 +317,19 @@ def cmd_graph(args: argparse.Namespace) -> int:
     m = v.get("margins", {})
     lt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("lock_time", {}).items()}
     rt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("release_time", {}).items()}
-    print(f"monitor verdict: {v['status'].upper()}"
-          + (f" ({v['failure_reason']})" if v.get("failure_reason") else "")
-          + f"; margins load factor {m.get('load_factor', float('nan')):+.3f}, hinge moment "
-          f"{m.get('hinge_moment', float('nan')):+.3f} N m, wing bending "
-          f"{m.get('wing_bending', float('nan')):+.3f} N m; released right {rt.get('right')}, "
-          f"left {rt.get('left')}; locked right {lt.get('right')}, left {lt.get('left')}")  # fmt: skip
+    print(
+        f"monitor verdict: {v['status'].upper()}"
+        + (f" ({v['failure_reason']})" if v.get("failure_reason") else "")
+        + f"; margins load factor {m.get('load_factor', float('nan')):+.3f}, hinge moment "
+        f"{m.get('hinge_moment', float('nan')):+.3f} N m, wing bending "
+        f"{m.get('wing_bending', float('nan')):+.3f} N m; released right {rt.get('right')}, "
+        f"left {rt.get('left')}; locked right {lt.get('right')}, left {lt.get('left')}"
+    )
     g = v["graph"]
-    print(f"graph: domain {g['domain_id']}, {g['wall_time']:.1f} s wall, logs in {g['logs']}; "
-          f"every node ran configuration {g['config_hash']} ({g['config_file']})")  # fmt: skip
+    print(
+        f"graph: domain {g['domain_id']}, {g['wall_time']:.1f} s wall, logs in {g['logs']}; "
+        f"every node ran configuration {g['config_hash']} ({g['config_file']})"
+    )
     if g["recording"]:
         print(f"recording: {g['recording']}")
     return 0

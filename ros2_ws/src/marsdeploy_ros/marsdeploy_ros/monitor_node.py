@@ -45,27 +45,51 @@ class Monitor(Node):
     def __init__(self) -> None:
         super().__init__("monitor")
         self.cfg = declare_config(self)  # the limits (Table 2) and the evaluation
-        self.stall_timeout = declare(self, "stall_timeout", 2.0,
-                                     "s of wall time without data before the simulator counts as "
-                                     "stalled", 0.01, 3600.0)  # fmt: skip
+        self.stall_timeout = declare(
+            self,
+            "stall_timeout",
+            2.0,
+            "s of wall time without data before the simulator counts as stalled",
+            0.01,
+            3600.0,
+        )
         self.every = declare(self, "diagnostics_every", 20, "publish diagnostics every N samples")
-        self.verdict_timeout = declare(self, "verdict_timeout", 10.0,
-                                       "s of wall time after the end to wait for every sample",
-                                       0.0, 3600.0)  # fmt: skip
-        self.warn_fraction = declare(self, "warn_fraction", 0.1,
-                                     "WARN when a margin is below this fraction of its limit",
-                                     0.0, 1.0)  # fmt: skip
+        self.verdict_timeout = declare(
+            self,
+            "verdict_timeout",
+            10.0,
+            "s of wall time after the end to wait for every sample",
+            0.0,
+            3600.0,
+        )
+        self.warn_fraction = declare(
+            self,
+            "warn_fraction",
+            0.1,
+            "WARN when a margin is below this fraction of its limit",
+            0.0,
+            1.0,
+        )
         self.verdict_file = declare(self, "verdict_file", "", "also write the verdict JSON here")
         self.exit_on_verdict = declare(self, "exit_on_verdict", True, "exit after the verdict")
-        self.wait_subscribers = declare(self, "wait_for_subscribers", 0,
-                                        "subscribers (e.g. a recorder) the diagnostics and verdict "
-                                        "must have before the monitor takes data")  # fmt: skip
-        self.startup_timeout = declare(self, "startup_timeout", 30.0, "s to wait for them",
-                                       0.0, 3600.0)  # fmt: skip
+        self.wait_subscribers = declare(
+            self,
+            "wait_for_subscribers",
+            0,
+            "subscribers (e.g. a recorder) the diagnostics and verdict "
+            "must have before the monitor takes data",
+        )
+        self.startup_timeout = declare(
+            self, "startup_timeout", 30.0, "s to wait for them", 0.0, 3600.0
+        )
         if self.every < 1:
             raise ParameterError(f"parameter 'diagnostics_every' must be >= 1, got {self.every}")
-        self.confirm_nodes = declare(self, "confirm_nodes", ["simulator", "release_sequencer"],
-                                     "nodes that must report running this monitor's configuration")  # fmt: skip
+        self.confirm_nodes = declare(
+            self,
+            "confirm_nodes",
+            ["simulator", "release_sequencer"],
+            "nodes that must report running this monitor's configuration",
+        )
         self.limits = self.cfg.limits
         self.config_hash = config_hash(self.cfg)
         self.node_configs: dict[str, dict] = {}  # node -> its NODE_CONFIG report
@@ -99,9 +123,12 @@ class Monitor(Node):
         self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
         self.pub_config = announce_config(self, self.cfg)
         for w in C.WINGS:
-            self.create_subscription(Header, C.RELEASE_APPLIED[w],
-                                     lambda m, w=w: self.release_time.__setitem__(w, seconds(m.stamp)),
-                                     Q.LATCHED)  # fmt: skip
+            self.create_subscription(
+                Header,
+                C.RELEASE_APPLIED[w],
+                lambda m, w=w: self.release_time.__setitem__(w, seconds(m.stamp)),
+                Q.LATCHED,
+            )
         self.create_timer(0.1, self.check_stall)
 
     # ---- data ------------------------------------------------------------------------------
@@ -146,8 +173,10 @@ class Monitor(Node):
             return
         self.node_configs[d.get("node", "?")] = d
         if d.get("config_hash") != self.config_hash:
-            self.get_logger().error(f"node '{d.get('node')}' runs configuration "
-                                    f"{d.get('config_hash')}, the monitor {self.config_hash}")  # fmt: skip
+            self.get_logger().error(
+                f"node '{d.get('node')}' runs configuration "
+                f"{d.get('config_hash')}, the monitor {self.config_hash}"
+            )
         self.maybe_verdict()
 
     def config_check(self) -> dict:
@@ -156,10 +185,13 @@ class Monitor(Node):
         confirmed[self.get_name()] = self.config_hash
         missing = [n for n in self.confirm_nodes if n not in confirmed]
         differ = [n for n, h in confirmed.items() if h != self.config_hash]
-        problems = [f"node '{n}' runs configuration {confirmed[n]} "
-                    f"(T_SR {self.node_configs[n].get('T_SR')} s, F {self.node_configs[n].get('F')}), "
-                    f"not {self.config_hash} (T_SR {self.cfg.deployment.T_SR} s, F "
-                    f"{self.cfg.deployment.F})" for n in differ]  # fmt: skip
+        problems = [
+            f"node '{n}' runs configuration {confirmed[n]} "
+            f"(T_SR {self.node_configs[n].get('T_SR')} s, F {self.node_configs[n].get('F')}), "
+            f"not {self.config_hash} (T_SR {self.cfg.deployment.T_SR} s, F "
+            f"{self.cfg.deployment.F})"
+            for n in differ
+        ]
         problems += [f"node '{n}' never reported its configuration" for n in missing]
         return {
             "hash": self.config_hash,
@@ -183,8 +215,7 @@ class Monitor(Node):
 
     # ---- checks ------------------------------------------------------------------------------
     def _margins(self) -> dict[str, float]:
-        return live_margins(self.t, self.series, self.limits,
-                            self.cfg.evaluation.load_factor)  # fmt: skip
+        return live_margins(self.t, self.series, self.limits, self.cfg.evaluation.load_factor)
 
     def _level(self, name: str, m: float) -> int:
         lo, hi = limit_bounds(self.limits)[name]
@@ -202,32 +233,69 @@ class Monitor(Node):
             cur["wing_bending"] = cur["M_bending"]
             for name, m in self._margins().items():
                 lvl = self._level(name, m)
-                arr.status.append(DiagnosticStatus(
-                    level=lvl, name=f"deployment/{name}", hardware_id="marsdeploy",
-                    message=("limit violated" if lvl == ERROR else "near limit" if lvl == WARN
-                             else "within limits") + f" (margin {m:+.3f})",
-                    values=[KeyValue(key="value", value=f"{cur[name]:.6g}"),
-                            KeyValue(key="margin", value=f"{m:.6g}")]))  # fmt: skip
+                arr.status.append(
+                    DiagnosticStatus(
+                        level=lvl,
+                        name=f"deployment/{name}",
+                        hardware_id="marsdeploy",
+                        message=(
+                            "limit violated"
+                            if lvl == ERROR
+                            else "near limit"
+                            if lvl == WARN
+                            else "within limits"
+                        )
+                        + f" (margin {m:+.3f})",
+                        values=[
+                            KeyValue(key="value", value=f"{cur[name]:.6g}"),
+                            KeyValue(key="margin", value=f"{m:.6g}"),
+                        ],
+                    )
+                )
         for w in C.WINGS:
             lt = self.lock_time[w]
-            arr.status.append(DiagnosticStatus(
-                level=OK, name=f"deployment/{w}_wing", hardware_id="marsdeploy",
-                message="locked" if lt is not None else (
-                    "released" if self.release_time[w] is not None else "folded"),
-                values=[KeyValue(key="lock_time", value="" if lt is None else f"{lt:.6f}")]))  # fmt: skip
+            arr.status.append(
+                DiagnosticStatus(
+                    level=OK,
+                    name=f"deployment/{w}_wing",
+                    hardware_id="marsdeploy",
+                    message="locked"
+                    if lt is not None
+                    else ("released" if self.release_time[w] is not None else "folded"),
+                    values=[KeyValue(key="lock_time", value="" if lt is None else f"{lt:.6f}")],
+                )
+            )
         cc = self.config_check()
-        if cc["problems"] and (self.finished is not None or any(
-                h != self.config_hash for h in cc["confirmed"].values())):  # fmt: skip
-            arr.status.append(DiagnosticStatus(level=ERROR, name="deployment/config",
-                                               hardware_id="marsdeploy",
-                                               message="; ".join(cc["problems"])))  # fmt: skip
+        if cc["problems"] and (
+            self.finished is not None
+            or any(h != self.config_hash for h in cc["confirmed"].values())
+        ):
+            arr.status.append(
+                DiagnosticStatus(
+                    level=ERROR,
+                    name="deployment/config",
+                    hardware_id="marsdeploy",
+                    message="; ".join(cc["problems"]),
+                )
+            )
         if self.failure:
-            arr.status.append(DiagnosticStatus(level=ERROR, name="deployment/failure",
-                                               hardware_id="marsdeploy", message=self.failure))  # fmt: skip
+            arr.status.append(
+                DiagnosticStatus(
+                    level=ERROR,
+                    name="deployment/failure",
+                    hardware_id="marsdeploy",
+                    message=self.failure,
+                )
+            )
         if self.stalled:
-            arr.status.append(DiagnosticStatus(
-                level=ERROR, name="deployment/simulator", hardware_id="marsdeploy",
-                message=f"simulator stalled: no data for more than {self.stall_timeout:g} s"))  # fmt: skip
+            arr.status.append(
+                DiagnosticStatus(
+                    level=ERROR,
+                    name="deployment/simulator",
+                    hardware_id="marsdeploy",
+                    message=f"simulator stalled: no data for more than {self.stall_timeout:g} s",
+                )
+            )
         self.pub_diag.publish(arr)
         self.diag_count += 1
 
@@ -252,15 +320,28 @@ class Monitor(Node):
                 "config": self.config_check(),
             }
         t_end = self.finished["t"] if self.finished else self.t[-1]
-        ev = evaluate_series(self.t, self.series, self.limits, self.lock_time, t_end, self.failure,
-                             self.cfg.evaluation.load_factor)  # fmt: skip
+        ev = evaluate_series(
+            self.t,
+            self.series,
+            self.limits,
+            self.lock_time,
+            t_end,
+            self.failure,
+            self.cfg.evaluation.load_factor,
+        )
         d = ev.to_dict()
-        d.update({"t_end": t_end, "samples": len(self.t), "release_time": self.release_time,
-                  "F": (self.finished or {}).get("F"),
-                  "published": (self.finished or {}).get("published", {}),
-                  "diagnostics_published": self.diag_count,
-                  "wall_time": (self.finished or {}).get("wall_time"),
-                  "config": self.config_check()})  # fmt: skip
+        d.update(
+            {
+                "t_end": t_end,
+                "samples": len(self.t),
+                "release_time": self.release_time,
+                "F": (self.finished or {}).get("F"),
+                "published": (self.finished or {}).get("published", {}),
+                "diagnostics_published": self.diag_count,
+                "wall_time": (self.finished or {}).get("wall_time"),
+                "config": self.config_check(),
+            }
+        )
         return d
 
     def publish_verdict(self) -> None:
@@ -272,8 +353,9 @@ class Monitor(Node):
         self.pub_verdict.publish(String(data=text))
         if self.verdict_file:
             atomic_write_text(self.verdict_file, text + "\n")
-        self.get_logger().info(f"verdict: {d['status']} {d.get('failure_reason') or ''} "
-                               f"margins {d.get('margins')}")  # fmt: skip
+        self.get_logger().info(
+            f"verdict: {d['status']} {d.get('failure_reason') or ''} margins {d.get('margins')}"
+        )
         self.done = True
 
 

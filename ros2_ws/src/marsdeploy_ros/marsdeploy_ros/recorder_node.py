@@ -47,12 +47,18 @@ class Recorder(Node):
         super().__init__("recorder")
         self.output = declare(self, "output", "deployment.mcap", "MCAP file to write")
         self.discover = declare(self, "discover", True, "also record topics that appear later")
-        self.stop_on_verdict = declare(self, "stop_on_verdict", True,
-                                       "close the file once the monitor's verdict is recorded")  # fmt: skip
+        self.stop_on_verdict = declare(
+            self, "stop_on_verdict", True, "close the file once the monitor's verdict is recorded"
+        )
         chunk = declare(self, "chunk_size", 65536, "MCAP chunk size, bytes")
-        self.latch_timeout = declare(self, "latch_timeout", 5.0,
-                                     "s to wait at the end for late-matched latched topics",
-                                     0.0, 3600.0)  # fmt: skip
+        self.latch_timeout = declare(
+            self,
+            "latch_timeout",
+            5.0,
+            "s to wait at the end for late-matched latched topics",
+            0.0,
+            3600.0,
+        )
         if chunk < 1024:
             raise ParameterError(f"parameter 'chunk_size' must be >= 1024, got {chunk}")
         try:
@@ -77,13 +83,21 @@ class Recorder(Node):
         msg_type = get_message(type_name)
         self.types[topic] = type_name
         self.subs[topic] = self.create_subscription(
-            msg_type, topic, lambda data, topic=topic: self.on_message(topic, data),
-            _request_qos(latched), raw=True)  # fmt: skip
+            msg_type,
+            topic,
+            lambda data, topic=topic: self.on_message(topic, data),
+            _request_qos(latched),
+            raw=True,
+        )
 
     def poll_topics(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.subs or not types or topic.startswith("/rosout") or \
-                    topic == "/parameter_events":  # fmt: skip
+            if (
+                topic in self.subs
+                or not types
+                or topic.startswith("/rosout")
+                or topic == "/parameter_events"
+            ):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             latched = bool(infos) and all(

@@ -42,8 +42,12 @@ class ReleaseSequencer(Node):
             self.schedule["right"] = self.T_SL
         elif self.fault == "never_right":
             self.schedule.pop("right")
-        self.heartbeat = declare(self, "heartbeat", True,
-                                 "publish /deployment/fsw_heartbeat after each /clock (lockstep)")  # fmt: skip
+        self.heartbeat = declare(
+            self,
+            "heartbeat",
+            True,
+            "publish /deployment/fsw_heartbeat after each /clock (lockstep)",
+        )
         self.pubs = {w: self.create_publisher(Header, C.RELEASE[w], Q.LATCHED) for w in C.WINGS}
         self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, Q.STREAM)
         self.sent: set[str] = set()

@@ -39,19 +39,32 @@ class Simulator(Node):
         super().__init__("simulator")
         self.cfg = declare_config(self)
         self.rate = declare(self, "rate_hz", 200.0, "publish rate, Hz of sim time", 1.0, 10000.0)
-        self.rtf = declare(self, "real_time_factor", 1.0, "1 = real time, 0 = as fast as possible",
-                           0.0, 1000.0)  # fmt: skip
-        self.end_time = declare(self, "end_time", math.nan,
-                                "s; end if a wing is still unreleased (NaN = config T_SR + 2 s)",
-                                0.0, 1e6)  # fmt: skip
-        self.wait_for = declare(self, "wait_for", ["release_sequencer", "monitor", "recorder"],
-                                "nodes whose subscriptions must match before t = 0")  # fmt: skip
-        self.startup_timeout = declare(self, "startup_timeout", 30.0, "s to wait for them",
-                                       0.0, 3600.0)  # fmt: skip
-        self.lockstep = declare(self, "lockstep", True,
-                                "after each /clock, wait for the flight software's heartbeat")  # fmt: skip
-        self.lockstep_timeout = declare(self, "lockstep_timeout", 5.0,
-                                        "s of wall time to wait for a heartbeat", 0.0, 3600.0)  # fmt: skip
+        self.rtf = declare(
+            self, "real_time_factor", 1.0, "1 = real time, 0 = as fast as possible", 0.0, 1000.0
+        )
+        self.end_time = declare(
+            self,
+            "end_time",
+            math.nan,
+            "s; end if a wing is still unreleased (NaN = config T_SR + 2 s)",
+            0.0,
+            1e6,
+        )
+        self.wait_for = declare(
+            self,
+            "wait_for",
+            ["release_sequencer", "monitor", "recorder"],
+            "nodes whose subscriptions must match before t = 0",
+        )
+        self.startup_timeout = declare(
+            self, "startup_timeout", 30.0, "s to wait for them", 0.0, 3600.0
+        )
+        self.lockstep = declare(
+            self, "lockstep", True, "after each /clock, wait for the flight software's heartbeat"
+        )
+        self.lockstep_timeout = declare(
+            self, "lockstep_timeout", 5.0, "s of wall time to wait for a heartbeat", 0.0, 3600.0
+        )
         if math.isnan(self.end_time):
             d = self.cfg.deployment
             self.end_time = max(d.T_SL, d.T_SR) + self.cfg.simulation.duration_after_last_release_s
@@ -66,8 +79,9 @@ class Simulator(Node):
         }
         self.pub_hinges = self.create_publisher(JointState, C.HINGES, Q.STREAM)
         self.pub_loads = self.create_publisher(JointState, C.LOADS, Q.STREAM)
-        self.pub_applied = {w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED)
-                            for w in C.WINGS}  # fmt: skip
+        self.pub_applied = {
+            w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED) for w in C.WINGS
+        }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
         self.config_hash = config_hash(self.cfg)
         self.pub_config = announce_config(self, self.cfg)
@@ -76,8 +90,9 @@ class Simulator(Node):
         self._stop = threading.Event()
         self._spinner: threading.Thread | None = None
         for w in C.WINGS:
-            self.create_subscription(Header, C.RELEASE[w], lambda m, w=w: self.on_release(w, m),
-                                     Q.LATCHED)  # fmt: skip
+            self.create_subscription(
+                Header, C.RELEASE[w], lambda m, w=w: self.on_release(w, m), Q.LATCHED
+            )
         self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.beat = threading.Condition()
         self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, Q.STREAM)
@@ -169,8 +184,9 @@ class Simulator(Node):
         for w in pending:
             if self.dep.release_time[w] is None and not self.dep.terminated:
                 t = self.dep.release(w)
-                self._pub(self.pub_applied[w], C.RELEASE_APPLIED[w],
-                          Header(stamp=stamp(t), frame_id=w))  # fmt: skip
+                self._pub(
+                    self.pub_applied[w], C.RELEASE_APPLIED[w], Header(stamp=stamp(t), frame_id=w)
+                )
                 self.publish_event(N.RELEASE, t, wing=w)
 
     # ---- main loop -------------------------------------------------------------------------------
@@ -181,9 +197,14 @@ class Simulator(Node):
             for topic in C.SUBSCRIBES.get(node, []):
                 if topic in self.counts:
                     need[topic] = need.get(topic, 0) + 1
-        pubs = {C.CLOCK: self.pub_clock, C.HINGES: self.pub_hinges, C.LOADS: self.pub_loads,
-                C.EVENTS: self.pub_events, **{C.ODOM[b]: self.pub_odom[b] for b in C.BODY_FRAMES},
-                **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS}}  # fmt: skip
+        pubs = {
+            C.CLOCK: self.pub_clock,
+            C.HINGES: self.pub_hinges,
+            C.LOADS: self.pub_loads,
+            C.EVENTS: self.pub_events,
+            **{C.ODOM[b]: self.pub_odom[b] for b in C.BODY_FRAMES},
+            **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS},
+        }
         deadline = time.monotonic() + self.startup_timeout
         while True:
             missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
@@ -223,9 +244,17 @@ class Simulator(Node):
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
         d = self.cfg.deployment
-        self.publish_event(N.STARTED, 0.0, F=d.F, T_SL=d.T_SL, T_SR=d.T_SR, rate_hz=self.rate,
-                           real_time_factor=self.rtf, config_hash=self.config_hash,
-                           config=self.cfg.to_dict())  # fmt: skip
+        self.publish_event(
+            N.STARTED,
+            0.0,
+            F=d.F,
+            T_SL=d.T_SL,
+            T_SR=d.T_SR,
+            rate_hz=self.rate,
+            real_time_factor=self.rtf,
+            config_hash=self.config_hash,
+            config=self.cfg.to_dict(),
+        )
         wall0 = time.monotonic()
         k = 0
         while True:
@@ -251,18 +280,34 @@ class Simulator(Node):
         wall = time.monotonic() - wall0
         self.counts[C.EVENTS] += 1  # the finished event itself
         self.publish_event_finished(wall)
-        for pub in [self.pub_clock, self.pub_hinges, self.pub_loads, self.pub_events,
-                    *self.pub_odom.values(), *self.pub_applied.values()]:  # fmt: skip
+        for pub in [
+            self.pub_clock,
+            self.pub_hinges,
+            self.pub_loads,
+            self.pub_events,
+            *self.pub_odom.values(),
+            *self.pub_applied.values(),
+        ]:
             pub.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
         self.get_logger().info(f"finished at t = {self.dep.t:.3f} s in {wall:.2f} s wall")
 
     def publish_event_finished(self, wall: float) -> None:
         counts = dict(self.counts)
-        msg = String(data=json.dumps({
-            "t": self.dep.t, "kind": N.FINISHED, "wall_time": wall, "failure": self.dep.failure,
-            "release_time": self.dep.release_time, "lock_time": self.dep.lock_time,
-            "published": counts, "F": self.cfg.deployment.F, "config_hash": self.config_hash,
-        }))  # fmt: skip
+        msg = String(
+            data=json.dumps(
+                {
+                    "t": self.dep.t,
+                    "kind": N.FINISHED,
+                    "wall_time": wall,
+                    "failure": self.dep.failure,
+                    "release_time": self.dep.release_time,
+                    "lock_time": self.dep.lock_time,
+                    "published": counts,
+                    "F": self.cfg.deployment.F,
+                    "config_hash": self.config_hash,
+                }
+            )
+        )
         self.pub_events.publish(msg)
 
 
