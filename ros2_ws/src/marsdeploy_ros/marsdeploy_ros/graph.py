@@ -162,10 +162,13 @@ def run_graph(
     rate_hz: float | None = None,
     log_dir: str | None = None,
     extra: dict | None = None,
+    cfg=None,
 ) -> dict:
     """Run one deployment through the graph; returns the monitor's verdict (plus run details).
 
-    The configuration is resolved once here (:func:`resolve_config`), written whole to
+    ``cfg``, an already resolved sim_core Config, is used as it is (``config``, ``overrides``,
+    ``F``, ``T_SR``, ``T_SL`` then must not be given); otherwise the configuration is resolved
+    once here (:func:`resolve_config`). It is written whole to
     ``config.yaml`` in the log directory, and that one file is every node's ``config_file``. The
     nodes report the hash of what they loaded; the run fails (GraphError) if any differs from the
     resolved configuration's, or if the graph produced no verdict in time.
@@ -173,7 +176,10 @@ def run_graph(
     from sim_core.config import config_hash, resolved_yaml
     from sim_core.fileio import atomic_write_text
 
-    cfg = resolve_config(config, overrides, F, T_SR, T_SL)
+    if cfg is None:
+        cfg = resolve_config(config, overrides, F, T_SR, T_SL)
+    elif config or overrides or any(v is not None for v in (F, T_SR, T_SL)):
+        raise ValueError("run_graph: pass either cfg or config/overrides/F/T_SR/T_SL, not both")
     expected_hash = config_hash(cfg)
     log_path = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-graph-"))
     log_path.mkdir(parents=True, exist_ok=True)
@@ -290,19 +296,16 @@ def cmd_graph(args: argparse.Namespace) -> int:
         raise ConfigError(f"--rtf must be >= 0, got {args.rtf}")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
-    resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2 now
+    cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     if args.record:
         rec = Path(args.record)
         if not rec.parent.exists():
             raise ConfigError(f"--record: directory '{rec.parent}' does not exist")
     try:
         v = run_graph(
-            F=args.F,
-            T_SR=args.T_SR,
+            cfg=cfg,
             record=args.record,
             rtf=args.rtf,
-            config=args.config,
-            overrides=args.overrides,
             fault=args.fault,
             domain_id=args.domain_id,
             timeout=args.timeout,
