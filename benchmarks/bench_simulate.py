@@ -1,7 +1,7 @@
 """Benchmark: wall time of the nominal deployment (F = 0.7, T_SR = 1.0 s, 3 s simulated).
 
 Reports medians over repeated runs, the one-off compile and cache-load costs, the speed ratio
-against the DOP853 reference path at equal accuracy of the margins, and the step-refinement error
+against the DOP853 stepper (``integrator.method: dop853``) at equal accuracy of the margins, and the step-refinement error
 of the margins. Writes benchmarks/results.json (tools/docs_results.py renders it into the docs).
 
     python benchmarks/bench_simulate.py [--repeat 30]
@@ -62,8 +62,11 @@ def main() -> int:
         _, load_s = first_call(d)  # warm cache: loads
 
     from sim_core import load_config, simulate
-    from sim_core.model import build_model
-    from sim_core.reference import simulate_reference
+
+    def dop853(tol):
+        return cfg.replace(
+            **{"integrator.method": "dop853", "integrator.rtol": tol, "integrator.atol": tol}
+        )
 
     cfg = load_config()
     simulate(cfg)  # warm
@@ -72,8 +75,7 @@ def main() -> int:
     steps = len(res.t)
 
     # reference margins: DOP853 at a very tight tolerance
-    model = build_model(cfg)
-    ref = simulate_reference(model, rtol=1e-11, atol=1e-11).evaluation
+    ref = simulate(dop853(1e-11)).evaluation
     err_abm = max_margin_error(res.evaluation, ref)
     refinement = {}
     for tol in (1e-5, 1e-6, 1e-7, 1e-8, 1e-9):
@@ -83,13 +85,12 @@ def main() -> int:
     # DOP853 at equal (or better) accuracy of the margins
     dop = None
     for tol in (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10):
-        ev = simulate_reference(model, rtol=tol, atol=tol).evaluation
+        ev = simulate(dop853(tol)).evaluation
         if max_margin_error(ev, ref) <= err_abm:
             dop = (tol, max_margin_error(ev, ref))
             break
     dop_tol = dop[0] if dop else 1e-10
-    dop_wall = median_wall(lambda: simulate_reference(model, rtol=dop_tol, atol=dop_tol),
-                           max(3, args.repeat // 6))  # fmt: skip
+    dop_wall = median_wall(lambda: simulate(dop853(dop_tol)), max(3, args.repeat // 6))
     out = {
         "median_wall_ms": wall * 1e3,
         "runs_per_s_one_core": 1.0 / wall,

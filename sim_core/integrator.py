@@ -17,8 +17,10 @@ h doubles, taking every other back value. h stays within [h_min, h_max].
 Starting procedure: after the start and after every event (release, lock), three classical RK4
 steps of ``h_init`` build the four back values the Adams formulas need.
 
-Events are not handled here: the run loop stops after the first step in which a state event
-(a free wing passing 180 deg, wing contact) occurs, and the Python driver locates it.
+Events are not handled here: the run loop stops after the first step at whose end a state event
+(:func:`sim_core.events.occurred`: a free wing passing 180 deg, wing contact) has happened, and
+the event loop (:class:`sim_core.deployment.DeploymentRun`, through
+:class:`sim_core.steppers.AbmPece`) locates it.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
-from . import layout as L
-from .dynamics import WORK_SIZE, contact_gap, rhs
+from .dynamics import WORK_SIZE, rhs
+from .events import N_EVENTS, occurred
 
 # return codes of run()
 REACHED = 1  # t >= t_stop
@@ -77,23 +79,36 @@ def _finite(y):
 
 
 @njit(cache=True)
-def _state_event(y, mode, P):
-    for j in range(2):
-        if mode[j] == L.MODE_FREE and y[L.Y_THETA_B + j] >= math.pi:
-            return True
-    if P[L.P_CONTACT_ON] > 0.5 and contact_gap(y, P) < 0.0:
-        return True
-    return False
-
-
-@njit(cache=True)
-def run(st, ist, y, y_prev, Fh, aux, mode, P, plates, table, rtol, atol, h_min, h_max, h_init,
-        t_stop, buf_t, buf_y, buf_aux, buf_mode):  # fmt: skip
+def run(
+    st,
+    ist,
+    y,
+    y_prev,
+    f_prev,
+    Fh,
+    aux,
+    mode,
+    P,
+    plates,
+    table,
+    rtol,
+    atol,
+    h_min,
+    h_max,
+    h_init,
+    t_stop,
+    buf_t,
+    buf_y,
+    buf_aux,
+    buf_mode,
+):
     """Integrate from st[S_T] until t >= t_stop, a state event, a full buffer or a failure.
 
     Fh[0] holds f at the current time, Fh[k] the back values at spacing st[S_H]; ist[I_NVALID]
-    says how many are valid. Every accepted step is appended to the sample buffers. Returns one
-    of the codes REACHED, EVENT, BUFFER_FULL, DIVERGED, SINGULAR.
+    says how many are valid. After each accepted step [st[S_T_PREV], st[S_T]], y_prev and f_prev
+    hold the state and its derivative at the step's start, y, Fh[0] and aux those at its end.
+    Every accepted step is appended to the sample buffers. Returns one of the codes REACHED,
+    EVENT, BUFFER_FULL, DIVERGED, SINGULAR.
     """
     n = y.shape[0]
     work = np.empty(WORK_SIZE)
@@ -106,6 +121,7 @@ def run(st, ist, y, y_prev, Fh, aux, mode, P, plates, table, rtol, atol, h_min, 
     k4 = np.empty(n)
     tmp = np.empty(n)
     aux_p = np.empty(aux.shape[0])
+    g = np.empty(N_EVENTS)
     cap = buf_t.shape[0]
     while True:
         t = st[S_T]
@@ -122,14 +138,16 @@ def run(st, ist, y, y_prev, Fh, aux, mode, P, plates, table, rtol, atol, h_min, 
                 return SINGULAR
         else:
             for i in range(n):
-                yp[i] = y[i] + h / 24.0 * (55.0 * Fh[0, i] - 59.0 * Fh[1, i] + 37.0 * Fh[2, i]
-                                           - 9.0 * Fh[3, i])  # fmt: skip
+                yp[i] = y[i] + h / 24.0 * (
+                    55.0 * Fh[0, i] - 59.0 * Fh[1, i] + 37.0 * Fh[2, i] - 9.0 * Fh[3, i]
+                )
             if rhs(yp, mode, P, plates, table, fp, aux_p, work):
                 return SINGULAR
             acc = 0.0
             for i in range(n):
-                yc[i] = y[i] + h / 24.0 * (9.0 * fp[i] + 19.0 * Fh[0, i] - 5.0 * Fh[1, i]
-                                           + Fh[2, i])  # fmt: skip
+                yc[i] = y[i] + h / 24.0 * (
+                    9.0 * fp[i] + 19.0 * Fh[0, i] - 5.0 * Fh[1, i] + Fh[2, i]
+                )
                 sc = atol + rtol * max(abs(y[i]), abs(yc[i]))
                 e = _C19_270 * (yc[i] - yp[i]) / sc
                 acc += e * e
@@ -153,6 +171,7 @@ def run(st, ist, y, y_prev, Fh, aux, mode, P, plates, table, rtol, atol, h_min, 
             for i in range(n):
                 Fh[k, i] = Fh[k - 1, i]
         for i in range(n):
+            f_prev[i] = Fh[0, i]
             Fh[0, i] = fp[i]
             y_prev[i] = y[i]
             y[i] = yc[i]
@@ -171,7 +190,7 @@ def run(st, ist, y, y_prev, Fh, aux, mode, P, plates, table, rtol, atol, h_min, 
         ist[I_NBUF] = b + 1
         if not _finite(y) or not _finite(aux):
             return DIVERGED
-        if _state_event(y, mode, P):
+        if occurred(y, mode, P, g):
             return EVENT
         if nvalid >= 7 and err < 1.0 / 128.0 and 2.0 * h <= h_max * (1.0 + 1e-12):
             for i in range(n):

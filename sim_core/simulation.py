@@ -10,7 +10,7 @@ import numpy as np
 from . import integrator as I
 from . import layout as L
 from .config import Config
-from .deployment import Deployment, Event
+from .deployment import DeploymentRun, Event
 from .dynamics import WORK_SIZE, body_states, rhs
 from .evaluation import (
     AUX_SERIES,
@@ -107,8 +107,9 @@ class SimulationResult:
             if h <= 0:
                 ys[k] = self.y[i]
             else:
-                I.rk4_step(self.y[i], h, mode, m.P, m.plates, m.table, work, ys[k], *ks,
-                           scratch_aux)  # fmt: skip
+                I.rk4_step(
+                    self.y[i], h, mode, m.P, m.plates, m.table, work, ys[k], *ks, scratch_aux
+                )
             rhs(ys[k], mode, m.P, m.plates, m.table, f, auxs[k], work)
         return tk, ys, auxs
 
@@ -167,10 +168,10 @@ def timeseries_columns(model: Model, t: np.ndarray, y: np.ndarray, aux: np.ndarr
     return cols
 
 
-def run_deployment(model: Model) -> Deployment:
-    """Drive a Deployment through the config's release schedule to the end time."""
+def run_deployment(model: Model) -> DeploymentRun:
+    """Drive a DeploymentRun through the config's release schedule to the end time."""
     d = model.config.deployment
-    dep = Deployment(model)
+    dep = DeploymentRun(model)
     t_end = end_time(model.config)
     for t_rel, wing in sorted([(d.T_SL, "left"), (d.T_SR, "right")]):
         dep.advance_to(t_rel)
@@ -181,13 +182,15 @@ def run_deployment(model: Model) -> Deployment:
 
 
 def simulate(config: Config, F: float | None = None, T_SR: float | None = None) -> SimulationResult:
-    """Run one deployment with the design variables F and T_SR (defaults from the config)."""
+    """Run one deployment with the design variables F and T_SR (defaults from the config), with
+    the stepper ``integrator.method`` names (ABM PECE or DOP853) at its tolerances."""
     cfg = with_design(config, F, T_SR)
-    model = build_model(cfg)
-    if cfg.integrator.method == "dop853":
-        from .reference import simulate_reference
+    return simulate_model(build_model(cfg))
 
-        return simulate_reference(model)
+
+def simulate_model(model: Model) -> SimulationResult:
+    """Run the deployment of a built model (its config's design, release schedule, stepper)."""
+    cfg = model.config
     wall0 = time.perf_counter()
     dep = run_deployment(model)
     t, y, aux, mode = dep.samples()

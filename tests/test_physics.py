@@ -6,11 +6,14 @@ from conftest import kinetic_energy, momenta
 
 from sim_core import layout as L
 from sim_core import simulate
-from sim_core.model import build_model
-from sim_core.reference import simulate_reference
 
-VACUUM = {"aero.enabled": False, "gravity.enabled": False, "simulation.contact_enabled": False,
-          "integrator.rtol": 1e-10, "integrator.atol": 1e-10}  # fmt: skip
+VACUUM = {
+    "aero.enabled": False,
+    "gravity.enabled": False,
+    "simulation.contact_enabled": False,
+    "integrator.rtol": 1e-10,
+    "integrator.atol": 1e-10,
+}
 
 
 @pytest.fixture(scope="module")
@@ -49,10 +52,19 @@ def test_kinetic_energy_balance_through_stroke_absorber_and_latch(vacuum_run):
     assert abs(ke[-1] - ke0) < 5e-4 * spring
 
 
-def test_kinematic_lock_is_a_plastic_impact(cfg):
+@pytest.mark.parametrize("method", ["abm", "dop853"])
+def test_kinematic_lock_is_a_plastic_impact(cfg, method):
     """The kinematic lock stops the hinge by an impulse: momentum is kept, the kinetic energy
-    drops by exactly the energy the lock event reports, and the wing then stays aligned."""
-    c = cfg.replace(**{**VACUUM, "hinges.lock.model": "kinematic", "hinges.absorber.law": "none"})
+    drops by exactly the energy the lock event reports, and the wing then stays aligned. The
+    event loop is the same for both steppers, so the lock works the same under DOP853."""
+    c = cfg.replace(
+        **{
+            **VACUUM,
+            "hinges.lock.model": "kinematic",
+            "hinges.absorber.law": "none",
+            "integrator.method": method,
+        }
+    )
     r = simulate(c)
     locks = [e for e in r.events if e.kind == "lock"]
     assert len(locks) == 2 and all("plastic impact" in e.detail for e in locks)
@@ -64,7 +76,7 @@ def test_kinematic_lock_is_a_plastic_impact(cfg):
     e = locks[0]
     i = int(np.flatnonzero(r.t == e.t)[0])  # the samples just before and after the impact
     lost = kinetic_energy(r.model, r.y[i]) - kinetic_energy(r.model, r.y[i + 1])
-    assert lost == pytest.approx(float(e.detail.split(", ")[1].split(" J")[0]), abs=1e-3)
+    assert lost == pytest.approx(absorbed(e), abs=1e-3)
     assert lost > 0.1
     after = r.mode[:, 1 if e.wing == "left" else 0] == L.MODE_RIGID
     assert np.all(r.y[after, L.Y_THETA_C if e.wing == "left" else L.Y_THETA_B] == np.pi)
@@ -83,8 +95,16 @@ def test_recovered_hinge_moment_equals_applied_torque(cfg):
 
 
 def test_free_fall_accelerometer_reads_zero(cfg):
-    r = simulate(cfg.replace(**{"aero.enabled": False, "deployment.T_SL": 5.0, "deployment.T_SR": 5.0,
-                                "simulation.duration_after_last_release_s": 0.01}))  # fmt: skip
+    r = simulate(
+        cfg.replace(
+            **{
+                "aero.enabled": False,
+                "deployment.T_SL": 5.0,
+                "deployment.T_SR": 5.0,
+                "simulation.duration_after_last_release_s": 0.01,
+            }
+        )
+    )
     held = (r.mode[:, 0] == L.MODE_HELD) & (r.mode[:, 1] == L.MODE_HELD)
     assert held.sum() > 50
     assert np.allclose(r.aux[held, L.A_LOAD_FACTOR_ACCEL], 0.0, atol=1e-9)
@@ -98,9 +118,16 @@ def test_mirror_symmetry_of_a_symmetric_deployment(cfg):
     """No gust, both wings released together, equal hinge depths: the deployment is a mirror
     image. At a tight tolerance (rtol = atol = 1e-10): the integrator's own left-right asymmetry
     scales with its tolerance (about 3e-7 rad at the default 1e-6 once the stiff latch rings)."""
-    sym = cfg.replace(**{"gust.speed_mps": 0.0, "deployment.T_SR": 0.0,
-                         "hinges.right_z_m": -0.08, "simulation.contact_enabled": False,
-                         "integrator.rtol": 1e-10, "integrator.atol": 1e-10})  # fmt: skip
+    sym = cfg.replace(
+        **{
+            "gust.speed_mps": 0.0,
+            "deployment.T_SR": 0.0,
+            "hinges.right_z_m": -0.08,
+            "simulation.contact_enabled": False,
+            "integrator.rtol": 1e-10,
+            "integrator.atol": 1e-10,
+        }
+    )
     r = simulate(sym)
     both = r.mode[:, 0] == r.mode[:, 1]  # (at t = 0 the left wing is released a moment first)
     y, aux = r.y[both], r.aux[both]
@@ -125,26 +152,70 @@ def test_margins_converge_under_step_refinement(cfg):
     assert np.all(np.abs(m8 - m9) <= np.abs(m6 - m9) + 1e-6)
 
 
+def dop853(c, tol=1e-11):
+    """The config run by the DOP853 stepper at rtol = atol = tol."""
+    return c.replace(
+        **{"integrator.method": "dop853", "integrator.rtol": tol, "integrator.atol": tol}
+    )
+
+
 def test_abm_agrees_with_dop853_reference(cfg):
     # at most 1 ms steps in both: the peaks are sampled alike (the margins are read at the steps)
-    tight = cfg.replace(**{"integrator.rtol": 1e-9, "integrator.atol": 1e-9,
-                           "integrator.h_max_s": 1e-3})  # fmt: skip
+    tight = cfg.replace(
+        **{"integrator.rtol": 1e-9, "integrator.atol": 1e-9, "integrator.h_max_s": 1e-3}
+    )
     a = simulate(tight)
     # the reference at 1e-11: at 1e-10 its own steps read the latch's impact peak 1e-3 N m low
-    b = simulate_reference(build_model(tight), rtol=1e-11, atol=1e-11)
+    b = simulate(dop853(tight))
+    assert b.config.integrator.method == "dop853"
     assert a.evaluation.status == b.evaluation.status
     for k, v in a.evaluation.margins.items():
         assert v == pytest.approx(b.evaluation.margins[k], abs=1e-3), k
     for w in ("right", "left"):
         assert a.evaluation.lock_time[w] == pytest.approx(b.evaluation.lock_time[w], abs=1e-6)
+    # the same events, in the same order, through the one event loop
+    assert [(e.kind, e.wing) for e in a.events] == [(e.kind, e.wing) for e in b.events]
     # trajectories at common times: deployment angles and A's attitude and position
     ta, ya, _ = a.resample(0.01)
     tb, yb, _ = b.resample(0.01)
     n = min(len(ta), len(tb))
-    assert np.allclose(ya[:n, L.Y_THETA_B : L.Y_THETA_C + 1], yb[:n, L.Y_THETA_B : L.Y_THETA_C + 1],
-                       atol=1e-5)  # fmt: skip
+    theta = slice(L.Y_THETA_B, L.Y_THETA_C + 1)
+    assert np.allclose(ya[:n, theta], yb[:n, theta], atol=1e-5)
     assert np.allclose(ya[:n, :3], yb[:n, :3], atol=1e-3)  # m, after a 200 m fall
     assert np.allclose(ya[:n, 3:7], yb[:n, 3:7], atol=1e-5)
+
+
+def absorbed(lock_event):
+    """The energy a kinematic lock event reports absorbed, J."""
+    return float(lock_event.detail.split(", ")[1].split(" J")[0])
+
+
+def test_dop853_kinematic_lock_agrees_with_abm(cfg):
+    """The kinematic lock (a plastic impact, then the wing rigid with A) under both steppers:
+    the same lock times, absorbed energies, extrema and end state."""
+    kin = cfg.replace(
+        **{
+            "hinges.lock.model": "kinematic",
+            "integrator.rtol": 1e-9,
+            "integrator.atol": 1e-9,
+            "integrator.h_max_s": 1e-3,
+        }
+    )
+    a = simulate(kin)
+    b = simulate(dop853(kin, 1e-10))
+    assert a.evaluation.status == b.evaluation.status == "success"
+    for w in ("right", "left"):
+        assert a.evaluation.lock_time[w] == pytest.approx(b.evaluation.lock_time[w], abs=1e-6)
+    la = [e for e in a.events if e.kind == "lock"]
+    lb = [e for e in b.events if e.kind == "lock"]
+    assert [e.wing for e in la] == [e.wing for e in lb]
+    assert all("plastic impact" in e.detail for e in lb)
+    for ea, eb in zip(la, lb, strict=True):
+        assert absorbed(ea) == pytest.approx(absorbed(eb), abs=1.5e-3)  # J, printed to 1 mJ
+    for k, v in a.evaluation.margins.items():
+        assert v == pytest.approx(b.evaluation.margins[k], abs=1e-3), k
+    assert np.all(b.y[b.mode[:, 0] == L.MODE_RIGID, L.Y_THETA_B] == np.pi)
+    assert np.allclose(a.y[-1, :7], b.y[-1, :7], atol=1e-4)
 
 
 def test_nominal_run_events_and_timing(cfg):

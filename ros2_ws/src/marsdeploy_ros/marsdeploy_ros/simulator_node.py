@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
-from sim_core import Deployment, build_model
+from sim_core import DeploymentRun, build_model
 from sim_core.config import config_hash
 
 from . import contract as C
@@ -54,7 +54,7 @@ class Simulator(Node):
             d = self.cfg.deployment
             self.end_time = max(d.T_SL, d.T_SR) + self.cfg.simulation.duration_after_last_release_s
         self.model = build_model(self.cfg)
-        self.dep = Deployment(self.model)
+        self.dep = DeploymentRun(self.model)
         self.dt = 1.0 / self.rate
         self.exit_code = 0
 
