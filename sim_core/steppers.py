@@ -121,7 +121,8 @@ class Stepper(ABC):
 
     @abstractmethod
     def interpolant(self) -> Callable[[float], np.ndarray]:
-        """The dense interpolant of the last step: a function of t in [t_prev, t]."""
+        """The dense interpolant of the last step: a function of t in [t_prev, t], equal to
+        y_prev and y at the ends."""
 
     @abstractmethod
     def state_at(self, t: float) -> np.ndarray:
@@ -331,13 +332,25 @@ class Dop853(Stepper):
             if self._solver is None or self.t == self.t_prev:  # right after a restart
                 y = self.y.copy()
                 return lambda _t: y.copy()
-            self._dense = self._solver.dense_output()
+            dense = self._solver.dense_output()
+            t0, y0, t1, y1 = self.t_prev, self.y_prev.copy(), self.t, self.y.copy()
+
+            def at(t: float) -> np.ndarray:
+                # exactly the step's ends there (the polynomial may differ from them by an ulp,
+                # which could flip the sign of an event function that has just crossed 0)
+                if t == t0:
+                    return y0.copy()
+                if t == t1:
+                    return y1.copy()
+                return np.asarray(dense(t), dtype=float)
+
+            self._dense = at
         return self._dense
 
     def state_at(self, t: float) -> np.ndarray:
         if t == self.t:
             return self.y.copy()
-        return np.asarray(self.interpolant()(t), dtype=float)
+        return self.interpolant()(t)
 
     def cut_to(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         y = self.state_at(t)
