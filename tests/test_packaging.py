@@ -1,6 +1,7 @@
 """The built wheel carries everything a run needs: installed into a clean venv, it loads the
 shipped configuration and both aerodynamic tables (package data of ``sim_core.data``)."""
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -26,9 +27,14 @@ print("ok", here.parent)
 
 
 def test_wheel_installs_with_its_data(tmp_path):
+    src = tmp_path / "src"  # a copy: building in the checkout would leave build/ there
+    for part in ("pyproject.toml", "README.md", "sim_core", "tools/marsdeploy_tools"):
+        copy = shutil.copytree if (ROOT / part).is_dir() else shutil.copy
+        (src / part).parent.mkdir(parents=True, exist_ok=True)
+        copy(ROOT / part, src / part)
     wheels = tmp_path / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w", str(wheels)],
+        [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(wheels)],
         check=True,
         cwd=tmp_path,
     )
