@@ -18,7 +18,7 @@ import numpy as np
 
 from .config import ConfigError, load_config, parse_set
 from .fileio import write_files_atomically
-from .model import BODY_NAMES, WING_NAMES
+from .interface.names import BODY_NAMES, WING_NAMES
 from .simulation import SimulationResult, simulate, with_design
 from .trim import trim
 

@@ -29,9 +29,18 @@ from . import layout as L
 from . import steppers as S
 from .dynamics import W_MASS, WORK_SIZE, rhs
 from .events import KINDS, N_EVENTS, event_values
+from .interface.names import (
+    CONTACT,
+    DIVERGED,
+    DIVERGED_FAILURE,
+    LOCK,
+    RELEASE,
+    WING_NAMES,
+    failure_text,
+)
 from .model import Model, build_model, initial_state
 
-WINGS = {"right": 0, "left": 1}
+WINGS = {w: j for j, w in enumerate(WING_NAMES)}  # wing -> hinge index
 
 
 @dataclass(frozen=True)
@@ -39,7 +48,7 @@ class Event:
     """Something that happened at a sim time: a release, a lock, contact or a failure."""
 
     t: float  # s
-    kind: str  # "release", "lock", "contact", "diverged"
+    kind: str  # interface.names: RELEASE, LOCK, CONTACT, DIVERGED
     wing: str | None = None  # "right", "left" or None
     detail: str = ""
 
@@ -87,7 +96,7 @@ class DeploymentRun:
             if code == S.EVENT:
                 self._event = self._locate_event()
             elif code in (S.DIVERGED, S.SINGULAR):
-                self._fail(stepper.t, f"numerical divergence ({stepper.message})")
+                self._fail(stepper.t, f"{DIVERGED_FAILURE} ({stepper.message})")
         self.t = t if not self.terminated else min(t, stepper.t)
 
     def release(self, wing: str) -> float:
@@ -100,7 +109,7 @@ class DeploymentRun:
         self._cut_to(self.t)
         self._switch(j, L.MODE_FREE)
         self.release_time[wing] = self.t
-        self.events.append(Event(self.t, "release", wing))
+        self.events.append(Event(self.t, RELEASE, wing))
         return self.t
 
     def finish(self) -> None:
@@ -194,7 +203,7 @@ class DeploymentRun:
         t_e, k = self._event
         kind, wing = KINDS[k]
         self._cut_to(t_e)
-        if kind == "lock":
+        if kind == LOCK:
             # every free wing at aligned now locks now (a symmetric deployment locks both at once)
             for w, j in WINGS.items():
                 theta = self.stepper.y[L.Y_THETA_B + j]
@@ -202,8 +211,10 @@ class DeploymentRun:
                 if w == wing or at_stop:
                     self._lock(w, t_e)
         else:
-            self.events.append(Event(t_e, "contact", None, "right wing tip touched the left wing"))
-            self.failure = "wing contact: right wing tip touched the left wing"
+            self.failure = failure_text(CONTACT)
+            self.events.append(
+                Event(t_e, CONTACT, None, self.failure.removeprefix("wing contact: "))
+            )
             self.t = t_e
 
     def _lock(self, wing: str, t_e: float) -> None:
@@ -212,10 +223,10 @@ class DeploymentRun:
         if self.model.config.hinges.lock.model == "kinematic":
             y, absorbed = self._plastic_lock(j)
             detail = f"kinematic lock: plastic impact, {absorbed:.3f} J absorbed"
-            self.events.append(Event(t_e, "lock", wing, detail))
+            self.events.append(Event(t_e, LOCK, wing, detail))
             self._switch(j, L.MODE_RIGID, y)
         else:
-            self.events.append(Event(t_e, "lock", wing))
+            self.events.append(Event(t_e, LOCK, wing))
             self._switch(j, L.MODE_LOCKED)
 
     def _plastic_lock(self, j: int) -> tuple[np.ndarray, float]:
@@ -243,5 +254,5 @@ class DeploymentRun:
         return y, float(lost)
 
     def _fail(self, t: float, reason: str) -> None:
-        self.events.append(Event(t, "diverged", None, reason))
+        self.events.append(Event(t, DIVERGED, None, reason))
         self.failure = reason

@@ -31,7 +31,7 @@ import numpy as np
 
 from . import layout as L
 from .config import Limits
-from .interface.names import DANGER, FAILURE, SUCCESS
+from .interface.names import DANGER, FAILURE, SUCCESS, WING_NAMES
 
 # evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
 LOAD_FACTOR_SERIES = {
@@ -256,7 +256,7 @@ def status_of(
     on contact or divergence; danger if a margin is negative; success otherwise."""
     reason = failure
     if reason is None:
-        unlocked = [w for w in ("right", "left") if lock_time.get(w) is None]
+        unlocked = [w for w in WING_NAMES if lock_time.get(w) is None]
         if unlocked:
             reason = f"{' and '.join(unlocked)} wing not locked at t = {t_end:g} s"
     danger = [k for k, v in margins.items() if v < 0]

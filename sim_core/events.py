@@ -14,12 +14,13 @@ from numba import njit
 
 from . import layout as L
 from .dynamics import contact_gap
+from .interface.names import CONTACT, LOCK
 
 EV_LOCK_B = 0  # the right wing B (free) reaches 180 deg: theta_B - pi
 EV_LOCK_C = 1  # the left wing C (free) reaches 180 deg: theta_C - pi
 EV_CONTACT = 2  # the right wing's tip touches the left wing: minus the contact gap
 N_EVENTS = 3
-KINDS = (("lock", "right"), ("lock", "left"), ("contact", None))  # (Event.kind, Event.wing)
+KINDS = ((LOCK, "right"), (LOCK, "left"), (CONTACT, None))  # (Event.kind, Event.wing)
 
 
 @njit(cache=True)

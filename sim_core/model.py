@@ -17,9 +17,6 @@ from .aero import load_table
 from .config import Config
 from .environment import atmosphere, wind_vector
 
-BODY_NAMES = ("A", "B", "C")
-WING_NAMES = ("right", "left")  # hinge 0 carries B (right wing), hinge 1 carries C (left wing)
-
 
 def to_body(p_design: np.ndarray, cg_design: np.ndarray) -> np.ndarray:
     """Design-frame point -> body-frame coordinates relative to the CG (m)."""

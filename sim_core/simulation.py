@@ -19,7 +19,8 @@ from .evaluation import (
     evaluate,
     hinge_moment_series,
 )
-from .model import BODY_NAMES, Model, build_model
+from .interface.names import BODY_NAMES
+from .model import Model, build_model
 
 
 def end_time(cfg: Config) -> float:
