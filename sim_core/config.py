@@ -1,8 +1,12 @@
 """Configuration: typed, validated objects loaded from YAML (defaults shipped in ``data/``).
 
-Every number of the model lives here; ``data/defaults.yaml`` says where each comes from. Loading
-rejects an unknown key, a wrong type, a non-finite number or a physically impossible value with a
-:class:`ConfigError` naming the dotted key, before anything runs.
+Every number of the model lives here; ``data/defaults.yaml`` holds the default values. Each key is
+declared once, on its dataclass field, with its unit, its bounds or options and its reason
+(:func:`spec`); one generic validator reads those declarations, and a few named cross-field rules
+(:data:`RULES`) check what no single key can. Loading rejects an unknown key, a wrong type, a
+non-finite number or a physically impossible value with a :class:`ConfigError` naming the dotted
+key and the bound, before anything runs. ``docs/configuration.md`` is generated from the
+declarations (:func:`reference_markdown`).
 """
 
 from __future__ import annotations
@@ -10,10 +14,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import inspect
 import json
 import math
+import operator
 import types
 import typing
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,25 +34,97 @@ class ConfigError(ValueError):
     """Bad configuration or input; the message names the offending key and value."""
 
 
-# the named options of the model (each value's physics: data/defaults.yaml and docs/model.md)
-LOCK_MODELS = ("latch", "kinematic", "linear_stop")
+# The named options of the model (each value's physics: docs/model.md). A tuple's order is each
+# option's integer code in the compiled kernels (layout.LOCK_*, GUST_*, AXIS_*, SIDESLIP_* are
+# derived from these tables).
+LOCK_MODELS = ("linear_stop", "latch", "kinematic")
 ABSORBER_LAWS = ("progressive_damper", "none")
 GUST_MODELS = ("steady", "one_minus_cos", "ramp_hold")
 GUST_AXES = ("inertial", "body")
 SIDESLIP_RULES = ("crossflow", "isotropic")
 LOAD_FACTORS = ("aero_normal", "aero_lift", "accelerometer")
+INTEGRATOR_METHODS = ("abm", "dop853")
+DIFFERENCES = ("forward", "central")
+
+
+def _num(x: float) -> str:
+    return f"{x:g}"
 
 
 @dataclass(frozen=True)
-class Inertia:
+class Spec:
+    """The declaration of one config key: unit ("-" for none), reason, bounds or options.
+
+    Bounds are inclusive (``ge``, ``le``) or exclusive (``gt``, ``lt``); ``options`` lists the
+    allowed strings; ``length`` the number of components of a list.
+    """
+
+    unit: str
+    doc: str
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    options: tuple[str, ...] = ()
+    length: int | None = None
+
+    def violation(self, value: Any) -> str | None:
+        """What ``value`` breaks ("must be positive", "must lie in (0, 180]"), or None."""
+        if self.options:
+            return None if value in self.options else f"must be one of {', '.join(self.options)}"
+        if self.length is not None:
+            return None if len(value) == self.length else f"must have {self.length} components"
+        if all(_COMPARE[op](value, bound) for op, bound in self._given()):
+            return None
+        if self.bounds() == "> 0":
+            return "must be positive"
+        return (
+            f"must lie in {self.bounds()}" if "," in self.bounds() else f"must be {self.bounds()}"
+        )
+
+    def _given(self) -> list[tuple[str, float]]:
+        ops = ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le))
+        return [(op, bound) for op, bound in ops if bound is not None]
+
+    def bounds(self) -> str:
+        """The bounds as text ("> 0", ">= 0", "(0, 180]"), the options, or "" for none."""
+        if self.options:
+            return ", ".join(f"`{o}`" for o in self.options)
+        if self.length is not None:
+            return f"{self.length} components"
+        given = self._given()
+        if [op[0] for op, _ in given] == [">", "<"]:  # an interval
+            (low_op, low), (high_op, high) = given
+            opening, closing = "[" if low_op == ">=" else "(", "]" if high_op == "<=" else ")"
+            return f"{opening}{_num(low)}, {_num(high)}{closing}"
+        return ", ".join(f"{op} {_num(bound)}" for op, bound in given)
+
+
+_COMPARE = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
+
+
+def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
+    """A declared config field: ``mass_kg: float = spec("kg", "Table 3", gt=0)``."""
+    return field(default=default, metadata={"spec": Spec(unit, doc, **bounds)})
+
+
+# ---- the sections ---------------------------------------------------------------------------------
+# Design frame of the geometry (the paper's Table 3 footnote): origin on the leading edge, upper
+# surface, spanwise centre of the centre wing; x aft, y towards the right wing (B), z up.
+# "Table N" / "Eq. N" / "Sec. N" refer to Fujita & Nagai (2017); "assumption" marks a choice the
+# paper does not make, with its reason.
+
+
+@dataclass(frozen=True)
+class InertiaConfig:
     """Inertia tensor about the body's CG in its body axes (X fwd, Y right, Z down), kg m^2."""
 
-    xx: float
-    yy: float
-    zz: float
-    xy: float = 0.0
-    xz: float = 0.0
-    yz: float = 0.0
+    xx: float = spec("kg m^2", "Table 3, about the CG, body axes (X fwd, Y right, Z down)")
+    yy: float = spec("kg m^2", "Table 3")
+    zz: float = spec("kg m^2", "Table 3")
+    xy: float = spec("kg m^2", "Table 3; the tensor element", default=0.0)
+    xz: float = spec("kg m^2", "Table 3's I_XZ, taken as the tensor element J_xz", default=0.0)
+    yz: float = spec("kg m^2", "Table 3; the tensor element", default=0.0)
 
     def matrix(self) -> np.ndarray:
         """The 3x3 tensor; off-diagonal entries are the tensor elements as given."""
@@ -55,239 +134,387 @@ class Inertia:
 
 
 @dataclass(frozen=True)
-class Body:
-    mass_kg: float
-    cg_m: list[float]
-    inertia_kgm2: Inertia
+class BodyConfig:
+    """One rigid body: mass, CG (design frame) and inertia (Table 3)."""
+
+    mass_kg: float = spec("kg", "Table 3", gt=0)
+    cg_m: list[float] = spec("m", "Table 3 (X_CG, Y_CG, Z_CG), design frame", length=3)
+    inertia_kgm2: InertiaConfig
 
 
 @dataclass(frozen=True)
-class Bodies:
-    A: Body
-    B: Body
-    C: Body
+class BodiesConfig:
+    """The three bodies: A the centre body (centre wing, fuselage, tail), B right, C left wing."""
+
+    A: BodyConfig
+    B: BodyConfig
+    C: BodyConfig
 
 
 @dataclass(frozen=True)
-class Geometry:
-    chord_m: float
-    span_centre_m: float
-    span_outer_m: float
-    plate_thickness_m: float
+class GeometryConfig:
+    """Plate geometry of the wings (Table 3)."""
+
+    chord_m: float = spec("m", "Table 3", gt=0)
+    span_centre_m: float = spec("m", "Table 3, b_A", gt=0)
+    span_outer_m: float = spec("m", "Table 3, b_out = b/3 (Sec. 5.2)", gt=0)
+    plate_thickness_m: float = spec(
+        "m",
+        "Sec. 5.3, the paper's inertia assumption; also the tip-to-plate contact distance",
+        gt=0,
+    )
 
 
 @dataclass(frozen=True)
-class Stop:
-    stiffness_Nm_per_rad: float
-    damping_ratio: float
-    damping_ramp_deg: float
+class LockConfig:
+    """The end-of-stroke model (docs/model.md, "End of stroke")."""
+
+    model: str = spec(
+        "-",
+        "assumption: latch (the absorber, then a latch holding with structural stiffness), "
+        "kinematic (a rigid lock after a plastic impact) or linear_stop (the two-sided stop alone, "
+        "the model of earlier versions)",
+        options=LOCK_MODELS,
+    )
 
 
 @dataclass(frozen=True)
-class Seat:
-    stiffness_Nm_per_rad: float
-    damping_ratio: float
-
-
-@dataclass(frozen=True)
-class Absorber:
+class AbsorberConfig:
     """Arrival absorber: a progressive rotary damper over the end of the stroke."""
 
-    law: str  # "progressive_damper" or "none"
-    stroke_deg: float  # engaged over the last stroke_deg before aligned
-    c_max_Nms_per_rad: float  # coefficient at full engagement
-    exponent: float  # c = c_max x^p over the engagement x in [0, 1]
+    law: str = spec("-", "assumption: a progressive rotary damper, or none", options=ABSORBER_LAWS)
+    stroke_deg: float = spec(
+        "deg",
+        "calibrated (range 45-120): engaged over the last stroke_deg before aligned; the energy "
+        "bound (14-17 J of the left wing over 17 N m) asks for 45-60 deg at least",
+        gt=0,
+        le=180,
+    )
+    c_max_Nms_per_rad: float = spec(
+        "N m s/rad", "calibrated (range 0.5-5): coefficient at full engagement", ge=0
+    )
+    exponent: float = spec(
+        "-", "calibrated (range 0.5-3): c = c_max x^p over the engagement x in [0, 1]", ge=0
+    )
 
 
 @dataclass(frozen=True)
-class Latch:
+class LatchConfig:
     """The latch that engages at aligned and holds the wing with structural stiffness."""
 
-    stiffness_Nm_per_rad: float
-    damping_ratio: float
-    damping_ramp_deg: float
+    stiffness_Nm_per_rad: float = spec(
+        "N m/rad",
+        "calibrated (range 1000-5000): 0.8 deg under 18 N m; a latch may give about 1 deg at most",
+        gt=0,
+    )
+    damping_ratio: float = spec(
+        "-",
+        "assumption (range 0.02-0.3): structural damping of the latched wing, of the critical "
+        "2 sqrt(k I_hinge)",
+        ge=0,
+    )
+    damping_ramp_deg: float = spec(
+        "deg",
+        "assumption: damping grows over the first degrees of latch deflection (no torque jump)",
+        ge=0,
+    )
 
 
 @dataclass(frozen=True)
-class Lock:
-    model: str  # "latch", "kinematic" or "linear_stop"
+class StopConfig:
+    """The two-sided linear stop about 180 deg (lock.model linear_stop only)."""
+
+    stiffness_Nm_per_rad: float = spec(
+        "N m/rad", "the wing's first flapwise mode: k = I_hinge (2 pi f1)^2, f1 = 4 Hz", gt=0
+    )
+    damping_ratio: float = spec("-", "an elastomer stop pad plus structural damping", ge=0)
+    damping_ramp_deg: float = spec(
+        "deg", "damping grows over the first degrees of compression (the seat's too)", ge=0
+    )
 
 
 @dataclass(frozen=True)
-class Hinges:
-    right_y_m: float
-    right_z_m: float
-    left_y_m: float
-    left_z_m: float
-    lock: Lock
-    absorber: Absorber
-    latch: Latch
-    stop: Stop
-    seat: Seat
+class SeatConfig:
+    """assumption: a released wing pushed beyond folded (theta < 0) by the air rests on the
+    fuselage (B) or on the folded wing B (C) along its span; it can only push."""
+
+    stiffness_Nm_per_rad: float = spec(
+        "N m/rad", "assumption: a stiff support, 0.1 deg under 2 N m", gt=0
+    )
+    damping_ratio: float = spec(
+        "-", "assumption: of the critical 2 sqrt(k I_hinge), ramped in as the stop's", ge=0
+    )
 
 
 @dataclass(frozen=True)
-class HorizontalTail:
-    area_m2: float
-    chord_m: float
-    x_m: float
-    z_m: float
-    incidence_deg: float
+class HingesConfig:
+    """Hinge axes parallel to body X (chordwise, Sec. 3) through (y, z) in the design frame, and
+    the end of the stroke. The folded wings lie stacked under the fuselage (assumption): a hinge
+    at depth z folds its wing to depth 2 z."""
+
+    right_y_m: float = spec("m", "b_A / 2 (Table 3 spans)", gt=0)
+    right_z_m: float = spec("m", "assumption: B folds to z = -0.10 m, under the fuselage")
+    left_y_m: float = spec("m", "-b_A / 2 (Table 3 spans)", lt=0)
+    left_z_m: float = spec(
+        "m", "assumption: C (released first) folds outermost, to z = -0.16 m: 1 cm between plates"
+    )
+    lock: LockConfig
+    absorber: AbsorberConfig
+    latch: LatchConfig
+    stop: StopConfig
+    seat: SeatConfig
 
 
 @dataclass(frozen=True)
-class VerticalTail:
-    area_m2: float
-    chord_m: float
-    x_m: float
-    z_m: float
+class HorizontalTailConfig:
+    """assumption (the paper gives only the incidence): arm and chord typical of the fuselage."""
+
+    area_m2: float = spec(
+        "m^2",
+        "sized: the deployed glide trims at the paper's 8.8 deg (sim_core.trim); 0: none",
+        ge=0,
+    )
+    chord_m: float = spec("m", "assumption: typical", gt=0)
+    x_m: float = spec("m", "design-frame x of the mid-chord (0.9 m behind the CG)")
+    z_m: float = spec("m", "design-frame z of the mid-chord")
+    incidence_deg: float = spec("deg", "Sec. 3: 5 deg, leading edge down positive")
 
 
 @dataclass(frozen=True)
-class Tail:
-    horizontal: HorizontalTail
-    vertical: VerticalTail
+class VerticalTailConfig:
+    """assumption: sized to a vertical-tail volume coefficient of 0.04."""
+
+    area_m2: float = spec("m^2", "assumption: volume coefficient 0.04; 0: none", ge=0)
+    chord_m: float = spec("m", "assumption: typical", gt=0)
+    x_m: float = spec("m", "design-frame x of the mid-chord (0.9 m arm)")
+    z_m: float = spec("m", "centre of the fin above the wing plane")
 
 
 @dataclass(frozen=True)
-class Aero:
-    enabled: bool
-    table_file: str
-    sideslip: str  # "crossflow" or "isotropic"
-    spanwise_friction_cd: float
-    fuselage_drag_area_m2: float
-    C_L_W_max: float
+class TailConfig:
+    """The tail surfaces, plates of body A."""
+
+    horizontal: HorizontalTailConfig
+    vertical: VerticalTailConfig
 
 
 @dataclass(frozen=True)
-class Atmosphere:
-    T_low_c0: float
-    T_low_slope: float
-    T_high_c0: float
-    T_high_slope: float
-    h_break_m: float
-    p0_kPa: float
-    p_decay_per_m: float
-    gas_constant_kJ_per_kgK: float
+class AeroConfig:
+    """Aerodynamics: the 360-degree plate table, the sideslip rule, small drag terms."""
+
+    enabled: bool = spec("-", "false turns every aerodynamic force and moment off")
+    table_file: str = spec(
+        "-",
+        "assumption: the shipped substitute for Okamoto et al. with no post-stall loss of normal "
+        "force (flat_plate_360.csv: with the dip); a path replaces it",
+    )
+    sideslip: str = spec(
+        "-",
+        "assumption: crossflow (the independence principle) or isotropic (the whole velocity)",
+        options=SIDESLIP_RULES,
+    )
+    spanwise_friction_cd: float = spec(
+        "-",
+        "assumption: the spanwise velocity adds laminar friction only (2 x 1.328/sqrt(Re), Re ~ 2.3e4)",
+        ge=0,
+    )
+    fuselage_drag_area_m2: float = spec(
+        "m^2", "assumption: 0.1 m x 0.1 m fuselage, CD 0.3, at A's CG; small", ge=0
+    )
+    C_L_W_max: float = spec("-", "Eq. (1), the paper's maximum lift coefficient", gt=0)
 
 
 @dataclass(frozen=True)
-class Gravity:
-    enabled: bool
-    g0_mps2: float
-    radius_m: float
+class AtmosphereConfig:
+    """NASA Glenn "Mars Atmosphere Model - Metric Units" (Mars Global Surveyor fit); h in metres.
+    It gives 0.00764 kg/m^3 at 8 km, the paper's "about 0.008"."""
+
+    T_low_c0: float = spec("degC", "temperature at h = 0 of the law below h_break")
+    T_low_slope: float = spec("degC/m", "temperature lapse below h_break")
+    T_high_c0: float = spec("degC", "temperature at h = 0 of the law from h_break up")
+    T_high_slope: float = spec("degC/m", "temperature lapse from h_break up")
+    h_break_m: float = spec("m", "height where the two temperature laws meet")
+    p0_kPa: float = spec("kPa", "pressure p0 of p = p0 exp(-p_decay h)")
+    p_decay_per_m: float = spec("1/m", "pressure decay rate")
+    gas_constant_kJ_per_kgK: float = spec("kJ/(kg K)", "gas constant of the Mars air", gt=0)
 
 
 @dataclass(frozen=True)
-class Initial:
-    height_m: float
-    speed_mps: float
-    pitch_deg: float
+class GravityConfig:
+    """The law of gravity (Sec. 3): g = g0 (r / (r + h))^2."""
+
+    enabled: bool = spec("-", "false turns gravity off")
+    g0_mps2: float = spec("m/s^2", "Mars surface gravity (3.69 at 8 km; Table 4 lists 3.7)", ge=0)
+    radius_m: float = spec("m", "Mars mean radius", gt=0)
 
 
 @dataclass(frozen=True)
-class Gust:
-    speed_mps: float  # amplitude U, m/s
-    model: str  # "steady", "one_minus_cos" or "ramp_hold"
-    gradient_m: float  # H, m of fall
-    axis: str  # "inertial" or "body"
+class InitialConfig:
+    """The drop (Table 4): nose down, velocity vertical (flight-path angle -90 deg)."""
+
+    height_m: float = spec("m", "Table 4 h0", gt=0)
+    speed_mps: float = spec("m/s", "Table 4 U_A0", ge=0)
+    pitch_deg: float = spec(
+        "deg", "Table 4 theta_A0; the attitude turns, the velocity stays vertical", gt=-90, lt=90
+    )
 
 
 @dataclass(frozen=True)
-class Deployment:
-    F: float
-    T_SR: float
-    T_SL: float
-    design_height_m: float
-    design_speed_mps: float
+class GustConfig:
+    """Sec. 5.4: horizontal, from the right-wing side to the left-wing side of the aircraft at
+    t = 0 (the paper's worst case); how it meets the aircraft is not in the paper."""
+
+    speed_mps: float = spec("m/s", "Sec. 5.4 mean; the amplitude U, towards -Y0")
+    model: str = spec(
+        "-",
+        "assumption: steady (U from t = 0, the aircraft at rest sideways), one_minus_cos (the "
+        "aircraft drifts with the air and meets U/2 (1 - cos(pi s / H)) over 2 H of fall, "
+        "CS-25.341's shape) or ramp_hold (the same rise over H, then U held); released from a "
+        "parachute-borne capsule, the aircraft drifts with the mean wind",
+        options=GUST_MODELS,
+    )
+    gradient_m: float = spec("m", "calibrated (range 15-90): H, m of fall", gt=0)
+    axis: str = spec(
+        "-", "assumption: inertial (the initial -Y_A) or body (A's current -Y)", options=GUST_AXES
+    )
 
 
 @dataclass(frozen=True)
-class Limits:
-    load_factor_min: float
-    load_factor_max: float
-    hinge_moment_max_Nm: float
-    bending_min_Nm: float
-    bending_max_Nm: float
+class DeploymentConfig:
+    """The deployment spring (Eq. 1) and the release schedule."""
+
+    F: float = spec(
+        "-", "Eq. (1) deployment torque scale, T_deploy = F T_aero; the paper's design point", ge=0
+    )
+    T_SR: float = spec("s", "right-wing deployment delay; the paper's design point", ge=0)
+    T_SL: float = spec("s", "left-wing delay (Table 4)", ge=0)
+    design_height_m: float = spec(
+        "m", "assumption: T_aero of Eq. (1) at the nominal condition, held fixed (hardware)", gt=0
+    )
+    design_speed_mps: float = spec(
+        "m/s", "assumption: T_aero of Eq. (1) at the nominal condition, held fixed (hardware)", gt=0
+    )
 
 
 @dataclass(frozen=True)
-class Evaluation:
+class LimitsConfig:
+    """The structural limits (Table 2)."""
+
+    load_factor_min: float = spec("-", "Table 2")
+    load_factor_max: float = spec("-", "Table 2")
+    hinge_moment_max_Nm: float = spec("N m", "Table 2", gt=0)
+    bending_min_Nm: float = spec("N m", "Table 2")
+    bending_max_Nm: float = spec("N m", "Table 2")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
     """Evaluation-only choices: a store is re-scored with other values without re-running."""
 
-    load_factor: str  # "aero_normal", "aero_lift" or "accelerometer"
+    load_factor: str = spec(
+        "-",
+        "assumption (the paper does not define it): aero_normal (aerodynamic force along -Z_A over "
+        "the total weight, the structural load factor Table 2's limits are built on), aero_lift "
+        "(normal to A's airflow) or accelerometer (specific force at A's CG along -Z_A over g)",
+        options=LOAD_FACTORS,
+    )
 
 
 @dataclass(frozen=True)
-class Simulation:
-    duration_after_last_release_s: float
-    contact_enabled: bool
+class SimulationConfig:
+    """When a run ends and what ends it early."""
+
+    duration_after_last_release_s: float = spec("s", "Sec. 5.3: the run ends at T_SR + 2 s", gt=0)
+    contact_enabled: bool = spec("-", "right-wing-tip / left-wing contact ends the run (failure)")
 
 
 @dataclass(frozen=True)
-class Integrator:
-    method: str
-    rtol: float
-    atol: float
-    h_init_s: float
-    h_min_s: float
-    h_max_s: float
+class IntegratorConfig:
+    """The integrator and its step control."""
+
+    method: str = spec(
+        "-",
+        "abm (Adams-Bashforth-Moulton PECE, the paper's) or dop853",
+        options=INTEGRATOR_METHODS,
+    )
+    rtol: float = spec("-", "assumption: margins converge to < 0.01 N m (README, Benchmarks)", gt=0)
+    atol: float = spec("-", "absolute tolerance, as rtol", gt=0)
+    h_init_s: float = spec("s", "first step of the RK4 starting procedure")
+    h_min_s: float = spec("s", "a smaller step is reported as numerical divergence", gt=0)
+    h_max_s: float = spec("s", "keeps events and load peaks sampled at >= 250 Hz")
 
 
 @dataclass(frozen=True)
-class Output:
-    dt_s: float
+class OutputConfig:
+    """What a run writes."""
+
+    dt_s: float = spec("s", "timeseries.csv sample interval (200 Hz); 0: every step", ge=0)
 
 
 @dataclass(frozen=True)
-class Dispersion:
+class DispersionConfig:
     """One dispersive input: the config key it sets, its mean and standard deviation (in the
     key's unit). The finite-difference step is ``robustness.step_sigma`` times sigma."""
 
-    key: str
-    mean: float
-    sigma: float
+    key: str = spec("-", "the numeric config key it sets (Sec. 5.4)")
+    mean: float = spec(
+        "key's unit", "the nominal run's value; overrides the key's own in robustness"
+    )
+    sigma: float = spec("key's unit", "standard deviation (Sec. 5.4)", gt=0)
 
 
 @dataclass(frozen=True)
-class Dispersions:
-    drop_speed: Dispersion
-    gust: Dispersion
-    pitch: Dispersion
-    height: Dispersion
+class DispersionsConfig:
+    """Sec. 5.4: drop velocity (sigma 10 %), gust (20 %), pitch (10 deg), height (20 %). Each is
+    set to its mean (nominal run) and to mean + step (Eq. 6; also mean - step with central
+    differences)."""
 
-    def items(self) -> list[tuple[str, Dispersion]]:
+    drop_speed: DispersionConfig
+    gust: DispersionConfig
+    pitch: DispersionConfig
+    height: DispersionConfig
+
+    def items(self) -> list[tuple[str, DispersionConfig]]:
         return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
 
 
 @dataclass(frozen=True)
-class Robustness:
-    difference: str
-    step_sigma: float  # finite-difference step of Eq. (6), in standard deviations
-    sigma_target: float
+class RobustnessConfig:
+    """The sensitivity method (Eqs. 2-12)."""
+
+    difference: str = spec(
+        "-", "Eq. (6) forward differences, as the paper; or central", options=DIFFERENCES
+    )
+    step_sigma: float = spec(
+        "sigma",
+        "calibrated (the paper gives no step; range 0.1-1): the finite-difference step of Eq. (6), "
+        "small next to sigma, yet large next to the margins' integration error",
+        gt=0,
+    )
+    sigma_target: float = spec("sigma", "sigma level the recommended design point must hold", gt=0)
 
 
 @dataclass(frozen=True)
 class Config:
-    """The whole model configuration (see ``data/defaults.yaml`` for sources and reasons)."""
+    """The whole model configuration (see ``data/defaults.yaml`` for the default values)."""
 
-    bodies: Bodies
-    geometry: Geometry
-    hinges: Hinges
-    tail: Tail
-    aero: Aero
-    atmosphere: Atmosphere
-    gravity: Gravity
-    initial: Initial
-    gust: Gust
-    deployment: Deployment
-    limits: Limits
-    evaluation: Evaluation
-    simulation: Simulation
-    integrator: Integrator
-    output: Output
-    dispersions: Dispersions
-    robustness: Robustness
+    bodies: BodiesConfig
+    geometry: GeometryConfig
+    hinges: HingesConfig
+    tail: TailConfig
+    aero: AeroConfig
+    atmosphere: AtmosphereConfig
+    gravity: GravityConfig
+    initial: InitialConfig
+    gust: GustConfig
+    deployment: DeploymentConfig
+    limits: LimitsConfig
+    evaluation: EvaluationConfig
+    simulation: SimulationConfig
+    integrator: IntegratorConfig
+    output: OutputConfig
+    dispersions: DispersionsConfig
+    robustness: RobustnessConfig
     source_dir: str = field(default="", compare=False)  # where relative data paths resolve
 
     def step(self, dispersion: str) -> float:
@@ -422,6 +649,7 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
 
 
 def _build(cls: Any, data: dict[str, Any], path: str = "") -> Any:
+    """Convert and check every key of one section against its declaration."""
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source_dir"}
     for key in data:
@@ -433,203 +661,118 @@ def _build(cls: Any, data: dict[str, Any], path: str = "") -> Any:
             if f.default is not dataclasses.MISSING:
                 continue
             raise ConfigError(f"missing config key '{path}{name}'")
-        kwargs[name] = _convert(hints[name], data[name], path + name)
+        value = _convert(hints[name], data[name], path + name)
+        if not dataclasses.is_dataclass(hints[name]):
+            what = _declaration(f, path + name).violation(value)
+            _need(what is None, path + name, value, what or "")
+        kwargs[name] = value
     return cls(**kwargs)
 
 
-def _check(cfg: Config) -> None:
-    """Physical validity beyond types; raises ConfigError naming the key."""
+def _declaration(f: dataclasses.Field, key: str) -> Spec:
+    if "spec" not in f.metadata:
+        raise TypeError(f"config key '{key}' has no declaration (declare it with spec(...))")
+    return f.metadata["spec"]
 
-    def need(cond: bool, key: str, value: Any, what: str) -> None:
-        if not cond:
-            raise ConfigError(f"config key '{key}' {what}, got {value!r}")
 
+def _need(cond: bool, key: str, value: Any, what: str) -> None:
+    if not cond:
+        raise ConfigError(f"config key '{key}' {what}, got {value!r}")
+
+
+# ---- cross-field rules: what no single key's bounds can say -----------------------------------------
+def inertia_is_physical(cfg: Config) -> None:
+    """Each body's `inertia_kgm2` is positive definite, and its principal moments satisfy the
+    triangle inequality."""
     for name in ("A", "B", "C"):
-        body: Body = getattr(cfg.bodies, name)
-        key = f"bodies.{name}"
-        need(body.mass_kg > 0, key + ".mass_kg", body.mass_kg, "must be positive")
-        need(len(body.cg_m) == 3, key + ".cg_m", body.cg_m, "must have 3 components")
-        eig = np.linalg.eigvalsh(body.inertia_kgm2.matrix())
-        need(
+        inertia = getattr(cfg.bodies, name).inertia_kgm2
+        key = f"bodies.{name}.inertia_kgm2"
+        eig = np.linalg.eigvalsh(inertia.matrix())
+        _need(
             bool(eig.min() > 0),
-            key + ".inertia_kgm2",
-            dataclasses.asdict(body.inertia_kgm2),
+            key,
+            dataclasses.asdict(inertia),
             f"must be positive definite (eigenvalues {np.round(eig, 6).tolist()})",
         )
         e = np.sort(eig)
-        need(
+        _need(
             bool(e[0] + e[1] >= e[2] * (1 - 1e-9)),
-            key + ".inertia_kgm2",
-            dataclasses.asdict(body.inertia_kgm2),
+            key,
+            dataclasses.asdict(inertia),
             "violates the triangle inequality of principal moments",
         )
-    g = cfg.geometry
-    for k in ("chord_m", "span_centre_m", "span_outer_m", "plate_thickness_m"):
-        need(getattr(g, k) > 0, f"geometry.{k}", getattr(g, k), "must be positive")
-    s = cfg.hinges.stop
-    need(
-        s.stiffness_Nm_per_rad > 0,
-        "hinges.stop.stiffness_Nm_per_rad",
-        s.stiffness_Nm_per_rad,
-        "must be positive",
-    )
-    need(s.damping_ratio >= 0, "hinges.stop.damping_ratio", s.damping_ratio, "must be >= 0")
-    need(
-        s.damping_ramp_deg >= 0, "hinges.stop.damping_ramp_deg", s.damping_ramp_deg, "must be >= 0"
-    )
-    h = cfg.hinges
-    need(h.lock.model in LOCK_MODELS, "hinges.lock.model", h.lock.model,
-         f"must be one of {', '.join(LOCK_MODELS)}")  # fmt: skip
-    a = h.absorber
-    need(a.law in ABSORBER_LAWS, "hinges.absorber.law", a.law,
-         f"must be one of {', '.join(ABSORBER_LAWS)}")  # fmt: skip
-    need(
-        0 < a.stroke_deg <= 180, "hinges.absorber.stroke_deg", a.stroke_deg, "must lie in (0, 180]"
-    )
-    need(a.c_max_Nms_per_rad >= 0, "hinges.absorber.c_max_Nms_per_rad", a.c_max_Nms_per_rad,
-         "must be >= 0")  # fmt: skip
-    need(a.exponent >= 0, "hinges.absorber.exponent", a.exponent, "must be >= 0")
-    la = h.latch
-    need(la.stiffness_Nm_per_rad > 0, "hinges.latch.stiffness_Nm_per_rad", la.stiffness_Nm_per_rad,
-         "must be positive")  # fmt: skip
-    need(la.damping_ratio >= 0, "hinges.latch.damping_ratio", la.damping_ratio, "must be >= 0")
-    need(la.damping_ramp_deg >= 0, "hinges.latch.damping_ramp_deg", la.damping_ramp_deg,
-         "must be >= 0")  # fmt: skip
-    st = cfg.hinges.seat
-    need(
-        st.stiffness_Nm_per_rad > 0,
-        "hinges.seat.stiffness_Nm_per_rad",
-        st.stiffness_Nm_per_rad,
-        "must be positive",
-    )
-    need(st.damping_ratio >= 0, "hinges.seat.damping_ratio", st.damping_ratio, "must be >= 0")
-    need(cfg.hinges.right_y_m > 0, "hinges.right_y_m", cfg.hinges.right_y_m, "must be > 0")
-    need(cfg.hinges.left_y_m < 0, "hinges.left_y_m", cfg.hinges.left_y_m, "must be < 0")
-    for part in ("horizontal", "vertical"):
-        t = getattr(cfg.tail, part)
-        need(t.area_m2 >= 0, f"tail.{part}.area_m2", t.area_m2, "must be >= 0")
-        need(t.chord_m > 0, f"tail.{part}.chord_m", t.chord_m, "must be positive")
-    need(
-        cfg.aero.spanwise_friction_cd >= 0,
-        "aero.spanwise_friction_cd",
-        cfg.aero.spanwise_friction_cd,
-        "must be >= 0",
-    )
-    need(
-        cfg.aero.fuselage_drag_area_m2 >= 0,
-        "aero.fuselage_drag_area_m2",
-        cfg.aero.fuselage_drag_area_m2,
-        "must be >= 0",
-    )
-    need(cfg.aero.C_L_W_max > 0, "aero.C_L_W_max", cfg.aero.C_L_W_max, "must be positive")
-    need(cfg.aero.sideslip in SIDESLIP_RULES, "aero.sideslip", cfg.aero.sideslip,
-         f"must be one of {', '.join(SIDESLIP_RULES)}")  # fmt: skip
-    gu = cfg.gust
-    need(
-        gu.model in GUST_MODELS, "gust.model", gu.model, f"must be one of {', '.join(GUST_MODELS)}"
-    )
-    need(gu.gradient_m > 0, "gust.gradient_m", gu.gradient_m, "must be positive")
-    need(gu.axis in GUST_AXES, "gust.axis", gu.axis, f"must be one of {', '.join(GUST_AXES)}")
-    need(cfg.evaluation.load_factor in LOAD_FACTORS, "evaluation.load_factor",
-         cfg.evaluation.load_factor, f"must be one of {', '.join(LOAD_FACTORS)}")  # fmt: skip
-    need(cfg.gravity.g0_mps2 >= 0, "gravity.g0_mps2", cfg.gravity.g0_mps2, "must be >= 0")
-    need(cfg.gravity.radius_m > 0, "gravity.radius_m", cfg.gravity.radius_m, "must be positive")
-    need(
-        cfg.atmosphere.gas_constant_kJ_per_kgK > 0,
-        "atmosphere.gas_constant_kJ_per_kgK",
-        cfg.atmosphere.gas_constant_kJ_per_kgK,
-        "must be positive",
-    )
-    need(cfg.initial.height_m > 0, "initial.height_m", cfg.initial.height_m, "must be positive")
-    need(cfg.initial.speed_mps >= 0, "initial.speed_mps", cfg.initial.speed_mps, "must be >= 0")
-    need(
-        abs(cfg.initial.pitch_deg) < 90,
-        "initial.pitch_deg",
-        cfg.initial.pitch_deg,
-        "must lie in (-90, 90)",
-    )
-    d = cfg.deployment
-    need(d.F >= 0, "deployment.F", d.F, "must be >= 0")
-    need(d.T_SR >= 0, "deployment.T_SR", d.T_SR, "must be >= 0")
-    need(d.T_SL >= 0, "deployment.T_SL", d.T_SL, "must be >= 0")
-    need(d.design_height_m > 0, "deployment.design_height_m", d.design_height_m, "must be > 0")
-    need(d.design_speed_mps > 0, "deployment.design_speed_mps", d.design_speed_mps, "must be > 0")
+
+
+def limits_are_ordered(cfg: Config) -> None:
+    """`limits.load_factor_min` < `limits.load_factor_max`, and `limits.bending_min_Nm` <
+    `limits.bending_max_Nm`."""
     lim = cfg.limits
-    need(
+    _need(
         lim.load_factor_min < lim.load_factor_max,
         "limits.load_factor_min",
         lim.load_factor_min,
         "must be below limits.load_factor_max",
     )
-    need(
+    _need(
         lim.bending_min_Nm < lim.bending_max_Nm,
         "limits.bending_min_Nm",
         lim.bending_min_Nm,
         "must be below limits.bending_max_Nm",
     )
-    need(
-        lim.hinge_moment_max_Nm > 0,
-        "limits.hinge_moment_max_Nm",
-        lim.hinge_moment_max_Nm,
-        "must be positive",
-    )
-    need(
-        cfg.simulation.duration_after_last_release_s > 0,
-        "simulation.duration_after_last_release_s",
-        cfg.simulation.duration_after_last_release_s,
-        "must be positive",
-    )
+
+
+def steps_are_ordered(cfg: Config) -> None:
+    """`integrator.h_max_s` >= `integrator.h_min_s`, and `integrator.h_init_s` lies in
+    [`h_min_s`, `h_max_s`]."""
     it = cfg.integrator
-    need(
-        it.method in ("abm", "dop853"), "integrator.method", it.method, "must be 'abm' or 'dop853'"
-    )
-    need(it.rtol > 0, "integrator.rtol", it.rtol, "must be positive")
-    need(it.atol > 0, "integrator.atol", it.atol, "must be positive")
-    need(it.h_min_s > 0, "integrator.h_min_s", it.h_min_s, "must be positive")
-    need(it.h_max_s >= it.h_min_s, "integrator.h_max_s", it.h_max_s, "must be >= h_min_s")
-    need(
+    _need(it.h_max_s >= it.h_min_s, "integrator.h_max_s", it.h_max_s, "must be >= h_min_s")
+    _need(
         it.h_min_s <= it.h_init_s <= it.h_max_s,
         "integrator.h_init_s",
         it.h_init_s,
         "must lie in [h_min_s, h_max_s]",
     )
-    need(cfg.output.dt_s >= 0, "output.dt_s", cfg.output.dt_s, "must be >= 0")
+
+
+def dispersions_set_numeric_keys(cfg: Config) -> None:
+    """Each `dispersions.*.key` names a numeric config key outside `dispersions` and
+    `robustness`."""
     flat = cfg.to_dict()
     for name, disp in cfg.dispersions.items():
-        key = f"dispersions.{name}"
         target: Any = flat
         for part in disp.key.split("."):
             target = target.get(part) if isinstance(target, dict) else None
-        need(
-            isinstance(target, float) and not disp.key.startswith(("dispersions", "robustness")),
-            key + ".key",
+        numeric = isinstance(target, float)
+        _need(
+            numeric and not disp.key.startswith(("dispersions", "robustness")),
+            f"dispersions.{name}.key",
             disp.key,
             "must name a numeric config key",
         )
-        need(disp.sigma > 0, key + ".sigma", disp.sigma, "must be positive")
-    need(
-        cfg.robustness.difference in ("forward", "central"),
-        "robustness.difference",
-        cfg.robustness.difference,
-        "must be 'forward' or 'central'",
-    )
-    need(cfg.robustness.step_sigma > 0, "robustness.step_sigma", cfg.robustness.step_sigma,
-         "must be positive")  # fmt: skip
-    need(
-        cfg.robustness.sigma_target > 0,
-        "robustness.sigma_target",
-        cfg.robustness.sigma_target,
-        "must be positive",
-    )
+
+
+def table_file_exists(cfg: Config) -> None:
+    """`aero.table_file` names a file: an absolute path, one beside the `--config` file, or a
+    shipped table."""
+    if not cfg.table_path().is_file():
+        raise ConfigError(f"config key 'aero.table_file': no such file '{cfg.aero.table_file}'")
+
+
+RULES: tuple[Callable[[Config], None], ...] = (
+    inertia_is_physical,
+    limits_are_ordered,
+    steps_are_ordered,
+    dispersions_set_numeric_keys,
+    table_file_exists,
+)
 
 
 def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:
-    """Build and validate a Config from a complete nested dict."""
-    cfg = _build(Config, data)
-    cfg = dataclasses.replace(cfg, source_dir=source_dir)
-    _check(cfg)
-    if not cfg.table_path().is_file():
-        raise ConfigError(f"config key 'aero.table_file': no such file '{cfg.aero.table_file}'")
+    """Build and validate a Config from a complete nested dict: every key against its declaration,
+    then the cross-field rules."""
+    cfg = dataclasses.replace(_build(Config, data), source_dir=source_dir)
+    for rule in RULES:
+        rule(cfg)
     return cfg
 
 
@@ -654,3 +797,73 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
     for key, value in (overrides or {}).items():
         _set_dotted(data, key, value)
     return from_dict(data, source_dir)
+
+
+# ---- the reference page (docs/configuration.md), generated from the declarations ----------------
+def declared_keys(cls: Any = Config, path: str = "") -> Iterator[tuple[str, Any, Spec | None]]:
+    """(dotted key, type, declaration or None) of every leaf key, in declaration order."""
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.name == "source_dir":
+            continue
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield from declared_keys(hints[f.name], f"{path}{f.name}.")
+        else:
+            yield f"{path}{f.name}", hints[f.name], f.metadata.get("spec")
+
+
+def _sections(cls: Any, path: str = "") -> Iterator[tuple[str, Any]]:
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            yield f"{path}{f.name}", hints[f.name]
+            yield from _sections(hints[f.name], f"{path}{f.name}.")
+
+
+def _doc(obj: Any) -> str:
+    return " ".join(inspect.cleandoc(obj.__doc__ or "").split())
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f"`{value}`"
+    if isinstance(value, list):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def reference_markdown() -> str:
+    """Every config key (default from data/defaults.yaml, unit, bounds or options, reason) by
+    section, then the cross-field rules: the body of docs/configuration.md's generated block."""
+    defaults = yaml.safe_load(default_yaml_text())
+    out = []
+    for name, cls in _sections(Config):
+        if "." in name:
+            continue
+        out.append(f"### `{name}`\n\n{_doc(cls)}\n")
+        seen: dict[Any, list[str]] = {}
+        for sub, sub_cls in _sections(cls, name + "."):
+            seen.setdefault(sub_cls, []).append(f"`{sub}`")
+        out += [f"* {', '.join(paths)}: {_doc(c)}" for c, paths in seen.items()]
+        out.append("" if seen else None)
+        out.append("| key | default | unit | bounds or options | reason |\n|---|---|---|---|---|")
+        for key, _, s in declared_keys(cls, name + "."):
+            if s is None:
+                raise TypeError(
+                    f"config key '{key}' has no declaration (declare it with spec(...))"
+                )
+            value: Any = defaults
+            for part in key.split("."):
+                value = value[part]
+            cells = [f"`{key}`", _show(value), s.unit, s.bounds() or "-", s.doc]
+            out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        out.append("")
+    out.append("### Cross-field rules\n")
+    out += [f"* `{rule.__name__}`: {_doc(rule)}" for rule in RULES]
+    return "\n".join(line for line in out if line is not None) + "\n"

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import layout as L
-from .config import Limits
+from .config import LimitsConfig
 
 SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
 MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")
@@ -142,7 +142,7 @@ class Evaluation:
 def evaluate(
     t: np.ndarray,
     aux: np.ndarray,
-    limits: Limits,
+    limits: LimitsConfig,
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,
@@ -159,7 +159,7 @@ def aux_series(aux: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def margins_from_extrema(
-    extrema: dict[str, dict[str, float]], limits: Limits, load_factor: str = "aero_normal"
+    extrema: dict[str, dict[str, float]], limits: LimitsConfig, load_factor: str = "aero_normal"
 ) -> dict[str, float]:
     """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
     LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
@@ -206,7 +206,10 @@ def interval_extremes(aux: np.ndarray, load_factor: str = "aero_normal") -> dict
 
 
 def live_margins(
-    t: np.ndarray, series: dict[str, np.ndarray], limits: Limits, load_factor: str = "aero_normal"
+    t: np.ndarray,
+    series: dict[str, np.ndarray],
+    limits: LimitsConfig,
+    load_factor: str = "aero_normal",
 ) -> dict[str, float]:
     """Eq. (13) margins of the series so far (for a live monitor)."""
     t = np.asarray(t, float)
@@ -219,7 +222,7 @@ def live_margins(
 def evaluate_series(
     t: np.ndarray,
     series: dict[str, np.ndarray],
-    limits: Limits,
+    limits: LimitsConfig,
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,

@@ -9,6 +9,8 @@ its origin at A's CG with X forward (to the nose), Y right (towards wing B), Z d
 frame has its origin at the wing's CG and coincides in orientation with A's when deployed.
 """
 
+from .config import GUST_AXES, GUST_MODELS, LOCK_MODELS, SIDESLIP_RULES
+
 # ---- state vector y (17) -------------------------------------------------------------------------
 Y_POS = 0  # 0:3   A's CG in N, m (X0 down, so altitude h = -y[0])
 Y_QUAT = 3  # 3:7   A's body-to-inertial quaternion (w, x, y, z)
@@ -27,21 +29,30 @@ MODE_FREE = 1  # released: spring driving, the arrival absorber near the end of 
 MODE_LOCKED = 2  # reached 180 deg once: the latch (or the linear stop) holds it
 MODE_RIGID = 3  # reached 180 deg under the kinematic lock: rigid with A (theta, thetadot fixed)
 
-# ---- end-of-stroke models (hinges.lock.model) ---------------------------------------------------
-LOCK_LINEAR_STOP = 0  # a two-sided linear spring-damper about 180 deg (absorber and lock in one)
-LOCK_LATCH = 1  # a latch engaging at 180 deg, holding with structural stiffness
-LOCK_KINEMATIC = 2  # a rigid lock: a plastic impact at 180 deg, then MODE_RIGID
-
-# ---- gust models (gust.model) and axes (gust.axis) ------------------------------------------------
-GUST_STEADY = 0  # uniform wind from t = 0 on an aircraft at rest sideways in the ground frame
-GUST_ONE_MINUS_COS = 1  # the aircraft drifts with the air; a discrete 1-cos gust over 2 H of fall
-GUST_RAMP_HOLD = 2  # the aircraft drifts with the air; a 1-cos rise over H of fall, then held
-AXIS_INERTIAL = 0  # the gust blows along a fixed inertial direction (the initial -Y_A)
-AXIS_BODY = 1  # the gust blows along A's current -Y axis (always side-on)
-
-# ---- sideslip rules (aero.sideslip) --------------------------------------------------------------
-SIDESLIP_CROSSFLOW = 0  # forces from the chord-normal velocity; spanwise flow: friction only
-SIDESLIP_ISOTROPIC = 1  # forces from the whole velocity, as for a plate with no preferred chord
+# ---- option codes: each option's index in its table in sim_core.config ---------------------------
+# end-of-stroke models (hinges.lock.model):
+# a two-sided linear spring-damper about 180 deg (absorber and lock in one)
+LOCK_LINEAR_STOP = LOCK_MODELS.index("linear_stop")
+# a latch engaging at 180 deg, holding with structural stiffness
+LOCK_LATCH = LOCK_MODELS.index("latch")
+# a rigid lock: a plastic impact at 180 deg, then MODE_RIGID
+LOCK_KINEMATIC = LOCK_MODELS.index("kinematic")
+# gust models (gust.model) and axes (gust.axis):
+# uniform wind from t = 0 on an aircraft at rest sideways in the ground frame
+GUST_STEADY = GUST_MODELS.index("steady")
+# the aircraft drifts with the air; a discrete 1-cos gust over 2 H of fall
+GUST_ONE_MINUS_COS = GUST_MODELS.index("one_minus_cos")
+# the aircraft drifts with the air; a 1-cos rise over H of fall, then held
+GUST_RAMP_HOLD = GUST_MODELS.index("ramp_hold")
+# the gust blows along a fixed inertial direction (the initial -Y_A)
+AXIS_INERTIAL = GUST_AXES.index("inertial")
+# the gust blows along A's current -Y axis (always side-on)
+AXIS_BODY = GUST_AXES.index("body")
+# sideslip rules (aero.sideslip):
+# forces from the chord-normal velocity; spanwise flow: friction only
+SIDESLIP_CROSSFLOW = SIDESLIP_RULES.index("crossflow")
+# forces from the whole velocity, as for a plate with no preferred chord
+SIDESLIP_ISOTROPIC = SIDESLIP_RULES.index("isotropic")
 
 # ---- scalar parameters P ------------------------------------------------------------------------
 P_AERO_ON = 0

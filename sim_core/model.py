@@ -14,7 +14,7 @@ import numpy as np
 
 from . import layout as L
 from .aero import load_table
-from .config import Config
+from .config import GUST_AXES, GUST_MODELS, LOCK_MODELS, SIDESLIP_RULES, Config
 from .environment import atmosphere, wind_vector
 
 BODY_NAMES = ("A", "B", "C")
@@ -99,14 +99,11 @@ def build_model(cfg: Config) -> Model:
     _pack_atmosphere(cfg, P)
     P[L.P_WIND : L.P_WIND + 3] = wind_vector(cfg.gust.speed_mps)
     gu = cfg.gust
-    P[L.P_GUST_MODEL] = {"steady": L.GUST_STEADY, "one_minus_cos": L.GUST_ONE_MINUS_COS,
-                         "ramp_hold": L.GUST_RAMP_HOLD}[gu.model]  # fmt: skip
+    P[L.P_GUST_MODEL] = GUST_MODELS.index(gu.model)
     P[L.P_GUST_H] = gu.gradient_m
-    P[L.P_GUST_AXIS] = L.AXIS_BODY if gu.axis == "body" else L.AXIS_INERTIAL
+    P[L.P_GUST_AXIS] = GUST_AXES.index(gu.axis)
     P[L.P_H0] = cfg.initial.height_m
-    P[L.P_SIDESLIP] = (
-        L.SIDESLIP_ISOTROPIC if cfg.aero.sideslip == "isotropic" else L.SIDESLIP_CROSSFLOW
-    )
+    P[L.P_SIDESLIP] = SIDESLIP_RULES.index(cfg.aero.sideslip)
     P[L.P_FUS_CDA] = cfg.aero.fuselage_drag_area_m2
     P[L.P_CF_SPAN] = cfg.aero.spanwise_friction_cd
     g = cfg.geometry
@@ -157,8 +154,7 @@ def build_model(cfg: Config) -> Model:
         ks = cfg.hinges.seat.stiffness_Nm_per_rad
         P[o + L.H_K_SEAT] = ks
         P[o + L.H_C_SEAT] = 2.0 * cfg.hinges.seat.damping_ratio * math.sqrt(ks * Ih)
-        P[o + L.H_LOCK_MODEL] = {"latch": L.LOCK_LATCH, "kinematic": L.LOCK_KINEMATIC,
-                                 "linear_stop": L.LOCK_LINEAR_STOP}[hz.lock.model]  # fmt: skip
+        P[o + L.H_LOCK_MODEL] = LOCK_MODELS.index(hz.lock.model)
         ab = hz.absorber
         on = ab.law == "progressive_damper" and hz.lock.model != "linear_stop"
         P[o + L.H_ABS_START] = math.pi - math.radians(ab.stroke_deg)

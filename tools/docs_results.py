@@ -7,7 +7,8 @@ A Markdown file (README.md, docs/*.md) holds generated blocks::
     <!-- /results:NAME -->
 
 Each NAME has one renderer below, reading one results file (written by a benchmark or a study
-script, ``make bench`` / ``make results``). ``--write`` re-renders every block in place;
+script, ``make bench`` / ``make results``), or, for ``config``, the configuration's declarations
+(``sim_core.config``). ``--write`` re-renders every block in place;
 ``--check`` (and ``tests/test_docs.py``) fails naming each block that differs from its results.
 
     python tools/docs_results.py --write | --check
@@ -191,6 +192,14 @@ def montecarlo() -> str:
                   rows) + _source(d)  # fmt: skip
 
 
+# ---- the configuration reference ------------------------------------------------------------------
+def config() -> str:
+    """Every config key with its default, unit, bounds and reason (docs/configuration.md)."""
+    from sim_core.config import reference_markdown
+
+    return reference_markdown()
+
+
 # ---- benchmarks -----------------------------------------------------------------------------------
 def bench_simulate() -> str:
     d = load("benchmarks/results.json")
@@ -294,6 +303,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-view": bench_view,
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,
+    "config": config,
 }
 
 

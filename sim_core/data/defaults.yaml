@@ -1,5 +1,7 @@
 # marsdeploy defaults. Every value names its source: "Table N" / "Eq. N" / "Sec. N" refer to
 # Fujita & Nagai (2017); "assumption" marks a choice the paper does not make, with the reason.
+# Each key's unit, bounds or options and reason are declared on its field in sim_core/config.py;
+# docs/configuration.md lists them all.
 #
 # Design frame used for geometry below (the paper's Table 3 footnote): origin on the leading edge,
 # upper surface, spanwise centre of the centre wing; x aft, y towards the right wing (B), z up.

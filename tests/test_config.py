@@ -1,0 +1,303 @@
+"""Declared configuration: every key is declared once (type, unit, bounds or options, reason), the
+one validator enforces each declaration naming the key and the bound, the cross-field rules hold,
+the option codes of the kernels come from the declared tables, and the docs table is generated."""
+
+import dataclasses
+import math
+import re
+import sys
+import typing
+from pathlib import Path
+
+import pytest
+import yaml
+
+from sim_core import config as C
+from sim_core import layout as L
+from sim_core.cli import main
+from sim_core.config import ConfigError, Spec, declared_keys, load_config
+from sim_core.evaluation import LOAD_FACTOR_SERIES
+from sim_core.model import build_model
+
+ROOT = Path(__file__).resolve().parents[1]
+DECLARED = {key: s for key, _, s in declared_keys()}
+DEFAULTS = yaml.safe_load(C.default_yaml_text())
+
+
+def _leaves(tree: dict, path: str = "") -> list[str]:
+    out = []
+    for k, v in tree.items():
+        out += _leaves(v, f"{path}{k}.") if isinstance(v, dict) else [f"{path}{k}"]
+    return out
+
+
+def _default(key: str):
+    value = DEFAULTS
+    for part in key.split("."):
+        value = value[part]
+    return value
+
+
+# ---- every key declared ---------------------------------------------------------------------------
+def test_every_leaf_field_has_a_declaration_with_unit_and_reason():
+    assert len(DECLARED) > 100
+    for key, s in DECLARED.items():
+        assert isinstance(s, Spec), f"{key}: no declaration (declare it with spec(...))"
+        assert s.unit.strip(), f"{key}: no unit ('-' for none)"
+        assert s.doc.strip() and "\n" not in s.doc, f"{key}: the reason is one line"
+
+
+def test_declared_keys_are_the_keys_of_the_defaults():
+    assert sorted(DECLARED) == sorted(_leaves(DEFAULTS))
+
+
+def test_a_field_without_declaration_is_refused():
+    @dataclasses.dataclass(frozen=True)
+    class Section:
+        declared: float = C.spec("m", "a declared key", gt=0)
+        undeclared: float = 0.0
+
+    with pytest.raises(TypeError, match=re.escape("'s.undeclared' has no declaration")):
+        C._build(Section, {"declared": 1.0, "undeclared": 2.0}, "s.")
+
+
+def test_every_section_is_named_with_a_config_suffix():
+    def sections(cls):
+        for f in dataclasses.fields(cls):
+            tp = typing.get_type_hints(cls)[f.name]
+            if dataclasses.is_dataclass(tp):
+                yield tp
+                yield from sections(tp)
+
+    names = {cls.__name__ for cls in sections(C.Config)}
+    assert "DeploymentConfig" in names
+    assert all(n.endswith("Config") for n in names), sorted(names)
+
+
+def test_the_defaults_pass_every_declaration():
+    cfg = load_config()
+    assert cfg.deployment.F == 0.7
+    assert isinstance(cfg.deployment, C.DeploymentConfig)
+    for key, s in DECLARED.items():
+        assert s.violation(_default(key)) is None, key
+
+
+# ---- bounds ---------------------------------------------------------------------------------------
+def _outside(s: Spec) -> list[float]:
+    """A value just outside each declared bound."""
+    out = []
+    for bound, step in ((s.gt, 0.0), (s.ge, -1.0), (s.lt, 0.0), (s.le, 1.0)):
+        if bound is not None:
+            out.append(bound + step)
+    return out
+
+
+BOUNDED = [(k, v) for k, s in DECLARED.items() for v in _outside(s)]
+
+
+@pytest.mark.parametrize(("key", "value"), BOUNDED, ids=[f"{k}={v:g}" for k, v in BOUNDED])
+def test_every_declared_bound_is_enforced_naming_the_key_and_the_bound(key, value):
+    s = DECLARED[key]
+    with pytest.raises(ConfigError) as exc:
+        load_config(overrides={key: value})
+    what = "must be positive" if s.bounds() == "> 0" else s.bounds()
+    assert f"config key '{key}' " in str(exc.value)
+    assert what in str(exc.value)
+    assert str(exc.value).endswith(f"got {float(value)!r}")
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("hinges.latch.stiffness_Nm_per_rad", -1, "must be positive, got -1.0"),
+        ("bodies.B.mass_kg", 0, "must be positive, got 0.0"),
+        ("hinges.absorber.stroke_deg", 180.5, "must lie in (0, 180], got 180.5"),
+        ("hinges.absorber.stroke_deg", 0, "must lie in (0, 180], got 0.0"),
+        ("initial.pitch_deg", -90, "must lie in (-90, 90), got -90.0"),
+        ("hinges.left_y_m", 0.0, "must be < 0, got 0.0"),
+        ("output.dt_s", -0.001, "must be >= 0, got -0.001"),
+        ("deployment.T_SR", -1, "must be >= 0, got -1.0"),
+        ("bodies.A.cg_m", [0.2, 0.0], "must have 3 components, got [0.2, 0.0]"),
+    ],
+)
+def test_out_of_bounds_messages(key, value, message):
+    with pytest.raises(ConfigError, match=re.escape(f"config key '{key}' {message}")):
+        load_config(overrides={key: value})
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("hinges.absorber.stroke_deg", 180.0),
+        ("output.dt_s", 0.0),
+        ("deployment.F", 0.0),
+        ("initial.pitch_deg", 89.9),
+        ("hinges.absorber.exponent", 0.0),
+    ],
+)
+def test_inclusive_bounds_admit_the_bound(key, value):
+    assert load_config(overrides={key: value}) is not None
+
+
+def test_spec_bounds_text():
+    assert Spec("-", "x", gt=0).bounds() == "> 0"
+    assert Spec("-", "x", ge=0).bounds() == ">= 0"
+    assert Spec("-", "x", lt=0).bounds() == "< 0"
+    assert Spec("-", "x", gt=0, le=180).bounds() == "(0, 180]"
+    assert Spec("-", "x", ge=-1, lt=2.5).bounds() == "[-1, 2.5)"
+    assert Spec("-", "x", options=("a", "b")).bounds() == "`a`, `b`"
+    assert Spec("-", "x").bounds() == ""
+    assert Spec("-", "x").violation(-math.inf) is None
+
+
+# ---- options, unknown keys, types -------------------------------------------------------------------
+OPTION_KEYS = [k for k, s in DECLARED.items() if s.options]
+
+
+def test_the_option_keys():
+    assert set(OPTION_KEYS) == {
+        "hinges.lock.model",
+        "hinges.absorber.law",
+        "aero.sideslip",
+        "gust.model",
+        "gust.axis",
+        "evaluation.load_factor",
+        "integrator.method",
+        "robustness.difference",
+    }
+
+
+@pytest.mark.parametrize("key", OPTION_KEYS)
+def test_bad_option_is_refused_and_each_option_accepted(key):
+    options = DECLARED[key].options
+    with pytest.raises(ConfigError) as exc:
+        load_config(overrides={key: "no_such_option"})
+    assert str(exc.value) == (
+        f"config key '{key}' must be one of {', '.join(options)}, got 'no_such_option'"
+    )
+    for option in options:
+        assert load_config(overrides={key: option}) is not None
+
+
+def _refused(overrides: dict) -> str:
+    with pytest.raises(ConfigError) as exc:
+        load_config(overrides=overrides)
+    return str(exc.value)
+
+
+def test_unknown_key_and_wrong_type():
+    assert "unknown config key 'hinges.latch.colour'" in _refused({"hinges.latch.colour": 1})
+    data = load_config().to_dict()
+    data["deployment"]["G"] = 1.0
+    with pytest.raises(ConfigError) as exc:
+        C.from_dict(data)
+    assert "unknown config key 'deployment.G'" in str(exc.value)
+    assert "'hinges.lock.model' must be a string, got 3" in _refused({"hinges.lock.model": 3})
+    assert "'gravity.enabled' must be true or false" in _refused({"gravity.enabled": "yes"})
+    assert "'deployment.F' must be finite" in _refused({"deployment.F": math.nan})
+
+
+# ---- cross-field rules ----------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            {"limits.load_factor_min": 5.0},
+            "'limits.load_factor_min' must be below limits.load_factor_max",
+        ),
+        (
+            {"limits.bending_max_Nm": -20.0},
+            "'limits.bending_min_Nm' must be below limits.bending_max_Nm",
+        ),
+        ({"integrator.h_max_s": 1e-8}, "'integrator.h_max_s' must be >= h_min_s"),
+        ({"integrator.h_init_s": 0.01}, "'integrator.h_init_s' must lie in [h_min_s, h_max_s]"),
+        (
+            {"dispersions.gust.key": "gust.model"},
+            "'dispersions.gust.key' must name a numeric config key",
+        ),
+        (
+            {"dispersions.gust.key": "robustness.step_sigma"},
+            "'dispersions.gust.key' must name a numeric",
+        ),
+        ({"bodies.B.inertia_kgm2.xx": -1.0}, "'bodies.B.inertia_kgm2' must be positive definite"),
+        (
+            {"bodies.C.inertia_kgm2.zz": 0.5},
+            "'bodies.C.inertia_kgm2' violates the triangle inequality",
+        ),
+        ({"aero.table_file": "missing.csv"}, "'aero.table_file': no such file 'missing.csv'"),
+    ],
+)
+def test_cross_field_rules(overrides, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_config(overrides=overrides)
+
+
+def test_every_rule_is_documented():
+    for rule in C.RULES:
+        assert rule.__doc__ and rule.__name__ in C.reference_markdown()
+
+
+# ---- the command line: exit 2 naming the key --------------------------------------------------------
+@pytest.mark.parametrize(
+    ("item", "needle"),
+    [
+        (
+            "hinges.latch.stiffness_Nm_per_rad=-1",
+            "config key 'hinges.latch.stiffness_Nm_per_rad' must be positive, got -1.0",
+        ),
+        ("hinges.absorber.stroke_deg=200", "'hinges.absorber.stroke_deg' must lie in (0, 180]"),
+        ("gust.model=sideways", "'gust.model' must be one of steady, one_minus_cos, ramp_hold"),
+        (
+            "hinges.lock.model=glue",
+            "'hinges.lock.model' must be one of linear_stop, latch, kinematic",
+        ),
+        ("hinges.latch.colour=red", "unknown config key 'hinges.latch.colour'"),
+        ("limits.load_factor_max=-5", "'limits.load_factor_min' must be below"),
+    ],
+)
+def test_cli_exits_2_naming_the_key_and_the_bound(item, needle, tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["simulate", "--set", item, "--out", str(out)]) == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()
+
+
+# ---- option codes ---------------------------------------------------------------------------------
+def test_kernel_option_codes_are_the_declared_tables_indices():
+    codes = {
+        C.LOCK_MODELS: (L.LOCK_LINEAR_STOP, L.LOCK_LATCH, L.LOCK_KINEMATIC),
+        C.GUST_MODELS: (L.GUST_STEADY, L.GUST_ONE_MINUS_COS, L.GUST_RAMP_HOLD),
+        C.GUST_AXES: (L.AXIS_INERTIAL, L.AXIS_BODY),
+        C.SIDESLIP_RULES: (L.SIDESLIP_CROSSFLOW, L.SIDESLIP_ISOTROPIC),
+    }
+    for table, constants in codes.items():
+        assert constants == tuple(range(len(table))), table
+    assert tuple(LOAD_FACTOR_SERIES) == C.LOAD_FACTORS
+
+
+@pytest.mark.parametrize(
+    ("key", "slot"),
+    [
+        ("hinges.lock.model", L.P_HINGE + L.H_LOCK_MODEL),
+        ("gust.model", L.P_GUST_MODEL),
+        ("gust.axis", L.P_GUST_AXIS),
+        ("aero.sideslip", L.P_SIDESLIP),
+    ],
+)
+def test_the_model_packs_each_option_as_its_code(key, slot):
+    for code, option in enumerate(DECLARED[key].options):
+        assert build_model(load_config(overrides={key: option})).P[slot] == code
+
+
+# ---- the docs table -------------------------------------------------------------------------------
+def test_the_docs_table_is_generated_from_the_declarations():
+    sys.path.insert(0, str(ROOT / "tools"))
+    import docs_results
+
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    assert dict(docs_results.blocks(text))["config"] == C.reference_markdown()
+    table = C.reference_markdown()
+    for key, s in DECLARED.items():
+        assert f"| `{key}` |" in table, key
+        assert s.doc.replace("|", "\\|") in table, key
+    assert "[docs/configuration.md](docs/configuration.md)" in (ROOT / "README.md").read_text()
