@@ -664,7 +664,8 @@ def _build(cls: Any, data: dict[str, Any], path: str = "") -> Any:
         value = _convert(hints[name], data[name], path + name)
         if not dataclasses.is_dataclass(hints[name]):
             what = _declaration(f, path + name).violation(value)
-            _need(what is None, path + name, value, what or "")
+            if what is not None:
+                raise ConfigError(f"config key '{path}{name}' {what}, got {value!r}")
         kwargs[name] = value
     return cls(**kwargs)
 

@@ -1,13 +1,12 @@
 """Declared configuration: every key is declared once (type, unit, bounds or options, reason), the
 one validator enforces each declaration naming the key and the bound, the cross-field rules hold,
-the option codes of the kernels come from the declared tables, and the docs table is generated."""
+and the option codes of the kernels come from the declared tables (tests/test_docs.py checks that
+docs/configuration.md is generated from the declarations)."""
 
 import dataclasses
 import math
 import re
-import sys
 import typing
-from pathlib import Path
 
 import pytest
 import yaml
@@ -19,7 +18,6 @@ from sim_core.config import ConfigError, Spec, declared_keys, load_config
 from sim_core.evaluation import LOAD_FACTOR_SERIES
 from sim_core.model import build_model
 
-ROOT = Path(__file__).resolve().parents[1]
 DECLARED = {key: s for key, _, s in declared_keys()}
 DEFAULTS = yaml.safe_load(C.default_yaml_text())
 
@@ -287,17 +285,3 @@ def test_kernel_option_codes_are_the_declared_tables_indices():
 def test_the_model_packs_each_option_as_its_code(key, slot):
     for code, option in enumerate(DECLARED[key].options):
         assert build_model(load_config(overrides={key: option})).P[slot] == code
-
-
-# ---- the docs table -------------------------------------------------------------------------------
-def test_the_docs_table_is_generated_from_the_declarations():
-    sys.path.insert(0, str(ROOT / "tools"))
-    import docs_results
-
-    text = (ROOT / "docs" / "configuration.md").read_text()
-    assert dict(docs_results.blocks(text))["config"] == C.reference_markdown()
-    table = C.reference_markdown()
-    for key, s in DECLARED.items():
-        assert f"| `{key}` |" in table, key
-        assert s.doc.replace("|", "\\|") in table, key
-    assert "[docs/configuration.md](docs/configuration.md)" in (ROOT / "README.md").read_text()

@@ -49,3 +49,15 @@ def test_relative_links_resolve(path):
         if re.match(r"[a-z]+:", target) or target.startswith("#"):
             continue
         assert (path.parent / target.split("#")[0]).exists(), f"{path.name}: {target}"
+
+
+def test_the_configuration_table_is_generated_from_the_declarations():
+    from sim_core.config import declared_keys, reference_markdown
+
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    table = reference_markdown()
+    assert dict(docs_results.blocks(text))["config"] == table  # else: docs_results.py --write
+    for key, _, s in declared_keys():
+        assert f"| `{key}` |" in table, key
+        assert s.doc.replace("|", "\\|") in table, key
+    assert "[docs/configuration.md](docs/configuration.md)" in (ROOT / "README.md").read_text()

@@ -27,7 +27,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# The fast tests: the physics, the evaluation and the hand derivations; no ROS, no processes.
+# The fast tests: the physics, the evaluation, the hand derivations and the configuration's
+# declarations; no ROS, no processes.
 FAST_TESTS = [
     "tests/test_hand_derivations.py",
     "tests/test_evaluation.py",
@@ -37,6 +38,7 @@ FAST_TESTS = [
     "tests/test_stepping.py",
     "tests/test_pinocchio.py",
     "tests/test_mujoco.py",
+    "tests/test_config.py",
 ]
 TIMEOUT_S = 600  # per mutant
 
@@ -152,6 +154,13 @@ MUTANTS = [
            "xz: -0.088 ", "xz: 0.088 ", "Table 3's I_XZ with the opposite sign"),
     Mutant("tail_area", "sim_core/data/defaults.yaml",
            "area_m2: 0.233 ", "area_m2: 0.256 ", "the horizontal tail 10 % larger"),
+    Mutant("bound_exclusive", "sim_core/config.py",
+           '_COMPARE = {">": operator.gt,', '_COMPARE = {">": operator.ge,',
+           "exclusive lower bounds (gt) admitting the bound itself"),
+    Mutant("mass_bound_dropped", "sim_core/config.py",
+           'mass_kg: float = spec("kg", "Table 3", gt=0)\n    cg_m',
+           'mass_kg: float = spec("kg", "Table 3")\n    cg_m',
+           "a body's mass no longer declared positive"),
     Mutant("atmosphere_pressure", "sim_core/data/defaults.yaml",
            "p0_kPa: 0.699", "p0_kPa: 0.769", "the surface pressure 10 % high"),
 ]  # fmt: skip
