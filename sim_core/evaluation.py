@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import layout as L
-from .config import Limits
+from .config import LimitsConfig
 from .interface.names import DANGER, FAILURE, SUCCESS, WING_NAMES
 
 # evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
@@ -141,7 +141,7 @@ class Evaluation:
 def evaluate(
     t: np.ndarray,
     aux: np.ndarray,
-    limits: Limits,
+    limits: LimitsConfig,
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,
@@ -157,7 +157,7 @@ def aux_series(aux: np.ndarray) -> dict[str, np.ndarray]:
     return {name: aux[:, i] for name, i in AUX_SERIES.items()}
 
 
-def limit_bounds(limits: Limits) -> dict[str, tuple[float | None, float | None]]:
+def limit_bounds(limits: LimitsConfig) -> dict[str, tuple[float | None, float | None]]:
     """(lower, upper) limit of each evaluated item (MARGIN_NAMES; None: no bound): load factor
     (-), hinge reaction moment (N m, upper only), centre-wing bending M_b/2 (N m)."""
     return {
@@ -168,7 +168,7 @@ def limit_bounds(limits: Limits) -> dict[str, tuple[float | None, float | None]]
 
 
 def margins_from_extrema(
-    extrema: dict[str, dict[str, float]], limits: Limits, load_factor: str = "aero_normal"
+    extrema: dict[str, dict[str, float]], limits: LimitsConfig, load_factor: str = "aero_normal"
 ) -> dict[str, float]:
     """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
     LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
@@ -216,7 +216,10 @@ def interval_extremes(aux: np.ndarray, load_factor: str = "aero_normal") -> dict
 
 
 def live_margins(
-    t: np.ndarray, series: dict[str, np.ndarray], limits: Limits, load_factor: str = "aero_normal"
+    t: np.ndarray,
+    series: dict[str, np.ndarray],
+    limits: LimitsConfig,
+    load_factor: str = "aero_normal",
 ) -> dict[str, float]:
     """Eq. (13) margins of the series so far (for a live monitor)."""
     t = np.asarray(t, float)
@@ -229,7 +232,7 @@ def live_margins(
 def evaluate_series(
     t: np.ndarray,
     series: dict[str, np.ndarray],
-    limits: Limits,
+    limits: LimitsConfig,
     lock_time: dict[str, float | None],
     t_end: float,
     failure: str | None = None,
