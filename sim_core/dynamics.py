@@ -28,21 +28,98 @@ from .aero import plate_force
 from .environment import atmosphere, gravity, wind_at
 
 _PI = math.pi
-WORK_SIZE = 415  # scratch floats used by rhs()
-W_MASS = 263  # work[W_MASS : W_MASS + 64]: the 8 x 8 generalized mass matrix after rhs()
+WORK_SIZE = L.N_WORK  # scratch floats used by rhs() (layout.W_*)
+W_MASS = L.W_MASS  # work[W_MASS : W_MASS + 64]: the 8 x 8 generalized mass matrix after rhs()
 
 
 @njit(cache=True, inline="always")
 def _body_inertia(P, i):
     o = L.P_BODY + L.BODY_STRIDE * i
-    return P[o], (P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5], P[o + 6], P[o + 7], P[o + 8],
-                  P[o + 9])  # fmt: skip
+    return P[o], (
+        P[o + 1],
+        P[o + 2],
+        P[o + 3],
+        P[o + 4],
+        P[o + 5],
+        P[o + 6],
+        P[o + 7],
+        P[o + 8],
+        P[o + 9],
+    )
 
 
 @njit(cache=True, inline="always")
 def _hvec(P, j, k):
     o = L.P_HINGE + L.HINGE_STRIDE * j + k
     return (P[o], P[o + 1], P[o + 2])
+
+
+# Indices into rhs's work array (layout.W_*): blocks of per-body 3-vectors or 3x3 matrices, the
+# partial velocities, and the N_SPEEDS x N_SPEEDS matrices. The steps of rhs index the one flat
+# array rather than reshaped views of it: each array handed to a compiled function is reference
+# counted, which would cost more than the arithmetic in a kernel called every step.
+@njit(cache=True, inline="always")
+def _v3(block, i):
+    """Index of body (or hinge) i's 3-vector in a block of 3-vectors."""
+    return block + 3 * i
+
+
+@njit(cache=True, inline="always")
+def _m9(block, i):
+    """Index of body i's row-major 3x3 matrix in a block of matrices."""
+    return block + 9 * i
+
+
+@njit(cache=True, inline="always")
+def _vp(i, k, a):
+    """Index of V_i[k, a] (layout.W_VP): body i's CG partial velocity, component k, speed a."""
+    return L.W_VP + (3 * i + k) * L.N_SPEEDS + a
+
+
+@njit(cache=True, inline="always")
+def _wp(i, k, a):
+    """Index of W_i[k, a] (layout.W_WP): body i's partial angular velocity."""
+    return L.W_WP + (3 * i + k) * L.N_SPEEDS + a
+
+
+@njit(cache=True, inline="always")
+def _nn(block, a, b):
+    """Index of element [a, b] of an N_SPEEDS x N_SPEEDS block (layout.W_MASS, W_FACTOR)."""
+    return block + L.N_SPEEDS * a + b
+
+
+@njit(cache=True, inline="always")
+def _get3(work, o):
+    return (work[o], work[o + 1], work[o + 2])
+
+
+@njit(cache=True, inline="always")
+def _get9(work, o):
+    return (
+        work[o],
+        work[o + 1],
+        work[o + 2],
+        work[o + 3],
+        work[o + 4],
+        work[o + 5],
+        work[o + 6],
+        work[o + 7],
+        work[o + 8],
+    )
+
+
+@njit(cache=True, inline="always")
+def _put3(work, o, x):
+    work[o] = x[0]
+    work[o + 1] = x[1]
+    work[o + 2] = x[2]
+
+
+@njit(cache=True, inline="always")
+def _held_or_rigid(mode):
+    """True when a hinge in this mode fixes its wing to A (held folded, or locked rigid): its
+    acceleration is prescribed to zero and its torque is the reaction that holds it."""
+    return mode == L.MODE_HELD or mode == L.MODE_RIGID
 
 
 @njit(cache=True)
@@ -129,8 +206,13 @@ def hinge_torque(theta, theta_dot, mode, P, j):
         return tau
     if mode == L.MODE_LOCKED:
         if int(P[o + L.H_LOCK_MODEL]) == L.LOCK_LATCH:
-            latch = stop_torque(theta - _PI, theta_dot, P[o + L.H_K_LATCH], P[o + L.H_C_LATCH],
-                                P[o + L.H_LATCH_RAMP])  # fmt: skip
+            latch = stop_torque(
+                theta - _PI,
+                theta_dot,
+                P[o + L.H_K_LATCH],
+                P[o + L.H_C_LATCH],
+                P[o + L.H_LATCH_RAMP],
+            )
             return P[o + L.H_T_DEPLOY] + latch + absorber_torque(theta, theta_dot, P, o)
         return P[o + L.H_T_DEPLOY] + stop_torque(
             theta - _PI, theta_dot, P[o + L.H_K_STOP], P[o + L.H_C_STOP], ramp
@@ -139,70 +221,32 @@ def hinge_torque(theta, theta_dot, mode, P, j):
 
 
 @njit(cache=True)
-def _apply_force(Fs, Ts, i, f, t):
+def _apply_force(work, i, f, t):
+    """Add force f and moment t (about the CG) to body i's external load."""
     for k in range(3):
-        Fs[i, k] += f[k]
-        Ts[i, k] += t[k]
+        work[_v3(L.W_FORCE, i) + k] += f[k]
+        work[_v3(L.W_TORQUE, i) + k] += t[k]
 
 
 @njit(cache=True)
-def rhs(y, mode, P, plates, table, ydot, aux, work):
-    """Time derivative of the state and the loads at that state.
-
-    y: state (layout.Y_*); mode: int array of 2 hinge modes (layout.MODE_*); P, plates, table:
-    model arrays; ydot (17) and aux (layout.N_AUX) are written; work: float scratch of shape
-    (>= WORK_SIZE,) reused between calls. Returns 0, or 1 if the mass matrix is not positive definite.
-    """
-    n = L.N_SPEEDS
-    # --- A's attitude, environment -------------------------------------------------------------
-    qr = (y[3], y[4], y[5], y[6])
-    qn = math.sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
-    q = (qr[0] / qn, qr[1] / qn, qr[2] / qn, qr[3] / qn)
-    Rna = vec.quat_to_mat(q)
-    v = (y[L.Y_VEL], y[L.Y_VEL + 1], y[L.Y_VEL + 2])
-    w = (y[L.Y_OMEGA], y[L.Y_OMEGA + 1], y[L.Y_OMEGA + 2])
-    h = -y[L.Y_POS]
-    _, _, rho = atmosphere(h, P)
-    g = gravity(h, P)
-    g_A = vec.mtv(Rna, (g * P[L.P_GRAV_ON], 0.0, 0.0))
-    wind_A, wind_N = wind_at(h, Rna, P)
-    aero_on = P[L.P_AERO_ON] > 0.5
-
-    # --- kinematics of every body: partial velocities Vp (3 bodies, 3, 8), Wp, biases ----------
-    for k in range(WORK_SIZE):
-        work[k] = 0.0
-    Vp = work[0:72].reshape((3, 3, n))
-    Wp = work[72:144].reshape((3, 3, n))
-    a0 = work[144:153].reshape((3, 3))
-    al0 = work[153:162].reshape((3, 3))
-    vb = work[162:171].reshape((3, 3))
-    wb = work[171:180].reshape((3, 3))
-    Ib = work[180:207].reshape((3, 9))
-    Rb = work[207:234].reshape((3, 9))
-    rho_h = work[234:240].reshape((2, 3))  # hinge point -> wing CG, A's frame
-    mass = work[240:243]
-    Fs = work[243:252].reshape((3, 3))
-    Ts = work[252:261].reshape((3, 3))
-    tau = work[261:263]
-    M = work[263:327].reshape((n, n))
-    Q = work[327:335]
-    A = work[335:399].reshape((n, n))
-    rhs_v = work[399:407]
-    M_h = work[407:409]
-    acc_w = work[409:412]
-    alp_w = work[412:415]
+def _kinematics(y, P, v, w, work):
+    """Every body's partial velocities V_i, W_i (W_VP, W_WP), velocity-dependent accelerations
+    (W_A0, W_ALPHA0), CG and angular velocities (W_VEL, W_OMEGA), inertia and rotation in A's
+    frame (W_INERTIA, W_ROT), mass (W_BODY_MASS), and each wing's hinge-to-CG offset (W_RHO_H).
+    v, w: A's CG velocity and angular velocity (A's frame)."""
     for k in range(3):
-        Vp[0, k, k] = 1.0
-        Wp[0, k, 3 + k] = 1.0
-        vb[0, k] = v[k]
-        wb[0, k] = w[k]
+        work[_vp(0, k, k)] = 1.0
+        work[_wp(0, k, 3 + k)] = 1.0
+    _put3(work, _v3(L.W_VEL, 0), v)
+    _put3(work, _v3(L.W_OMEGA, 0), w)
     wxv = vec.cross(w, v)
-    for k in range(3):
-        a0[0, k] = wxv[k]
+    _put3(work, _v3(L.W_A0, 0), wxv)
     mA, IA = _body_inertia(P, 0)
-    mass[0] = mA
+    work[L.W_BODY_MASS] = mA
     for k in range(9):
-        Ib[0, k] = IA[k]
+        work[_m9(L.W_INERTIA, 0) + k] = IA[k]
+    for k in (0, 4, 8):
+        work[_m9(L.W_ROT, 0) + k] = 1.0
     for j in range(2):
         i = j + 1
         R, d = wing_pose(y, P, j)
@@ -212,17 +256,17 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
         e = vec.cross(u, rh)
         # V_i = [I, -[d x], e (hinge column), 0];  W_i = [0, I, u (hinge column), 0]
         for k in range(3):
-            Vp[i, k, k] = 1.0
-            Wp[i, k, 3 + k] = 1.0
-            Vp[i, k, 6 + j] = e[k]
-            Wp[i, k, 6 + j] = u[k]
+            work[_vp(i, k, k)] = 1.0
+            work[_wp(i, k, 3 + k)] = 1.0
+            work[_vp(i, k, 6 + j)] = e[k]
+            work[_wp(i, k, 6 + j)] = u[k]
         # -[d x] as the omega block
-        Vp[i, 0, 4] = d[2]
-        Vp[i, 0, 5] = -d[1]
-        Vp[i, 1, 3] = -d[2]
-        Vp[i, 1, 5] = d[0]
-        Vp[i, 2, 3] = d[1]
-        Vp[i, 2, 4] = -d[0]
+        work[_vp(i, 0, 4)] = d[2]
+        work[_vp(i, 0, 5)] = -d[1]
+        work[_vp(i, 1, 3)] = -d[2]
+        work[_vp(i, 1, 5)] = d[0]
+        work[_vp(i, 2, 3)] = d[1]
+        work[_vp(i, 2, 4)] = -d[0]
         wi = vec.add(w, vec.scale(u, thd))
         vi = vec.add(vec.add(v, vec.cross(w, d)), vec.scale(e, thd))
         acc = vec.add(wxv, vec.cross(w, vec.cross(w, d)))
@@ -231,143 +275,196 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
         alb = vec.scale(vec.cross(w, u), thd)
         mi, Ii = _body_inertia(P, i)
         IiA = vec.mmt(vec.mm(R, Ii), R)
-        mass[i] = mi
-        for k in range(3):
-            a0[i, k] = acc[k]
-            al0[i, k] = alb[k]
-            vb[i, k] = vi[k]
-            wb[i, k] = wi[k]
-            rho_h[j, k] = rh[k]
+        work[L.W_BODY_MASS + i] = mi
+        _put3(work, _v3(L.W_A0, i), acc)
+        _put3(work, _v3(L.W_ALPHA0, i), alb)
+        _put3(work, _v3(L.W_VEL, i), vi)
+        _put3(work, _v3(L.W_OMEGA, i), wi)
+        _put3(work, _v3(L.W_RHO_H, j), rh)
         for k in range(9):
-            Ib[i, k] = IiA[k]
-            Rb[i, k] = R[k]
+            work[_m9(L.W_INERTIA, i) + k] = IiA[k]
+            work[_m9(L.W_ROT, i) + k] = R[k]
 
-    # --- external forces on each body about its CG (A's frame) ----------------------------------
-    Rb[0, 0] = 1.0
-    Rb[0, 4] = 1.0
-    Rb[0, 8] = 1.0
+
+@njit(cache=True)
+def _weights(g_A, work):
+    """Each body's weight (g_A: gravity in A's frame) as the first of its external forces."""
     for i in range(3):
         for k in range(3):
-            Fs[i, k] = mass[i] * g_A[k]
+            work[_v3(L.W_FORCE, i) + k] = work[L.W_BODY_MASS + i] * g_A[k]
+
+
+@njit(cache=True)
+def _plate_load(plates, p, R, vi, wi, wind_A, rho, P, table):
+    """Plate p's aerodynamic force and its moment about its body's CG, and the plate's normal, all
+    in A's frame. R, vi, wi: the body's rotation to A's frame, CG velocity and angular velocity."""
+    r = vec.mv(R, (plates[p, L.PL_REF], plates[p, L.PL_REF + 1], plates[p, L.PL_REF + 2]))
+    xp = vec.mv(R, (plates[p, L.PL_X], plates[p, L.PL_X + 1], plates[p, L.PL_X + 2]))
+    yp = vec.mv(R, (plates[p, L.PL_Y], plates[p, L.PL_Y + 1], plates[p, L.PL_Y + 2]))
+    zp = vec.mv(R, (plates[p, L.PL_Z], plates[p, L.PL_Z + 1], plates[p, L.PL_Z + 2]))
+    vrel = vec.sub(vec.add(vi, vec.cross(wi, r)), wind_A)
+    f, m, _ = plate_force(
+        vrel,
+        xp,
+        yp,
+        zp,
+        plates[p, L.PL_AREA],
+        plates[p, L.PL_CHORD],
+        rho,
+        P[L.P_CF_SPAN],
+        int(P[L.P_SIDESLIP]),
+        table,
+        P[L.P_TABLE_A0],
+        P[L.P_TABLE_DA],
+    )
+    return f, vec.add(m, vec.cross(r, f)), zp
+
+
+@njit(cache=True)
+def _aerodynamics(v, wind_A, rho, P, plates, table, work):
+    """Add every plate's load and the fuselage drag to the bodies' external loads (W_FORCE,
+    W_TORQUE). Returns the aerodynamic force on A, the total aerodynamic force, and F_ZAw of
+    Eq. (15) (the centre wing's upward normal force), A's frame."""
     F_aero_A = (0.0, 0.0, 0.0)
     F_aero_total = (0.0, 0.0, 0.0)
     F_zaw = 0.0
-    if aero_on:
-        for p in range(plates.shape[0]):
-            i = int(plates[p, L.PL_BODY])
-            R = (Rb[i, 0], Rb[i, 1], Rb[i, 2], Rb[i, 3], Rb[i, 4], Rb[i, 5], Rb[i, 6], Rb[i, 7],
-                 Rb[i, 8])  # fmt: skip
-            r = vec.mv(R, (plates[p, L.PL_REF], plates[p, L.PL_REF + 1], plates[p, L.PL_REF + 2]))
-            xp = vec.mv(R, (plates[p, L.PL_X], plates[p, L.PL_X + 1], plates[p, L.PL_X + 2]))
-            yp = vec.mv(R, (plates[p, L.PL_Y], plates[p, L.PL_Y + 1], plates[p, L.PL_Y + 2]))
-            zp = vec.mv(R, (plates[p, L.PL_Z], plates[p, L.PL_Z + 1], plates[p, L.PL_Z + 2]))
-            wi = (wb[i, 0], wb[i, 1], wb[i, 2])
-            vi = (vb[i, 0], vb[i, 1], vb[i, 2])
-            vrel = vec.sub(vec.add(vi, vec.cross(wi, r)), wind_A)
-            f, m, _ = plate_force(
-                vrel,
-                xp,
-                yp,
-                zp,
-                plates[p, L.PL_AREA],
-                plates[p, L.PL_CHORD],
-                rho,
-                P[L.P_CF_SPAN],
-                int(P[L.P_SIDESLIP]),
-                table,
-                P[L.P_TABLE_A0],
-                P[L.P_TABLE_DA],
-            )
-            _apply_force(Fs, Ts, i, f, vec.add(m, vec.cross(r, f)))
-            F_aero_total = vec.add(F_aero_total, f)
-            if i == 0:
-                F_aero_A = vec.add(F_aero_A, f)
-            if plates[p, L.PL_IS_CENTRE_WING] > 0.5:
-                F_zaw = -vec.dot(f, zp)
-        # fuselage drag at A's CG
-        va = vec.sub(v, wind_A)
-        fd = vec.scale(va, -0.5 * rho * P[L.P_FUS_CDA] * vec.norm(va))
-        _apply_force(Fs, Ts, 0, fd, (0.0, 0.0, 0.0))
-        F_aero_A = vec.add(F_aero_A, fd)
-        F_aero_total = vec.add(F_aero_total, fd)
+    for p in range(plates.shape[0]):
+        i = int(plates[p, L.PL_BODY])
+        R = _get9(work, _m9(L.W_ROT, i))
+        vi = _get3(work, _v3(L.W_VEL, i))
+        wi = _get3(work, _v3(L.W_OMEGA, i))
+        f, t, zp = _plate_load(plates, p, R, vi, wi, wind_A, rho, P, table)
+        _apply_force(work, i, f, t)
+        F_aero_total = vec.add(F_aero_total, f)
+        if i == 0:
+            F_aero_A = vec.add(F_aero_A, f)
+        if plates[p, L.PL_IS_CENTRE_WING] > 0.5:
+            F_zaw = -vec.dot(f, zp)
+    # fuselage drag at A's CG
+    va = vec.sub(v, wind_A)
+    fd = vec.scale(va, -0.5 * rho * P[L.P_FUS_CDA] * vec.norm(va))
+    _apply_force(work, 0, fd, (0.0, 0.0, 0.0))
+    F_aero_A = vec.add(F_aero_A, fd)
+    F_aero_total = vec.add(F_aero_total, fd)
+    return F_aero_A, F_aero_total, F_zaw
 
-    # --- hinge torques ---------------------------------------------------------------------------
+
+@njit(cache=True)
+def _hinge_torques(y, mode, P, work):
+    """Each hinge's spring and stop torque on its wing (W_TAU; 0 for a held or rigid wing)."""
     for j in range(2):
-        tau[j] = hinge_torque(y[L.Y_THETA_B + j], y[L.Y_THETADOT_B + j], mode[j], P, j)
+        work[L.W_TAU + j] = hinge_torque(y[L.Y_THETA_B + j], y[L.Y_THETADOT_B + j], mode[j], P, j)
 
-    # --- generalized mass matrix and forces ------------------------------------------------------
+
+@njit(cache=True)
+def _mass_matrix_and_bias(work):
+    """Add every body's share to the generalized mass matrix M = sum V^T m V + W^T I W (W_MASS)
+    and to the generalized forces less the bias terms, Q = sum V^T (F - m a0) + W^T (T - I alpha0
+    - w x I w) (W_BIAS). Both must be zero on entry."""
+    n = L.N_SPEEDS
     for i in range(3):
-        wi = (wb[i, 0], wb[i, 1], wb[i, 2])
-        Ii = (Ib[i, 0], Ib[i, 1], Ib[i, 2], Ib[i, 3], Ib[i, 4], Ib[i, 5], Ib[i, 6], Ib[i, 7],
-              Ib[i, 8])  # fmt: skip
-        al = (al0[i, 0], al0[i, 1], al0[i, 2])
+        mi = work[L.W_BODY_MASS + i]
+        wi = _get3(work, _v3(L.W_OMEGA, i))
+        Ii = _get9(work, _m9(L.W_INERTIA, i))
+        al = _get3(work, _v3(L.W_ALPHA0, i))
+        a0 = _get3(work, _v3(L.W_A0, i))
+        F = _get3(work, _v3(L.W_FORCE, i))
+        T = _get3(work, _v3(L.W_TORQUE, i))
         gyro = vec.add(vec.mv(Ii, al), vec.cross(wi, vec.mv(Ii, wi)))
-        fres = (Fs[i, 0] - mass[i] * a0[i, 0], Fs[i, 1] - mass[i] * a0[i, 1],
-                Fs[i, 2] - mass[i] * a0[i, 2])  # fmt: skip
-        tres = (Ts[i, 0] - gyro[0], Ts[i, 1] - gyro[1], Ts[i, 2] - gyro[2])
+        fres = (F[0] - mi * a0[0], F[1] - mi * a0[1], F[2] - mi * a0[2])
+        tres = (T[0] - gyro[0], T[1] - gyro[1], T[2] - gyro[2])
         for a in range(n):
-            Q[a] += (Vp[i, 0, a] * fres[0] + Vp[i, 1, a] * fres[1] + Vp[i, 2, a] * fres[2]
-                     + Wp[i, 0, a] * tres[0] + Wp[i, 1, a] * tres[1] + Wp[i, 2, a] * tres[2])  # fmt: skip
-            IW0 = Ii[0] * Wp[i, 0, a] + Ii[1] * Wp[i, 1, a] + Ii[2] * Wp[i, 2, a]
-            IW1 = Ii[3] * Wp[i, 0, a] + Ii[4] * Wp[i, 1, a] + Ii[5] * Wp[i, 2, a]
-            IW2 = Ii[6] * Wp[i, 0, a] + Ii[7] * Wp[i, 1, a] + Ii[8] * Wp[i, 2, a]
+            Va = (work[_vp(i, 0, a)], work[_vp(i, 1, a)], work[_vp(i, 2, a)])
+            Wa = (work[_wp(i, 0, a)], work[_wp(i, 1, a)], work[_wp(i, 2, a)])
+            work[L.W_BIAS + a] += (
+                Va[0] * fres[0]
+                + Va[1] * fres[1]
+                + Va[2] * fres[2]
+                + Wa[0] * tres[0]
+                + Wa[1] * tres[1]
+                + Wa[2] * tres[2]
+            )
+            IW0 = Ii[0] * Wa[0] + Ii[1] * Wa[1] + Ii[2] * Wa[2]
+            IW1 = Ii[3] * Wa[0] + Ii[4] * Wa[1] + Ii[5] * Wa[2]
+            IW2 = Ii[6] * Wa[0] + Ii[7] * Wa[1] + Ii[8] * Wa[2]
             for b in range(a, n):
-                val = mass[i] * (Vp[i, 0, a] * Vp[i, 0, b] + Vp[i, 1, a] * Vp[i, 1, b]
-                                 + Vp[i, 2, a] * Vp[i, 2, b])  # fmt: skip
-                val += IW0 * Wp[i, 0, b] + IW1 * Wp[i, 1, b] + IW2 * Wp[i, 2, b]
-                M[a, b] += val
+                Vb = (work[_vp(i, 0, b)], work[_vp(i, 1, b)], work[_vp(i, 2, b)])
+                val = mi * (Va[0] * Vb[0] + Va[1] * Vb[1] + Va[2] * Vb[2])
+                val += (
+                    IW0 * work[_wp(i, 0, b)] + IW1 * work[_wp(i, 1, b)] + IW2 * work[_wp(i, 2, b)]
+                )
+                work[_nn(L.W_MASS, a, b)] += val
     for a in range(n):
         for b in range(a):
-            M[a, b] = M[b, a]
+            work[_nn(L.W_MASS, a, b)] = work[_nn(L.W_MASS, b, a)]
 
-    # --- solve, with held hinges' accelerations prescribed to zero ------------------------------
-    for a in range(n):
-        rhs_v[a] = Q[a]
-        for b in range(n):
-            A[a, b] = M[a, b]
-    for j in range(2):
-        r = 6 + j
-        if mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID:
-            for k in range(n):
-                A[r, k] = 0.0
-                A[k, r] = 0.0
-            A[r, r] = 1.0
-            rhs_v[r] = 0.0
-        else:
-            rhs_v[r] += tau[j]
-    # Cholesky factorization A = L L^T (in place, lower triangle)
+
+@njit(cache=True)
+def _cholesky_solve(work, A, x):
+    """Solve A z = x in place (x becomes z) by the Cholesky factorization A = L L^T, which
+    overwrites A's lower triangle; A, x: the offsets of an N_SPEEDS x N_SPEEDS block and an
+    N_SPEEDS block of the work array. Returns 0, or 1 if A is not positive definite."""
+    n = L.N_SPEEDS
     for c in range(n):
-        s = A[c, c]
+        s = work[_nn(A, c, c)]
         for k in range(c):
-            s -= A[c, k] * A[c, k]
+            s -= work[_nn(A, c, k)] * work[_nn(A, c, k)]
         if not s > 0.0:
             return 1
-        A[c, c] = math.sqrt(s)
+        work[_nn(A, c, c)] = math.sqrt(s)
         for r in range(c + 1, n):
-            s = A[r, c]
+            s = work[_nn(A, r, c)]
             for k in range(c):
-                s -= A[r, k] * A[c, k]
-            A[r, c] = s / A[c, c]
-    ud = rhs_v
+                s -= work[_nn(A, r, k)] * work[_nn(A, c, k)]
+            work[_nn(A, r, c)] = s / work[_nn(A, c, c)]
     for r in range(n):
-        s = ud[r]
+        s = work[x + r]
         for k in range(r):
-            s -= A[r, k] * ud[k]
-        ud[r] = s / A[r, r]
+            s -= work[_nn(A, r, k)] * work[x + k]
+        work[x + r] = s / work[_nn(A, r, r)]
     for r in range(n - 1, -1, -1):
-        s = ud[r]
+        s = work[x + r]
         for k in range(r + 1, n):
-            s -= A[k, r] * ud[k]
-        ud[r] = s / A[r, r]
-    for j in range(2):
-        if mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID:
-            r = 6 + j
-            s = -Q[r]
-            for k in range(n):
-                s += M[r, k] * ud[k]
-            tau[j] = s  # the holding torque that keeps thetaddot = 0
+            s -= work[_nn(A, k, r)] * work[x + k]
+        work[x + r] = s / work[_nn(A, r, r)]
+    return 0
 
-    # --- state derivative ------------------------------------------------------------------------
+
+@njit(cache=True)
+def _solve(mode, work):
+    """The generalized accelerations udot (W_UDOT) from M udot = Q + tau, the held or rigid
+    hinges' rows replaced by a prescribed zero acceleration (W_FACTOR: the matrix solved); then
+    those hinges' holding torques into W_TAU. Returns 0, or 1 if M is not positive definite."""
+    n = L.N_SPEEDS
+    for a in range(n):
+        work[L.W_UDOT + a] = work[L.W_BIAS + a]
+        for b in range(n):
+            work[_nn(L.W_FACTOR, a, b)] = work[_nn(L.W_MASS, a, b)]
+    for j in range(2):
+        r = 6 + j
+        if _held_or_rigid(mode[j]):
+            for k in range(n):
+                work[_nn(L.W_FACTOR, r, k)] = 0.0
+                work[_nn(L.W_FACTOR, k, r)] = 0.0
+            work[_nn(L.W_FACTOR, r, r)] = 1.0
+            work[L.W_UDOT + r] = 0.0
+        else:
+            work[L.W_UDOT + r] += work[L.W_TAU + j]
+    if _cholesky_solve(work, L.W_FACTOR, L.W_UDOT) != 0:
+        return 1
+    for j in range(2):
+        if _held_or_rigid(mode[j]):
+            r = 6 + j
+            s = -work[L.W_BIAS + r]
+            for k in range(n):
+                s += work[_nn(L.W_MASS, r, k)] * work[L.W_UDOT + k]
+            work[L.W_TAU + j] = s  # the holding torque that keeps thetaddot = 0
+    return 0
+
+
+@njit(cache=True)
+def _state_derivative(y, mode, qr, Rna, v, w, work, ydot):
+    """ydot from the generalized accelerations (W_UDOT); qr: A's quaternion as stored."""
     rdot = vec.mv(Rna, v)
     qd = vec.quat_mul(qr, (0.0, w[0], w[1], w[2]))
     for k in range(3):
@@ -375,39 +472,53 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
     for k in range(4):
         ydot[L.Y_QUAT + k] = 0.5 * qd[k]
     for j in range(2):
-        held = mode[j] == L.MODE_HELD or mode[j] == L.MODE_RIGID
-        ydot[L.Y_THETA_B + j] = 0.0 if held else y[L.Y_THETADOT_B + j]
-    for k in range(n):
-        ydot[L.Y_VEL + k] = ud[k]
+        ydot[L.Y_THETA_B + j] = 0.0 if _held_or_rigid(mode[j]) else y[L.Y_THETADOT_B + j]
+    for k in range(L.N_SPEEDS):
+        ydot[L.Y_VEL + k] = work[L.W_UDOT + k]
 
-    # --- loads: hinge reactions from each wing's Newton-Euler equations --------------------------
+
+@njit(cache=True)
+def _reactions(F_aero_A, work, aux):
+    """Each wing's hinge reaction from its own Newton-Euler equations: the force on the wing and
+    the moment about the hinge point (A's frame) into aux, the moment's X_A-component into
+    W_M_HINGE. Returns the force on A of the air and both hinges."""
+    n = L.N_SPEEDS
     f_on_A = F_aero_A
     for j in range(2):
         i = j + 1
         for k in range(3):
-            s1 = a0[i, k]
-            s2 = al0[i, k]
+            s1 = work[_v3(L.W_A0, i) + k]
+            s2 = work[_v3(L.W_ALPHA0, i) + k]
             for a in range(n):
-                s1 += Vp[i, k, a] * ud[a]
-                s2 += Wp[i, k, a] * ud[a]
-            acc_w[k] = s1
-            alp_w[k] = s2
-        Ii = (Ib[i, 0], Ib[i, 1], Ib[i, 2], Ib[i, 3], Ib[i, 4], Ib[i, 5], Ib[i, 6], Ib[i, 7],
-              Ib[i, 8])  # fmt: skip
-        wi = (wb[i, 0], wb[i, 1], wb[i, 2])
-        fh = (mass[i] * acc_w[0] - Fs[i, 0], mass[i] * acc_w[1] - Fs[i, 1],
-              mass[i] * acc_w[2] - Fs[i, 2])  # fmt: skip
-        alv = (alp_w[0], alp_w[1], alp_w[2])
-        th_cg = vec.sub(vec.add(vec.mv(Ii, alv), vec.cross(wi, vec.mv(Ii, wi))),
-                        (Ts[i, 0], Ts[i, 1], Ts[i, 2]))  # fmt: skip
-        th_h = vec.add(th_cg, vec.cross((rho_h[j, 0], rho_h[j, 1], rho_h[j, 2]), fh))
+                s1 += work[_vp(i, k, a)] * work[L.W_UDOT + a]
+                s2 += work[_wp(i, k, a)] * work[L.W_UDOT + a]
+            work[L.W_ACC_WING + k] = s1
+            work[L.W_ALPHA_WING + k] = s2
+        mi = work[L.W_BODY_MASS + i]
+        Ii = _get9(work, _m9(L.W_INERTIA, i))
+        wi = _get3(work, _v3(L.W_OMEGA, i))
+        acc_w = _get3(work, L.W_ACC_WING)
+        F = _get3(work, _v3(L.W_FORCE, i))
+        fh = (mi * acc_w[0] - F[0], mi * acc_w[1] - F[1], mi * acc_w[2] - F[2])
+        alv = _get3(work, L.W_ALPHA_WING)
+        T = _get3(work, _v3(L.W_TORQUE, i))
+        th_cg = vec.sub(vec.add(vec.mv(Ii, alv), vec.cross(wi, vec.mv(Ii, wi))), T)
+        th_h = vec.add(th_cg, vec.cross(_get3(work, _v3(L.W_RHO_H, j)), fh))
         f_on_A = vec.sub(f_on_A, fh)
-        M_h[j] = th_h[0]
+        work[L.W_M_HINGE + j] = th_h[0]
         base = L.A_FH_B if j == 0 else L.A_FH_C
         tbase = L.A_TH_B if j == 0 else L.A_TH_C
         for k in range(3):
             aux[base + k] = fh[k]
             aux[tbase + k] = th_h[k]
+    return f_on_A
+
+
+@njit(cache=True)
+def _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, aux):
+    """The load factors, hinge and bending moments, air data and environment into aux."""
+    mass = _get3(work, L.W_BODY_MASS)
+    M_h = (work[L.W_M_HINGE], work[L.W_M_HINGE + 1])
     m_total = mass[0] + mass[1] + mass[2]
     aux[L.A_LOAD_FACTOR_ACCEL] = -f_on_A[2] / (mass[0] * g)
     aux[L.A_M_HINGE_B] = M_h[0]
@@ -431,10 +542,50 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
     aux[L.A_BETA] = math.degrees(math.asin(va[1] / vm)) if vm > 0 else 0.0
     aux[L.A_AIRSPEED] = vm
     aux[L.A_QBAR] = 0.5 * rho * vm * vm
-    aux[L.A_TAU_B] = tau[0]
-    aux[L.A_TAU_C] = tau[1]
+    aux[L.A_TAU_B] = work[L.W_TAU]
+    aux[L.A_TAU_C] = work[L.W_TAU + 1]
     aux[L.A_RHO] = rho
     aux[L.A_G] = g
+
+
+@njit(cache=True)
+def rhs(y, mode, P, plates, table, ydot, aux, work):
+    """Time derivative of the state and the loads at that state.
+
+    y: state (layout.Y_*); mode: int array of 2 hinge modes (layout.MODE_*); P, plates, table:
+    model arrays; ydot (17) and aux (layout.N_AUX) are written; work: float scratch of shape
+    (>= WORK_SIZE,) reused between calls, laid out as layout.W_*. Returns 0, or 1 if the mass
+    matrix is not positive definite.
+    """
+    for k in range(L.N_WORK):
+        work[k] = 0.0
+    # A's attitude, environment
+    qr = (y[3], y[4], y[5], y[6])
+    qn = math.sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
+    q = (qr[0] / qn, qr[1] / qn, qr[2] / qn, qr[3] / qn)
+    Rna = vec.quat_to_mat(q)
+    v = (y[L.Y_VEL], y[L.Y_VEL + 1], y[L.Y_VEL + 2])
+    w = (y[L.Y_OMEGA], y[L.Y_OMEGA + 1], y[L.Y_OMEGA + 2])
+    h = -y[L.Y_POS]
+    _, _, rho = atmosphere(h, P)
+    g = gravity(h, P)
+    g_A = vec.mtv(Rna, (g * P[L.P_GRAV_ON], 0.0, 0.0))
+    wind_A, wind_N = wind_at(h, Rna, P)
+
+    _kinematics(y, P, v, w, work)
+    _weights(g_A, work)
+    F_aero_A = (0.0, 0.0, 0.0)
+    F_aero_total = (0.0, 0.0, 0.0)
+    F_zaw = 0.0
+    if P[L.P_AERO_ON] > 0.5:
+        F_aero_A, F_aero_total, F_zaw = _aerodynamics(v, wind_A, rho, P, plates, table, work)
+    _hinge_torques(y, mode, P, work)
+    _mass_matrix_and_bias(work)
+    if _solve(mode, work) != 0:
+        return 1
+    _state_derivative(y, mode, qr, Rna, v, w, work, ydot)
+    f_on_A = _reactions(F_aero_A, work, aux)
+    _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, aux)
     return 0
 
 

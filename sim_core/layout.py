@@ -120,3 +120,28 @@ A_G = 26  # m/s^2
 A_LOAD_FACTOR_LIFT = 27  # total aerodynamic force normal to A's airflow (lift) / (m_total g)
 A_WIND = 28  # 28:31 the wind at A, inertial frame N, m/s
 N_AUX = 31
+
+# ---- work array of dynamics.rhs (float scratch, reused between calls) -------------------------
+# Blocks one after another: each offset is the one before plus that block's size; the comment gives
+# the block's shape, stored row-major. Bodies are indexed 0 = A, 1 = B, 2 = C; hinges 0 = B, 1 = C.
+W_VP = 0  # (3, 3, N_SPEEDS) partial velocities V_i of the bodies' CGs, A's frame
+W_WP = W_VP + 3 * 3 * N_SPEEDS  # (3, 3, N_SPEEDS) partial angular velocities W_i
+W_A0 = W_WP + 3 * 3 * N_SPEEDS  # (3, 3) velocity-dependent CG accelerations a0_i
+W_ALPHA0 = W_A0 + 3 * 3  # (3, 3) velocity-dependent angular accelerations alpha0_i
+W_VEL = W_ALPHA0 + 3 * 3  # (3, 3) CG velocities v_i
+W_OMEGA = W_VEL + 3 * 3  # (3, 3) angular velocities w_i
+W_INERTIA = W_OMEGA + 3 * 3  # (3, 9) inertia about the own CG in A's frame, row-major
+W_ROT = W_INERTIA + 3 * 9  # (3, 9) rotation of each body's frame to A's, row-major
+W_RHO_H = W_ROT + 3 * 9  # (2, 3) hinge point -> wing CG, A's frame
+W_BODY_MASS = W_RHO_H + 2 * 3  # (3,) body masses
+W_FORCE = W_BODY_MASS + 3  # (3, 3) external force on each body (weight, aerodynamics)
+W_TORQUE = W_FORCE + 3 * 3  # (3, 3) external moment on each body about its CG
+W_TAU = W_TORQUE + 3 * 3  # (2,) hinge torques: spring and stop, or the holding torque
+W_MASS = W_TAU + 2  # (N_SPEEDS, N_SPEEDS) generalized mass matrix (the kinematic lock reads it)
+W_BIAS = W_MASS + N_SPEEDS * N_SPEEDS  # (N_SPEEDS,) generalized forces less the bias terms, Q
+W_FACTOR = W_BIAS + N_SPEEDS  # (N_SPEEDS, N_SPEEDS) the constrained mass matrix, then its factor
+W_UDOT = W_FACTOR + N_SPEEDS * N_SPEEDS  # (N_SPEEDS,) right-hand side, solved in place to udot
+W_M_HINGE = W_UDOT + N_SPEEDS  # (2,) X_A-components of the hinge moments on B and C
+W_ACC_WING = W_M_HINGE + 2  # (3,) a wing's CG acceleration, A's frame
+W_ALPHA_WING = W_ACC_WING + 3  # (3,) a wing's angular acceleration, A's frame
+N_WORK = W_ALPHA_WING + 3

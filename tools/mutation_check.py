@@ -86,7 +86,7 @@ MUTANTS = [
            "F_zaw = -vec.dot(f, zp)", "F_zaw = vec.dot(f, zp)",
            "F_ZAw of Eq. (15) downward instead of upward"),
     Mutant("hinge_moment_sign", "sim_core/dynamics.py",
-           "M_h[j] = th_h[0]", "M_h[j] = -th_h[0]",
+           "work[L.W_M_HINGE + j] = th_h[0]", "work[L.W_M_HINGE + j] = -th_h[0]",
            "both hinge reaction moments with the opposite sign convention"),
     Mutant("eq15_factor", "sim_core/dynamics.py",
            "bend = F_zaw * P[L.P_B_A] / 8.0", "bend = F_zaw * P[L.P_B_A] / 4.0",
