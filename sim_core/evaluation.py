@@ -225,8 +225,9 @@ def live_margins(
     t = np.asarray(t, float)
     s = _with_evaluated(series, load_factor)
     keys = [*PEAK_HOLD, *(f"{k}_{m}" for k in PEAK_HOLD for m in ("min", "max"))]
-    return margins_from_extrema(extrema_of(t, {k: s[k] for k in keys if k in s}), limits,
-                                load_factor)  # fmt: skip
+    return margins_from_extrema(
+        extrema_of(t, {k: s[k] for k in keys if k in s}), limits, load_factor
+    )
 
 
 def evaluate_series(

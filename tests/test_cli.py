@@ -7,19 +7,42 @@ import pytest
 
 from sim_core.cli import main
 
-REQUIRED_COLUMNS = ["t"] + [
-    f"{b}_{q}"
-    for b in "ABC"
-    for q in ["px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
-] + ["theta_B", "theta_C", "M_hinge_B", "M_hinge_C", "load_factor", "M_bending", "h", "alpha_A",
-     "beta_A", "phi", "theta", "psi"]  # fmt: skip
+REQUIRED_COLUMNS = (
+    ["t"]
+    + [
+        f"{b}_{q}"
+        for b in "ABC"
+        for q in ["px", "py", "pz", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
+    ]
+    + [
+        "theta_B",
+        "theta_C",
+        "M_hinge_B",
+        "M_hinge_C",
+        "load_factor",
+        "M_bending",
+        "h",
+        "alpha_A",
+        "beta_A",
+        "phi",
+        "theta",
+        "psi",
+    ]
+)
 
 
 def test_simulate_json(capsys):
     assert main(["simulate", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    for key in ("status", "failure_reason", "margins", "extrema", "lock_time", "sim_time",
-                "wall_time"):  # fmt: skip
+    for key in (
+        "status",
+        "failure_reason",
+        "margins",
+        "extrema",
+        "lock_time",
+        "sim_time",
+        "wall_time",
+    ):
         assert key in d
     assert set(d["margins"]) == {"load_factor", "hinge_moment", "wing_bending"}
     assert set(d["lock_time"]) == {"right", "left"}

@@ -160,3 +160,14 @@ def test_the_checker_sees_imports():
     assert "sim_core.interface.contract" in GRAPH["sim_core.recording"]
     assert "sim_core.interface.names" in GRAPH["sim_core.evaluation"]
     assert any(_under(m, "rclpy") for m in GRAPH["marsdeploy_ros.qos"])
+
+
+def test_the_formatter_is_on():
+    """At most a handful of ``# fmt: skip`` markers, each on an aligned table."""
+    marked = [
+        f"{path.relative_to(ROOT)}:{k}"
+        for path in MODULES.values()
+        for k, line in enumerate(path.read_text().splitlines(), 1)
+        if line.rstrip().endswith("# fmt: skip")
+    ]
+    assert len(marked) <= 10, marked

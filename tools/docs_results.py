@@ -42,8 +42,10 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
 
 def _source(d: dict) -> str:
     p = d.get("provenance", {})
-    return (f"\n<sub>From `{p.get('script')}` at commit {p.get('commit') or '?'} on "
-            f"{p.get('date')} (Python {p.get('python')}, {p.get('cpus')} cores).</sub>\n")  # fmt: skip
+    return (
+        f"\n<sub>From `{p.get('script')}` at commit {p.get('commit') or '?'} on "
+        f"{p.get('date')} (Python {p.get('python')}, {p.get('cpus')} cores).</sub>\n"
+    )
 
 
 def _s(x: float | None, fmt: str = "{:.3f}") -> str:
@@ -62,10 +64,12 @@ def model_numbers() -> str:
     rows = [
         ["T_aero, Eq. (1) at 8 km and 65 m/s", f"{d['T_aero_Nm']:.3f} N m"],
         ["T_deploy at F = 0.7", f"{d['T_deploy_Nm']:.3f} N m"],
-        [f"deployed-glide trim at {tr['height_m']:g} m (`mars-deploy trim`)",
-         f"alpha {tr['alpha_deg']:.2f} deg, {tr['airspeed']:.1f} m/s, "
-         f"flight-path angle {tr['gamma_deg']:.1f} deg"],
-    ]  # fmt: skip
+        [
+            f"deployed-glide trim at {tr['height_m']:g} m (`mars-deploy trim`)",
+            f"alpha {tr['alpha_deg']:.2f} deg, {tr['airspeed']:.1f} m/s, "
+            f"flight-path angle {tr['gamma_deg']:.1f} deg",
+        ],
+    ]
     return _table(["quantity", "value"], rows) + _source(d)
 
 
@@ -85,8 +89,9 @@ def cases() -> str:
     for label, c in d["cases"].items():
         status = c["status"] + (f": {c['failure_reason']}" if c["failure_reason"] else "")
         rows.append([label, status, "" if c["failure_reason"] else _margins(c), _locks(c)])
-    return _table(["case", "status", "margins n / M_hinge / M_b", "locked right / left (s)"],
-                  rows) + _source(d)  # fmt: skip
+    return _table(
+        ["case", "status", "margins n / M_hinge / M_b", "locked right / left (s)"], rows
+    ) + _source(d)
 
 
 # ---- the paper check, the calibration, the sensitivity --------------------------------------------
@@ -101,26 +106,53 @@ def paper_check() -> str:
     d = load("docs/results/assumption_sensitivity.json")
     cal = {s["id"]: s for s in d["variants"]["defaults"]["statements"]}
     old = {s["id"]: s for s in d["variants"]["previous_model"]["statements"]}
-    rows = [[k, cal[k]["paper"], cal[k]["threshold"], _mark(old[k]), _mark(cal[k]),
-             "fitted" if k in FITTED else "validated"] for k in cal]  # fmt: skip
+    rows = [
+        [
+            k,
+            cal[k]["paper"],
+            cal[k]["threshold"],
+            _mark(old[k]),
+            _mark(cal[k]),
+            "fitted" if k in FITTED else "validated",
+        ]
+        for k in cal
+    ]
     n_cal = sum(s["passed"] for s in cal.values())
     n_val = sum(s["passed"] for k, s in cal.items() if k not in FITTED)
     n_old = sum(s["passed"] for s in old.values())
-    return (_table(["id", "the paper (Sec. 6)", "threshold", "previous model", "calibrated model",
-                    "role"], rows)
-            + f"\nThe calibrated model: {n_cal} of {len(cal)} statements hold ({n_val} of "
-            f"{len(cal) - len(FITTED)} validated); the previous model: {n_old}.\n" + _source(d))  # fmt: skip
+    return (
+        _table(
+            ["id", "the paper (Sec. 6)", "threshold", "previous model", "calibrated model", "role"],
+            rows,
+        )
+        + f"\nThe calibrated model: {n_cal} of {len(cal)} statements hold ({n_val} of "
+        f"{len(cal) - len(FITTED)} validated); the previous model: {n_old}.\n" + _source(d)
+    )
 
 
 def sensitivity() -> str:
     d = load("docs/results/assumption_sensitivity.json")
     rows = []
     for v in d["variants"].values():
-        rows.append([v["label"] + (" (re-scored)" if v.get("rescored") else ""),
-                     v["design_status"], v["n_min_total_design"], str(v["count"]),
-                     ", ".join(v["passed"]) or "-"])  # fmt: skip
-    return _table(["option (one change from the defaults)", "design point, per dispersion",
-                   "n_min_total at (0.7, 1.0)", "statements held", "which"], rows) + _source(d)  # fmt: skip
+        rows.append(
+            [
+                v["label"] + (" (re-scored)" if v.get("rescored") else ""),
+                v["design_status"],
+                v["n_min_total_design"],
+                str(v["count"]),
+                ", ".join(v["passed"]) or "-",
+            ]
+        )
+    return _table(
+        [
+            "option (one change from the defaults)",
+            "design point, per dispersion",
+            "n_min_total at (0.7, 1.0)",
+            "statements held",
+            "which",
+        ],
+        rows,
+    ) + _source(d)
 
 
 def blockers() -> str:
@@ -132,8 +164,11 @@ def blockers() -> str:
     for k, st in cal.items():
         if st["passed"]:
             continue
-        fixes = [v["label"] for n, v in vs.items()
-                 if n not in ("defaults", "previous_model") and k in v["passed"]]  # fmt: skip
+        fixes = [
+            v["label"]
+            for n, v in vs.items()
+            if n not in ("defaults", "previous_model") and k in v["passed"]
+        ]
         rows.append([k, st["paper"], st["measured"], "; ".join(fixes) or "none of the options"])
     return _table(["id", "the paper", "calibrated model", "holds instead with"], rows) + _source(d)
 
@@ -144,14 +179,23 @@ def calibration_search() -> str:
     w = d["winner"]
     ranked = sorted(cands, key=lambda r: (*r["score"], -r["index"]), reverse=True)[:5]
     keys = [p["key"] for p in d["parameters"]]
-    rows = [[str(r["index"]), *(f"{r['parameters'][k]:.3g}" for k in keys),
-             _s(r["n_min_total_design"], "{:.2f}"), _s(r["F_min"], "{:.3g}"),
-             f"{int(r['S01']) + int(r['S08'])}"] for r in ranked]  # fmt: skip
+    rows = [
+        [
+            str(r["index"]),
+            *(f"{r['parameters'][k]:.3g}" for k in keys),
+            _s(r["n_min_total_design"], "{:.2f}"),
+            _s(r["F_min"], "{:.3g}"),
+            f"{int(r['S01']) + int(r['S08'])}",
+        ]
+        for r in ranked
+    ]
     short = [k.split(".")[-1] for k in keys]
-    return (f"{len(cands)} candidates in {d['wall_s'] / 60:.1f} min; the winner is candidate "
-            f"{w['index']}. The five best:\n\n"
-            + _table(["candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"],
-                     rows) + _source(d))  # fmt: skip
+    return (
+        f"{len(cands)} candidates in {d['wall_s'] / 60:.1f} min; the winner is candidate "
+        f"{w['index']}. The five best:\n\n"
+        + _table(["candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"], rows)
+        + _source(d)
+    )
 
 
 def mechanism_audit() -> str:
@@ -171,27 +215,55 @@ def mechanism_audit() -> str:
                 return " / ".join(f"{r['alpha_A']['max']:.0f}" for r in (a, nom, b))
             return " / ".join(r["status"][0] for r in (a, nom, b))
 
-        rows.append([name, dm("gust", "rate"), dm("gust", "hinge"), dm("pitch", "alpha"),
-                     dm("pitch", "status"), dm("drop_speed", "hinge")])  # fmt: skip
-    return (_table(["option", "gust -/0/+1 sigma: left wing entering the absorber (rad/s)",
-                    "gust: peak hinge moment (N m)", "pitch: largest angle of attack (deg)",
-                    "pitch: status (s/d/f)", "drop speed: peak hinge moment (N m)"], rows)
-            + _source(d))  # fmt: skip
+        rows.append(
+            [
+                name,
+                dm("gust", "rate"),
+                dm("gust", "hinge"),
+                dm("pitch", "alpha"),
+                dm("pitch", "status"),
+                dm("drop_speed", "hinge"),
+            ]
+        )
+    return _table(
+        [
+            "option",
+            "gust -/0/+1 sigma: left wing entering the absorber (rad/s)",
+            "gust: peak hinge moment (N m)",
+            "pitch: largest angle of attack (deg)",
+            "pitch: status (s/d/f)",
+            "drop speed: peak hinge moment (N m)",
+        ],
+        rows,
+    ) + _source(d)
 
 
 def montecarlo() -> str:
     d = load("docs/results/montecarlo.json")
     rows = []
     for name, per in d["one_at_a_time"]["per_dispersion"].items():
-        rows.append([name, str(per["samples"]),
-                     f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
-                     f"{per['n_sigma']:.2f}", f"{per['p_sigma']:.3f}"])  # fmt: skip
+        rows.append(
+            [
+                name,
+                str(per["samples"]),
+                f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
+                f"{per['n_sigma']:.2f}",
+                f"{per['p_sigma']:.3f}",
+            ]
+        )
     j = d["joint"]
-    rows.append(["joint", str(j["samples"]),
-                 f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
-                 f"{j['n_sigma']:.2f} (combined)", f"{j['p_sigma']:.3f}"])  # fmt: skip
-    return _table(["dispersion", "samples", "P(success) [95 % CI]", "sigma level", "Phi(n)"],
-                  rows) + _source(d)  # fmt: skip
+    rows.append(
+        [
+            "joint",
+            str(j["samples"]),
+            f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
+            f"{j['n_sigma']:.2f} (combined)",
+            f"{j['p_sigma']:.3f}",
+        ]
+    )
+    return _table(
+        ["dispersion", "samples", "P(success) [95 % CI]", "sigma level", "Phi(n)"], rows
+    ) + _source(d)
 
 
 # ---- the configuration reference ------------------------------------------------------------------
@@ -206,29 +278,42 @@ def config() -> str:
 def bench_simulate() -> str:
     d = load("benchmarks/results.json")
     rows = [
-        ["nominal run (F 0.7, T_SR 1.0 s, 3 s simulated), median wall",
-         f"{d['median_wall_ms']:.1f} ms ({d['steps']} steps); target 50 ms"],
+        [
+            "nominal run (F 0.7, T_SR 1.0 s, 3 s simulated), median wall",
+            f"{d['median_wall_ms']:.1f} ms ({d['steps']} steps); target 50 ms",
+        ],
         ["runs per second (one core)", f"{d['runs_per_s_one_core']:.0f}"],
-        ["2205-run grid on one core (estimate)", f"{d['grid_2205_runs_estimate_s_one_core']:.0f} s"],
+        [
+            "2205-run grid on one core (estimate)",
+            f"{d['grid_2205_runs_estimate_s_one_core']:.0f} s",
+        ],
         ["one-off compile (empty cache)", f"{d['first_call_compile_s']:.0f} s, cached afterwards"],
-        ["first call in a new process with a warm cache",
-         f"{d['first_call_cached_s']:.2f} s (plus {d['import_s']:.2f} s import)"],
-        ["margin error of ABM (default tolerance) vs DOP853 at rtol 1e-11",
-         f"{d['abm_margin_error']:.1e}"],
-        [f"DOP853 at equal accuracy (rtol {d['dop853_rtol_equal_accuracy']:.0e}), median wall",
-         f"{d['dop853_median_wall_ms']:.0f} ms"],
+        [
+            "first call in a new process with a warm cache",
+            f"{d['first_call_cached_s']:.2f} s (plus {d['import_s']:.2f} s import)",
+        ],
+        [
+            "margin error of ABM (default tolerance) vs DOP853 at rtol 1e-11",
+            f"{d['abm_margin_error']:.1e}",
+        ],
+        [
+            f"DOP853 at equal accuracy (rtol {d['dop853_rtol_equal_accuracy']:.0e}), median wall",
+            f"{d['dop853_median_wall_ms']:.0f} ms",
+        ],
         ["speed ratio DOP853 / ABM at equal accuracy", f"{d['speed_ratio_dop853_over_abm']:.0f}x"],
-    ]  # fmt: skip
+    ]
     return _table(["quantity", "value"], rows) + _source(d)
 
 
 def bench_refinement() -> str:
     d = load("benchmarks/results.json")
-    rows = [[tol + (" (default)" if tol == "1e-06" else "")]
-            + [f"{e[k]:+.1e}" for k in MARGIN_NAMES]
-            for tol, e in d["margin_error_vs_tolerance"].items()]  # fmt: skip
-    return _table(["ABM rtol = atol", "load_factor", "hinge_moment (N m)", "wing_bending (N m)"],
-                  rows) + _source(d)  # fmt: skip
+    rows = [
+        [tol + (" (default)" if tol == "1e-06" else "")] + [f"{e[k]:+.1e}" for k in MARGIN_NAMES]
+        for tol, e in d["margin_error_vs_tolerance"].items()
+    ]
+    return _table(
+        ["ABM rtol = atol", "load_factor", "hinge_moment (N m)", "wing_bending (N m)"], rows
+    ) + _source(d)
 
 
 def bench_graph() -> str:
@@ -236,57 +321,88 @@ def bench_graph() -> str:
     t = d["sim_time_s"]
     r = d["rtf1"]
     rows = [
-        [f"one scenario, `mars-deploy graph --rtf 0`, process start to exit ({t:g} s simulated)",
-         f"{d['scenario_s']:.1f} s"],
-        ["the same with `--record` (until the MCAP is closed)", f"{d['scenario_recorded_s']:.1f} s"],
-        ["node work: the simulator's stepping loop, t = 0 to the end",
-         f"{d['node_work_s']:.2f} s: {d['node_work_rtf']:.1f}x real time"],
-        ["node work with the recorder in the graph",
-         f"{d['node_work_recorded_s']:.2f} s: {d['node_work_recorded_rtf']:.1f}x real time"],
-        ["real-time factor 1, /clock rate (median period; mean)",
-         f"{r['rate_hz']:.1f} Hz; {r['mean_rate_hz']:.1f} Hz"],
-        ["real-time factor 1, period jitter p50 / p99 (at the recorder)",
-         f"{r['jitter_p50_ms']:.2f} / {r['jitter_p99_ms']:.1f} ms"],
-        ["MCAP write (serialized Odometry, the recorder's writer)",
-         f"{d['mcap_write_msgs_per_s']:,.0f} msg/s, {d['mcap_write_MB_per_s']:.0f} MB/s"],
-    ]  # fmt: skip
+        [
+            f"one scenario, `mars-deploy graph --rtf 0`, process start to exit ({t:g} s simulated)",
+            f"{d['scenario_s']:.1f} s",
+        ],
+        [
+            "the same with `--record` (until the MCAP is closed)",
+            f"{d['scenario_recorded_s']:.1f} s",
+        ],
+        [
+            "node work: the simulator's stepping loop, t = 0 to the end",
+            f"{d['node_work_s']:.2f} s: {d['node_work_rtf']:.1f}x real time",
+        ],
+        [
+            "node work with the recorder in the graph",
+            f"{d['node_work_recorded_s']:.2f} s: {d['node_work_recorded_rtf']:.1f}x real time",
+        ],
+        [
+            "real-time factor 1, /clock rate (median period; mean)",
+            f"{r['rate_hz']:.1f} Hz; {r['mean_rate_hz']:.1f} Hz",
+        ],
+        [
+            "real-time factor 1, period jitter p50 / p99 (at the recorder)",
+            f"{r['jitter_p50_ms']:.2f} / {r['jitter_p99_ms']:.1f} ms",
+        ],
+        [
+            "MCAP write (serialized Odometry, the recorder's writer)",
+            f"{d['mcap_write_msgs_per_s']:,.0f} msg/s, {d['mcap_write_MB_per_s']:.0f} MB/s",
+        ],
+    ]
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
 def bench_view() -> str:
     d = load("benchmarks/results_view.json")
     rows = [
-        ["log a 3 s deployment (601 samples) to .rrd, median of 5",
-         f"{d['deployment_log_s'] * 1e3:.0f} ms ({d['deployment_rrd_bytes'] / 1e6:.1f} MB)"],
-        ["view a whole 441-point grid store (maps + 441 nominal runs re-simulated), one process",
-         f"{d['grid_441_s']:.1f} s ({d['grid_rrd_bytes'] / 1e6:.1f} MB)"],
-    ]  # fmt: skip
+        [
+            "log a 3 s deployment (601 samples) to .rrd, median of 5",
+            f"{d['deployment_log_s'] * 1e3:.0f} ms ({d['deployment_rrd_bytes'] / 1e6:.1f} MB)",
+        ],
+        [
+            "view a whole 441-point grid store (maps + 441 nominal runs re-simulated), one process",
+            f"{d['grid_441_s']:.1f} s ({d['grid_rrd_bytes'] / 1e6:.1f} MB)",
+        ],
+    ]
     return _table(["quantity", "value"], rows) + _source(d)
 
 
 def bench_grid() -> str:
     d = load("benchmarks/results_grid.json")
     rows = [
-        [f"full paper grid, 2205 runs (+5 at the paper's point), {d['workers']} processes",
-         f"{d['grid_wall_s']:.1f} s wall (target 60 s), {d['grid_runs_per_s']:.0f} runs/s"],
+        [
+            f"full paper grid, 2205 runs (+5 at the paper's point), {d['workers']} processes",
+            f"{d['grid_wall_s']:.1f} s wall (target 60 s), {d['grid_runs_per_s']:.0f} runs/s",
+        ],
         ["the same plus the report and its figures", f"{d['grid_wall_s_with_report']:.1f} s"],
-        [f"Monte Carlo, {d['montecarlo_samples'] - 5} joint samples (+5 sensitivity runs)",
-         f"{d['montecarlo_wall_s']:.1f} s, {d['montecarlo_runs_per_s']:.0f} runs/s"],
-    ]  # fmt: skip
+        [
+            f"Monte Carlo, {d['montecarlo_samples'] - 5} joint samples (+5 sensitivity runs)",
+            f"{d['montecarlo_wall_s']:.1f} s, {d['montecarlo_runs_per_s']:.0f} runs/s",
+        ],
+    ]
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
 def bench_compare() -> str:
     d = load("benchmarks/results_compare.json")
     rows = [
-        [f"nominal run, median of 40 calls ({d['steps']['new']} vs {d['steps']['old']} steps)",
-         f"{d['nominal_new_s'] * 1e3:.1f} ms", f"{d['nominal_old_s'] * 1e3:.1f} ms",
-         f"{d['nominal_ratio']:.2f}"],
-        ["full paper grid, 2 processes, whole command", f"{d['grid_new_s']:.1f} s",
-         f"{d['grid_old_s']:.1f} s", f"{d['grid_ratio']:.2f}"],
-    ]  # fmt: skip
-    return _table(["quantity", "this tree", f"revision {d['base']}", "ratio (median of pairs)"],
-                  rows) + _source(d)  # fmt: skip
+        [
+            f"nominal run, median of 40 calls ({d['steps']['new']} vs {d['steps']['old']} steps)",
+            f"{d['nominal_new_s'] * 1e3:.1f} ms",
+            f"{d['nominal_old_s'] * 1e3:.1f} ms",
+            f"{d['nominal_ratio']:.2f}",
+        ],
+        [
+            "full paper grid, 2 processes, whole command",
+            f"{d['grid_new_s']:.1f} s",
+            f"{d['grid_old_s']:.1f} s",
+            f"{d['grid_ratio']:.2f}",
+        ],
+    ]
+    return _table(
+        ["quantity", "this tree", f"revision {d['base']}", "ratio (median of pairs)"], rows
+    ) + _source(d)
 
 
 RENDERERS: dict[str, Callable[[], str]] = {

@@ -189,12 +189,24 @@ def run_tests(dest: Path) -> tuple[bool, str, float]:
     env["NUMBA_CACHE_DIR"] = str(dest / ".numba_cache")  # compiled from the copy's own source
     env.pop("PYTEST_ADDOPTS", None)
     tests = [t for t in FAST_TESTS if (dest / t).exists()]
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-rf", "-p", "no:cacheprovider",
-           "-o", "addopts=", *tests]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "-rf",
+        "-p",
+        "no:cacheprovider",
+        "-o",
+        "addopts=",
+        *tests,
+    ]
     t0 = time.monotonic()
     try:
-        out = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True,
-                             timeout=TIMEOUT_S)  # fmt: skip
+        out = subprocess.run(
+            cmd, cwd=dest, env=env, capture_output=True, text=True, timeout=TIMEOUT_S
+        )
     except subprocess.TimeoutExpired:
         return False, f"timeout after {TIMEOUT_S} s", time.monotonic() - t0
     wall = time.monotonic() - t0
@@ -208,8 +220,14 @@ def run_tests(dest: Path) -> tuple[bool, str, float]:
 
 def check_import_location(dest: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(dest), NUMBA_CACHE_DIR=str(dest / ".numba_cache"))
-    out = subprocess.run([sys.executable, "-c", "import sim_core; print(sim_core.__file__)"],
-                         cwd=dest, env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", "import sim_core; print(sim_core.__file__)"],
+        cwd=dest,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     where = Path(out.stdout.strip()).resolve()
     if dest.resolve() not in where.parents:
         raise RuntimeError(f"the copy's tests import sim_core from {where}, not from {dest}")
@@ -245,8 +263,12 @@ def main(argv: list[str] | None = None) -> int:
     names = {m.name for m in MUTANTS}
     unknown = sorted(set(args.only or []) - names)
     if unknown or args.jobs < 1:
-        print(f"mutation_check: unknown mutant(s) {unknown}" if unknown else
-              "mutation_check: --jobs must be >= 1", file=sys.stderr)  # fmt: skip
+        print(
+            f"mutation_check: unknown mutant(s) {unknown}"
+            if unknown
+            else "mutation_check: --jobs must be >= 1",
+            file=sys.stderr,
+        )
         return 2
     chosen = [m for m in MUTANTS if not args.only or m.name in args.only]
     t0 = time.monotonic()
