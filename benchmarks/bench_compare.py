@@ -6,9 +6,11 @@ runs, 2 processes, a fresh store, whole command), each measured alternately for 
 pairwise ratios. The earlier revision is checked out with ``git worktree`` into a temporary
 directory and imported from there.
 
-    python benchmarks/bench_compare.py [--base f69420b] [--repeat 5]
+    python benchmarks/bench_compare.py [--base f69420b] [--repeat 5] [--out FILE]
 
-Writes benchmarks/results_compare.json.
+Writes benchmarks/results_compare.json (against f69420b, the model before the end of stroke was
+split in two) or ``--out`` (benchmarks/results_compare_structure.json: against 9100484, the code
+before the restructuring into the vocabulary package, the named-step kernel and one event loop).
 """
 
 from __future__ import annotations
@@ -74,6 +76,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--base", default="f69420b", help="the earlier revision (git)")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--out", default="benchmarks/results_compare.json", help="results file")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         old = Path(d) / "old"
@@ -109,7 +112,7 @@ def main() -> int:
         res[f"{k}_new_s"] = statistics.median(new)
         res[f"{k}_old_s"] = statistics.median(oldv)
         res[f"{k}_ratio"] = statistics.median([a / b for a, b in zip(new, oldv, strict=True)])
-    write_results("benchmarks/results_compare.json", "benchmarks/bench_compare.py", res)
+    write_results(args.out, "benchmarks/bench_compare.py", res)
     print(json.dumps(res, indent=2))
     return 0
 

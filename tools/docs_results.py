@@ -384,8 +384,8 @@ def bench_grid() -> str:
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
-def bench_compare() -> str:
-    d = load("benchmarks/results_compare.json")
+def bench_compare(path: str = "benchmarks/results_compare.json") -> str:
+    d = load(path)
     rows = [
         [
             f"nominal run, median of 40 calls ({d['steps']['new']} vs {d['steps']['old']} steps)",
@@ -421,6 +421,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-view": bench_view,
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,
+    "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
     "config": config,
 }
 
