@@ -106,7 +106,8 @@ def _load_plugins(sub) -> None:
         if ep.name in ("simulate", "trim", "grid", "montecarlo"):
             continue
         try:
-            COMMANDS[ep.name] = ep.load()(sub)
+            handler = ep.load()(sub)  # one handler, or {name: handler} for several commands
+            COMMANDS.update(handler if isinstance(handler, dict) else {ep.name: handler})
         except Exception as exc:  # a broken plugin must not break the core commands
             print(f"mars-deploy: warning: command '{ep.name}' unavailable: {exc}", file=sys.stderr)
 

@@ -101,3 +101,21 @@ SUBSCRIBES = {
 TOPIC_TYPES = {name: type_name for name, type_name, _ in TOPIC_SPECS}
 TOPIC_QOS = {name: qos for name, _, qos in TOPIC_SPECS}
 MONITOR_OUTPUTS = (VERDICT, DIAGNOSTICS)  # what the monitor publishes (a replay leaves them out)
+
+
+# The suite protocol (mars-deploy fsil) -----------------------------------------------------------
+# A suite starts the graph once; the simulator then conducts it: for each scenario it publishes
+# SCENARIO (JSON {"id", "index", "config_file", "config_hash", "T_SL", "T_SR", "fault", "record",
+# "verdict_file"}), every node reloads its configuration from config_file, resets its state and
+# re-announces on NODE_CONFIG with "scenario": id (that is its "ready"); the simulator starts
+# t = 0 when the nodes it waits for are ready, the monitor's verdict carries "scenario": id, and
+# the recorder, which writes one MCAP per scenario, reports on RECORDER_STATUS (JSON {"scenario",
+# "state": "open" (its ready) | "closed", "path", "counts"}). The simulator sends the next
+# scenario only after the verdict (and the closed recording) of the previous one. These topics are
+# not part of a recording.
+SCENARIO = "/deployment/scenario"
+RECORDER_STATUS = "/deployment/recorder_status"
+SUITE_TOPIC_SPECS = (
+    (SCENARIO, "std_msgs/msg/String", "LATCHED"),
+    (RECORDER_STATUS, "std_msgs/msg/String", "EVENT_LOG"),
+)

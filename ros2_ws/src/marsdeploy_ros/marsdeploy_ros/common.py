@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -12,7 +13,7 @@ from collections.abc import Callable
 import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -95,29 +96,49 @@ def declare_config(node: Node) -> Config:
         for p, key in CONFIG_SHORTHANDS.items():
             if not math.isnan(short[p]):
                 over[key] = short[p]
+        node.config_overrides = over  # kept: a suite's scenario reloads with the same
         return load_config(config_file or None, over)
     except ConfigError as exc:
         raise ParameterError(str(exc)) from None
 
 
-def announce_config(node: Node, cfg: Config):
-    """Publish, once and latched, which configuration this node runs (topic NODE_CONFIG)."""
-    pub = node.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
+def reload_config(node: Node, config_file: str) -> Config:
+    """A suite's next scenario: its configuration file, then this node's own ``overrides`` and
+    shorthands (as at start), so a node given a value of its own is caught per scenario too."""
+    return load_config(config_file or None, getattr(node, "config_overrides", {}))
+
+
+def announce_config(node: Node, cfg: Config, scenario: str | None = None, pub=None):
+    """Publish, latched, which configuration this node runs (topic NODE_CONFIG); in a suite
+    with the scenario id, which is also the node's "ready" for that scenario."""
+    if pub is None:
+        pub = node.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
     d = cfg.deployment
-    pub.publish(
-        String(
-            data=json.dumps(
-                {
-                    "node": node.get_name(),
-                    "config_hash": config_hash(cfg),
-                    "F": d.F,
-                    "T_SL": d.T_SL,
-                    "T_SR": d.T_SR,
-                }
-            )
-        )
-    )
+    msg = {
+        "node": node.get_name(),
+        "config_hash": config_hash(cfg),
+        "F": d.F,
+        "T_SL": d.T_SL,
+        "T_SR": d.T_SR,
+    }
+    if scenario is not None:
+        msg["scenario"] = scenario
+    pub.publish(String(data=json.dumps(msg)))
     return pub
+
+
+def make_executor(node: str = "") -> Executor:
+    """rclpy's EventsExecutor (C++ event queue; measured 1.7x the steps per second of the
+    SingleThreadedExecutor in a two-process lockstep loop here), else the SingleThreadedExecutor."""
+    choice = os.environ.get(f"MARSDEPLOY_EXECUTOR_{node}", os.environ.get("MARSDEPLOY_EXECUTOR"))
+    if (choice or "events") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:  # an rclpy without it
+            pass
+    return SingleThreadedExecutor()
 
 
 def stamp(t: float) -> Time:
@@ -146,7 +167,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
         node = factory()
         if spin is None:
             # a timeout keeps Python in control, so SIGTERM (handled in Python) is seen promptly
-            executor = SingleThreadedExecutor()
+            executor = make_executor(node.get_name())
             executor.add_node(node)
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)

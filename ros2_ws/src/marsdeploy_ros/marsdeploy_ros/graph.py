@@ -73,13 +73,16 @@ class Graph:
         env: dict,
         log_dir: Path,
         nodes: tuple[str, ...] = NODES,
+        commands: dict[str, list[str]] | None = None,
     ):
+        """``commands``: a node's process replaced by this command (e.g. an external flight
+        software as the release_sequencer), started with the same environment."""
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
         for name in nodes:
             self.logs[name] = log_dir / f"{name}.log"
             fh = open(self.logs[name], "w")
-            cmd = [
+            cmd = (commands or {}).get(name) or [
                 sys.executable,
                 "-m",
                 MODULES[name],
@@ -286,7 +289,9 @@ def register(sub: argparse._SubParsersAction):
     p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
     p.add_argument("--logs", metavar="DIR", help="keep the node logs here")
     p.add_argument("--json", action="store_true", help="print the verdict as JSON")
-    return cmd_graph
+    from .fsil import register_fsil
+
+    return {"graph": cmd_graph, "fsil": register_fsil(sub)}
 
 
 def cmd_graph(args: argparse.Namespace) -> int:

@@ -15,7 +15,6 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -32,6 +31,8 @@ from .common import (
     announce_config,
     declare,
     declare_config,
+    make_executor,
+    reload_config,
     run_node,
     seconds,
     stamp,
@@ -90,21 +91,11 @@ class Monitor(Node):
             ["simulator", "release_sequencer"],
             "nodes that must report running this monitor's configuration",
         )
-        self.limits = self.cfg.limits
-        self.config_hash = config_hash(self.cfg)
-        self.node_configs: dict[str, dict] = {}  # node -> its NODE_CONFIG report
-        self.t: list[float] = []
-        self.series: dict[str, list[float]] = {}
-        self.lock_time: dict[str, float | None] = {"right": None, "left": None}
-        self.release_time: dict[str, float | None] = {"right": None, "left": None}
-        self.failure: str | None = None
-        self.finished: dict | None = None
-        self.finished_wall = 0.0
-        self.last_data = None  # wall time of the last loads message
-        self.stalled = False
-        self.done = False
+        self.suite = declare(self, "suite", False, "wait for /deployment/scenario resets")
+        self.scenario: str | None = None
+        self.configs_by_scenario: dict[str | None, dict[str, dict]] = {}
+        self.reset(self.cfg)
         self.exit_code = 0
-        self.diag_count = 0
         self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, Q.STREAM)
         self.pub_verdict = self.create_publisher(String, C.VERDICT, Q.LATCHED)
         # Subscribe only once our own outputs are matched: the simulator waits for these
@@ -121,7 +112,11 @@ class Monitor(Node):
         self.create_subscription(JointState, C.LOADS, self.on_loads, Q.STREAM)
         self.create_subscription(String, C.EVENTS, self.on_event, Q.EVENT_LOG)
         self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
-        self.pub_config = announce_config(self, self.cfg)
+        if self.suite:
+            self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
+            self.create_subscription(String, C.SCENARIO, self.on_scenario, Q.LATCHED)
+        else:
+            self.pub_config = announce_config(self, self.cfg)
         for w in C.WINGS:
             self.create_subscription(
                 Header,
@@ -130,6 +125,37 @@ class Monitor(Node):
                 Q.LATCHED,
             )
         self.create_timer(0.1, self.check_stall)
+
+    def reset(self, cfg, scenario: str | None = None) -> None:
+        """A new run (a suite's next scenario): its configuration, no data, no verdict."""
+        self.cfg = cfg
+        self.scenario = scenario
+        self.limits = self.cfg.limits
+        self.config_hash = config_hash(self.cfg)
+        # node -> its NODE_CONFIG report for this scenario (reports may come before the reset)
+        self.node_configs = self.configs_by_scenario.setdefault(scenario, {})
+        self.t: list[float] = []
+        self.series: dict[str, list[float]] = {}
+        self.lock_time: dict[str, float | None] = {"right": None, "left": None}
+        self.release_time: dict[str, float | None] = {"right": None, "left": None}
+        self.failure: str | None = None
+        self.finished: dict | None = None
+        self.finished_wall = 0.0
+        self.last_data = None  # wall time of the last loads message
+        self.stalled = False
+        self.done = False
+        self.diag_count = 0
+
+    def on_scenario(self, msg: String) -> None:
+        sc = json.loads(msg.data)
+        try:
+            cfg = reload_config(self, sc["config_file"])
+        except Exception as exc:
+            self.get_logger().error(f"scenario {sc.get('id')}: {exc}")
+            return
+        self.reset(cfg, sc["id"])
+        self.verdict_file = sc.get("verdict_file", "")
+        announce_config(self, cfg, self.scenario, self.pub_config)
 
     # ---- data ------------------------------------------------------------------------------
     def on_loads(self, msg: JointState) -> None:
@@ -171,7 +197,10 @@ class Monitor(Node):
         d = json.loads(msg.data)
         if d.get("node") == self.get_name():
             return
-        self.node_configs[d.get("node", "?")] = d
+        sid = d.get("scenario")
+        self.configs_by_scenario.setdefault(sid, {})[d.get("node", "?")] = d
+        if sid != self.scenario:
+            return
         if d.get("config_hash") != self.config_hash:
             self.get_logger().error(
                 f"node '{d.get('node')}' runs configuration "
@@ -318,6 +347,7 @@ class Monitor(Node):
                 "failure_reason": "no data received",
                 "margins": {},
                 "config": self.config_check(),
+                **({} if self.scenario is None else {"scenario": self.scenario}),
             }
         t_end = self.finished["t"] if self.finished else self.t[-1]
         ev = evaluate_series(
@@ -342,6 +372,8 @@ class Monitor(Node):
                 "config": self.config_check(),
             }
         )
+        if self.scenario is not None:
+            d["scenario"] = self.scenario
         return d
 
     def publish_verdict(self) -> None:
@@ -360,9 +392,9 @@ class Monitor(Node):
 
 
 def spin(node: Monitor) -> None:
-    executor = SingleThreadedExecutor()  # one executor for the whole run: cheap per callback
+    executor = make_executor("monitor")  # one executor for the whole run: cheap per callback
     executor.add_node(node)
-    while rclpy.ok() and not (node.done and node.exit_on_verdict):
+    while rclpy.ok() and not (node.done and node.exit_on_verdict and not node.suite):
         executor.spin_once(timeout_sec=0.1)
     if node.done:
         from rclpy.duration import Duration

@@ -13,7 +13,6 @@ import json
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -23,7 +22,7 @@ from sim_core.interface import contract as C
 from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError
 
 from . import qos as Q
-from .common import ParameterError, declare, run_node
+from .common import ParameterError, declare, make_executor, run_node
 
 
 def get_message(type_name: str):
@@ -61,21 +60,61 @@ class Recorder(Node):
         )
         if chunk < 1024:
             raise ParameterError(f"parameter 'chunk_size' must be >= 1024, got {chunk}")
-        try:
-            self.writer = McapRos2Writer(self.output, chunk_size=chunk)
-        except RecordingError as exc:
-            raise ParameterError(f"parameter 'output': {exc}") from None
-        self.writer.custom_data["recorder"] = "marsdeploy_ros"
+        self.chunk = chunk
+        self.suite = declare(self, "suite", False, "one MCAP per /deployment/scenario")
+        self.writer: McapRos2Writer | None = None
+        self.scenario: str | None = None
+        self.held: dict[str, list[tuple[str, bytes, int]]] = {}  # scenario id -> early reports
+        if not self.suite:
+            self.open(self.output)
         self.subs = {}
         self.types = {}
         self.finished_counts: dict[str, int] | None = None  # what the simulator says it published
+        self.finished_release: dict[str, float | None] = {}
         self.verdict_seen = False
+        self.verdict: dict = {}
         self.done = False
         self.exit_code = 0
         for topic, type_name, qos in Q.topic_table():
             self._subscribe(topic, type_name, qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
         if self.discover:
             self.create_timer(0.5, self.poll_topics)
+        if self.suite:
+            self.pub_status = self.create_publisher(String, C.RECORDER_STATUS, Q.EVENT_LOG)
+            self.create_subscription(String, C.SCENARIO, self.on_scenario, Q.LATCHED)
+
+    def open(self, path: str) -> None:
+        try:
+            self.writer = McapRos2Writer(path, chunk_size=self.chunk)
+        except RecordingError as exc:
+            raise ParameterError(f"parameter 'output': {exc}") from None
+        self.writer.custom_data["recorder"] = "marsdeploy_ros"
+        self.output = path
+        self.finished_counts = None
+        self.finished_release: dict[str, float | None] = {}
+        self.verdict_seen = False
+        self.verdict = {}
+        self.done = False
+
+    def on_scenario(self, msg: String) -> None:
+        """A suite's next scenario: a new file (the previous one was closed when complete)."""
+        sc = json.loads(msg.data)
+        if self.writer is not None:
+            self.get_logger().warn(f"closing the incomplete recording {self.output}")
+            self.close()
+        self.scenario = sc["id"]
+        try:
+            self.open(sc["record"])
+        except ParameterError as exc:
+            self.get_logger().error(f"scenario {self.scenario}: {exc}")
+            return
+        for topic, data, t in self.held.pop(self.scenario, []):
+            self.write(topic, data, t)
+        self.pub_status.publish(
+            String(
+                data=json.dumps({"scenario": self.scenario, "state": "open", "path": self.output})
+            )
+        )
 
     def _subscribe(self, topic: str, type_name: str, latched: bool) -> None:
         if topic in self.subs:
@@ -111,6 +150,17 @@ class Recorder(Node):
 
     def on_message(self, topic: str, data: bytes) -> None:
         now = time.time_ns()  # receive time is the log time
+        if self.suite and topic == C.NODE_CONFIG:
+            # a node may be ready for a scenario before this recorder has opened its file
+            sid = json.loads(deserialize_message(data, String).data).get("scenario")
+            if sid != self.scenario or self.writer is None:
+                self.held.setdefault(sid, []).append((topic, data, now))
+                return
+        if self.writer is None:
+            return  # between a suite's scenarios: nothing of a scenario is published then
+        self.write(topic, data, now)
+
+    def write(self, topic: str, data: bytes, now: int) -> None:
         if topic not in self.writer.topics:
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
             self.writer.add_topic(topic, self.types[topic], offered)
@@ -119,10 +169,37 @@ class Recorder(Node):
             e = json.loads(deserialize_message(data, String).data)
             if e.get("kind") == "finished":
                 self.finished_counts = e.get("published", {})
+                self.finished_release = e.get("release_time", {})
         elif topic == C.VERDICT:
             self.verdict_seen = True
+            self.verdict = json.loads(deserialize_message(data, String).data)
         if self.stop_on_verdict and self.verdict_seen and self.all_recorded():
-            self.done = True
+            if not self.suite:
+                self.done = True
+            elif self.scenario_complete():
+                counts = self.counts()
+                self.close()
+                self.pub_status.publish(
+                    String(
+                        data=json.dumps(
+                            {
+                                "scenario": self.scenario,
+                                "state": "closed",
+                                "path": self.output,
+                                "counts": counts,
+                            }
+                        )
+                    )
+                )
+
+    def scenario_complete(self) -> bool:
+        """A suite's scenario is in the file: the monitor's diagnostics up to its verdict and the
+        release command of every wing the simulator released."""
+        have = self.counts()
+        released = [w for w, t in self.finished_release.items() if t is not None]
+        return have.get(C.DIAGNOSTICS, 0) >= self.verdict.get("diagnostics_published", 0) and all(
+            have.get(C.RELEASE[w], 0) >= 1 for w in released
+        )
 
     def all_recorded(self) -> bool:
         """Every message the simulator says it published is in the file."""
@@ -137,18 +214,26 @@ class Recorder(Node):
         return [t for t in self.subs if not have.get(t) and self.count_publishers(t) > 0]
 
     def counts(self) -> dict[str, int]:
+        if self.writer is None:
+            return {}
         return {t: v.count for t, v in self.writer.topics.items()}
 
     def close(self) -> None:
+        if self.writer is None:
+            return
+        counts = self.counts()
         self.writer.close()
-        self.get_logger().info(f"wrote {self.output}: {json.dumps(self.counts())}")
+        self.writer = None
+        self.get_logger().info(f"wrote {self.output}: {json.dumps(counts)}")
 
 
 def spin(node: Recorder) -> None:
-    executor = SingleThreadedExecutor()  # one executor for the whole run: cheap per callback
+    executor = make_executor("recorder")  # one executor for the whole run: cheap per callback
     executor.add_node(node)
     while rclpy.ok() and not node.done:
         executor.spin_once(timeout_sec=0.1)
+    if node.suite:
+        return
     # The monitor's last diagnostics may still be in flight, and a node whose writers this
     # recorder discovered late (e.g. the sequencer's latched release commands in a fast run)
     # delivers its transient-local history only once matched: wait until every subscribed topic

@@ -18,7 +18,6 @@ import time
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,7 +30,16 @@ from sim_core.interface import names as N
 from sim_core.sampling import sample
 
 from . import qos as Q
-from .common import announce_config, declare, declare_config, run_node, seconds, stamp
+from .common import (
+    announce_config,
+    declare,
+    declare_config,
+    make_executor,
+    reload_config,
+    run_node,
+    seconds,
+    stamp,
+)
 
 
 class Simulator(Node):
@@ -65,11 +73,21 @@ class Simulator(Node):
         self.lockstep_timeout = declare(
             self, "lockstep_timeout", 5.0, "s of wall time to wait for a heartbeat", 0.0, 3600.0
         )
-        if math.isnan(self.end_time):
-            d = self.cfg.deployment
-            self.end_time = max(d.T_SL, d.T_SR) + self.cfg.simulation.duration_after_last_release_s
-        self.model = build_model(self.cfg)
-        self.dep = DeploymentRun(self.model)
+        self.suite_file = declare(
+            self, "suite_file", "", "JSON list of scenarios to conduct ('' = one run)"
+        )
+        self.scenario_timeout = declare(
+            self, "scenario_timeout", 60.0, "s to wait for a scenario's verdict", 0.0, 3600.0
+        )
+        self.publish_all = declare(
+            self,
+            "publish_unsubscribed",
+            False,
+            "publish the odometry and hinge truth even when nobody subscribes at t = 0",
+        )
+        self.end_time_param = self.end_time
+        self.lockstep_param = self.lockstep
+        self.scenario: str | None = None
         self.dt = 1.0 / self.rate
         self.exit_code = 0
 
@@ -83,21 +101,30 @@ class Simulator(Node):
             w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED) for w in C.WINGS
         }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
-        self.config_hash = config_hash(self.cfg)
-        self.pub_config = announce_config(self, self.cfg)
-        self.pending: set[str] = set()
         self.lock = threading.Lock()
+        self.pending: set[str] = set()
+        self.proto = threading.Condition()  # the suite protocol's replies (below)
+        self.ready: dict[str, set[str]] = {}  # scenario id -> nodes that announced it
+        self.verdicts: dict[str, dict] = {}  # scenario id -> the monitor's verdict
+        self.recorded: dict[str, dict] = {}  # scenario id -> the recorder's closed file
+        if self.suite_file:
+            self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
+            self.pub_scenario = self.create_publisher(String, C.SCENARIO, Q.LATCHED)
+            self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
+            self.create_subscription(String, C.VERDICT, self.on_verdict, Q.LATCHED)
+            self.create_subscription(
+                String, C.RECORDER_STATUS, self.on_recorder_status, Q.EVENT_LOG
+            )
+        else:
+            self.pub_config = announce_config(self, self.cfg)
         self._stop = threading.Event()
         self._spinner: threading.Thread | None = None
         for w in C.WINGS:
             self.create_subscription(
                 Header, C.RELEASE[w], lambda m, w=w: self.on_release(w, m), Q.LATCHED
             )
-        self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.beat = threading.Condition()
         self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, Q.STREAM)
-        self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
-        self._events_sent = 0
         # reusable messages (mutated in place each step)
         self.m_clock = Clock()
         self.m_odom = {b: Odometry() for b in C.BODY_FRAMES}
@@ -107,6 +134,24 @@ class Simulator(Node):
         self.m_hinges = JointState(name=list(C.HINGE_NAMES))
         self.m_loads = JointState(name=list(C.LOAD_NAMES))
         self._bs = np.empty((3, 13))
+        self.setup(self.cfg)
+
+    def setup(self, cfg) -> None:
+        """A new run of ``cfg`` from t = 0: the model, the stepping, the counters, the grant."""
+        self.cfg = cfg
+        self.end_time = self.end_time_param
+        if math.isnan(self.end_time):
+            d = cfg.deployment
+            self.end_time = max(d.T_SL, d.T_SR) + cfg.simulation.duration_after_last_release_s
+        self.model = build_model(cfg)
+        self.dep = DeploymentRun(self.model)
+        self.config_hash = config_hash(cfg)
+        self.lockstep = self.lockstep_param
+        with self.lock:
+            self.pending = set()
+        self.grant = 0.0  # the flight software's next possible action time (lockstep)
+        self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
+        self._events_sent = 0
         self._t_published = -1.0  # sim time of the last published sample
 
     @staticmethod
@@ -124,6 +169,36 @@ class Simulator(Node):
         with self.beat:
             self.grant = max(self.grant, seconds(msg.stamp))
             self.beat.notify_all()
+
+    def on_node_config(self, msg: String) -> None:
+        d = json.loads(msg.data)
+        if d.get("scenario") is not None:
+            with self.proto:
+                self.ready.setdefault(d["scenario"], set()).add(d.get("node", "?"))
+                self.proto.notify_all()
+
+    def on_verdict(self, msg: String) -> None:
+        d = json.loads(msg.data)
+        if d.get("scenario") is not None:
+            with self.proto:
+                self.verdicts[d["scenario"]] = d
+                self.proto.notify_all()
+
+    def on_recorder_status(self, msg: String) -> None:
+        d = json.loads(msg.data)
+        with self.proto:
+            if d.get("state") == "open":
+                self.ready.setdefault(d["scenario"], set()).add("recorder")
+            elif d.get("state") == "closed":
+                self.recorded[d["scenario"]] = d
+            self.proto.notify_all()
+
+    def wait_for_reply(self, what, timeout: float, name: str) -> bool:
+        with self.proto:
+            ok = self.proto.wait_for(what, timeout)
+        if not ok:
+            self.get_logger().error(f"scenario {self.scenario}: no {name} within {timeout:g} s")
+        return ok
 
     def wait_heartbeat(self, t: float) -> None:
         """Lockstep: a /clock at or beyond the grant is published; wait for a newer grant."""
@@ -148,7 +223,18 @@ class Simulator(Node):
         between = self.dep.loads_between(self._t_published, self.dep.t)  # peak hold
         self._t_published = self.dep.t
         smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor, between)
+        self._pub_state_truth(smp, st)
+        lo = self.m_loads
+        lo.header.stamp = st
+        lo.position = smp.loads
+        self._pub(self.pub_loads, C.LOADS, lo)
+
+    def _pub_state_truth(self, smp, st) -> None:
+        """Odometry and hinges: only those with a subscriber when the run started (the monitor
+        needs the loads alone; a recorder or a viewer subscribes to all)."""
         for i, b in enumerate(C.BODY_FRAMES):
+            if not self.wanted[C.ODOM[b]]:
+                continue
             m = self.m_odom[b]
             m.header.stamp = st
             p, o = m.pose.pose.position, m.pose.pose.orientation
@@ -158,14 +244,12 @@ class Simulator(Node):
             tl.x, tl.y, tl.z = smp.linear[i]  # twist in the child (body) frame
             ta.x, ta.y, ta.z = smp.angular[i]
             self._pub(self.pub_odom[b], C.ODOM[b], m)
-        h = self.m_hinges
-        h.header.stamp = st
-        h.position, h.velocity, h.effort = smp.hinge_position, smp.hinge_velocity, smp.hinge_effort
-        self._pub(self.pub_hinges, C.HINGES, h)
-        lo = self.m_loads
-        lo.header.stamp = st
-        lo.position = smp.loads
-        self._pub(self.pub_loads, C.LOADS, lo)
+        if self.wanted[C.HINGES]:
+            h = self.m_hinges
+            h.header.stamp = st
+            h.position, h.velocity = smp.hinge_position, smp.hinge_velocity
+            h.effort = smp.hinge_effort
+            self._pub(self.pub_hinges, C.HINGES, h)
 
     def publish_event(self, kind: str, t: float, **extra) -> None:
         msg = String(data=json.dumps({"t": t, "kind": kind, **extra}))
@@ -235,11 +319,62 @@ class Simulator(Node):
 
     def run(self) -> None:
         # callbacks (release commands) run on their own thread; the step loop never blocks on them
-        self._executor = SingleThreadedExecutor()
+        self._executor = make_executor("simulator")
         self._executor.add_node(self)
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
         self.wait_for_graph()
+        if not self.suite_file:
+            self.run_scenario()
+            return
+        with open(self.suite_file) as fh:
+            scenarios = json.load(fh)["scenarios"]
+        for i, sc in enumerate(scenarios):
+            self.conduct(i, sc)
+
+    def conduct(self, index: int, sc: dict) -> None:
+        """One scenario of a suite: announce it, reset, wait for every node's ready, run, wait
+        for the verdict (and the closed recording)."""
+        sid = sc["id"]
+        try:
+            cfg = reload_config(self, sc["config_file"])
+        except Exception as exc:
+            self.get_logger().error(f"scenario {sid}: {exc}")
+            return
+        self.scenario = sid
+        self.setup(cfg)
+        d = cfg.deployment
+        text = json.dumps(
+            {
+                "id": sid,
+                "index": index,
+                "config_file": sc["config_file"],
+                "config_hash": self.config_hash,
+                "T_SL": d.T_SL,
+                "T_SR": d.T_SR,
+                "fault": sc.get("fault", "none"),
+                "record": sc.get("record", ""),
+                "verdict_file": sc.get("verdict_file", ""),
+            }
+        )
+        self.pub_scenario.publish(String(data=text))
+        announce_config(self, cfg, sid, self.pub_config)
+        need = set(self.wait_for)
+        if not self.wait_for_reply(
+            lambda: need <= self.ready.get(sid, set()), self.startup_timeout, "ready from all"
+        ):
+            self.get_logger().warn(f"ready: {sorted(self.ready.get(sid, set()))} of {need}")
+        self.run_scenario()
+        self.wait_for_reply(lambda: sid in self.verdicts, self.scenario_timeout, "verdict")
+        if "recorder" in need:
+            self.wait_for_reply(lambda: sid in self.recorded, self.scenario_timeout, "recording")
+
+    def run_scenario(self) -> None:
+        self.wanted = {
+            t: self.publish_all or pub.get_subscription_count() > 0
+            for t, pub in [(C.HINGES, self.pub_hinges)]
+            + [(C.ODOM[b], self.pub_odom[b]) for b in C.BODY_FRAMES]
+        }
         self.get_logger().info(
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
@@ -254,6 +389,7 @@ class Simulator(Node):
             real_time_factor=self.rtf,
             config_hash=self.config_hash,
             config=self.cfg.to_dict(),
+            **({} if self.scenario is None else {"scenario": self.scenario}),
         )
         wall0 = time.monotonic()
         k = 0
@@ -280,6 +416,11 @@ class Simulator(Node):
         wall = time.monotonic() - wall0
         self.counts[C.EVENTS] += 1  # the finished event itself
         self.publish_event_finished(wall)
+        if self.suite_file:
+            # a suite's conductor waits for the verdict and the closed recording instead, which
+            # confirm that every sample arrived; an ack wait would only add a heartbeat period
+            self.get_logger().info(f"finished at t = {self.dep.t:.3f} s in {wall:.2f} s wall")
+            return
         for pub in [
             self.pub_clock,
             self.pub_hinges,
@@ -305,6 +446,7 @@ class Simulator(Node):
                     "published": counts,
                     "F": self.cfg.deployment.F,
                     "config_hash": self.config_hash,
+                    **({} if self.scenario is None else {"scenario": self.scenario}),
                 }
             )
         )

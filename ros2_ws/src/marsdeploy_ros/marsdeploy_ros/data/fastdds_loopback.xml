@@ -54,4 +54,15 @@
       </builtin>
     </rtps>
   </participant>
+  <!-- Reliable writers announce what they hold every 50 ms (default 3 s), so a reader acks, or
+       asks for a lost sample, within that time: a run's end (waiting until every sample is
+       acknowledged) then costs milliseconds instead of up to a 3 s heartbeat period. -->
+  <data_writer profile_name="marsdeploy_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>
+        <sec>0</sec>
+        <nanosec>50000000</nanosec>
+      </heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>
