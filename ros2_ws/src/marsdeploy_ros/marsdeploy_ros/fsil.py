@@ -199,6 +199,7 @@ def run_job(
     record: bool,
     sequencer_cmd: list[str] | None,
     timeout: float,
+    extra: dict | None = None,
 ) -> dict:
     """One graph for a list of scenarios (already resolved to config files); returns
     {"wall": s, "failed": {node: exit code}, "logs": {...}, "finished": [mtime per verdict]}."""
@@ -225,6 +226,8 @@ def run_job(
         },
         "recorder": {"suite": True, "output": str(work / "unused.mcap")},
     }
+    for node, p in (extra or {}).items():  # e.g. a node given a parameter of its own (tests)
+        params.setdefault(node, {}).update(p)
     env = dds_environment(domain_id)
     nodes = tuple(
         n
@@ -261,6 +264,7 @@ def run_suite(
     domain_id: int | None = None,
     timeout: float = 120.0,
     log_dir: str | None = None,
+    extra: dict | None = None,
 ) -> tuple[list[dict], float]:
     """Run every scenario through the graph; (results in suite order, wall time s)."""
     from sim_core.config import config_hash, resolved_yaml
@@ -306,6 +310,7 @@ def run_suite(
             rec is not None,
             sequencer_cmd,
             timeout,
+            extra,
         )
 
     threads = [threading.Thread(target=one, args=(j,)) for j in range(jobs)]

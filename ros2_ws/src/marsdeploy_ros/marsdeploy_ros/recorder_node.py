@@ -24,6 +24,8 @@ from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError
 from . import qos as Q
 from .common import ParameterError, declare, make_executor, run_node
 
+SUITE_TOPICS = {t for t, _, _ in C.SUITE_TOPIC_SPECS}
+
 
 def get_message(type_name: str):
     """The Python class of ``pkg/msg/Type``."""
@@ -136,6 +138,7 @@ class Recorder(Node):
                 or not types
                 or topic.startswith("/rosout")
                 or topic == "/parameter_events"
+                or topic in SUITE_TOPICS  # a suite's protocol: not part of a scenario's recording
             ):
                 continue
             infos = self.get_publishers_info_by_topic(topic)

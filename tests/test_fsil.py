@@ -1,0 +1,229 @@
+"""`mars-deploy fsil`: a suite through the node graph started once, the nodes reset per scenario.
+
+The example suite (examples/fsil_suite.yaml) meets every expected verdict, each verdict agrees
+with the offline simulation of its scenario, the JUnit report has one testcase per scenario and
+names the violated limit or the failure reason, every scenario gets its own MCAP, a sequencer in
+another process (examples/external_sequencer.py) takes the shipped one's place, and a node on
+another configuration is caught per scenario. Loopback DDS, a domain ID per graph.
+"""
+
+import json
+import os
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from conftest import require
+
+require("rclpy")
+require("marsdeploy_ros")
+
+from marsdeploy_ros.fsil import load_suite, run_suite  # noqa: E402
+
+from sim_core import load_config, simulate  # noqa: E402
+from sim_core.cli import main  # noqa: E402
+from sim_core.interface import contract as C  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SUITE = ROOT / "examples" / "fsil_suite.yaml"
+_DOMAIN = [150 + 3 * (os.getpid() % 20)]
+TOL = {"load_factor": 1e-3, "hinge_moment": 2e-3, "wing_bending": 1e-3}  # as test_ros_graph
+
+
+def domain(n: int = 1) -> int:
+    """Fresh ROS_DOMAIN_IDs (n consecutive ones for --jobs n)."""
+    d = _DOMAIN[0]
+    _DOMAIN[0] += n
+    return d
+
+
+@pytest.fixture(scope="module")
+def example_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fsil")
+    junit, rec = d / "suite.xml", d / "rec"
+    argv = [str(SUITE), "--junit", str(junit), "--record", str(rec), "--jobs", "2"]
+    argv += ["--json", "--domain-id", str(domain(2)), "--logs", str(d / "logs")]
+    import subprocess
+
+    out = subprocess.run(
+        [sys.executable, "-m", "sim_core.cli", "fsil", *argv],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    return out, junit, rec
+
+
+def test_example_suite_meets_every_expected_verdict(example_run):
+    out, _, _ = example_run
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    res = json.loads(out.stdout)
+    assert len(res["scenarios"]) >= 10
+    assert all(r["met"] for r in res["scenarios"])
+    assert len({r["domain_id"] for r in res["scenarios"]}) == 2  # two graphs, two domains
+    assert {r["verdict"]["scenario"] for r in res["scenarios"]} == {
+        s.name for s in load_suite(SUITE)
+    }
+
+
+def test_each_verdict_agrees_with_the_offline_simulation(example_run):
+    """Status, failure reason and lock times are simulate's for every scenario; the margins within
+    test_ros_graph's tolerance at the design point (off it, the graph's 200 Hz peak hold and
+    simulate's refined peak differ by more, as in a single `mars-deploy graph`)."""
+    out, _, _ = example_run
+    res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    base = load_config()
+    for sc in load_suite(SUITE):
+        if sc.sequencer_fault != "none":
+            continue
+        ref = simulate(sc.config(base)).evaluation
+        v = res[sc.name]["verdict"]
+        assert v["status"] == ref.status, sc.name
+        assert v["failure_reason"] == ref.failure_reason, sc.name
+        for w in ("left", "right"):
+            if ref.lock_time[w] is None:
+                assert v["lock_time"][w] is None, (sc.name, w)
+            else:
+                assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9)
+        assert v["config"]["agree"] is True
+    ref = simulate(base).evaluation
+    for k in TOL:
+        assert res["nominal"]["verdict"]["margins"][k] == pytest.approx(ref.margins[k], abs=TOL[k])
+
+
+def test_a_reset_scenario_is_a_fresh_graph_run(example_run, tmp_path):
+    """The suite's verdict of a scenario run after others equals a graph started for it alone."""
+    from marsdeploy_ros.graph import run_graph
+
+    out, _, _ = example_run
+    res = {r["name"]: r["verdict"] for r in json.loads(out.stdout)["scenarios"]}
+    alone = run_graph(T_SR=2.0, domain_id=domain(), timeout=240, log_dir=str(tmp_path))
+    for key in ("status", "margins", "extrema", "lock_time", "release_time", "samples"):
+        assert res["t_sr_2.0"][key] == alone[key], key
+
+
+def test_junit_has_one_testcase_per_scenario(example_run):
+    _, junit, _ = example_run
+    root = ET.parse(junit).getroot()
+    cases = root.findall(".//testcase")
+    assert [c.get("name") for c in cases] == [s.name for s in load_suite(SUITE)]
+    assert root.find("testsuite").get("failures") == "0"
+    hinge = next(c for c in cases if c.get("name") == "hinge_limit_5Nm")
+    assert json.loads(hinge.find("system-out").text)["status"] == "danger"
+
+
+def test_one_recording_per_scenario_with_every_message(example_run):
+    from mcap.reader import make_reader
+
+    out, _, rec = example_run
+    res = json.loads(out.stdout)["scenarios"]
+    files = sorted(rec.glob("*.mcap"))
+    assert len(files) == len(res)
+    for r in res:
+        counts = {}
+        with open(r["recording"], "rb") as fh:
+            for _, channel, _ in make_reader(fh).iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        v = r["verdict"]
+        for topic, n in v["published"].items():
+            assert counts.get(topic, 0) == n, (r["name"], topic)
+        assert counts[C.VERDICT] == 1, r["name"]
+        assert counts[C.DIAGNOSTICS] == v["diagnostics_published"], r["name"]
+        assert counts[C.ODOM["A"]] == counts[C.CLOCK]  # recorded: the truth is published
+        assert C.SCENARIO not in counts  # the protocol is not part of a recording
+
+
+def test_junit_failure_names_the_violated_limit(tmp_path):
+    suite = tmp_path / "wrong.yaml"
+    suite.write_text(
+        "scenarios:\n"
+        "  - {name: tight, config: {limits.hinge_moment_max_Nm: 5.0}, expect: {status: success}}\n"
+        "  - {name: no_right, sequencer_fault: never_right, expect: {status: success}}\n"
+        "  - {name: ok, expect: {status: success}}\n"
+    )
+    junit = tmp_path / "r.xml"
+    code = main(
+        [
+            "fsil",
+            str(suite),
+            "--junit",
+            str(junit),
+            "--domain-id",
+            str(domain()),
+            "--logs",
+            str(tmp_path / "logs"),
+        ]
+    )
+    assert code == 1
+    fails = {
+        c.get("name"): c.find("failure").get("message")
+        for c in ET.parse(junit).getroot().findall(".//testcase")
+        if c.find("failure") is not None
+    }
+    assert set(fails) == {"tight", "no_right"}
+    assert "hinge_moment" in fails["tight"] and "danger" in fails["tight"]
+    assert "right wing not locked" in fails["no_right"]
+
+
+def test_an_external_sequencer_process_runs_the_suite(tmp_path, capsys):
+    """--sequencer-cmd: the example flight software, which knows only the topics."""
+    suite = tmp_path / "ext.yaml"
+    suite.write_text(
+        "scenarios:\n"
+        "  - {name: nominal}\n"
+        "  - {name: late, config: {deployment.T_SR: 2.0}}\n"
+        "  - {name: both, sequencer_fault: both_at_once,"
+        " expect: {status: failure, failure_contains: contact}}\n"
+    )
+    cmd = f"{sys.executable} {ROOT / 'examples' / 'external_sequencer.py'}"
+    code = main(
+        [
+            "fsil",
+            str(suite),
+            "--sequencer-cmd",
+            cmd,
+            "--json",
+            "--domain-id",
+            str(domain()),
+            "--logs",
+            str(tmp_path / "logs"),
+        ]
+    )
+    out = capsys.readouterr()
+    assert code == 0, out.out[-3000:] + out.err[-3000:]
+    res = {r["name"]: r["verdict"] for r in json.loads(out.out)["scenarios"]}
+    assert res["late"]["release_time"] == {"right": 2.0, "left": 0.0}  # lockstep: exact times
+    assert res["nominal"]["release_time"] == {"right": 1.0, "left": 0.0}
+
+
+def test_a_node_on_another_configuration_is_caught_per_scenario(tmp_path):
+    scenarios = load_suite(SUITE)[:2]
+    results, _ = run_suite(
+        scenarios,
+        load_config(),
+        domain_id=domain(),
+        log_dir=str(tmp_path),
+        extra={"release_sequencer": {"T_SR": 0.5}},  # its own shorthand: another configuration
+    )
+    for r in results:
+        assert not r["met"]
+        assert "did not all run" in r["message"] and "release_sequencer" in r["message"]
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("scenarios: []\n", "empty"),
+        ("scenarios:\n  - {name: a, colour: red}\n", "colour"),
+        ("scenarios:\n  - {name: a, expect: {status: fine}}\n", "expect.status"),
+        ("scenarios:\n  - {name: a, config: {deployment.FF: 1}}\n", "deployment.FF"),
+        ("scenarios:\n  - {name: a, sequencer_fault: late}\n", "sequencer_fault"),
+        ("scenarios:\n  - {name: a}\n  - {name: a}\n", "duplicate"),
+    ],
+)
+def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
+    suite = tmp_path / "bad.yaml"
+    suite.write_text(text)
+    assert main(["fsil", str(suite)]) == 2
+    assert needle in capsys.readouterr().err
