@@ -1,0 +1,107 @@
+"""Benchmark: the turnaround of a scenario suite through the node graph, medians over repeats.
+
+* a 20-scenario suite (benchmarks/fsil_suite20.yaml), ``mars-deploy fsil SUITE --rtf 0`` from
+  process start until it returns (the graph started once, the nodes reset per scenario): one
+  graph, two graphs (``--jobs 2``), one graph with ``--record DIR``, and one graph with rclpy's
+  SingleThreadedExecutor in every node instead of the EventsExecutor (MARSDEPLOY_EXECUTOR=single);
+* the node work as a real-time multiple: the simulator's stepping loop (verdict ``wall_time``) over
+  the simulated time, per scenario of the suite (full-length runs only) and for one
+  ``mars-deploy graph --rtf 0`` with and without ``--record`` (the full graph: all four nodes).
+
+    python benchmarks/bench_fsil.py [--repeat 3]
+
+Writes benchmarks/results_fsil.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from results_io import ROOT, write_results
+
+SUITE = ROOT / "benchmarks" / "fsil_suite20.yaml"
+
+
+def suite_run(domain: int, work: Path, extra: list[str], env: dict | None = None) -> tuple:
+    """One ``mars-deploy fsil`` as a user types it; (wall s, parsed --json output)."""
+    cmd = [sys.executable, "-m", "sim_core.cli", "fsil", str(SUITE), "--rtf", "0", "--json"]
+    cmd += ["--domain-id", str(domain), "--logs", str(work / f"logs{domain}"), *extra]
+    t0 = time.perf_counter()
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise RuntimeError(f"fsil exited {out.returncode}: {out.stderr[-2000:]}")
+    return wall, json.loads(out.stdout)
+
+
+def graph_run(domain: int, work: Path, record: bool) -> dict:
+    cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json"]
+    cmd += ["--domain-id", str(domain), "--logs", str(work / f"g{domain}")]
+    if record:
+        cmd += ["--record", str(work / f"g{domain}.mcap")]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
+    return json.loads(out.stdout)
+
+
+def stepping_rtf(res: dict) -> list[float]:
+    """Simulated time / stepping wall time of each full-length scenario (not a contact at 0.02 s)."""
+    out = []
+    for r in res["scenarios"]:
+        v = r["verdict"]
+        if v.get("t_end", 0) >= 2.9 and v.get("wall_time"):
+            out.append(v["t_end"] / v["wall_time"])
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    n = SUITE.read_text().count("- name:")
+    res: dict = {"repeat": args.repeat, "scenarios": n, "suite": str(SUITE.relative_to(ROOT))}
+    dom = 160
+    single_env = {**os.environ, "MARSDEPLOY_EXECUTOR": "single"}
+    with tempfile.TemporaryDirectory() as d:
+        work = Path(d)
+        suite_run(dom, work, [])  # warm-up: caches, first DDS start
+        rows: dict[str, list] = {k: [] for k in ("one", "jobs2", "record", "single_executor")}
+        rtf_suite: list[float] = []
+        rtf_single: list[float] = []
+        for _ in range(args.repeat):
+            dom += 4
+            wall, out = suite_run(dom, work, [])
+            rows["one"].append(wall)
+            rtf_suite += stepping_rtf(out)
+            rows["jobs2"].append(suite_run(dom + 1, work, ["--jobs", "2"])[0])
+            rows["record"].append(suite_run(dom + 3, work, ["--record", str(work / "rec")])[0])
+            wall, out = suite_run(dom, work, [], single_env)
+            rows["single_executor"].append(wall)
+            rtf_single += stepping_rtf(out)
+        med = {k: statistics.median(v) for k, v in rows.items()}
+        res["suite_s"] = med
+        res["per_scenario_s"] = {k: v / n for k, v in med.items()}
+        res["suite_stepping_rtf"] = statistics.median(rtf_suite)
+        res["suite_stepping_rtf_single_executor"] = statistics.median(rtf_single)
+        graph: dict[str, list] = {"plain": [], "recorded": []}
+        for _ in range(args.repeat):
+            dom += 4
+            for key, rec in (("plain", False), ("recorded", True)):
+                v = graph_run(dom + rec, work, rec)
+                graph[key].append(v["t_end"] / v["wall_time"])
+        res["graph_rtf"] = {k: statistics.median(v) for k, v in graph.items()}
+    path = write_results("benchmarks/results_fsil.json", "benchmarks/bench_fsil.py", res)
+    print(json.dumps(res, indent=2))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
