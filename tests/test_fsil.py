@@ -227,3 +227,20 @@ def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
     suite.write_text(text)
     assert main(["fsil", str(suite)]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_graph_runs_one_scenario_file(tmp_path, capsys):
+    """`mars-deploy graph --scenario FILE`: the scenario's overrides and expectation."""
+    f = tmp_path / "tight.yaml"
+    f.write_text(
+        "name: tight\nconfig: {limits.hinge_moment_max_Nm: 5.0}\n"
+        "expect: {status: danger, failure_contains: hinge_moment}\n"
+    )
+    argv = ["graph", "--scenario", str(f), "--json", "--domain-id", str(domain())]
+    assert main(argv + ["--logs", str(tmp_path / "logs")]) == 0
+    v = json.loads(capsys.readouterr().out)
+    assert v["status"] == "danger" and v["scenario"] == {
+        "name": "tight",
+        "expect": {"status": "danger", "failure_contains": "hinge_moment"},
+        "met": True,
+    }

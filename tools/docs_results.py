@@ -353,6 +353,37 @@ def bench_graph() -> str:
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
+def bench_fsil() -> str:
+    d = load("benchmarks/results_fsil.json")
+    n, s, per = d["scenarios"], d["suite_s"], d["per_scenario_s"]
+    g = d["graph_rtf"]
+    rows = [
+        [
+            f"{n}-scenario suite, `mars-deploy fsil SUITE --rtf 0`, process start to exit",
+            f"{s['one']:.1f} s ({per['one']:.2f} s a scenario)",
+        ],
+        ["the same with `--jobs 2` (two graphs)", f"{s['jobs2']:.1f} s ({per['jobs2']:.2f} s)"],
+        [
+            "the same with `--record DIR` (one MCAP per scenario)",
+            f"{s['record']:.1f} s ({per['record']:.2f} s)",
+        ],
+        [
+            "the same, SingleThreadedExecutor in every node instead of EventsExecutor",
+            f"{s['single_executor']:.1f} s ({per['single_executor']:.2f} s)",
+        ],
+        [
+            "stepping loop in the suite (simulated / wall time, per scenario)",
+            f"{d['suite_stepping_rtf']:.1f}x real time (SingleThreadedExecutor: "
+            f"{d['suite_stepping_rtf_single_executor']:.1f}x)",
+        ],
+        [
+            "one `mars-deploy graph --rtf 0`: stepping loop; with `--record` (all four nodes)",
+            f"{g['plain']:.1f}x real time; {g['recorded']:.1f}x real time",
+        ],
+    ]
+    return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
+
+
 def bench_view() -> str:
     d = load("benchmarks/results_view.json")
     rows = [
@@ -418,6 +449,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-simulate": bench_simulate,
     "bench-refinement": bench_refinement,
     "bench-graph": bench_graph,
+    "bench-fsil": bench_fsil,
     "bench-view": bench_view,
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,

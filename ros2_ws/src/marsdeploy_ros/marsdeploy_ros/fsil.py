@@ -112,8 +112,31 @@ def _local_load_suite(path: str | Path) -> list[LocalScenario]:
     return out
 
 
-# The one swap point: sim_core.scenario.load_suite once it exists.
+def _local_load_scenario(path: str | Path) -> LocalScenario:
+    """STAND-IN for ``sim_core.scenario.load_scenario``: one scenario's mapping (the keys of a
+    suite entry) in its own YAML file."""
+    import yaml
+
+    from sim_core.config import ConfigError
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"scenario file '{path}' does not exist")
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"scenario file '{path}': not YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"scenario file '{path}': must be a mapping (name, config, expect)")
+    doc.setdefault("name", p.stem)
+    tmp = Path(tempfile.mkdtemp(prefix="marsdeploy-scenario-")) / "suite.yaml"
+    tmp.write_text(yaml.safe_dump({"scenarios": [doc]}))
+    return _local_load_suite(tmp)[0]
+
+
+# The swap points: sim_core.scenario.load_suite / load_scenario once they exist.
 load_suite = _local_load_suite
+load_scenario = _local_load_scenario
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------

@@ -285,6 +285,11 @@ def register(sub: argparse._SubParsersAction):
         choices=["none", "both_at_once", "never_right"],
         help="fault injected into the release sequencer",
     )
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="a scenario file (config overrides over --config/--set, sequencer fault, expect)",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
     p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
     p.add_argument("--logs", metavar="DIR", help="keep the node logs here")
@@ -302,6 +307,14 @@ def cmd_graph(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
+    scenario = None
+    if args.scenario:
+        from .fsil import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        cfg = scenario.config(cfg)
+        if args.fault == "none":
+            args.fault = getattr(scenario, "sequencer_fault", "none")
     if args.record:
         rec = Path(args.record)
         if not rec.parent.exists():
@@ -319,9 +332,17 @@ def cmd_graph(args: argparse.Namespace) -> int:
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         return 1
+    if scenario is not None:
+        from .fsil import judge
+
+        met, message = judge(scenario.expect, v, None)
+        v["scenario"] = {"name": scenario.name, "expect": scenario.expect, "met": met}
     if args.json:
         print(json.dumps(v, indent=2))
         return 0
+    if scenario is not None:
+        exp = scenario.expect["status"]
+        print(f"scenario {scenario.name}: expected {exp}, {'met' if met else 'NOT met'}: {message}")
     m = v.get("margins", {})
     lt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("lock_time", {}).items()}
     rt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("release_time", {}).items()}
