@@ -237,7 +237,7 @@ def test_graph_runs_one_scenario_file(tmp_path, capsys):
         "expect: {status: danger, failure_contains: hinge_moment}\n"
     )
     argv = ["graph", "--scenario", str(f), "--json", "--domain-id", str(domain())]
-    assert main(argv + ["--logs", str(tmp_path / "logs")]) == 0
+    assert main([*argv, "--logs", str(tmp_path / "logs")]) == 0
     v = json.loads(capsys.readouterr().out)
     assert v["status"] == "danger" and v["scenario"] == {
         "name": "tight",

@@ -226,7 +226,7 @@ def run_job(
 ) -> dict:
     """One graph for a list of scenarios (already resolved to config files); returns
     {"wall": s, "failed": {node: exit code}, "logs": {...}, "finished": [mtime per verdict]}."""
-    from .graph import Graph, data_file, dds_environment
+    from .processes import Graph, data_file, dds_environment
 
     work.mkdir(parents=True, exist_ok=True)
     suite_file = work / "suite.json"
@@ -436,7 +436,7 @@ def register_fsil(sub: argparse._SubParsersAction):
 def cmd_fsil(args: argparse.Namespace) -> int:
     from sim_core.config import ConfigError
 
-    from .graph import resolve_config
+    from .processes import resolve_config
 
     if args.rtf < 0:
         raise ConfigError(f"--rtf must be >= 0, got {args.rtf}")

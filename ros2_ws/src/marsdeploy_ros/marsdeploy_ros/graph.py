@@ -12,143 +12,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
-from importlib import resources
 from pathlib import Path
 
-NODES = ("monitor", "recorder", "release_sequencer", "simulator")
-MODULES = {
-    "simulator": "marsdeploy_ros.simulator_node",
-    "release_sequencer": "marsdeploy_ros.sequencer_node",
-    "monitor": "marsdeploy_ros.monitor_node",
-    "recorder": "marsdeploy_ros.recorder_node",
-}
-
-
-def data_file(name: str) -> Path:
-    return Path(str(resources.files("marsdeploy_ros") / "data" / name))
-
-
-def dds_environment(domain_id: int | None = None, env: dict | None = None) -> dict:
-    """The environment for a loopback-only graph: Fast DDS, the shipped profile, a domain ID."""
-    e = dict(os.environ if env is None else env)
-    e.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    e.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(data_file("fastdds_loopback.xml")))
-    if domain_id is not None:
-        e["ROS_DOMAIN_ID"] = str(domain_id)
-    elif "ROS_DOMAIN_ID" not in e:
-        e["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ time.time_ns()).randint(10, 200))
-    e["PYTHONUNBUFFERED"] = "1"
-    return e
-
-
-def _ros_args(params: dict) -> list[str]:
-    out = []
-    for k, v in params.items():
-        if isinstance(v, bool):
-            text = "true" if v else "false"
-        elif isinstance(v, list):
-            text = "[" + ",".join(f"'{x}'" for x in v) + "]"
-        elif isinstance(v, str):
-            text = v if v else "''"
-        else:
-            text = repr(v)
-        out += ["-p", f"{k}:={text}"]
-    return out
-
-
-class Graph:
-    """The running graph: four processes with their logs."""
-
-    def __init__(
-        self,
-        params: dict[str, dict],
-        params_file: Path,
-        env: dict,
-        log_dir: Path,
-        nodes: tuple[str, ...] = NODES,
-        commands: dict[str, list[str]] | None = None,
-    ):
-        """``commands``: a node's process replaced by this command (e.g. an external flight
-        software as the release_sequencer), started with the same environment."""
-        self.procs: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, Path] = {}
-        for name in nodes:
-            self.logs[name] = log_dir / f"{name}.log"
-            fh = open(self.logs[name], "w")
-            cmd = (commands or {}).get(name) or [
-                sys.executable,
-                "-m",
-                MODULES[name],
-                "--ros-args",
-                "--params-file",
-                str(params_file),
-                *_ros_args(params.get(name, {})),
-            ]
-            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
-            fh.close()
-
-    def wait(self, name: str, timeout: float, watch: bool = False) -> int | None:
-        """Wait for one node to exit; with ``watch``, give up as soon as another node fails."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            code = self.procs[name].poll()
-            if code is not None:
-                return code
-            if watch and self.failed():
-                return None
-            time.sleep(0.02)
-        return None
-
-    def failed(self) -> dict[str, int]:
-        return {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
-
-    def stop(self, name: str, grace: float = 5.0) -> int:
-        p = self.procs[name]
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        return p.returncode
-
-    def stop_all(self) -> None:
-        for name in reversed(list(self.procs)):
-            self.stop(name)
-
-    def tail(self, name: str, lines: int = 20) -> str:
-        text = self.logs[name].read_text(errors="replace").splitlines()
-        return "\n".join(text[-lines:])
-
-
-class GraphError(RuntimeError):
-    """The graph produced no verdict, or its nodes did not all run the requested configuration."""
-
-
-def resolve_config(
-    config: str | None = None,
-    overrides: list[str] | None = None,
-    F: float | None = None,
-    T_SR: float | None = None,
-    T_SL: float | None = None,
-):
-    """The one configuration of a graph run: defaults, the file, the overrides, then the
-    shorthands F / T_SR / T_SL (each only an override of its deployment.* key)."""
-    from sim_core.config import load_config, parse_set
-
-    over = parse_set([o for o in (overrides or []) if o])
-    for key, value in (("deployment.F", F), ("deployment.T_SR", T_SR), ("deployment.T_SL", T_SL)):
-        if value is not None:
-            over[key] = float(value)
-    return load_config(config, over)
+from .processes import (  # noqa: F401  (re-exported: the graph's API)
+    MODULES,
+    NODES,
+    Graph,
+    GraphError,
+    data_file,
+    dds_environment,
+    resolve_config,
+)
 
 
 def run_graph(
