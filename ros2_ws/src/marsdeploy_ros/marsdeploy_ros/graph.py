@@ -12,140 +12,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import random
-import signal
-import subprocess
 import sys
 import tempfile
 import time
-from importlib import resources
 from pathlib import Path
 
-NODES = ("monitor", "recorder", "release_sequencer", "simulator")
-MODULES = {
-    "simulator": "marsdeploy_ros.simulator_node",
-    "release_sequencer": "marsdeploy_ros.sequencer_node",
-    "monitor": "marsdeploy_ros.monitor_node",
-    "recorder": "marsdeploy_ros.recorder_node",
-}
-
-
-def data_file(name: str) -> Path:
-    return Path(str(resources.files("marsdeploy_ros") / "data" / name))
-
-
-def dds_environment(domain_id: int | None = None, env: dict | None = None) -> dict:
-    """The environment for a loopback-only graph: Fast DDS, the shipped profile, a domain ID."""
-    e = dict(os.environ if env is None else env)
-    e.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    e.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(data_file("fastdds_loopback.xml")))
-    if domain_id is not None:
-        e["ROS_DOMAIN_ID"] = str(domain_id)
-    elif "ROS_DOMAIN_ID" not in e:
-        e["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ time.time_ns()).randint(10, 200))
-    e["PYTHONUNBUFFERED"] = "1"
-    return e
-
-
-def _ros_args(params: dict) -> list[str]:
-    out = []
-    for k, v in params.items():
-        if isinstance(v, bool):
-            text = "true" if v else "false"
-        elif isinstance(v, list):
-            text = "[" + ",".join(f"'{x}'" for x in v) + "]"
-        elif isinstance(v, str):
-            text = v if v else "''"
-        else:
-            text = repr(v)
-        out += ["-p", f"{k}:={text}"]
-    return out
-
-
-class Graph:
-    """The running graph: four processes with their logs."""
-
-    def __init__(
-        self,
-        params: dict[str, dict],
-        params_file: Path,
-        env: dict,
-        log_dir: Path,
-        nodes: tuple[str, ...] = NODES,
-    ):
-        self.procs: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, Path] = {}
-        for name in nodes:
-            self.logs[name] = log_dir / f"{name}.log"
-            fh = open(self.logs[name], "w")
-            cmd = [
-                sys.executable,
-                "-m",
-                MODULES[name],
-                "--ros-args",
-                "--params-file",
-                str(params_file),
-                *_ros_args(params.get(name, {})),
-            ]
-            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
-            fh.close()
-
-    def wait(self, name: str, timeout: float, watch: bool = False) -> int | None:
-        """Wait for one node to exit; with ``watch``, give up as soon as another node fails."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            code = self.procs[name].poll()
-            if code is not None:
-                return code
-            if watch and self.failed():
-                return None
-            time.sleep(0.02)
-        return None
-
-    def failed(self) -> dict[str, int]:
-        return {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
-
-    def stop(self, name: str, grace: float = 5.0) -> int:
-        p = self.procs[name]
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-            try:
-                p.wait(timeout=grace)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        return p.returncode
-
-    def stop_all(self) -> None:
-        for name in reversed(list(self.procs)):
-            self.stop(name)
-
-    def tail(self, name: str, lines: int = 20) -> str:
-        text = self.logs[name].read_text(errors="replace").splitlines()
-        return "\n".join(text[-lines:])
-
-
-class GraphError(RuntimeError):
-    """The graph produced no verdict, or its nodes did not all run the requested configuration."""
-
-
-def resolve_config(
-    config: str | None = None,
-    overrides: list[str] | None = None,
-    F: float | None = None,
-    T_SR: float | None = None,
-    T_SL: float | None = None,
-):
-    """The one configuration of a graph run: defaults, the file, the overrides, then the
-    shorthands F / T_SR / T_SL (each only an override of its deployment.* key)."""
-    from sim_core.config import load_config, parse_set
-
-    over = parse_set([o for o in (overrides or []) if o])
-    for key, value in (("deployment.F", F), ("deployment.T_SR", T_SR), ("deployment.T_SL", T_SL)):
-        if value is not None:
-            over[key] = float(value)
-    return load_config(config, over)
+from .processes import (  # noqa: F401  (re-exported: the graph's API)
+    MODULES,
+    NODES,
+    Graph,
+    GraphError,
+    data_file,
+    dds_environment,
+    resolve_config,
+)
 
 
 def run_graph(
@@ -282,11 +162,18 @@ def register(sub: argparse._SubParsersAction):
         choices=["none", "both_at_once", "never_right"],
         help="fault injected into the release sequencer",
     )
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="a scenario file (config overrides over --config/--set, sequencer fault, expect)",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
     p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
     p.add_argument("--logs", metavar="DIR", help="keep the node logs here")
     p.add_argument("--json", action="store_true", help="print the verdict as JSON")
-    return cmd_graph
+    from .fsil import register_fsil
+
+    return {"graph": cmd_graph, "fsil": register_fsil(sub)}
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -297,6 +184,14 @@ def cmd_graph(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
+    scenario = None
+    if args.scenario:
+        from .fsil import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        cfg = scenario.config(cfg)
+        if args.fault == "none":
+            args.fault = getattr(scenario, "sequencer_fault", "none")
     if args.record:
         rec = Path(args.record)
         if not rec.parent.exists():
@@ -314,9 +209,17 @@ def cmd_graph(args: argparse.Namespace) -> int:
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         return 1
+    if scenario is not None:
+        from .fsil import judge
+
+        met, message = judge(scenario.expect, v, None)
+        v["scenario"] = {"name": scenario.name, "expect": scenario.expect, "met": met}
     if args.json:
         print(json.dumps(v, indent=2))
         return 0
+    if scenario is not None:
+        exp = scenario.expect["status"]
+        print(f"scenario {scenario.name}: expected {exp}, {'met' if met else 'NOT met'}: {message}")
     m = v.get("margins", {})
     lt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("lock_time", {}).items()}
     rt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("release_time", {}).items()}
