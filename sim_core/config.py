@@ -18,6 +18,7 @@ import inspect
 import json
 import math
 import operator
+import re
 import types
 import typing
 from collections.abc import Callable, Iterator
@@ -45,6 +46,11 @@ SIDESLIP_RULES = ("crossflow", "isotropic")
 LOAD_FACTORS = ("aero_normal", "aero_lift", "accelerometer")
 INTEGRATOR_METHODS = ("abm", "dop853")
 DIFFERENCES = ("forward", "central")
+RELEASE_FAULTS = ("none", "late", "stuck", "weak_spring")
+SENSOR_FAULTS = ("none", "dropout", "stuck", "bias_step")
+SENSOR_CHANNELS = ("imu", "encoder_right", "encoder_left", "latch_right", "latch_left", "pressure")
+SEQUENCER_NAMES = ("fixed", "closed_loop")
+SEQUENCER_PATTERN = r"^[\w.]+:\w+$"  # module:Class of a user's own sequencer
 
 
 def _num(x: float) -> str:
@@ -495,6 +501,182 @@ class RobustnessConfig:
 
 
 @dataclass(frozen=True)
+class ImuConfig:
+    """A small MEMS IMU on body A at its CG, axes of A (X forward, Y right, Z down): specific force
+    and angular rate. Discrete noise per sample: sigma = density x sqrt(sensors.rate_hz); bias
+    random walk per sample: walk x sqrt(1 / rate_hz) (the IMU noise model of Kalibr)."""
+
+    accel_noise_density_ug_per_rtHz: float = spec(
+        "ug/sqrt(Hz)", "Bosch BMI088 datasheet (BST-BMI088-DS001), accelerometer typical", ge=0
+    )
+    accel_bias_mg: float = spec(
+        "mg", "BMI088 datasheet zero-g offset (typical); 1-sigma of the initial bias", ge=0
+    )
+    accel_bias_walk_ug_per_s_rtHz: float = spec(
+        "ug/(s sqrt(Hz))",
+        "assumption (not in the datasheet): a small MEMS unit's bias random walk (Kalibr's "
+        "example IMU is of this order); drift grows like sqrt(t)",
+        ge=0,
+    )
+    gyro_noise_density_dps_per_rtHz: float = spec(
+        "deg/s/sqrt(Hz)", "BMI088 datasheet, gyroscope rate noise density (typical)", ge=0
+    )
+    gyro_bias_dps: float = spec(
+        "deg/s", "BMI088 datasheet zero-rate offset (typical); 1-sigma of the initial bias", ge=0
+    )
+    gyro_bias_walk_dps_per_s_rtHz: float = spec(
+        "deg/s/(s sqrt(Hz))", "assumption (not in the datasheet), as the accelerometer's", ge=0
+    )
+    accel_range_g: float = spec(
+        "g (9.80665 m/s^2)", "BMI088 accelerometer's largest range, +-24 g; readings clip", gt=0
+    )
+    gyro_range_dps: float = spec(
+        "deg/s", "BMI088 gyroscope's largest range, +-2000 deg/s; readings clip", gt=0
+    )
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """An absolute encoder on each hinge: the deployment angle theta, quantized."""
+
+    resolution_deg: float = spec(
+        "deg", "a 14-bit magnetic absolute encoder (e.g. AS5047P): 360 / 16384", gt=0
+    )
+    noise_deg: float = spec(
+        "deg", "assumption: 1-sigma noise before quantization, about one count", ge=0
+    )
+
+
+@dataclass(frozen=True)
+class LatchSwitchConfig:
+    """A switch on each latch: closed while the wing is within travel_deg of aligned (180 deg)."""
+
+    travel_deg: float = spec(
+        "deg", "assumption: a microswitch actuated over the last degrees before aligned", gt=0
+    )
+
+
+@dataclass(frozen=True)
+class PressureConfig:
+    """Static and dynamic (pitot) pressure at A from the atmosphere model and the airspeed."""
+
+    static_noise_Pa: float = spec(
+        "Pa", "assumption: a Mars-range barometer (0-1200 Pa) of 0.05 % full-scale noise", ge=0
+    )
+    dynamic_noise_Pa: float = spec(
+        "Pa", "assumption: a low-range differential sensor, about 1 % of q at 65 m/s", ge=0
+    )
+
+
+@dataclass(frozen=True)
+class SensorsConfig:
+    """The flight software's sensors (docs/fsil.md, "Sensors"), sampled at rate_hz from t = 0."""
+
+    rate_hz: float = spec(
+        "Hz",
+        "sample rate of every sensor (and the graph's sensor topics); issue #11: >= 200 Hz",
+        gt=0,
+    )
+    seed: int = spec(
+        "-", "seeds the sensor noise and the actuator jitter (independent streams)", ge=0
+    )
+    imu: ImuConfig
+    encoder: EncoderConfig
+    latch_switch: LatchSwitchConfig
+    pressure: PressureConfig
+
+
+@dataclass(frozen=True)
+class ActuatorsConfig:
+    """The release actuators (pin pullers): the delay from a command to the hinge's release."""
+
+    latency_s: float = spec(
+        "s", "assumption: 0, the paper's instantaneous release at T_SL / T_SR", ge=0
+    )
+    jitter_s: float = spec(
+        "s", "assumption: 0; each release is late by a further uniform draw in [0, jitter_s]", ge=0
+    )
+
+
+@dataclass(frozen=True)
+class ReleaseFaultConfig:
+    """A fault of one wing's release: late (by late_s), stuck (never releases) or weak_spring (its
+    deployment torque is spring_fraction of T_deploy)."""
+
+    kind: str = spec("-", "none, late, stuck or weak_spring", options=RELEASE_FAULTS)
+    late_s: float = spec("s", "kind late: the extra delay of the release", ge=0)
+    spring_fraction: float = spec(
+        "-", "kind weak_spring: the fraction of T_deploy the spring gives", gt=0, le=1
+    )
+
+
+@dataclass(frozen=True)
+class SensorFaultConfig:
+    """A fault of one sensor channel over [t_start_s, t_end_s): dropout (invalid, NaN), stuck (the
+    last value before t_start_s held, reported valid) or bias_step (bias added)."""
+
+    kind: str = spec("-", "none, dropout, stuck or bias_step", options=SENSOR_FAULTS)
+    channel: str = spec("-", "the faulty channel", options=SENSOR_CHANNELS)
+    t_start_s: float = spec("s", "the fault begins", ge=0)
+    t_end_s: float = spec("s", "the fault ends (exclusive)", ge=0)
+    bias: float = spec(
+        "channel's unit",
+        "kind bias_step: added; imu: rad/s on each gyro axis and m/s^2 on each accelerometer "
+        "axis, encoder: rad, pressure: Pa on both; not for a latch switch",
+    )
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Injected faults (docs/fsil.md, "Actuator and faults"); all off by default."""
+
+    release_right: ReleaseFaultConfig
+    release_left: ReleaseFaultConfig
+    both_at_once: bool = spec("-", "one release command frees both hinges")
+    sensor: SensorFaultConfig
+
+
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """The closed-loop release policy (docs/fsil.md, "Sequencer interface"): the left wing at
+    deployment.T_SL; the right wing margin_s after the left encoder reads trigger_angle_deg (the
+    left latch switch closing counts too), or at T_SL + timeout_s whatever the sensors say."""
+
+    trigger_angle_deg: float = spec(
+        "deg",
+        "assumption: the left wing is far enough out (150 deg: about 0.7 s into the nominal "
+        "deployment) for the right wing to follow without meeting it",
+        gt=0,
+        le=180,
+    )
+    margin_s: float = spec("s", "assumption: a short wait after the trigger", ge=0)
+    timeout_s: float = spec(
+        "s", "fallback: the right wing at T_SL + timeout_s (1.0: the paper's T_SR)", gt=0
+    )
+    debounce_samples: int = spec(
+        "samples", "the trigger must hold on this many consecutive samples", ge=1
+    )
+
+
+@dataclass(frozen=True)
+class FlightSoftwareConfig:
+    """The release sequencer the offline loop (and the graph) runs."""
+
+    sequencer: str = spec(
+        "-",
+        "fixed (the releases at T_SL, T_SR), closed_loop (the sensor policy below) or "
+        "module:Class (a sim_core.sequencers.Sequencer of one's own)",
+    )
+    closed_loop: ClosedLoopConfig
+    max_time_s: float = spec(
+        "s",
+        "a run whose sequencer has not commanded both wings ends here (after the last command "
+        "it ends simulation.duration_after_last_release_s later)",
+        gt=0,
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole model configuration (see ``data/defaults.yaml`` for the default values)."""
 
@@ -515,6 +697,10 @@ class Config:
     output: OutputConfig
     dispersions: DispersionsConfig
     robustness: RobustnessConfig
+    sensors: SensorsConfig
+    actuators: ActuatorsConfig
+    faults: FaultsConfig
+    flight_software: FlightSoftwareConfig
     source_dir: str = field(default="", compare=False)  # where relative data paths resolve
 
     def step(self, dispersion: str) -> float:
@@ -627,6 +813,10 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"config key '{key}' must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"config key '{key}' must be an integer, got {value!r}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -759,12 +949,37 @@ def table_file_exists(cfg: Config) -> None:
         raise ConfigError(f"config key 'aero.table_file': no such file '{cfg.aero.table_file}'")
 
 
+def sequencer_is_named(cfg: Config) -> None:
+    """`flight_software.sequencer` is `fixed`, `closed_loop` or `module:Class`."""
+    name = cfg.flight_software.sequencer
+    _need(
+        name in SEQUENCER_NAMES or re.match(SEQUENCER_PATTERN, name) is not None,
+        "flight_software.sequencer",
+        name,
+        "must be fixed, closed_loop or module:Class",
+    )
+
+
+def sensor_fault_is_meaningful(cfg: Config) -> None:
+    """`faults.sensor.t_end_s` >= `t_start_s`, and a latch switch has no `bias_step`."""
+    f = cfg.faults.sensor
+    _need(f.t_end_s >= f.t_start_s, "faults.sensor.t_end_s", f.t_end_s, "must be >= t_start_s")
+    _need(
+        not (f.kind == "bias_step" and f.channel.startswith("latch")),
+        "faults.sensor.kind",
+        f.kind,
+        f"does not apply to channel {f.channel} (a switch has no bias)",
+    )
+
+
 RULES: tuple[Callable[[Config], None], ...] = (
     inertia_is_physical,
     limits_are_ordered,
     steps_are_ordered,
     dispersions_set_numeric_keys,
     table_file_exists,
+    sequencer_is_named,
+    sensor_fault_is_meaningful,
 )
 
 

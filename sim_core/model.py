@@ -16,6 +16,7 @@ from . import layout as L
 from .aero import load_table
 from .config import GUST_AXES, GUST_MODELS, LOCK_MODELS, SIDESLIP_RULES, Config
 from .environment import atmosphere, wind_vector
+from .interface.names import WING_NAMES
 
 
 def to_body(p_design: np.ndarray, cg_design: np.ndarray) -> np.ndarray:
@@ -86,6 +87,13 @@ def _plate_row(body: int, ref: np.ndarray, xp, yp, zp, area: float, chord: float
     return row
 
 
+def spring_fraction(cfg: Config, wing: str) -> float:
+    """The fraction of T_deploy a wing's spring gives: ``faults.release_<wing>.spring_fraction``
+    under a weak_spring fault, else 1."""
+    f = getattr(cfg.faults, f"release_{wing}")
+    return f.spring_fraction if f.kind == "weak_spring" else 1.0
+
+
 def build_model(cfg: Config) -> Model:
     """Pack a validated Config into the arrays the kernels use."""
     P = np.zeros(L.N_P)
@@ -143,7 +151,7 @@ def build_model(cfg: Config) -> Model:
         P[o + L.H_POINT_A : o + L.H_POINT_A + 3] = point_A
         P[o + L.H_AXIS : o + L.H_AXIS + 3] = u
         P[o + L.H_POINT_W : o + L.H_POINT_W + 3] = point_W
-        P[o + L.H_T_DEPLOY] = Td
+        P[o + L.H_T_DEPLOY] = Td * spring_fraction(cfg, WING_NAMES[j])
         P[o + L.H_K_STOP] = k
         P[o + L.H_C_STOP] = c
         P[o + L.H_TIP_W : o + L.H_TIP_W + 3] = tip_W

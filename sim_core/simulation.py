@@ -20,7 +20,9 @@ from .evaluation import (
     hinge_moment_series,
 )
 from .interface.names import BODY_NAMES
+from .flight import FlightLog, run_flight
 from .model import Model, build_model
+from .sequencers import Sequencer
 
 
 def end_time(cfg: Config) -> float:
@@ -53,6 +55,7 @@ class SimulationResult:
     t_end: float
     wall_time: float  # s
     extra: dict = field(default_factory=dict)
+    flight: FlightLog | None = None  # the sequencer's commands, releases and sensor frames
 
     @property
     def config(self) -> Config:
@@ -182,20 +185,32 @@ def run_deployment(model: Model) -> DeploymentRun:
     return dep
 
 
-def simulate(config: Config, F: float | None = None, T_SR: float | None = None) -> SimulationResult:
+def simulate(
+    config: Config,
+    F: float | None = None,
+    T_SR: float | None = None,
+    *,
+    record_sensors: bool = False,
+    sequencer: Sequencer | None = None,
+) -> SimulationResult:
     """Run one deployment with the design variables F and T_SR (defaults from the config), with
-    the stepper ``integrator.method`` names (ABM PECE or DOP853) at its tolerances."""
+    the stepper ``integrator.method`` names (ABM PECE or DOP853) at its tolerances, under the
+    release sequencer ``flight_software.sequencer`` (or ``sequencer``); ``record_sensors`` keeps
+    every sensor frame in ``result.flight.frames`` (``simulate --mcap`` writes them)."""
     cfg = with_design(config, F, T_SR)
-    return simulate_model(build_model(cfg))
+    return simulate_model(build_model(cfg), record_sensors=record_sensors, sequencer=sequencer)
 
 
-def simulate_model(model: Model) -> SimulationResult:
-    """Run the deployment of a built model (its config's design, release schedule, stepper)."""
+def simulate_model(
+    model: Model, *, record_sensors: bool = False, sequencer: Sequencer | None = None
+) -> SimulationResult:
+    """Run the deployment of a built model (its config's design, sequencer, stepper) through the
+    offline flight-software loop (:func:`sim_core.flight.run_flight`)."""
     cfg = model.config
     wall0 = time.perf_counter()
-    dep = run_deployment(model)
+    dep, log = run_flight(model, sequencer, record_sensors)
     t, y, aux, mode = dep.samples()
-    t_end = end_time(cfg)
+    t_end = log.t_end
     ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure, cfg.evaluation.load_factor)
     wall = time.perf_counter() - wall0
-    return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall)
+    return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall, flight=log)

@@ -196,3 +196,44 @@ robustness:
                                       # yet its effect on a margin must dwarf the margins'
                                       # integration error. 1 is the stress view (a secant).
   sigma_target: 5.0                   # sigma level the recommended design point must hold
+
+# ---- flight software in the loop (docs/fsil.md) ----------------------------------------------------
+sensors:
+  rate_hz: 200.0                      # issue #11: >= 200 Hz; the graph's sensor topics' rate
+  seed: 0                             # seeds the sensor noise and the actuator jitter
+  imu:                                # a small MEMS IMU on A (Bosch BMI088 datasheet typicals)
+    accel_noise_density_ug_per_rtHz: 175.0  # BMI088 datasheet: accelerometer noise density
+    accel_bias_mg: 20.0               # BMI088 datasheet: zero-g offset
+    accel_bias_walk_ug_per_s_rtHz: 20.0     # assumption: not in the datasheet
+    gyro_noise_density_dps_per_rtHz: 0.014  # BMI088 datasheet: gyroscope rate noise density
+    gyro_bias_dps: 1.0                # BMI088 datasheet: zero-rate offset
+    gyro_bias_walk_dps_per_s_rtHz: 0.001    # assumption: not in the datasheet
+    accel_range_g: 24.0               # BMI088: largest accelerometer range
+    gyro_range_dps: 2000.0            # BMI088: largest gyroscope range
+  encoder:
+    resolution_deg: 0.02197265625     # 14-bit absolute encoder (AS5047P class): 360 / 16384
+    noise_deg: 0.02                   # assumption: about one count
+  latch_switch:
+    travel_deg: 2.0                   # assumption: a microswitch closing over the last 2 deg
+  pressure:
+    static_noise_Pa: 0.5              # assumption: 0.05 % of a 0-1200 Pa Mars barometer
+    dynamic_noise_Pa: 0.2             # assumption: about 1 % of q (16 Pa) at 65 m/s, 8 km
+
+actuators:
+  latency_s: 0.0                      # assumption: the paper's instantaneous release
+  jitter_s: 0.0                       # uniform in [0, jitter_s], added to the latency
+
+faults:
+  release_right: {kind: none, late_s: 0.0, spring_fraction: 1.0}
+  release_left: {kind: none, late_s: 0.0, spring_fraction: 1.0}
+  both_at_once: false                 # one release command frees both hinges
+  sensor: {kind: none, channel: imu, t_start_s: 0.0, t_end_s: 0.0, bias: 0.0}
+
+flight_software:
+  sequencer: fixed                    # fixed | closed_loop | module:Class
+  closed_loop:
+    trigger_angle_deg: 150.0          # assumption: the left wing far enough out (about 0.7 s)
+    margin_s: 0.05                    # assumption: a short wait after the trigger
+    timeout_s: 1.0                    # fallback at T_SL + 1.0 s (the paper's T_SR)
+    debounce_samples: 2               # the trigger holds on 2 consecutive samples
+  max_time_s: 10.0                    # a run whose sequencer never commands both wings ends here
