@@ -42,6 +42,12 @@ def _config_args(p: argparse.ArgumentParser) -> None:
         default=[],
         help="override one config value (repeatable), e.g. --set gust.speed_mps=0",
     )
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="scenario YAML (docs/fsil.md): overrides, dispersions, faults, seed, sequencer; "
+        "applied after --config, before --set",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="DIR", help="write summary.json and timeseries.csv here")
     s.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
     s.add_argument("--mcap", metavar="FILE", help="also write the run as MCAP (the graph's topics)")
+    s.add_argument(
+        "--sequencer",
+        metavar="S",
+        help="fixed, closed_loop or module:Class (sets flight_software.sequencer)",
+    )
 
     t = sub.add_parser("trim", help="print the deployed-glide trim")
     _config_args(t)
@@ -120,7 +131,15 @@ def _exec_args(p: argparse.ArgumentParser, default_out: str) -> None:
 
 
 def _load(args: argparse.Namespace):
-    return load_config(args.config, parse_set(args.overrides))
+    overrides = parse_set(args.overrides)
+    if getattr(args, "sequencer", None):
+        overrides["flight_software.sequencer"] = args.sequencer
+    if not getattr(args, "scenario", None):
+        return load_config(args.config, overrides)
+    from .scenario import load_scenario
+
+    cfg = load_scenario(args.scenario).config(load_config(args.config))
+    return cfg.replace(**overrides) if overrides else cfg
 
 
 def _float_text(x: float) -> str:
@@ -192,7 +211,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = with_design(_load(args), args.F, args.T_SR)
     if args.mcap and not Path(args.mcap).resolve().parent.is_dir():
         raise ConfigError(f"--mcap: directory '{Path(args.mcap).parent}' does not exist")
-    result = simulate(cfg)
+    result = simulate(cfg, record_sensors=bool(args.mcap))
     if args.mcap:
         from .interface.ros2msg import DefinitionNotFoundError
         from .recording import write_mcap
@@ -257,9 +276,9 @@ def cmd_grid(args: argparse.Namespace) -> int:
                 f"grid {args.action} needs the store directory: mars-deploy grid {args.action} DIR"
             )
         overrides = parse_set(args.overrides)
-        if args.config:
+        if args.config or args.scenario:
             raise ConfigError(
-                f"grid {args.action}: --config does not apply to a stored grid; "
+                f"grid {args.action}: --config and --scenario do not apply to a stored grid; "
                 "give evaluation-only changes with --set"
             )
         if args.action == "report" and overrides:

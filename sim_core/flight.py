@@ -43,6 +43,21 @@ class FlightLog:
         return {"commands": self.commands, "actuations": self.actuations, "t_end": self.t_end}
 
 
+def fsil_active(cfg) -> bool:
+    """True when the run departs from the paper's schedule: another sequencer, an actuator delay
+    or a fault (the summary then reports the flight software's commands and releases)."""
+    f = cfg.faults
+    return (
+        cfg.flight_software.sequencer != "fixed"
+        or cfg.actuators.latency_s > 0
+        or cfg.actuators.jitter_s > 0
+        or f.both_at_once
+        or f.sensor.kind != "none"
+        or f.release_right.kind != "none"
+        or f.release_left.kind != "none"
+    )
+
+
 def schedule_end(model: Model) -> float:
     """The configured schedule's end: max(T_SL, T_SR) + the duration after the last release."""
     d = model.config.deployment

@@ -55,8 +55,13 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         pending = sorted(result.events, key=lambda e: e.t)
         bs = np.empty((3, 13))
         loads_rows: list[list[float]] = []
+        frames = list(result.flight.frames) if result.flight is not None else []
         for k in range(len(t)):
             tk = float(t[k])
+            while frames and frames[0].t <= tk + 1e-12:  # the sensor samples up to now
+                f = frames.pop(0)
+                for topic, msg in M.sensor_messages(f):
+                    put(topic, msg, f.t)
             while pending and pending[0].t <= tk + 1e-12:
                 e = pending.pop(0)
                 if e.kind == RELEASE:
@@ -75,6 +80,9 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             loads_rows.append(s.loads)
         for e in pending:
             event(e.kind, e.t, wing=e.wing, detail=e.detail)
+        for f in frames:
+            for topic, msg in M.sensor_messages(f):
+                put(topic, msg, f.t)
         t_end = float(t[-1])
         ev = result.evaluation
         published = {name: topic.count for name, topic in w.topics.items()}

@@ -19,8 +19,8 @@ from .evaluation import (
     evaluate,
     hinge_moment_series,
 )
+from .flight import FlightLog, fsil_active, run_flight
 from .interface.names import BODY_NAMES
-from .flight import FlightLog, run_flight
 from .model import Model, build_model
 from .sequencers import Sequencer
 
@@ -81,6 +81,11 @@ class SimulationResult:
                 ],
             }
         )
+        if self.flight is not None and fsil_active(self.config):
+            d["flight_software"] = {
+                "sequencer": self.config.flight_software.sequencer,
+                **self.flight.to_dict(),
+            }
         return d
 
     def resample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -77,7 +77,7 @@ def test_export_uses_simulates_columns(offline, tmp_path):
         assert col in exported[0], col
         for k in (0, 100, 300, 600):
             assert float(exported[k][col]) == pytest.approx(float(reference[k][col]), abs=1e-6), col
-    assert (tmp_path / "topics" / "aircraft__loads.csv").exists()
+    assert (tmp_path / "topics" / "truth__loads.csv").exists()
 
 
 def test_mismatch_is_reported(tmp_path, offline, capsys):

@@ -21,9 +21,25 @@ BODY_FRAMES = BODY_NAMES  # body frames: origin at the CG, X forward, Y right, Z
 WINGS = WING_NAMES
 
 CLOCK = "/clock"
-ODOM = {b: f"/aircraft/{b}/odom" for b in BODY_FRAMES}
-HINGES = "/aircraft/hinges"
-LOADS = "/aircraft/loads"
+# truth: the simulator's exact state and loads, for the monitor and the recording (never for the
+# flight software, which sees only the sensor topics below)
+ODOM = {b: f"/truth/{b}/odom" for b in BODY_FRAMES}
+HINGES = "/truth/hinges"
+LOADS = "/truth/loads"
+# sensors (sim_core.sensors, one interface.sensors.SensorFrame per sample at sensors.rate_hz), the
+# only inputs of the flight software. Frames (REP 103 / REP 105): body A's frame BODY_FRAMES[0]
+# ("A", origin at A's CG, X forward, Y right, Z down: the aerospace FRD convention REP 103 allows
+# for a body that flies, the model's own; A is the aircraft's base_link, FRAME_INERTIAL its
+# world-fixed frame). Stamps: the sample's sim time (the /clock time base).
+IMU = "/aircraft/imu"  # sensor_msgs/Imu, frame A: linear_acceleration = specific force (m/s^2,
+# gravity not included), angular_velocity (rad/s); orientation not measured (its covariance[0]
+# = -1, the message's convention); a channel without data: NaN and its covariance[0] = -1
+ENCODERS = "/aircraft/encoders"  # sensor_msgs/JointState: HINGE_NAMES, position only (rad); NaN
+# when invalid
+LATCH = {w: f"/aircraft/latch/{w}" for w in WINGS}  # std_msgs/Bool: closed; nothing when invalid
+PRESSURE_STATIC = "/aircraft/pressure/static"  # sensor_msgs/FluidPressure (Pa), frame A
+PRESSURE_DYNAMIC = "/aircraft/pressure/dynamic"  # sensor_msgs/FluidPressure: the pitot's q (Pa)
+SENSOR_TOPICS = (IMU, ENCODERS, *LATCH.values(), PRESSURE_STATIC, PRESSURE_DYNAMIC)
 RELEASE = {w: f"/deployment/release/{w}" for w in WINGS}
 RELEASE_APPLIED = {w: f"/deployment/release_applied/{w}" for w in WINGS}
 FSW_HEARTBEAT = "/deployment/fsw_heartbeat"  # lockstep: stamp = the sim time of the sender's
@@ -87,6 +103,10 @@ TOPIC_SPECS = (
     + [(EVENTS, "std_msgs/msg/String", "EVENT_LOG"), (VERDICT, "std_msgs/msg/String", "LATCHED")]
     + [(NODE_CONFIG, "std_msgs/msg/String", "EVENT_LOG")]
     + [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "STREAM")]
+    + [(IMU, "sensor_msgs/msg/Imu", "STREAM"), (ENCODERS, "sensor_msgs/msg/JointState", "STREAM")]
+    + [(LATCH[w], "std_msgs/msg/Bool", "STREAM") for w in WINGS]
+    + [(PRESSURE_STATIC, "sensor_msgs/msg/FluidPressure", "STREAM"),
+       (PRESSURE_DYNAMIC, "sensor_msgs/msg/FluidPressure", "STREAM")]
 )  # fmt: skip
 
 

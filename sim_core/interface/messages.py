@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import contract as C
+from .sensors import SensorFrame
 
 
 @dataclass
@@ -115,3 +116,93 @@ def hinges(s: Sample, t: float) -> dict:
 def loads(s: Sample, t: float) -> dict:
     """sensor_msgs/JointState of the named loads (``contract.LOAD_NAMES`` -> position)."""
     return {"header": header(t), "name": list(C.LOAD_NAMES), "position": s.loads}
+
+
+# ---- sensor messages (contract.SENSOR_TOPICS) from a SensorFrame ------------------------------------
+def _vector(v) -> dict:
+    return dict(zip("xyz", (float(c) for c in v), strict=True))
+
+
+def _cov(variance: float, valid: bool) -> list[float]:
+    """A diagonal 3x3 covariance; element 0 = -1 when there is no data (sensor_msgs' rule)."""
+    if not valid:
+        return [-1.0] + [0.0] * 8
+    return [variance, 0.0, 0.0, 0.0, variance, 0.0, 0.0, 0.0, variance]
+
+
+def imu(f: SensorFrame, accel_variance: float = 0.0, gyro_variance: float = 0.0) -> dict:
+    """sensor_msgs/Imu in frame A: specific force and angular rate; no orientation."""
+    return {
+        "header": header(f.t, C.BODY_FRAMES[0]),
+        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        "orientation_covariance": [-1.0] + [0.0] * 8,
+        "angular_velocity": _vector(f.imu_angular_rate),
+        "angular_velocity_covariance": _cov(gyro_variance, f.imu_valid),
+        "linear_acceleration": _vector(f.imu_specific_force),
+        "linear_acceleration_covariance": _cov(accel_variance, f.imu_valid),
+    }
+
+
+def encoders(f: SensorFrame) -> dict:
+    """sensor_msgs/JointState of the hinge encoders: position only, rad (NaN when invalid)."""
+    pos = [
+        a if ok else float("nan") for a, ok in zip(f.encoder_angle, f.encoder_valid, strict=True)
+    ]
+    return {"header": header(f.t), "name": list(C.HINGE_NAMES), "position": pos}
+
+
+def latch(f: SensorFrame, wing: str) -> dict | None:
+    """std_msgs/Bool of a wing's latch switch, or None when it gives no data."""
+    j = C.WINGS.index(wing)
+    return {"data": bool(f.latch_closed[j])} if f.latch_valid[j] else None
+
+
+def pressure(f: SensorFrame, which: str, variance: float = 0.0) -> dict:
+    """sensor_msgs/FluidPressure, ``which`` "static" or "dynamic", Pa (NaN when invalid)."""
+    p = f.static_pressure_Pa if which == "static" else f.dynamic_pressure_Pa
+    return {
+        "header": header(f.t, C.BODY_FRAMES[0]),
+        "fluid_pressure": float(p) if f.pressure_valid else float("nan"),
+        "variance": variance,
+    }
+
+
+def sensor_messages(f: SensorFrame) -> list[tuple[str, dict]]:
+    """(topic, message) of every sensor topic a frame fills."""
+    out = [(C.IMU, imu(f)), (C.ENCODERS, encoders(f))]
+    out += [(C.LATCH[w], m) for w in C.WINGS if (m := latch(f, w)) is not None]
+    out += [
+        (C.PRESSURE_STATIC, pressure(f, "static")),
+        (C.PRESSURE_DYNAMIC, pressure(f, "dynamic")),
+    ]
+    return out
+
+
+def frame_from_messages(
+    t: float,
+    imu_msg: dict | None = None,
+    encoders_msg: dict | None = None,
+    latch_msgs: dict[str, dict | None] | None = None,
+    static_msg: dict | None = None,
+    dynamic_msg: dict | None = None,
+) -> SensorFrame:
+    """The SensorFrame of the sensor messages of one sample time (the inverse of the builders:
+    what a sequencer node feeds its Sequencer). A missing message is an invalid channel."""
+    f = SensorFrame(t)
+    if imu_msg is not None and imu_msg["angular_velocity_covariance"][0] != -1.0:
+        f.imu_angular_rate = tuple(imu_msg["angular_velocity"][k] for k in "xyz")
+        f.imu_specific_force = tuple(imu_msg["linear_acceleration"][k] for k in "xyz")
+        f.imu_valid = True
+    if encoders_msg is not None:
+        pos = [float(p) for p in encoders_msg["position"]]
+        f.encoder_angle = (pos[0], pos[1])
+        f.encoder_valid = (not np.isnan(pos[0]), not np.isnan(pos[1]))
+    latch_msgs = latch_msgs or {}
+    closed = [bool((latch_msgs.get(w) or {}).get("data", False)) for w in C.WINGS]
+    f.latch_closed = (closed[0], closed[1])
+    f.latch_valid = tuple(latch_msgs.get(w) is not None for w in C.WINGS)
+    if static_msg is not None and dynamic_msg is not None:
+        f.static_pressure_Pa = float(static_msg["fluid_pressure"])
+        f.dynamic_pressure_Pa = float(dynamic_msg["fluid_pressure"])
+        f.pressure_valid = not (np.isnan(f.static_pressure_Pa) or np.isnan(f.dynamic_pressure_Pa))
+    return f

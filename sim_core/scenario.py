@@ -1,0 +1,217 @@
+"""The one scenario description (YAML) of ``simulate``, ``grid``, ``montecarlo`` and the graph's
+suites (docs/fsil.md, "Scenarios").
+
+A scenario is a mapping::
+
+    name: gust_high_closed_loop        # required in a suite
+    description: ...                   # optional, free text
+    config: {gust.speed_mps: 36.0}     # config overrides, dotted or nested (faults, sensors, ...)
+    dispersions: {gust: 1.0}           # {dispersion: multiple of its sigma}, on its mean
+    seed: 3                            # sensors.seed (sensor noise and actuator jitter)
+    sequencer: closed_loop             # flight_software.sequencer
+    expect: {status: success}          # status success|danger|failure, failure_contains: "..."
+
+A suite is ``scenarios: [ ... ]`` with an optional ``defaults:`` mapping merged into each
+(its ``config``, ``dispersions`` and ``expect`` key by key). Bad input raises ConfigError naming
+the key; the CLI exits 2.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .config import Config, ConfigError, _set_dotted, from_dict
+from .interface.names import STATUSES
+
+SCENARIO_KEYS = ("name", "description", "config", "dispersions", "seed", "sequencer", "expect")
+EXPECT_KEYS = ("status", "failure_contains")
+
+
+def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in tree.items():
+        if not isinstance(k, str):
+            raise ConfigError(f"scenario key '{prefix}{k}' must be a string")
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+@dataclass(frozen=True)
+class Expectation:
+    """The expected verdict: a status and, optionally, text the failure reason contains."""
+
+    status: str | None = None
+    failure_contains: str | None = None
+
+    def check(self, status: str, failure_reason: str | None) -> str | None:
+        """None when met, else what differs."""
+        if self.status is not None and status != self.status:
+            why = f" ({failure_reason})" if failure_reason else ""
+            return f"expected {self.status}, got {status}{why}"
+        if self.failure_contains is not None and self.failure_contains not in (
+            failure_reason or ""
+        ):
+            return f"failure reason {failure_reason!r} does not contain {self.failure_contains!r}"
+        return None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scenario: overrides, dispersions, seed, sequencer and the expected verdict."""
+
+    name: str = "scenario"
+    description: str = ""
+    overrides: dict[str, Any] = field(default_factory=dict)
+    dispersions: dict[str, float] = field(default_factory=dict)
+    seed: int | None = None
+    sequencer: str | None = None
+    expect: Expectation = field(default_factory=Expectation)
+
+    def config(self, base: Config) -> Config:
+        """``base`` with this scenario applied: overrides, then the dispersions (key and mean
+        set to mean + multiple x sigma), then the seed and the sequencer; validated."""
+        data = base.to_dict()
+        try:
+            for key, value in self.overrides.items():
+                _set_dotted(data, key, value)
+            for name, k in self.dispersions.items():
+                d = data["dispersions"].get(name)
+                if d is None:
+                    raise ConfigError(f"scenario key 'dispersions.{name}': no such dispersion")
+                value = d["mean"] + k * d["sigma"]
+                d["mean"] = value
+                _set_dotted(data, d["key"], value)
+            if self.seed is not None:
+                data["sensors"]["seed"] = self.seed
+            if self.sequencer is not None:
+                data["flight_software"]["sequencer"] = self.sequencer
+            return from_dict(data, base.source_dir)
+        except ConfigError as exc:
+            raise ConfigError(f"scenario '{self.name}': {exc}") from None
+
+
+def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
+    """A Scenario from its YAML mapping; ConfigError naming a bad key."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where} must be a mapping, got {d!r}")
+    for key in d:
+        if key not in SCENARIO_KEYS:
+            raise ConfigError(
+                f"{where}: unknown scenario key '{key}' (allowed: {', '.join(SCENARIO_KEYS)})"
+            )
+    name = d.get("name", "scenario")
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"{where}: scenario key 'name' must be a non-empty string, got {name!r}")
+    where = f"scenario '{name}'"
+    desc = d.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError(f"{where}: scenario key 'description' must be a string")
+    over = d.get("config") or {}
+    if not isinstance(over, dict):
+        raise ConfigError(f"{where}: scenario key 'config' must be a mapping, got {over!r}")
+    disp = d.get("dispersions") or {}
+    if not isinstance(disp, dict):
+        raise ConfigError(f"{where}: scenario key 'dispersions' must be a mapping, got {disp!r}")
+    for k, v in disp.items():
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not ok:
+            raise ConfigError(
+                f"{where}: scenario key 'dispersions.{k}' must be a number of sigmas, got {v!r}"
+            )
+    seed = d.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise ConfigError(f"{where}: scenario key 'seed' must be an integer >= 0, got {seed!r}")
+    seq = d.get("sequencer")
+    if seq is not None and not isinstance(seq, str):
+        raise ConfigError(f"{where}: scenario key 'sequencer' must be a string, got {seq!r}")
+    exp = d.get("expect") or {}
+    if not isinstance(exp, dict):
+        raise ConfigError(f"{where}: scenario key 'expect' must be a mapping, got {exp!r}")
+    for key in exp:
+        if key not in EXPECT_KEYS:
+            raise ConfigError(f"{where}: unknown scenario key 'expect.{key}'")
+    status = exp.get("status")
+    if status is not None and status not in STATUSES:
+        raise ConfigError(
+            f"{where}: scenario key 'expect.status' must be one of {', '.join(STATUSES)}, "
+            f"got {status!r}"
+        )
+    contains = exp.get("failure_contains")
+    if contains is not None and not isinstance(contains, str):
+        raise ConfigError(f"{where}: scenario key 'expect.failure_contains' must be a string")
+    return Scenario(
+        name,
+        desc,
+        _flatten(over),
+        {k: float(v) for k, v in disp.items()},
+        seed,
+        seq,
+        Expectation(status, contains),
+    )
+
+
+def _read_yaml(path: str | Path) -> Any:
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"--scenario: cannot read '{path}': {exc.strerror}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--scenario: '{path}' is not valid YAML: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """The scenario of a YAML file (one scenario mapping at top level)."""
+    return scenario_from_dict(_read_yaml(path), f"scenario file '{path}'")
+
+
+def _merge_defaults(defaults: dict, d: dict) -> dict:
+    out = copy.deepcopy(defaults)
+    for k, v in d.items():
+        if k in ("config", "dispersions", "expect") and isinstance(out.get(k), dict):
+            if not isinstance(v, dict):
+                out[k] = v  # reported by scenario_from_dict
+            else:
+                out[k] = {**_flatten(out[k]), **_flatten(v)} if k == "config" else {**out[k], **v}
+        else:
+            out[k] = v
+    return out
+
+
+def load_suite(path: str | Path) -> list[Scenario]:
+    """The scenarios of a suite file: ``scenarios:`` (a list), ``defaults:`` merged into each."""
+    data = _read_yaml(path)
+    if not isinstance(data, dict) or "scenarios" not in data:
+        raise ConfigError(f"suite '{path}' must hold a mapping with a 'scenarios' list")
+    for key in data:
+        if key not in ("scenarios", "defaults"):
+            raise ConfigError(f"suite '{path}': unknown key '{key}' (allowed: scenarios, defaults)")
+    defaults = data.get("defaults") or {}
+    if not isinstance(defaults, dict):
+        raise ConfigError(f"suite '{path}': key 'defaults' must be a mapping")
+    items = data["scenarios"]
+    if not isinstance(items, list) or not items:
+        raise ConfigError(f"suite '{path}': key 'scenarios' must be a non-empty list")
+    out, seen = [], set()
+    for i, item in enumerate(items):
+        where = f"suite '{path}' scenarios[{i}]"
+        if not isinstance(item, dict):
+            raise ConfigError(f"{where} must be a mapping")
+        if "name" not in item:
+            raise ConfigError(f"{where}: scenario key 'name' is required in a suite")
+        sc = scenario_from_dict(_merge_defaults(defaults, item), where)
+        if sc.name in seen:
+            raise ConfigError(f"{where}: scenario key 'name' repeats '{sc.name}'")
+        seen.add(sc.name)
+        out.append(sc)
+    return out
