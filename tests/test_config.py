@@ -19,6 +19,7 @@ from sim_core.evaluation import LOAD_FACTOR_SERIES
 from sim_core.model import build_model
 
 DECLARED = {key: s for key, _, s in declared_keys()}
+TYPES = {key: tp for key, tp, _ in declared_keys()}
 DEFAULTS = yaml.safe_load(C.default_yaml_text())
 
 
@@ -96,12 +97,13 @@ BOUNDED = [(k, v) for k, s in DECLARED.items() for v in _outside(s)]
 @pytest.mark.parametrize(("key", "value"), BOUNDED, ids=[f"{k}={v:g}" for k, v in BOUNDED])
 def test_every_declared_bound_is_enforced_naming_the_key_and_the_bound(key, value):
     s = DECLARED[key]
+    value = int(value) if TYPES[key] is int else float(value)  # an integer key takes integers
     with pytest.raises(ConfigError) as exc:
         load_config(overrides={key: value})
     what = "must be positive" if s.bounds() == "> 0" else s.bounds()
     assert f"config key '{key}' " in str(exc.value)
     assert what in str(exc.value)
-    assert str(exc.value).endswith(f"got {float(value)!r}")
+    assert str(exc.value).endswith(f"got {value!r}")
 
 
 @pytest.mark.parametrize(
@@ -162,6 +164,10 @@ def test_the_option_keys():
         "evaluation.load_factor",
         "integrator.method",
         "robustness.difference",
+        "faults.release_right.kind",
+        "faults.release_left.kind",
+        "faults.sensor.kind",
+        "faults.sensor.channel",
     }
 
 
