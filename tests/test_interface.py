@@ -10,6 +10,7 @@ from sim_core.interface import contract as C
 from sim_core.interface import messages as M
 from sim_core.interface.cdr import encoder
 from sim_core.interface.names import CONTACT, CONTACT_FAILURE, DIVERGED, LOCK, failure_text
+from sim_core.interface.sensors import SensorFrame
 
 SAMPLE = M.Sample(
     position=[(1.0, -2.0, 3.5), (0.1, 0.2, 0.3), (-1e3, 2e-9, 7.0)],
@@ -22,6 +23,19 @@ SAMPLE = M.Sample(
     loads=[float(i) + 0.25 for i in range(len(C.LOAD_NAMES))],
 )
 T = 1.234567891  # s
+FRAME = SensorFrame(
+    T,
+    imu_specific_force=(0.5, -9.25, 3.125),
+    imu_angular_rate=(0.25, -0.125, 4.0),
+    imu_valid=True,
+    encoder_angle=(0.0, 2.5),
+    encoder_valid=(True, True),
+    latch_closed=(False, True),
+    latch_valid=(True, True),
+    static_pressure_Pa=331.5,
+    dynamic_pressure_Pa=16.25,
+    pressure_valid=True,
+)
 
 
 def messages() -> dict[str, dict]:
@@ -32,6 +46,9 @@ def messages() -> dict[str, dict]:
         "sensor_msgs/msg/JointState": M.loads(SAMPLE, T),
         "std_msgs/msg/Header": M.header(T, "right"),
         "std_msgs/msg/String": {"data": '{"kind": "lock", "t": 2.5} \u00e9'},
+        "sensor_msgs/msg/Imu": M.imu(FRAME, 0.0625, 0.5),
+        "std_msgs/msg/Bool": M.latch(FRAME, "left"),
+        "sensor_msgs/msg/FluidPressure": M.pressure(FRAME, "static", 0.25),
         "diagnostic_msgs/msg/DiagnosticArray": {
             "header": M.header(T),
             "status": [

@@ -405,6 +405,70 @@ def bench_compare() -> str:
     ) + _source(d)
 
 
+def fsil_montecarlo() -> str:
+    d = load("docs/results/fsil_montecarlo.json")
+    best = f"fixed_T_SR={d['best_fixed_T_SR']:g}"
+    names = {"dispersions": "dispersions", "dispersions_actuator_faults": "+ actuator, faults"}
+    rows = []
+    for c, label in names.items():
+        camp = d["campaigns"][c]
+        for key, pol in (
+            ("closed_loop", "closed loop"),
+            (best, f"fixed T_SR = {d['best_fixed_T_SR']:g} s"),
+        ):
+            s = camp["policies"][key]
+            m5 = s["margin_p05"]
+            rows.append(
+                [
+                    label,
+                    pol,
+                    f"{s['p_success']:.3f} [{s['ci_low']:.3f}, {s['ci_high']:.3f}]",
+                    " / ".join(
+                        f"{m5[k]:.2f}" for k in ("load_factor", "hinge_moment", "wing_bending")
+                    ),
+                    f"{s['t_right_median']:.3f}" if s["t_right_median"] is not None else "-",
+                ]
+            )
+        diff = camp["closed_loop_minus_best_fixed"]
+        rows.append(
+            [
+                label,
+                "closed loop - best fixed (paired)",
+                f"{diff['difference']:+.3f} [{diff['ci_low']:+.3f}, {diff['ci_high']:+.3f}]",
+                f"{diff['only_first']} runs succeed only closed loop, {diff['only_second']} only fixed",
+                "",
+            ]
+        )
+    table = _table(
+        [
+            "campaign",
+            "policy",
+            "P(success) [95 %]",
+            "5th pct. margins: n / hinge / bending",
+            "median right release, s",
+        ],
+        rows,
+    )
+    fixed = d["campaigns"]["dispersions"]["policies"]
+    sweep = ", ".join(
+        f"{t:g} s: {fixed[f'fixed_T_SR={t:g}']['p_success']:.3f}" for t in d["fixed_T_SR"]
+    )
+    per = d["campaigns"]["dispersions_actuator_faults"]["per_fault"]
+    faults = "; ".join(
+        f"{name}: {v['closed_loop']['p_success']:.3f} vs {v['best_fixed']['p_success']:.3f} "
+        f"({v['closed_loop']['samples']} samples)"
+        for name, v in per.items()
+    )
+    return (
+        table
+        + f"\nFixed T_SR sweep (dispersions only, P(success)): {sweep}.\n\n"
+        + f"Per fault (closed loop vs best fixed): {faults}.\n\n"
+        + f"{d['samples']} joint samples per policy and campaign, seed {d['seed']}, F = {d['F']:g}; "
+        + f"{d['runs']} runs on {d['workers']} workers.\n"
+        + _source(d)
+    )
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "verdict-line": verdict_line,
     "model-numbers": model_numbers,
@@ -422,6 +486,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,
     "config": config,
+    "fsil-montecarlo": fsil_montecarlo,
 }
 
 
