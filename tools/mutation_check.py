@@ -39,6 +39,7 @@ FAST_TESTS = [
     "tests/test_pinocchio.py",
     "tests/test_mujoco.py",
     "tests/test_config.py",
+    "tests/test_fsil.py",
 ]
 TIMEOUT_S = 600  # per mutant
 
@@ -161,6 +162,15 @@ MUTANTS = [
            'mass_kg: float = spec("kg", "Table 3", gt=0)\n    cg_m',
            'mass_kg: float = spec("kg", "Table 3")\n    cg_m',
            "a body's mass no longer declared positive"),
+    Mutant("imu_gravity_sign", "sim_core/sensors.py",
+           "return acc - g * g_vec", "return acc + g * g_vec",
+           "the accelerometer reading gravity-included acceleration instead of specific force"),
+    Mutant("latch_travel", "sim_core/sensors.py",
+           "latch = theta >= self.latch_from", "latch = theta > self.latch_from + 1e-6",
+           "the latch switch closing later than its stated travel"),
+    Mutant("noise_per_sample", "sim_core/sensors.py",
+           "* 1e-6 * G_UNIT * math.sqrt(rate)", "* 1e-6 * G_UNIT * math.sqrt(rate / 2)",
+           "the accelerometer's white noise sampled at half the configured bandwidth"),
     Mutant("atmosphere_pressure", "sim_core/data/defaults.yaml",
            "p0_kPa: 0.699", "p0_kPa: 0.769", "the surface pressure 10 % high"),
 ]  # fmt: skip
