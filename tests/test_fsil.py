@@ -593,9 +593,9 @@ def test_the_documented_example_sequencer_runs(cfg, tmp_path, monkeypatch):
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "fsil.md").read_text()
     code = next(b for b in text.split("```python")[1:] if "class RightAtSixty" in b)
-    (tmp_path / "my_fsw.py").write_text(code.split("```")[0])
+    (tmp_path / "documented_fsw.py").write_text(code.split("```")[0])
     monkeypatch.syspath_prepend(str(tmp_path))
-    r = simulate(cfg.replace(**{"flight_software.sequencer": "my_fsw:RightAtSixty"}))
+    r = simulate(cfg.replace(**{"flight_software.sequencer": "documented_fsw:RightAtSixty"}))
     frames = r.flight.frames
     rel = _releases(r)
     assert rel["left"] == 0.0
