@@ -601,3 +601,42 @@ def test_the_documented_example_sequencer_runs(cfg, tmp_path, monkeypatch):
     assert rel["left"] == 0.0
     first = next(f for f in frames if f.encoder_valid[1] and f.encoder_angle[1] >= 1.047)
     assert rel["right"] == first.t
+
+
+def test_grid_and_montecarlo_take_a_scenario(tmp_path, capsys):
+    import json
+
+    p = tmp_path / "s.yaml"
+    p.write_text("name: cl\nsequencer: closed_loop\ndispersions: {gust: 1.0}\n")
+    grid = ["grid", "--F", "0.7", "--t-sr", "1.0", "--scenario", str(p), "--workers", "1"]
+    assert main([*grid, "--out", str(tmp_path / "g"), "--no-report"]) == 0
+    assert (
+        main(
+            [
+                "montecarlo",
+                "--samples",
+                "2",
+                "--joint",
+                "--scenario",
+                str(p),
+                "--workers",
+                "1",
+                "--out",
+                str(tmp_path / "m"),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert json.loads(out[out.index("{") :])["samples"] == 2
+    from sim_core.robustness.store import Store
+
+    cfg = Store.open_existing(tmp_path / "g").cfg
+    assert cfg.flight_software.sequencer == "closed_loop" and cfg.gust.speed_mps == 36.0
+    (tmp_path / "bad.yaml").write_text("sequencer: 3\n")
+    assert (
+        main([*grid[:-4], "--scenario", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "x")])
+        == 2
+    )
+    assert not (tmp_path / "x").exists()
