@@ -16,6 +16,7 @@ while a wing has not been commanded it runs to ``flight_software.max_time_s``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,6 +116,8 @@ def run_flight(
                 pending.append((te, w))
                 times.append(te)
             pending.sort()
+        if not record_sensors and seq.next_action(t_v) == math.inf:
+            break  # the sequencer is done: no more samples are needed
         if sensing:
             k = sample_index_after(t_v, rate)
             t_v = sample_time(k, rate)
