@@ -61,3 +61,21 @@ def test_the_configuration_table_is_generated_from_the_declarations():
         assert f"| `{key}` |" in table, key
         assert s.doc.replace("|", "\\|") in table, key
     assert "[docs/configuration.md](docs/configuration.md)" in (ROOT / "README.md").read_text()
+
+
+def test_the_documented_example_sequencer_runs(tmp_path, monkeypatch):
+    """docs/fsil.md's example sequencer, run as a user would: left at once, right at 60 deg."""
+    from sim_core import load_config
+    from sim_core.simulation import simulate
+
+    cfg = load_config()
+    text = (ROOT / "docs" / "fsil.md").read_text()
+    code = next(b for b in text.split("```python")[1:] if "class RightAtSixty" in b)
+    (tmp_path / "documented_fsw.py").write_text(code.split("```")[0])
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r = simulate(cfg.replace(**{"flight_software.sequencer": "documented_fsw:RightAtSixty"}))
+    frames = r.flight.frames
+    rel = {e.wing: e.t for e in r.events if e.kind == "release"}
+    assert rel["left"] == 0.0
+    first = next(f for f in frames if f.encoder_valid[1] and f.encoder_angle[1] >= 1.047)
+    assert rel["right"] == first.t

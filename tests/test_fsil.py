@@ -588,21 +588,6 @@ def test_simulate_mcap_writes_the_sensor_topics(cfg, tmp_path):
     assert C.LOADS == "/truth/loads" and counts[C.LOADS] == n
 
 
-def test_the_documented_example_sequencer_runs(cfg, tmp_path, monkeypatch):
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "docs" / "fsil.md").read_text()
-    code = next(b for b in text.split("```python")[1:] if "class RightAtSixty" in b)
-    (tmp_path / "documented_fsw.py").write_text(code.split("```")[0])
-    monkeypatch.syspath_prepend(str(tmp_path))
-    r = simulate(cfg.replace(**{"flight_software.sequencer": "documented_fsw:RightAtSixty"}))
-    frames = r.flight.frames
-    rel = _releases(r)
-    assert rel["left"] == 0.0
-    first = next(f for f in frames if f.encoder_valid[1] and f.encoder_angle[1] >= 1.047)
-    assert rel["right"] == first.t
-
-
 def test_grid_and_montecarlo_take_a_scenario(tmp_path, capsys):
     import json
 
