@@ -71,10 +71,6 @@ class ExternalSequencer(Node):
     def on_scenario(self, msg: String) -> None:
         sc = json.loads(msg.data)
         self.schedule = {"left": sc["T_SL"], "right": sc["T_SR"]}
-        if sc.get("fault") == "both_at_once":
-            self.schedule["right"] = sc["T_SL"]
-        elif sc.get("fault") == "never_right":
-            del self.schedule["right"]
         self.sent, self.running, self.last_grant = set(), False, None
         # "ready", with the configuration hash it was given (it runs that scenario's schedule)
         ready = {"node": self.get_name(), "scenario": sc["id"], "config_hash": sc["config_hash"]}

@@ -28,10 +28,10 @@ scenarios:
     config: {limits.load_factor_max: 1.5}
     expect: {status: danger, failure_contains: "load_factor"}
   - name: fault_both_at_once
-    sequencer_fault: both_at_once
+    config: {faults.both_at_once: true}
     expect: {status: failure, failure_contains: "contact"}
   - name: fault_never_right
-    sequencer_fault: never_right
+    config: {faults.release_right.kind: stuck}
     expect: {status: failure, failure_contains: "not locked"}
   - name: no_gust
     config: {gust.speed_mps: 0.0}

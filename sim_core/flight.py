@@ -59,10 +59,17 @@ def fsil_active(cfg) -> bool:
     )
 
 
-def schedule_end(model: Model) -> float:
-    """The configured schedule's end: max(T_SL, T_SR) + the duration after the last release."""
-    d = model.config.deployment
-    return max(d.T_SL, d.T_SR) + model.config.simulation.duration_after_last_release_s
+def run_end(cfg, times: list[float], all_commanded: bool, terminated: bool) -> float:
+    """The end time of a run so far (s): ``simulation.duration_after_last_release_s`` after the
+    last command or release (``times``), not before the configured schedule's end, and
+    ``flight_software.max_time_s`` at least while a wing has not been commanded (and the run
+    goes on). The one rule of the offline loop and the graph's simulator node."""
+    d = cfg.deployment
+    dur = cfg.simulation.duration_after_last_release_s
+    end = max(max(d.T_SL, d.T_SR) + dur, max(times) + dur if times else 0.0)
+    if not all_commanded and not terminated:
+        return max(end, cfg.flight_software.max_time_s)
+    return end
 
 
 def run_flight(
@@ -76,18 +83,13 @@ def run_flight(
     sensing = seq.needs_sensors or record_sensors
     sensors = SensorModel(model) if sensing else None
     rate = cfg.sensors.rate_hz
-    dur = cfg.simulation.duration_after_last_release_s
-    base_end = schedule_end(model)
     dep = DeploymentRun(model)
     log = FlightLog()
     pending: list[tuple[float, str]] = []
     times: list[float] = []
 
     def horizon() -> float:
-        late = max(times) + dur if times else 0.0
-        if len(act.commanded) < len(WING_NAMES) and not dep.terminated:
-            return max(base_end, late, cfg.flight_software.max_time_s)
-        return max(base_end, late)
+        return run_end(cfg, times, len(act.commanded) >= len(WING_NAMES), dep.terminated)
 
     k = 0
     t_v = 0.0

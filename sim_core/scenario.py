@@ -159,6 +159,9 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     )
 
 
+SUITE_KEYS = ("scenarios", "defaults", "description")  # a suite file's top-level keys
+
+
 def _read_yaml(path: str | Path) -> Any:
     try:
         text = Path(path).read_text()
@@ -194,8 +197,9 @@ def load_suite(path: str | Path) -> list[Scenario]:
     if not isinstance(data, dict) or "scenarios" not in data:
         raise ConfigError(f"suite '{path}' must hold a mapping with a 'scenarios' list")
     for key in data:
-        if key not in ("scenarios", "defaults"):
-            raise ConfigError(f"suite '{path}': unknown key '{key}' (allowed: scenarios, defaults)")
+        if key not in SUITE_KEYS:
+            allowed = ", ".join(SUITE_KEYS)
+            raise ConfigError(f"suite '{path}': unknown key '{key}' (allowed: {allowed})")
     defaults = data.get("defaults") or {}
     if not isinstance(defaults, dict):
         raise ConfigError(f"suite '{path}': key 'defaults' must be a mapping")

@@ -75,8 +75,6 @@ def test_each_verdict_agrees_with_the_offline_simulation(example_run):
     res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
     base = load_config()
     for sc in load_suite(SUITE):
-        if sc.sequencer_fault != "none":
-            continue
         ref = simulate(sc.config(base)).evaluation
         v = res[sc.name]["verdict"]
         assert v["status"] == ref.status, sc.name
@@ -139,7 +137,7 @@ def test_junit_failure_names_the_violated_limit(tmp_path):
     suite.write_text(
         "scenarios:\n"
         "  - {name: tight, config: {limits.hinge_moment_max_Nm: 5.0}, expect: {status: success}}\n"
-        "  - {name: no_right, sequencer_fault: never_right, expect: {status: success}}\n"
+        "  - {name: no_right, config: {faults.release_right.kind: stuck}, expect: {status: success}}\n"
         "  - {name: ok, expect: {status: success}}\n"
     )
     junit = tmp_path / "r.xml"
@@ -173,7 +171,7 @@ def test_an_external_sequencer_process_runs_the_suite(tmp_path, capsys):
         "scenarios:\n"
         "  - {name: nominal}\n"
         "  - {name: late, config: {deployment.T_SR: 2.0}}\n"
-        "  - {name: both, sequencer_fault: both_at_once,"
+        "  - {name: both, config: {faults.both_at_once: true},"
         " expect: {status: failure, failure_contains: contact}}\n"
     )
     cmd = f"{sys.executable} {ROOT / 'examples' / 'external_sequencer.py'}"
@@ -219,7 +217,8 @@ def test_a_node_on_another_configuration_is_caught_per_scenario(tmp_path):
         ("scenarios:\n  - {name: a, expect: {status: fine}}\n", "expect.status"),
         ("scenarios:\n  - {name: a, config: {deployment.FF: 1}}\n", "deployment.FF"),
         ("scenarios:\n  - {name: a, sequencer_fault: late}\n", "sequencer_fault"),
-        ("scenarios:\n  - {name: a}\n  - {name: a}\n", "duplicate"),
+        ("scenarios:\n  - {name: a, config: {faults.release_right.kind: late2}}\n", "kind"),
+        ("scenarios:\n  - {name: a}\n  - {name: a}\n", "repeats"),
     ],
 )
 def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):

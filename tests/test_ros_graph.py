@@ -285,7 +285,11 @@ def test_monitor_flags_a_stalled_simulator(tmp_path):
         ("marsdeploy_ros.simulator_node", "rate_hz:=0.0", "rate_hz"),
         ("marsdeploy_ros.simulator_node", "overrides:=['gust.speed_mps=fast']", "gust.speed_mps"),
         ("marsdeploy_ros.simulator_node", "F:=-0.5", "F"),
-        ("marsdeploy_ros.sequencer_node", "fault:=sometimes", "fault"),
+        (
+            "marsdeploy_ros.sequencer_node",
+            "overrides:=['flight_software.sequencer=nope']",
+            "flight_software.sequencer",
+        ),
         ("marsdeploy_ros.sequencer_node", "T_SR:=-1.0", "T_SR"),
         ("marsdeploy_ros.monitor_node", "stall_timeout:=0.0", "stall_timeout"),
         ("marsdeploy_ros.recorder_node", "output:=/nonexistent/dir/x.mcap", "output"),

@@ -125,7 +125,7 @@ MONITOR_OUTPUTS = (VERDICT, DIAGNOSTICS)  # what the monitor publishes (a replay
 
 # The suite protocol (mars-deploy fsil) -----------------------------------------------------------
 # A suite starts the graph once; the simulator then conducts it: for each scenario it publishes
-# SCENARIO (JSON {"id", "index", "config_file", "config_hash", "T_SL", "T_SR", "fault", "record",
+# SCENARIO (JSON {"id", "index", "config_file", "config_hash", "T_SL", "T_SR", "record",
 # "verdict_file"}), every node reloads its configuration from config_file, resets its state and
 # re-announces on NODE_CONFIG with "scenario": id (that is its "ready"); the simulator starts
 # t = 0 when the nodes it waits for are ready, the monitor's verdict carries "scenario": id, and

@@ -141,6 +141,26 @@ def make_executor(node: str = "") -> Executor:
     return SingleThreadedExecutor()
 
 
+def to_dict(msg):
+    """An rclpy message as nested dicts and lists (the layout of sim_core.interface.messages)."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {k: to_dict(getattr(msg, k)) for k in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)) or type(msg).__name__ in ("array", "ndarray"):
+        return [to_dict(v) for v in msg]
+    return msg
+
+
+def fill(msg, d: dict):
+    """Set an rclpy message's fields from nested dicts and lists (the inverse of to_dict);
+    returns the message."""
+    for k, v in d.items():
+        if isinstance(v, dict):
+            fill(getattr(msg, k), v)
+        else:
+            setattr(msg, k, v)
+    return msg
+
+
 def stamp(t: float) -> Time:
     """Sim time in seconds -> builtin_interfaces/Time."""
     sec = math.floor(t)

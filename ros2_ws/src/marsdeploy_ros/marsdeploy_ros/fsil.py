@@ -25,118 +25,9 @@ import time
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
-STATUSES = ("success", "danger", "failure")
-SEQUENCER_FAULTS = ("none", "both_at_once", "never_right")
+from sim_core.scenario import load_scenario, load_suite
 
-
-# ---- the scenario description --------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class LocalScenario:
-    """Stand-in for ``sim_core.scenario.Scenario`` (same attributes the runner uses: ``name``,
-    ``config(base_cfg)``, ``expect``), plus today's ``sequencer_fault``."""
-
-    name: str
-    overrides: dict
-    expect: dict
-    sequencer_fault: str = "none"
-
-    def config(self, base_cfg):
-        return base_cfg.replace(**self.overrides)
-
-
-def _flatten(prefix: str, tree: dict) -> dict:
-    out = {}
-    for k, v in tree.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(key + ".", v))
-        else:
-            out[key] = v
-    return out
-
-
-def _local_load_suite(path: str | Path) -> list[LocalScenario]:
-    """STAND-IN for ``sim_core.scenario.load_suite`` until the CORE half lands: a YAML file with
-    a top-level ``scenarios:`` list (and optional ``defaults:`` merged into each), each with
-    ``name``, ``config`` (dotted or nested overrides), ``expect: {status, failure_contains}``,
-    ``sequencer_fault: none|both_at_once|never_right``. Bad input: ConfigError naming the key."""
-    import yaml
-
-    from sim_core.config import ConfigError
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"suite file '{path}' does not exist")
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"suite file '{path}': not YAML: {exc}") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("scenarios"), list):
-        raise ConfigError(f"suite file '{path}': needs a top-level 'scenarios:' list")
-    unknown = set(doc) - {"scenarios", "defaults", "description"}
-    if unknown:
-        raise ConfigError(f"suite file '{path}': unknown top-level key(s) {sorted(unknown)}")
-    defaults = doc.get("defaults") or {}
-    out: list[LocalScenario] = []
-    for i, entry in enumerate(doc["scenarios"]):
-        where = f"scenarios[{i}]"
-        if not isinstance(entry, dict):
-            raise ConfigError(f"{where}: must be a mapping")
-        e = {**defaults, **entry}
-        e["config"] = {
-            **_flatten("", defaults.get("config") or {}),
-            **_flatten("", entry.get("config") or {}),
-        }
-        bad = set(e) - {"name", "config", "expect", "sequencer_fault", "description"}
-        if bad:
-            raise ConfigError(f"{where}: unknown key(s) {sorted(bad)}")
-        name = e.get("name")
-        if not isinstance(name, str) or not name.strip():
-            raise ConfigError(f"{where}.name: a non-empty string is required")
-        where = f"scenario '{name}'"
-        expect = e.get("expect") or {"status": "success"}
-        if not isinstance(expect, dict) or expect.get("status") not in STATUSES:
-            raise ConfigError(f"{where}: expect.status must be one of {STATUSES}")
-        if set(expect) - {"status", "failure_contains"}:
-            raise ConfigError(f"{where}: unknown expect key(s) {sorted(set(expect) - {'status'})}")
-        fault = e.get("sequencer_fault", "none")
-        if fault not in SEQUENCER_FAULTS:
-            raise ConfigError(f"{where}.sequencer_fault: must be one of {SEQUENCER_FAULTS}")
-        out.append(LocalScenario(name, e["config"], dict(expect), fault))
-    names = [s.name for s in out]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise ConfigError(f"suite file '{path}': duplicate scenario name(s) {dup}")
-    if not out:
-        raise ConfigError(f"suite file '{path}': 'scenarios:' is empty")
-    return out
-
-
-def _local_load_scenario(path: str | Path) -> LocalScenario:
-    """STAND-IN for ``sim_core.scenario.load_scenario``: one scenario's mapping (the keys of a
-    suite entry) in its own YAML file."""
-    import yaml
-
-    from sim_core.config import ConfigError
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"scenario file '{path}' does not exist")
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"scenario file '{path}': not YAML: {exc}") from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f"scenario file '{path}': must be a mapping (name, config, expect)")
-    doc.setdefault("name", p.stem)
-    tmp = Path(tempfile.mkdtemp(prefix="marsdeploy-scenario-")) / "suite.yaml"
-    tmp.write_text(yaml.safe_dump({"scenarios": [doc]}))
-    return _local_load_suite(tmp)[0]
-
-
-# The swap points: sim_core.scenario.load_suite / load_scenario once they exist.
-load_suite = _local_load_suite
-load_scenario = _local_load_scenario
+__all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
@@ -154,16 +45,17 @@ def reason_text(verdict: dict) -> str:
     )
 
 
-def judge(expect: dict, verdict: dict | None, error: str | None) -> tuple[bool, str]:
-    """(met, message): whether the verdict is the expected one, and why not."""
+def judge(expect, verdict: dict | None, error: str | None) -> tuple[bool, str]:
+    """(met, message): whether the verdict is the expected one (a sim_core.scenario.Expectation:
+    ``status``, ``failure_contains``), and why not."""
     if verdict is None:
         return False, error or "no verdict"
     if error:
         return False, error
     status, why = verdict.get("status"), reason_text(verdict)
-    if status != expect["status"]:
-        return False, f"expected {expect['status']}, got {status}" + (f": {why}" if why else "")
-    want = expect.get("failure_contains")
+    if expect.status is not None and status != expect.status:
+        return False, f"expected {expect.status}, got {status}" + (f": {why}" if why else "")
+    want = expect.failure_contains
     if want and want.lower() not in why.lower():
         return False, f"{status} as expected, but the reason '{why}' does not contain '{want}'"
     return True, f"{status}" + (f": {why}" if why else "")
@@ -309,7 +201,6 @@ def run_suite(
             {
                 "id": sc.name,
                 "config_file": str(d / "config.yaml"),
-                "fault": getattr(sc, "sequencer_fault", "none"),
                 "record": str(rec / f"{i:03d}-{_safe(sc.name)}.mcap") if rec else "",
                 "verdict_file": str(d / "verdict.json"),
             }
@@ -361,7 +252,7 @@ def run_suite(
             met, message = judge(sc.expect, verdict, error)
             results[i] = {
                 "name": sc.name,
-                "expect": sc.expect,
+                "expect": dataclasses.asdict(sc.expect),
                 "met": met,
                 "message": message,
                 "status": (verdict or {}).get("status"),
@@ -405,7 +296,12 @@ def register_fsil(sub: argparse._SubParsersAction):
     )
     p.add_argument("suite", metavar="SUITE.yaml", help="YAML file with a 'scenarios:' list")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--sequencer", default="fixed", help="the release sequencer (default: fixed)")
+    g.add_argument(
+        "--sequencer",
+        default=None,
+        help="fixed, closed_loop or module:Class: the Sequencer the release_sequencer node runs "
+        "(default: each scenario's flight_software.sequencer)",
+    )
     g.add_argument(
         "--sequencer-cmd",
         metavar="CMD",
@@ -444,16 +340,13 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
-    if args.sequencer != "fixed":
-        raise ConfigError(
-            f"--sequencer {args.sequencer}: the release_sequencer node runs the fixed schedule "
-            "(its commands_for) until sim_core.sequencers is plugged in; use --sequencer-cmd "
-            "for your own flight software"
-        )
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None and not cmd:
         raise ConfigError("--sequencer-cmd: empty command")
-    base = resolve_config(args.config, args.overrides)
+    over = list(args.overrides)
+    if args.sequencer:  # flight_software.sequencer for every scenario without its own
+        over.append(f"flight_software.sequencer={args.sequencer}")
+    base = resolve_config(args.config, over)
     scenarios = load_suite(args.suite)
     for sc in scenarios:  # every configuration resolves before any graph starts
         sc.config(base)

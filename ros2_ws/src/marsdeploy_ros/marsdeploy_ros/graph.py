@@ -27,6 +27,22 @@ from .processes import (  # noqa: F401  (re-exported: the graph's API)
     resolve_config,
 )
 
+# --fault: the release faults of the configuration (sim_core.actuators in the simulator node)
+FAULT_OVERRIDES = {
+    "none": {},
+    "both_at_once": {"faults.both_at_once": True},  # the first command frees both hinges
+    "never_right": {"faults.release_right.kind": "stuck"},  # the right wing never releases
+}
+
+
+def with_fault(cfg, fault: str):
+    """``cfg`` with the named release fault set in its ``faults`` section."""
+    from sim_core.config import ConfigError
+
+    if fault not in FAULT_OVERRIDES:
+        raise ConfigError(f"fault must be one of {', '.join(FAULT_OVERRIDES)}, got '{fault}'")
+    return cfg.replace(**FAULT_OVERRIDES[fault]) if FAULT_OVERRIDES[fault] else cfg
+
 
 def run_graph(
     F: float | None = None,
@@ -60,6 +76,7 @@ def run_graph(
         cfg = resolve_config(config, overrides, F, T_SR, T_SL)
     elif config or overrides or any(v is not None for v in (F, T_SR, T_SL)):
         raise ValueError("run_graph: pass either cfg or config/overrides/F/T_SR/T_SL, not both")
+    cfg = with_fault(cfg, fault)
     expected_hash = config_hash(cfg)
     log_path = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-graph-"))
     log_path.mkdir(parents=True, exist_ok=True)
@@ -75,7 +92,7 @@ def run_graph(
     sim = {**common, "real_time_factor": float(rtf)}
     if rate_hz is not None:
         sim["rate_hz"] = float(rate_hz)
-    seq = {**common, "fault": fault}
+    seq = dict(common)
     wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
     sim["wait_for"] = wait_for
     mon = {
@@ -159,13 +176,15 @@ def register(sub: argparse._SubParsersAction):
     p.add_argument(
         "--fault",
         default="none",
-        choices=["none", "both_at_once", "never_right"],
-        help="fault injected into the release sequencer",
+        choices=list(FAULT_OVERRIDES),
+        help="a release fault: both_at_once sets faults.both_at_once, never_right sets "
+        "faults.release_right.kind=stuck",
     )
     p.add_argument(
         "--scenario",
         metavar="FILE",
-        help="a scenario file (config overrides over --config/--set, sequencer fault, expect)",
+        help="a scenario file (config overrides over --config/--set, dispersions, seed, "
+        "sequencer, expect)",
     )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
     p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
@@ -186,12 +205,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:
-        from .fsil import load_scenario
+        from sim_core.scenario import load_scenario
 
         scenario = load_scenario(args.scenario)
         cfg = scenario.config(cfg)
-        if args.fault == "none":
-            args.fault = getattr(scenario, "sequencer_fault", "none")
     if args.record:
         rec = Path(args.record)
         if not rec.parent.exists():

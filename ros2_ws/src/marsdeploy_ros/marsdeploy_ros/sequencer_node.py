@@ -1,14 +1,19 @@
-"""release_sequencer: the flight software under test. On sim time it releases the left wing at
-T_SL and the right wing at T_SR of its configuration (one std_msgs/Header on
-/deployment/release/<wing> each); the configuration comes in the same parameters as every node's
-(config_file, overrides, shorthands such as T_SR).
+"""release_sequencer: the flight software under test, a ``sim_core.sequencers.Sequencer`` run in
+the graph. The class comes from ``flight_software.sequencer`` of the node's configuration
+(``fixed``: the left wing at T_SL, the right at T_SR; ``closed_loop``; or ``module:Class``), the
+same object the offline loop drives. On each /clock it gets a ``SensorFrame`` built from the
+sensor topics of that sample time (only when it needs sensors: it then subscribes to them) and
+publishes each of its release commands as one std_msgs/Header on /deployment/release/<wing>,
+stamped with the commanded time. In lockstep its heartbeat grants the simulator up to the
+sequencer's ``next_action``.
 
-``fault`` injects the failures a monitor must catch: ``both_at_once`` releases both wings at
-T_SL, ``never_right`` never releases the right wing.
+The release faults (late, stuck, both at once) and the latency are the actuator's
+(``sim_core.actuators`` in the simulator node), set in the configuration's ``faults`` and
+``actuators`` sections, not here.
 
 With ``suite`` it stays alive for a suite of scenarios: each /deployment/scenario message resets
-it (its configuration from the scenario's file, the scenario's fault) and it announces itself
-ready on /deployment/node_config with the scenario id.
+it (its configuration from the scenario's file) and it announces itself ready on
+/deployment/node_config with the scenario id.
 """
 
 from __future__ import annotations
@@ -17,13 +22,16 @@ import json
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Header, String
+from sensor_msgs.msg import FluidPressure, Imu, JointState
+from std_msgs.msg import Bool, Header, String
 
 from sim_core.interface import contract as C
+from sim_core.interface.messages import frame_from_messages
+from sim_core.interface.sensors import time_frame
+from sim_core.sequencers import load_sequencer
 
 from . import qos as Q
 from .common import (
-    ParameterError,
     announce_config,
     declare,
     declare_config,
@@ -31,18 +39,23 @@ from .common import (
     run_node,
     seconds,
     stamp,
+    to_dict,
 )
 
-FAULTS = ("none", "both_at_once", "never_right")
+STAMPED = (C.IMU, C.ENCODERS, C.PRESSURE_STATIC, C.PRESSURE_DYNAMIC)  # published every sample
+SENSOR_TYPES = {
+    C.IMU: Imu,
+    C.ENCODERS: JointState,
+    C.PRESSURE_STATIC: FluidPressure,
+    C.PRESSURE_DYNAMIC: FluidPressure,
+    **{C.LATCH[w]: Bool for w in C.WINGS},
+}
 
 
 class ReleaseSequencer(Node):
     def __init__(self) -> None:
         super().__init__("release_sequencer")
-        self.cfg = declare_config(self)  # T_SL, T_SR: deployment.T_SL / T_SR of the config
-        self.fault = declare(self, "fault", "none", f"fault injection: one of {', '.join(FAULTS)}")
-        if self.fault not in FAULTS:
-            raise ParameterError(f"parameter 'fault' must be one of {FAULTS}, got '{self.fault}'")
+        self.cfg = declare_config(self)
         self.heartbeat = declare(
             self,
             "heartbeat",
@@ -53,7 +66,11 @@ class ReleaseSequencer(Node):
         self.pubs = {w: self.create_publisher(Header, C.RELEASE[w], Q.LATCHED) for w in C.WINGS}
         self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, Q.STREAM)
         self.scenario: str | None = None
-        self.reset(self.cfg, self.fault)
+        self.latest: dict[str, object] = {}
+        self.sensor_subs: list = []
+        self.reset(self.cfg)
+        # the sensor subscriptions (made by reset) come before the clock's: the executor then
+        # hands this /clock's samples to on_sensor before on_clock sees the clock
         self.create_subscription(Clock, C.CLOCK, self.on_clock, Q.STREAM)
         if self.suite:
             self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
@@ -62,41 +79,61 @@ class ReleaseSequencer(Node):
             self.pub_config = announce_config(self, self.cfg)
 
     # ---- the flight-software logic -------------------------------------------------------------
-    def reset(self, cfg, fault: str) -> None:
-        """A new run: the schedule of this configuration and fault, nothing sent yet."""
-        self.cfg, self.fault = cfg, fault
-        self.T_SL, self.T_SR = cfg.deployment.T_SL, cfg.deployment.T_SR
-        self.schedule = {"left": self.T_SL, "right": self.T_SR}
-        if fault == "both_at_once":
-            self.schedule["right"] = self.T_SL
-        elif fault == "never_right":
-            self.schedule.pop("right")
+    def reset(self, cfg) -> None:
+        """A new run: the configured Sequencer, reset; nothing sent yet."""
+        self.cfg = cfg
+        self.seq = load_sequencer(cfg.flight_software.sequencer)
+        self.seq.reset(cfg)
+        if self.seq.needs_sensors and not self.sensor_subs:
+            self.sensor_subs = [
+                self.create_subscription(ty, t, lambda m, t=t: self.on_sensor(t, m), Q.STREAM)
+                for t, ty in SENSOR_TYPES.items()
+            ]
+        self.latest.clear()
+        self.clock_t: float | None = None  # a /clock waiting for its sensor samples
         self.sent: set[str] = set()
         self.last_beat: tuple[float, str] | None = None
         self.started = not self.suite  # in a suite: from the scenario's first /clock (t = 0)
 
-    def commands_for(self, t: float) -> list[str]:
-        """The wings to release on the /clock of time ``t`` (today's fixed schedule; the place a
-        sim_core Sequencer's step() plugs in)."""
-        return [w for w, tc in self.schedule.items() if w not in self.sent and t >= tc - 1e-9]
+    def _stamped_at(self, topic: str, t: float) -> dict | None:
+        d = self.latest.get(topic)
+        if d is None:
+            return None
+        st = d["header"]["stamp"]
+        return d if abs(st["sec"] + st["nanosec"] * 1e-9 - t) < 1e-9 else None
 
-    def next_action(self) -> float:
-        """The earliest sim time this sequencer may act (the lockstep grant)."""
-        return min((tc for w, tc in self.schedule.items() if w not in self.sent), default=1e9)
+    def frame(self, t: float):
+        """The SensorFrame of sample time ``t``, or None while a stamped sample of ``t`` has not
+        arrived (the simulator publishes every one before the /clock of ``t``; a latch switch's
+        message, unstamped, comes first, and none at all is an invalid channel)."""
+        if not self.seq.needs_sensors:
+            return time_frame(t)
+        stamped = {topic: self._stamped_at(topic, t) for topic in STAMPED}
+        if any(v is None for v in stamped.values()):
+            return None
+        return frame_from_messages(
+            t,
+            imu_msg=stamped[C.IMU],
+            encoders_msg=stamped[C.ENCODERS],
+            latch_msgs={w: self.latest.pop(C.LATCH[w], None) for w in C.WINGS},
+            static_msg=stamped[C.PRESSURE_STATIC],
+            dynamic_msg=stamped[C.PRESSURE_DYNAMIC],
+        )
 
     # ---- callbacks -----------------------------------------------------------------------------
+    def on_sensor(self, topic: str, msg) -> None:
+        self.latest[topic] = to_dict(msg)
+        if self.clock_t is not None and topic in STAMPED:
+            self.act(self.clock_t)
+
     def on_scenario(self, msg: String) -> None:
         sc = json.loads(msg.data)
         try:
             cfg = reload_config(self, sc["config_file"])
+            self.reset(cfg)
         except Exception as exc:  # reported; the monitor then sees no confirmation
             self.get_logger().error(f"scenario {sc.get('id')}: {exc}")
             return
-        fault = sc.get("fault") or self.fault
-        if fault not in FAULTS:
-            self.get_logger().error(f"scenario {sc.get('id')}: unknown fault '{fault}'")
-            return
-        self.reset(cfg, fault)
         self.scenario = sc["id"]
         announce_config(self, cfg, self.scenario, self.pub_config)
 
@@ -108,14 +145,28 @@ class ReleaseSequencer(Node):
             if t > 1e-12 or self.scenario is None:
                 return
             self.started = True
-        for wing in self.commands_for(t):
-            self.pubs[wing].publish(Header(stamp=msg.clock, frame_id=wing))
-            self.sent.add(wing)
-            self.get_logger().info(f"released the {wing} wing at t = {t:.3f} s")
-        if self.heartbeat:  # grant: nothing to do before the next scheduled release
-            beat = (self.next_action(), ",".join(sorted(self.sent)))
+        self.clock_t = t
+        self.act(t)
+
+    def act(self, t: float) -> None:
+        """Step the sequencer on the /clock of ``t`` once its sensor frame is complete; publish
+        its commands, then the heartbeat that lets the simulator go on."""
+        frame = self.frame(t)
+        if frame is None:
+            return
+        self.clock_t = None
+        for cmd in self.seq.step(frame):
+            if cmd.wing in self.sent:
+                continue
+            self.pubs[cmd.wing].publish(Header(stamp=stamp(cmd.t), frame_id=cmd.wing))
+            self.sent.add(cmd.wing)
+            self.get_logger().info(
+                f"commanded the {cmd.wing} wing at t = {t:.3f} s for {cmd.t:.3f} s"
+            )
+        if self.heartbeat:  # grant: the sequencer may act next at next_action
+            beat = (self.seq.next_action(t), ",".join(sorted(self.sent)))
             if beat != self.last_beat:  # a grant only changes when a release is due
-                self.pub_hb.publish(Header(stamp=stamp(beat[0]), frame_id=beat[1]))
+                self.pub_hb.publish(Header(stamp=stamp(min(beat[0], 1e9)), frame_id=beat[1]))
                 self.last_beat = beat
 
 

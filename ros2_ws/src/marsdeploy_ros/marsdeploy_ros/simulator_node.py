@@ -20,20 +20,27 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
+from sensor_msgs.msg import FluidPressure, Imu, JointState
+from std_msgs.msg import Bool, Header, String
 
 from sim_core import DeploymentRun, build_model
+from sim_core.actuators import ReleaseActuator
 from sim_core.config import config_hash
+from sim_core.flight import run_end
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
+from sim_core.interface.messages import sensor_messages
+from sim_core.interface.sensors import ReleaseCommand
 from sim_core.sampling import sample
+from sim_core.sensors import SensorModel
+from sim_core.sequencers import load_sequencer
 
 from . import qos as Q
 from .common import (
     announce_config,
     declare,
     declare_config,
+    fill,
     make_executor,
     reload_config,
     run_node,
@@ -101,8 +108,22 @@ class Simulator(Node):
             w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED) for w in C.WINGS
         }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
+        # the flight software's sensors (sim_core.sensors), published at every step
+        sensor_types = {
+            C.IMU: Imu,
+            C.ENCODERS: JointState,
+            C.PRESSURE_STATIC: FluidPressure,
+            C.PRESSURE_DYNAMIC: FluidPressure,
+            **{C.LATCH[w]: Bool for w in C.WINGS},
+        }
+        self.sensor_types = sensor_types
+        self.latch_topics = set(C.LATCH.values())
+        self.pub_sensors = {
+            t: self.create_publisher(ty, t, Q.STREAM) for t, ty in sensor_types.items()
+        }
         self.lock = threading.Lock()
-        self.pending: set[str] = set()
+        self.commanded_cv = threading.Condition(self.lock)
+        self.pending: dict[str, float | None] = {}  # wing -> commanded time (None: not yet)
         self.proto = threading.Condition()  # the suite protocol's replies (below)
         self.ready: dict[str, set[str]] = {}  # scenario id -> nodes that announced it
         self.verdicts: dict[str, dict] = {}  # scenario id -> the monitor's verdict
@@ -148,7 +169,15 @@ class Simulator(Node):
         self.config_hash = config_hash(cfg)
         self.lockstep = self.lockstep_param
         with self.lock:
-            self.pending = set()
+            self.pending = {}
+        self.taken: set[str] = set()  # wings whose command went to the actuator
+        self.actuations: list[tuple[float, str]] = []  # (effective release time, wing)
+        self.fsw_times: list[float] = []  # command and release times (the run's end rule)
+        self.actuator = ReleaseActuator(cfg)
+        self.sensors = SensorModel(self.model)
+        # whether the configured flight software reads the sensors (then they are published
+        # from t = 0 even without another subscriber)
+        self.fsw_needs_sensors = load_sequencer(cfg.flight_software.sequencer).needs_sensors
         self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
         self._events_sent = 0
@@ -156,16 +185,27 @@ class Simulator(Node):
 
     @staticmethod
     def _published_topics() -> list[str]:
-        return [C.CLOCK, *C.ODOM.values(), C.HINGES, C.LOADS, *C.RELEASE_APPLIED.values(), C.EVENTS]
+        return [
+            C.CLOCK,
+            *C.ODOM.values(),
+            C.HINGES,
+            C.LOADS,
+            *C.RELEASE_APPLIED.values(),
+            C.EVENTS,
+            *C.SENSOR_TOPICS,
+        ]
 
     # ---- callbacks ---------------------------------------------------------------------------
     def on_release(self, wing: str, msg: Header) -> None:
         with self.lock:
-            self.pending.add(wing)
+            self.pending[wing] = seconds(msg.stamp)
+            self.commanded_cv.notify_all()
 
     def on_heartbeat(self, msg: Header) -> None:
         with self.lock:
-            self.pending.update(w for w in msg.frame_id.split(",") if w in C.WINGS)
+            for w in msg.frame_id.split(","):
+                if w in C.WINGS:
+                    self.pending.setdefault(w, None)
         with self.beat:
             self.grant = max(self.grant, seconds(msg.stamp))
             self.beat.notify_all()
@@ -261,17 +301,53 @@ class Simulator(Node):
                 self.publish_event(e.kind, e.t, wing=e.wing, detail=e.detail)
         self._events_sent = len(self.dep.events)
 
-    def apply_releases(self) -> None:
+    def take_commands(self) -> None:
+        """Pass the commands received so far through the release actuator (sim_core.actuators:
+        latency, jitter, faults). A wing named in a heartbeat before its command message
+        arrived is waited for briefly, so its commanded time is the one it was sent with."""
         with self.lock:
-            pending = sorted(self.pending)
-            self.pending.clear()
-        for w in pending:
-            if self.dep.release_time[w] is None and not self.dep.terminated:
+            new = [w for w in self.pending if w not in self.taken]
+            if any(self.pending[w] is None for w in new):
+                self.commanded_cv.wait_for(
+                    lambda: all(self.pending[w] is not None for w in new), 2.0
+                )
+            cmds = [(w, self.pending[w]) for w in new]
+        for w, t_cmd in cmds:
+            self.taken.add(w)
+            t = self.dep.t if t_cmd is None else max(t_cmd, self.dep.t)
+            self.fsw_times.append(t)
+            for wing, t_eff in self.actuator.command(ReleaseCommand(w, t)):
+                self.actuations.append((t_eff, wing))
+                self.fsw_times.append(t_eff)
+        self.actuations.sort()
+
+    def apply_due(self, t_until: float) -> None:
+        """Free every wing whose effective release time is <= t_until, each at its time."""
+        while self.actuations and self.actuations[0][0] <= t_until + 1e-12:
+            t_eff, w = self.actuations.pop(0)
+            if self.dep.terminated:
+                return
+            if t_eff > self.dep.t:
+                self.dep.advance_to(t_eff)
+            if self.dep.release_time[w] is None:
                 t = self.dep.release(w)
                 self._pub(
                     self.pub_applied[w], C.RELEASE_APPLIED[w], Header(stamp=stamp(t), frame_id=w)
                 )
                 self.publish_event(N.RELEASE, t, wing=w)
+
+    def publish_sensors(self) -> None:
+        """The sensor samples of this step, before its /clock (the same samples as the offline
+        loop's for the same seed and sample times). The latch switches (std_msgs/Bool, no stamp)
+        go first; a sequencer acts on a /clock once the stamped samples of that time are in."""
+        if not self.sensing:
+            return
+        y, aux = self.dep.state()
+        frame = self.sensors.sample(self.dep.t, y, aux, self.dep.mode)
+        msgs = sensor_messages(frame)
+        msgs.sort(key=lambda m: m[0] not in self.latch_topics)
+        for topic, d in msgs:
+            self._pub(self.pub_sensors[topic], topic, fill(self.sensor_types[topic](), d))
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
@@ -288,7 +364,11 @@ class Simulator(Node):
             C.EVENTS: self.pub_events,
             **{C.ODOM[b]: self.pub_odom[b] for b in C.BODY_FRAMES},
             **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS},
+            **self.pub_sensors,
         }
+        if "release_sequencer" in self.wait_for and self.fsw_needs_sensors:
+            for topic in C.SENSOR_TOPICS:  # a sensor-driven sequencer reads them from t = 0
+                need[topic] = need.get(topic, 0) + 1
         deadline = time.monotonic() + self.startup_timeout
         while True:
             missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
@@ -312,10 +392,13 @@ class Simulator(Node):
             self._spinner.join(timeout=2.0)
 
     def end_time_now(self) -> float:
+        """sim_core.flight.run_end over the commands and releases so far (the offline loop's
+        rule); an ``end_time`` parameter bounds a run whose wings are not all released."""
         rel = self.dep.release_time
-        if all(v is not None for v in rel.values()):
-            return max(rel.values()) + self.cfg.simulation.duration_after_last_release_s
-        return self.end_time
+        if not math.isnan(self.end_time_param) and any(v is None for v in rel.values()):
+            return self.end_time_param
+        done = len(self.taken) >= len(C.WINGS)
+        return run_end(self.cfg, self.fsw_times, done, self.dep.terminated)
 
     def run(self) -> None:
         # callbacks (release commands) run on their own thread; the step loop never blocks on them
@@ -352,7 +435,6 @@ class Simulator(Node):
                 "config_hash": self.config_hash,
                 "T_SL": d.T_SL,
                 "T_SR": d.T_SR,
-                "fault": sc.get("fault", "none"),
                 "record": sc.get("record", ""),
                 "verdict_file": sc.get("verdict_file", ""),
             }
@@ -375,6 +457,11 @@ class Simulator(Node):
             for t, pub in [(C.HINGES, self.pub_hinges)]
             + [(C.ODOM[b], self.pub_odom[b]) for b in C.BODY_FRAMES]
         }
+        self.sensing = (
+            self.publish_all
+            or self.fsw_needs_sensors
+            or self.pub_sensors[C.IMU].get_subscription_count() > 0
+        )
         self.get_logger().info(
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
@@ -394,20 +481,26 @@ class Simulator(Node):
         wall0 = time.monotonic()
         k = 0
         while True:
-            self.apply_releases()
+            self.take_commands()
+            self.apply_due(self.dep.t)
+            self.publish_sensors()
             self.publish_state()
             self.flush_events()
             if self.lockstep:
                 self.wait_heartbeat(self.dep.t)
-                # what the flight software commanded on this /clock takes effect at this time,
-                # as in sim_core.simulate (its grant carries the commanded wings)
-                self.apply_releases()
+                # what the flight software commanded on this /clock goes to the actuator now;
+                # a command for this time takes effect at it, as in the offline loop
+                self.take_commands()
+                self.apply_due(self.dep.t)
             t_end = self.end_time_now()
             if self.dep.terminated or self.dep.t >= t_end - 1e-12:
                 break
             k += 1
             t_next = min(k * self.dt, t_end)
-            self.dep.advance_to(t_next)
+            self.apply_due(t_next - 1e-9)  # releases inside the step, each at its own time
+            self.flush_events()
+            if not self.dep.terminated:
+                self.dep.advance_to(t_next)
             if self.rtf > 0:
                 delay = wall0 + t_next / self.rtf - time.monotonic()
                 if delay > 0:
