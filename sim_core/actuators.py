@@ -21,7 +21,8 @@ class ReleaseActuator:
 
     def __init__(self, cfg: Config, seed: int | None = None):
         self.cfg = cfg
-        self.rng = sensor_rng(cfg.sensors.seed if seed is None else seed, 1)
+        self.seed = cfg.sensors.seed if seed is None else seed
+        self.rng = None  # made at the first jittered command (none without jitter)
         self.commanded: set[str] = set()
 
     def _fault(self, wing: str):
@@ -37,8 +38,12 @@ class ReleaseActuator:
         if not wings:
             return []
         a = self.cfg.actuators
-        # one draw per command, whatever the faults, so the stream stays aligned
-        jitter = float(self.rng.uniform(0.0, 1.0)) * a.jitter_s
+        # with jitter, one draw per command whatever the faults, so the stream stays aligned
+        jitter = 0.0
+        if a.jitter_s > 0:
+            if self.rng is None:
+                self.rng = sensor_rng(self.seed, 1)
+            jitter = float(self.rng.uniform(0.0, 1.0)) * a.jitter_s
         out = []
         for w in sorted(wings, key=lambda w: w != cmd.wing):
             self.commanded.add(w)
