@@ -464,7 +464,7 @@ def fsil_montecarlo() -> str:
         + f"\nFixed T_SR sweep (dispersions only, P(success)): {sweep}.\n\n"
         + f"Per fault (closed loop vs best fixed): {faults}.\n\n"
         + f"{d['samples']} joint samples per policy and campaign, seed {d['seed']}, F = {d['F']:g}; "
-        + f"{d['runs']} runs on {d['workers']} workers.\n"
+        + f"{d['runs']} runs in {d['wall_s']:.0f} s on {d['workers']} workers.\n"
         + _source(d)
     )
 
