@@ -48,3 +48,24 @@ scenarios:
   - name: height_6400m
     config: {initial.height_m: 6400.0}
     expect: {status: success}
+  - name: closed_loop
+    description: the sensor-driven sequencer (right wing after the left encoder reads its trigger)
+    sequencer: closed_loop
+    expect: {status: success}
+  - name: closed_loop_encoder_dropout
+    description: the left encoder drops out; the closed loop falls back to its timeout
+    sequencer: closed_loop
+    config: {faults.sensor: {kind: dropout, channel: encoder_left, t_start_s: 0.0, t_end_s: 10.0}}
+    expect: {status: success}
+  - name: actuator_latency
+    description: 20 ms release latency with up to 10 ms jitter on each command
+    config: {actuators.latency_s: 0.02, actuators.jitter_s: 0.01}
+    expect: {status: success}
+  - name: fault_right_late
+    description: the right release fires 0.8 s late (T_SR 1.0 s becomes 1.8 s)
+    config: {faults.release_right: {kind: late, late_s: 0.8}}
+    expect: {status: success}
+  - name: fault_left_weak_spring
+    description: the left hinge spring at 30 % of T_deploy cannot bring the wing out in time
+    config: {faults.release_left: {kind: weak_spring, spring_fraction: 0.3}}
+    expect: {status: failure, failure_contains: "not locked"}

@@ -238,6 +238,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             print(
                 f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'timeseries.csv'}"
             )
+    if getattr(args, "scenario", None):  # the scenario's expected verdict: exit 1 when not met
+        from .scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        bad = sc.expect.check(result.evaluation.to_dict())
+        print(
+            f"scenario {sc.name}: " + (f"NOT MET: {bad}" if bad else "expectation met"),
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL if bad else EXIT_OK
     return EXIT_OK
 
 

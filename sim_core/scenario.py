@@ -45,22 +45,36 @@ def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def reason_text(verdict: dict) -> str:
+    """What went wrong in a verdict (``Evaluation.to_dict()`` or the monitor's), in words: the
+    failure reason, else each violated limit with its margin (danger), else ''."""
+    if verdict.get("failure_reason"):
+        return str(verdict["failure_reason"])
+    margins = verdict.get("margins") or {}
+    bad = verdict.get("danger_reasons") or [
+        k for k, v in margins.items() if v is not None and v < 0
+    ]
+    return "; ".join(
+        f"limit violated: {k} (margin {margins.get(k, float('nan')):+.4g})" for k in bad
+    )
+
+
 @dataclass(frozen=True)
 class Expectation:
-    """The expected verdict: a status and, optionally, text the failure reason contains."""
+    """The expected verdict: a status and, optionally, text its reason contains (the failure
+    reason, or for danger the violated limits; case-insensitive)."""
 
     status: str | None = None
     failure_contains: str | None = None
 
-    def check(self, status: str, failure_reason: str | None) -> str | None:
-        """None when met, else what differs."""
+    def check(self, verdict: dict) -> str | None:
+        """None when ``verdict`` (status, failure_reason, margins) meets it, else what differs."""
+        status, why = verdict.get("status"), reason_text(verdict)
         if self.status is not None and status != self.status:
-            why = f" ({failure_reason})" if failure_reason else ""
-            return f"expected {self.status}, got {status}{why}"
-        if self.failure_contains is not None and self.failure_contains not in (
-            failure_reason or ""
-        ):
-            return f"failure reason {failure_reason!r} does not contain {self.failure_contains!r}"
+            return f"expected {self.status}, got {status}" + (f": {why}" if why else "")
+        want = self.failure_contains
+        if want and want.lower() not in why.lower():
+            return f"{status} as expected, but the reason '{why}' does not contain '{want}'"
         return None
 
 

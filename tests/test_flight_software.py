@@ -496,8 +496,9 @@ def test_scenario_applies_overrides_dispersions_seed_sequencer(cfg, tmp_path):
     assert c.initial.pitch_deg == -5.0
     assert c.sensors.seed == 7 and c.flight_software.sequencer == "closed_loop"
     assert c.faults.release_right.kind == "late" and c.actuators.latency_s == 0.01
-    assert sc.expect.check("success", None) is None
-    assert "expected success" in sc.expect.check("failure", "right wing not locked")
+    assert sc.expect.check({"status": "success", "failure_reason": None}) is None
+    bad = sc.expect.check({"status": "failure", "failure_reason": "right wing not locked"})
+    assert "expected success" in bad and "right wing not locked" in bad
 
 
 @pytest.mark.parametrize(
@@ -548,6 +549,19 @@ def test_scenario_on_the_command_line(tmp_path, capsys):
     assert '"failure"' in out and "right wing not locked" in out
     assert main(["simulate", "--sequencer", "closed_loop", "--json"]) == 0
     assert '"closed_loop"' in capsys.readouterr().out
+    # the expected verdict decides the exit code: met 0, not met 1 (naming what differs)
+    p.write_text(
+        "name: stuck\nconfig: {faults.release_right.kind: stuck}\n"
+        "expect: {status: failure, failure_contains: right wing not locked}\n"
+    )
+    assert main(["simulate", "--scenario", str(p)]) == 0
+    assert "expectation met" in capsys.readouterr().err
+    p.write_text(
+        "name: stuck\nconfig: {faults.release_right.kind: stuck}\nexpect: {status: success}\n"
+    )
+    assert main(["simulate", "--scenario", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert "NOT MET" in err and "expected success, got failure" in err
 
 
 # ---- messages -----------------------------------------------------------------------------------------

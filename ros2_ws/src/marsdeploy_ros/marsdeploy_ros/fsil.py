@@ -25,40 +25,23 @@ import time
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
-from sim_core.scenario import load_scenario, load_suite
+from sim_core.scenario import load_scenario, load_suite, reason_text
 
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
-def reason_text(verdict: dict) -> str:
-    """What went wrong in a verdict, in words: the failure reason, else each violated limit with
-    its margin (danger), else ''."""
-    if verdict.get("failure_reason"):
-        return str(verdict["failure_reason"])
-    margins = verdict.get("margins") or {}
-    bad = verdict.get("danger_reasons") or [
-        k for k, v in margins.items() if v is not None and v < 0
-    ]
-    return "; ".join(
-        f"limit violated: {k} (margin {margins.get(k, float('nan')):+.4g})" for k in bad
-    )
-
-
 def judge(expect, verdict: dict | None, error: str | None) -> tuple[bool, str]:
-    """(met, message): whether the verdict is the expected one (a sim_core.scenario.Expectation:
-    ``status``, ``failure_contains``), and why not."""
+    """(met, message): whether the verdict meets the scenario's Expectation, and why not."""
     if verdict is None:
         return False, error or "no verdict"
     if error:
         return False, error
-    status, why = verdict.get("status"), reason_text(verdict)
-    if expect.status is not None and status != expect.status:
-        return False, f"expected {expect.status}, got {status}" + (f": {why}" if why else "")
-    want = expect.failure_contains
-    if want and want.lower() not in why.lower():
-        return False, f"{status} as expected, but the reason '{why}' does not contain '{want}'"
-    return True, f"{status}" + (f": {why}" if why else "")
+    bad = expect.check(verdict)
+    if bad:
+        return False, bad
+    why = reason_text(verdict)
+    return True, f"{verdict.get('status')}" + (f": {why}" if why else "")
 
 
 def junit_xml(suite_name: str, results: list[dict], wall: float) -> str:

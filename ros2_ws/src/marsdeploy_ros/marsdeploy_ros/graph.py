@@ -11,6 +11,7 @@ set.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -230,12 +231,16 @@ def cmd_graph(args: argparse.Namespace) -> int:
         from .fsil import judge
 
         met, message = judge(scenario.expect, v, None)
-        v["scenario"] = {"name": scenario.name, "expect": scenario.expect, "met": met}
+        v["scenario"] = {
+            "name": scenario.name,
+            "expect": dataclasses.asdict(scenario.expect),
+            "met": met,
+        }
     if args.json:
         print(json.dumps(v, indent=2))
         return 0
     if scenario is not None:
-        exp = scenario.expect["status"]
+        exp = scenario.expect.status
         print(f"scenario {scenario.name}: expected {exp}, {'met' if met else 'NOT met'}: {message}")
     m = v.get("margins", {})
     lt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("lock_time", {}).items()}
