@@ -15,7 +15,8 @@ from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from std_msgs.msg import String
+from sensor_msgs.msg import FluidPressure, Imu, JointState
+from std_msgs.msg import Bool, String
 
 from sim_core import Config, ConfigError, load_config
 from sim_core.config import config_hash, parse_set
@@ -139,6 +140,16 @@ def make_executor(node: str = "") -> Executor:
         except ImportError:  # an rclpy without it
             pass
     return SingleThreadedExecutor()
+
+
+# the rclpy message class of each sensor topic of the contract
+SENSOR_TYPES = {
+    C.IMU: Imu,
+    C.ENCODERS: JointState,
+    C.PRESSURE_STATIC: FluidPressure,
+    C.PRESSURE_DYNAMIC: FluidPressure,
+    **{C.LATCH[w]: Bool for w in C.WINGS},
+}
 
 
 def to_dict(msg):

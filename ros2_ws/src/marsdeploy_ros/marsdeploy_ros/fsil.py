@@ -357,7 +357,7 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         w = max(len(r["name"]) for r in results)
         for r in results:
             mark = "ok  " if r["met"] else "FAIL"
-            exp = r["expect"]["status"]
+            exp = r["expect"]["status"] or "any"
             print(f"{mark} {r['name']:<{w}}  expected {exp:<8} {r['message']}"[:300])
         print(f"fsil: {met} of {len(results)} scenarios met their expected verdict in {wall:.1f} s")
     if met != len(results):

@@ -22,8 +22,7 @@ import json
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, Imu, JointState
-from std_msgs.msg import Bool, Header, String
+from std_msgs.msg import Header, String
 
 from sim_core.interface import contract as C
 from sim_core.interface.messages import frame_from_messages
@@ -32,6 +31,7 @@ from sim_core.sequencers import load_sequencer
 
 from . import qos as Q
 from .common import (
+    SENSOR_TYPES,
     announce_config,
     declare,
     declare_config,
@@ -43,13 +43,6 @@ from .common import (
 )
 
 STAMPED = (C.IMU, C.ENCODERS, C.PRESSURE_STATIC, C.PRESSURE_DYNAMIC)  # published every sample
-SENSOR_TYPES = {
-    C.IMU: Imu,
-    C.ENCODERS: JointState,
-    C.PRESSURE_STATIC: FluidPressure,
-    C.PRESSURE_DYNAMIC: FluidPressure,
-    **{C.LATCH[w]: Bool for w in C.WINGS},
-}
 
 
 class ReleaseSequencer(Node):

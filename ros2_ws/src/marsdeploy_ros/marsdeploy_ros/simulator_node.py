@@ -20,8 +20,8 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, Imu, JointState
-from std_msgs.msg import Bool, Header, String
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
 
 from sim_core import DeploymentRun, build_model
 from sim_core.actuators import ReleaseActuator
@@ -37,6 +37,7 @@ from sim_core.sequencers import load_sequencer
 
 from . import qos as Q
 from .common import (
+    SENSOR_TYPES,
     announce_config,
     declare,
     declare_config,
@@ -109,14 +110,7 @@ class Simulator(Node):
         }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
         # the flight software's sensors (sim_core.sensors), published at every step
-        sensor_types = {
-            C.IMU: Imu,
-            C.ENCODERS: JointState,
-            C.PRESSURE_STATIC: FluidPressure,
-            C.PRESSURE_DYNAMIC: FluidPressure,
-            **{C.LATCH[w]: Bool for w in C.WINGS},
-        }
-        self.sensor_types = sensor_types
+        self.sensor_types = sensor_types = SENSOR_TYPES
         self.latch_topics = set(C.LATCH.values())
         self.pub_sensors = {
             t: self.create_publisher(ty, t, Q.STREAM) for t, ty in sensor_types.items()
