@@ -73,6 +73,7 @@ class Recorder(Node):
         self.types = {}
         self.finished_counts: dict[str, int] | None = None  # what the simulator says it published
         self.finished_release: dict[str, float | None] = {}
+        self.finished_commanded: list[str] | None = None
         self.verdict_seen = False
         self.verdict: dict = {}
         self.done = False
@@ -94,6 +95,7 @@ class Recorder(Node):
         self.output = path
         self.finished_counts = None
         self.finished_release: dict[str, float | None] = {}
+        self.finished_commanded: list[str] | None = None
         self.verdict_seen = False
         self.verdict = {}
         self.done = False
@@ -173,6 +175,7 @@ class Recorder(Node):
             if e.get("kind") == "finished":
                 self.finished_counts = e.get("published", {})
                 self.finished_release = e.get("release_time", {})
+                self.finished_commanded = e.get("commanded")
         elif topic == C.VERDICT:
             self.verdict_seen = True
             self.verdict = json.loads(deserialize_message(data, String).data)
@@ -197,11 +200,14 @@ class Recorder(Node):
 
     def scenario_complete(self) -> bool:
         """A suite's scenario is in the file: the monitor's diagnostics up to its verdict and the
-        release command of every wing the simulator released."""
+        release command of every wing the flight software commanded (the simulator's finished
+        event names them; a release fault may free a wing nobody commanded, or none)."""
         have = self.counts()
-        released = [w for w, t in self.finished_release.items() if t is not None]
+        commanded = self.finished_commanded
+        if commanded is None:
+            commanded = [w for w, t in self.finished_release.items() if t is not None]
         return have.get(C.DIAGNOSTICS, 0) >= self.verdict.get("diagnostics_published", 0) and all(
-            have.get(C.RELEASE[w], 0) >= 1 for w in released
+            have.get(C.RELEASE[w], 0) >= 1 for w in commanded
         )
 
     def all_recorded(self) -> bool:

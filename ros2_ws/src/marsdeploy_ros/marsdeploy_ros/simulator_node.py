@@ -530,6 +530,7 @@ class Simulator(Node):
                     "failure": self.dep.failure,
                     "release_time": self.dep.release_time,
                     "lock_time": self.dep.lock_time,
+                    "commanded": sorted(self.taken),  # wings whose command reached the actuator
                     "published": counts,
                     "F": self.cfg.deployment.F,
                     "config_hash": self.config_hash,
