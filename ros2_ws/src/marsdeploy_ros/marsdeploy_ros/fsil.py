@@ -27,6 +27,8 @@ from xml.sax.saxutils import escape, quoteattr
 
 from sim_core.scenario import load_scenario, load_suite, reason_text
 
+from .processes import config_disagreement
+
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
 
 
@@ -252,19 +254,9 @@ def run_suite(
 
 def _config_error(verdict: dict, expected: str, name: str) -> str | None:
     """The NODE_CONFIG check, per scenario: every node ran this scenario's configuration."""
-    check = verdict.get("config") or {}
-    confirmed = check.get("confirmed", {})
-    wrong = [
-        f"{n} ran configuration {confirmed.get(n)}"
-        for n in ("simulator", "release_sequencer", "monitor")
-        if confirmed.get(n) != expected
-    ]
-    if wrong or not check.get("agree"):
-        return (
-            f"the nodes did not all run scenario '{name}''s configuration {expected} ("
-            + "; ".join(wrong + check.get("problems", []))
-            + ")"
-        )
+    detail = config_disagreement(verdict, expected)
+    if detail is not None:
+        return f"the nodes did not all run scenario '{name}''s configuration {expected} ({detail})"
     if verdict.get("scenario") != name:
         return f"the verdict is of scenario {verdict.get('scenario')!r}, not {name!r}"
     return None
@@ -315,14 +307,11 @@ def register_fsil(sub: argparse._SubParsersAction):
 def cmd_fsil(args: argparse.Namespace) -> int:
     from sim_core.config import ConfigError
 
-    from .processes import resolve_config
+    from .processes import check_run_options, resolve_config
 
-    if args.rtf < 0:
-        raise ConfigError(f"--rtf must be >= 0, got {args.rtf}")
+    check_run_options(args.rtf, args.domain_id)
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None and not cmd:
         raise ConfigError("--sequencer-cmd: empty command")

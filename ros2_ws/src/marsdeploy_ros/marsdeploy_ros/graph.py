@@ -23,6 +23,8 @@ from .processes import (  # noqa: F401  (re-exported: the graph's API)
     NODES,
     Graph,
     GraphError,
+    check_run_options,
+    config_disagreement,
     data_file,
     dds_environment,
     resolve_config,
@@ -131,15 +133,8 @@ def run_graph(
         "config_file": str(config_file),
         "config_hash": expected_hash,
     }
-    check = verdict.get("config") or {}
-    confirmed = check.get("confirmed", {})
-    wrong = [
-        f"{n} ran configuration {confirmed.get(n)}"
-        for n in ("simulator", "release_sequencer", "monitor")
-        if confirmed.get(n) != expected_hash
-    ]
-    if wrong or not check.get("agree"):
-        detail = "; ".join(wrong + check.get("problems", []))
+    detail = config_disagreement(verdict, expected_hash)
+    if detail is not None:
         raise GraphError(
             f"the nodes did not all run the requested configuration {expected_hash} "
             f"({detail}); the verdict is not of the scenario asked for. Logs and the "
@@ -199,10 +194,7 @@ def register(sub: argparse._SubParsersAction):
 def cmd_graph(args: argparse.Namespace) -> int:
     from sim_core.config import ConfigError
 
-    if args.rtf < 0:
-        raise ConfigError(f"--rtf must be >= 0, got {args.rtf}")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise ConfigError(f"--domain-id must lie in 0..232, got {args.domain_id}")
+    check_run_options(args.rtf, args.domain_id)
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:

@@ -140,3 +140,29 @@ def resolve_config(
         if value is not None:
             over[key] = float(value)
     return load_config(config, over)
+
+
+def config_disagreement(verdict: dict, expected_hash: str) -> str | None:
+    """The NODE_CONFIG check of a verdict: None when the simulator, the release sequencer and the
+    monitor all ran the configuration of ``expected_hash`` and the monitor found them agreeing,
+    else what differs."""
+    check = verdict.get("config") or {}
+    confirmed = check.get("confirmed", {})
+    wrong = [
+        f"{n} ran configuration {confirmed.get(n)}"
+        for n in ("simulator", "release_sequencer", "monitor")
+        if confirmed.get(n) != expected_hash
+    ]
+    if wrong or not check.get("agree"):
+        return "; ".join(wrong + check.get("problems", []))
+    return None
+
+
+def check_run_options(rtf: float, domain_id: int | None) -> None:
+    """ConfigError (exit 2) for a negative real-time factor or a domain id outside 0..232."""
+    from sim_core.config import ConfigError
+
+    if rtf < 0:
+        raise ConfigError(f"--rtf must be >= 0, got {rtf}")
+    if domain_id is not None and not 0 <= domain_id <= 232:
+        raise ConfigError(f"--domain-id must lie in 0..232, got {domain_id}")

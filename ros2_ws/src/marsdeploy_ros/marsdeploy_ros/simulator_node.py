@@ -58,11 +58,11 @@ class Simulator(Node):
         self.rtf = declare(
             self, "real_time_factor", 1.0, "1 = real time, 0 = as fast as possible", 0.0, 1000.0
         )
-        self.end_time = declare(
+        self.end_time_param = declare(
             self,
             "end_time",
             math.nan,
-            "s; end if a wing is still unreleased (NaN = config T_SR + 2 s)",
+            "s; end if a wing is still unreleased (NaN = sim_core.flight.run_end)",
             0.0,
             1e6,
         )
@@ -93,7 +93,6 @@ class Simulator(Node):
             False,
             "publish the odometry and hinge truth even when nobody subscribes at t = 0",
         )
-        self.end_time_param = self.end_time
         self.lockstep_param = self.lockstep
         self.scenario: str | None = None
         self.dt = 1.0 / self.rate
@@ -110,10 +109,9 @@ class Simulator(Node):
         }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
         # the flight software's sensors (sim_core.sensors), published at every step
-        self.sensor_types = sensor_types = SENSOR_TYPES
         self.latch_topics = set(C.LATCH.values())
         self.pub_sensors = {
-            t: self.create_publisher(ty, t, Q.STREAM) for t, ty in sensor_types.items()
+            t: self.create_publisher(ty, t, Q.STREAM) for t, ty in SENSOR_TYPES.items()
         }
         self.lock = threading.Lock()
         self.commanded_cv = threading.Condition(self.lock)
@@ -154,10 +152,6 @@ class Simulator(Node):
     def setup(self, cfg) -> None:
         """A new run of ``cfg`` from t = 0: the model, the stepping, the counters, the grant."""
         self.cfg = cfg
-        self.end_time = self.end_time_param
-        if math.isnan(self.end_time):
-            d = cfg.deployment
-            self.end_time = max(d.T_SL, d.T_SR) + cfg.simulation.duration_after_last_release_s
         self.model = build_model(cfg)
         self.dep = DeploymentRun(self.model)
         self.config_hash = config_hash(cfg)
@@ -341,7 +335,7 @@ class Simulator(Node):
         msgs = sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
         for topic, d in msgs:
-            self._pub(self.pub_sensors[topic], topic, fill(self.sensor_types[topic](), d))
+            self._pub(self.pub_sensors[topic], topic, fill(SENSOR_TYPES[topic](), d))
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
