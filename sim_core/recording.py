@@ -56,12 +56,23 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         bs = np.empty((3, 13))
         loads_rows: list[list[float]] = []
         frames = list(result.flight.frames) if result.flight is not None else []
+        # the flight software's release commands, as the sequencer node publishes them: a Header
+        # on /deployment/release/<wing> stamped with the commanded time, sent when issued
+        commands = sorted(result.flight.commands, key=lambda c: c["t"]) if result.flight else []
+        commanded = sorted({c["wing"] for c in commands})
+
+        def commands_until(t_s: float) -> None:
+            while commands and commands[0]["t"] <= t_s + 1e-12:
+                c = commands.pop(0)
+                put(C.RELEASE[c["wing"]], M.header(c["t_cmd"], c["wing"]), c["t"])
+
         for k in range(len(t)):
             tk = float(t[k])
             while frames and frames[0].t <= tk + 1e-12:  # the sensor samples up to now
                 f = frames.pop(0)
                 for topic, msg in M.sensor_messages(f):
                     put(topic, msg, f.t)
+            commands_until(tk)
             while pending and pending[0].t <= tk + 1e-12:
                 e = pending.pop(0)
                 if e.kind == RELEASE:
@@ -78,6 +89,7 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             put(C.HINGES, M.hinges(s, tk), tk)
             put(C.LOADS, M.loads(s, tk), tk)
             loads_rows.append(s.loads)
+        commands_until(float("inf"))
         for e in pending:
             event(e.kind, e.t, wing=e.wing, detail=e.detail)
         for f in frames:
@@ -101,6 +113,7 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             failure=failure,
             release_time=rel,
             lock_time=ev.lock_time,
+            commanded=commanded,
             published=published,
             F=cfg.deployment.F,
         )

@@ -147,6 +147,13 @@ class ClosedLoop(Sequencer):
 BUILTIN = {"fixed": FixedDelay, "closed_loop": ClosedLoop}
 
 
+def reads_sensors(spec: str) -> bool:
+    """Whether the sequencer a ``flight_software.sequencer`` string names reads the sensors,
+    known without importing a user's module: a built-in's ``needs_sensors``, True for
+    "module:Class" (the simulator node then publishes the sensors from t = 0 for it)."""
+    return BUILTIN[spec].needs_sensors if spec in BUILTIN else True
+
+
 def load_sequencer(spec: str) -> Sequencer:
     """The sequencer a ``flight_software.sequencer`` string names: "fixed", "closed_loop" or
     "module:Class" (imported; a Sequencer subclass built with no arguments). Not yet reset."""

@@ -22,7 +22,7 @@ from sim_core.interface.sensors import ReleaseCommand, SensorFrame
 from sim_core.model import build_model
 from sim_core.scenario import load_scenario, load_suite, scenario_from_dict
 from sim_core.sensors import G_UNIT, SensorModel
-from sim_core.sequencers import ClosedLoop, FixedDelay, Sequencer, load_sequencer
+from sim_core.sequencers import ClosedLoop, FixedDelay, Sequencer, load_sequencer, reads_sensors
 from sim_core.simulation import run_deployment, simulate
 
 QUIET = {  # every sensor error off
@@ -482,6 +482,17 @@ def test_load_sequencer_builtin_module_class_and_errors(cfg, tmp_path, monkeypat
         cfg.replace(**{"flight_software.sequencer": "not a spec"})
 
 
+def test_reads_sensors_without_importing_the_users_module():
+    """The simulator node decides whether to publish the sensors from t = 0 by the configured
+    name alone: a built-in's needs_sensors, and True for a user's module:Class, never imported."""
+    import sys
+
+    assert reads_sensors("fixed") is FixedDelay.needs_sensors is False
+    assert reads_sensors("closed_loop") is ClosedLoop.needs_sensors is True
+    assert reads_sensors("no_such_fsw_module:Seq") is True
+    assert "no_such_fsw_module" not in sys.modules
+
+
 # ---- scenarios ---------------------------------------------------------------------------------------
 def test_scenario_applies_overrides_dispersions_seed_sequencer(cfg, tmp_path):
     p = tmp_path / "s.yaml"
@@ -569,7 +580,11 @@ def test_sensor_messages_and_back(cfg):
     f = simulate(cfg, record_sensors=True).flight.frames[100]
     msgs = dict(M.sensor_messages(f))
     assert set(msgs) == set(C.SENSOR_TOPICS)
-    assert msgs[C.IMU]["header"]["frame_id"] == "A"
+    # REP 103: published in base_link (FLU), the frame's vectors are in A's axes (FRD)
+    assert msgs[C.IMU]["header"]["frame_id"] == C.FRAME_BASE_LINK == "base_link"
+    sf, om = msgs[C.IMU]["linear_acceleration"], msgs[C.IMU]["angular_velocity"]
+    assert (sf["x"], -sf["y"], -sf["z"]) == f.imu_specific_force
+    assert (om["x"], -om["y"], -om["z"]) == f.imu_angular_rate
     assert msgs[C.IMU]["orientation_covariance"][0] == -1.0
     back = M.frame_from_messages(
         f.t,
@@ -600,6 +615,36 @@ def test_simulate_mcap_writes_the_sensor_topics(cfg, tmp_path):
     for topic in C.SENSOR_TOPICS:
         assert counts[topic] == n
     assert C.LOADS == "/truth/loads" and counts[C.LOADS] == n
+
+
+def test_simulate_mcap_records_the_commands_and_actuations(cfg, tmp_path):
+    """An offline recording carries what the flight software did, as the graph records it: each
+    command on /deployment/release/<wing> (stamp = commanded time, logged when issued), each
+    effective release on /deployment/release_applied/<wing>, the commanded wings in 'finished'."""
+    pytest.importorskip("mcap")
+    from marsdeploy_tools.recording import read_recording
+
+    from sim_core.recording import write_mcap
+
+    late = cfg.replace(
+        **{"actuators.latency_s": 0.03, "faults.release_left.kind": "stuck", "deployment.T_SR": 0.4}
+    )
+    r = simulate(late)
+    assert [c["wing"] for c in r.flight.commands] == ["left", "right"]
+    write_mcap(r, tmp_path / "run.mcap")
+    rec = read_recording(tmp_path / "run.mcap")
+    for c in r.flight.commands:
+        (m,) = rec.of(C.RELEASE[c["wing"]])
+        assert m.log_ns == round(c["t"] * 1e9)
+        assert m.msg.frame_id == c["wing"]
+        st = m.msg.stamp
+        assert st.sec + st.nanosec * 1e-9 == pytest.approx(c["t_cmd"], abs=1e-9)
+    # the stuck left wing was commanded but never freed; the right one 30 ms after its command
+    assert rec.topics.get(C.RELEASE_APPLIED["left"]) is None
+    (applied,) = rec.of(C.RELEASE_APPLIED["right"])
+    st = applied.msg.stamp
+    assert st.sec + st.nanosec * 1e-9 == pytest.approx(0.43, abs=1e-9)
+    assert rec.event("finished")["commanded"] == ["left", "right"]
 
 
 def test_grid_and_montecarlo_take_a_scenario(tmp_path, capsys):

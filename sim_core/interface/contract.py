@@ -27,17 +27,21 @@ ODOM = {b: f"/truth/{b}/odom" for b in BODY_FRAMES}
 HINGES = "/truth/hinges"
 LOADS = "/truth/loads"
 # sensors (sim_core.sensors, one interface.sensors.SensorFrame per sample at sensors.rate_hz), the
-# only inputs of the flight software. Frames (REP 103 / REP 105): body A's frame BODY_FRAMES[0]
-# ("A", origin at A's CG, X forward, Y right, Z down: the aerospace FRD convention REP 103 allows
-# for a body that flies, the model's own; A is the aircraft's base_link, FRAME_INERTIAL its
-# world-fixed frame). Stamps: the sample's sim time (the /clock time base).
-IMU = "/aircraft/imu"  # sensor_msgs/Imu, frame A: linear_acceleration = specific force (m/s^2,
+# only inputs of the flight software. Frames (REP 103 / REP 105): the IMU and the air data are in
+# FRAME_BASE_LINK, the aircraft's body frame by REP 105's name with REP 103's axes (origin at A's
+# CG, X forward, Y left, Z up, FLU); the model's own body frame A is FRD (X forward, Y right, Z
+# down), so a vector v_A reads (v_x, -v_y, -v_z) in base_link (FRD_TO_FLU). The SensorFrame a
+# Sequencer sees stays in A's axes: messages.imu and messages.frame_from_messages convert once.
+# Stamps: the sample's sim time (the /clock time base).
+FRAME_BASE_LINK = "base_link"
+FRD_TO_FLU = (1.0, -1.0, -1.0)  # the axis signs from body A (FRD) to base_link (FLU)
+IMU = "/aircraft/imu"  # sensor_msgs/Imu, frame base_link (FLU): linear_acceleration = specific force (m/s^2,
 # gravity not included), angular_velocity (rad/s); orientation not measured (its covariance[0]
 # = -1, the message's convention); a channel without data: NaN and its covariance[0] = -1
 ENCODERS = "/aircraft/encoders"  # sensor_msgs/JointState: HINGE_NAMES, position only (rad); NaN
 # when invalid
 LATCH = {w: f"/aircraft/latch/{w}" for w in WINGS}  # std_msgs/Bool: closed; nothing when invalid
-PRESSURE_STATIC = "/aircraft/pressure/static"  # sensor_msgs/FluidPressure (Pa), frame A
+PRESSURE_STATIC = "/aircraft/pressure/static"  # sensor_msgs/FluidPressure (Pa), base_link
 PRESSURE_DYNAMIC = "/aircraft/pressure/dynamic"  # sensor_msgs/FluidPressure: the pitot's q (Pa)
 SENSOR_TOPICS = (IMU, ENCODERS, *LATCH.values(), PRESSURE_STATIC, PRESSURE_DYNAMIC)
 RELEASE = {w: f"/deployment/release/{w}" for w in WINGS}

@@ -119,8 +119,15 @@ def loads(s: Sample, t: float) -> dict:
 
 
 # ---- sensor messages (contract.SENSOR_TOPICS) from a SensorFrame ------------------------------------
-def _vector(v) -> dict:
-    return dict(zip("xyz", (float(c) for c in v), strict=True))
+def _flu_vector(v_frd) -> dict:
+    """A vector in body A's axes (FRD) as a geometry_msgs/Vector3 in base_link (FLU)."""
+    return {k: float(c) * s for k, c, s in zip("xyz", v_frd, C.FRD_TO_FLU, strict=True)}
+
+
+def _frd_vector(v_flu: dict) -> tuple[float, float, float]:
+    """The inverse of _flu_vector: a Vector3 in base_link back in A's axes."""
+    x, y, z = (float(v_flu[k]) * s for k, s in zip("xyz", C.FRD_TO_FLU, strict=True))
+    return (x, y, z)
 
 
 def _cov(variance: float, valid: bool) -> list[float]:
@@ -131,14 +138,15 @@ def _cov(variance: float, valid: bool) -> list[float]:
 
 
 def imu(f: SensorFrame, accel_variance: float = 0.0, gyro_variance: float = 0.0) -> dict:
-    """sensor_msgs/Imu in frame A: specific force and angular rate; no orientation."""
+    """sensor_msgs/Imu in base_link (FLU, REP 103): specific force and angular rate; no
+    orientation. The frame's vectors are in A's axes (FRD): converted here."""
     return {
-        "header": header(f.t, C.BODY_FRAMES[0]),
+        "header": header(f.t, C.FRAME_BASE_LINK),
         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
         "orientation_covariance": [-1.0] + [0.0] * 8,
-        "angular_velocity": _vector(f.imu_angular_rate),
+        "angular_velocity": _flu_vector(f.imu_angular_rate),
         "angular_velocity_covariance": _cov(gyro_variance, f.imu_valid),
-        "linear_acceleration": _vector(f.imu_specific_force),
+        "linear_acceleration": _flu_vector(f.imu_specific_force),
         "linear_acceleration_covariance": _cov(accel_variance, f.imu_valid),
     }
 
@@ -161,7 +169,7 @@ def pressure(f: SensorFrame, which: str, variance: float = 0.0) -> dict:
     """sensor_msgs/FluidPressure, ``which`` "static" or "dynamic", Pa (NaN when invalid)."""
     p = f.static_pressure_Pa if which == "static" else f.dynamic_pressure_Pa
     return {
-        "header": header(f.t, C.BODY_FRAMES[0]),
+        "header": header(f.t, C.FRAME_BASE_LINK),
         "fluid_pressure": float(p) if f.pressure_valid else float("nan"),
         "variance": variance,
     }
@@ -190,8 +198,8 @@ def frame_from_messages(
     what a sequencer node feeds its Sequencer). A missing message is an invalid channel."""
     f = SensorFrame(t)
     if imu_msg is not None and imu_msg["angular_velocity_covariance"][0] != -1.0:
-        f.imu_angular_rate = tuple(imu_msg["angular_velocity"][k] for k in "xyz")
-        f.imu_specific_force = tuple(imu_msg["linear_acceleration"][k] for k in "xyz")
+        f.imu_angular_rate = _frd_vector(imu_msg["angular_velocity"])
+        f.imu_specific_force = _frd_vector(imu_msg["linear_acceleration"])
         f.imu_valid = True
     if encoders_msg is not None:
         pos = [float(p) for p in encoders_msg["position"]]

@@ -33,7 +33,7 @@ from sim_core.interface.messages import sensor_messages
 from sim_core.interface.sensors import ReleaseCommand
 from sim_core.sampling import sample
 from sim_core.sensors import SensorModel
-from sim_core.sequencers import load_sequencer
+from sim_core.sequencers import reads_sensors
 
 from . import qos as Q
 from .common import (
@@ -164,8 +164,8 @@ class Simulator(Node):
         self.actuator = ReleaseActuator(cfg)
         self.sensors = SensorModel(self.model)
         # whether the configured flight software reads the sensors (then they are published
-        # from t = 0 even without another subscriber)
-        self.fsw_needs_sensors = load_sequencer(cfg.flight_software.sequencer).needs_sensors
+        # from t = 0 even without another subscriber); the flight software's code is not run here
+        self.fsw_needs_sensors = reads_sensors(cfg.flight_software.sequencer)
         self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
         self._events_sent = 0
