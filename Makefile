@@ -7,7 +7,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test pytest mutation lint bench results clean
+.PHONY: demo test pytest mutation lint bench results clean browser
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -32,9 +32,19 @@ lint: $(STAMP)
 
 test: pytest mutation
 
+# The web viewer's pictures are checked in a real browser: Chromium from the system's packages
+# (Playwright drives it; its own browser download is not needed). Installed when missing and
+# apt-get is usable; otherwise the browser test says loudly that it could not run.
+browser:
+	@command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	  { command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && \
+	    { apt-get install -y -qq chromium >/dev/null || \
+	      { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; }; } || \
+	  echo "warning: chromium could not be installed; the browser test will fail or skip"
+
 # MARSDEPLOY_REQUIRE_ALL=1: the independent checks (MuJoCo, Pinocchio, OpenTURNS, the MCAP readers,
-# the ROS graph) must run; a skip fails the session (tests/conftest.py).
-pytest: lint
+# the ROS graph, the browser) must run; a skip fails the session (tests/conftest.py).
+pytest: lint browser
 	MARSDEPLOY_REQUIRE_ALL=1 $(BIN)/python -m pytest -q -rs
 
 mutation: $(STAMP)

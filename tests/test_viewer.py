@@ -18,6 +18,9 @@ DEPLOYMENT_ENTITIES = {
     "/world/A/hinge_lines",
     "/world/gust",
     "/world/air_velocity",
+    "/body/A/plates",  # the body-frame scene beside the tracked one
+    "/body/B",
+    "/body/C",
     "/plots/load_factor/load_factor",
     "/plots/load_factor/limit_min__3",
     "/plots/load_factor/limit_max_5",
@@ -77,6 +80,22 @@ def test_other_frames(frame, tmp_path):
     assert DEPLOYMENT_ENTITIES <= set(ents)
     if frame == "inertial":
         assert ents["/world/trajectory"][0] > 50
+
+
+def test_trail_is_bounded(tmp_path):
+    """The trail drawn behind A is the last --trail seconds, not the whole 200 m fall."""
+    import numpy as np
+
+    path = tmp_path / "t.rrd"
+    assert main(["view", "--frame", "inertial", "--trail", "0.2", "--save", str(path)]) == 0
+    longest = 0.0
+    for ch in RrdReader(str(path)).store().stream():
+        if ch.entity_path == "/world/trajectory" and not ch.is_static:
+            for strips in ch.to_record_batch().column("LineStrips3D:strips").to_pylist():
+                for strip in strips or []:
+                    pts = np.array(strip, float)
+                    longest = max(longest, float(np.linalg.norm(pts[-1] - pts[0])))
+    assert 5.0 < longest < 0.2 * 80.0  # at most 0.2 s at the fall's speed (< 80 m/s)
 
 
 def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):

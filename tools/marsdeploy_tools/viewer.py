@@ -7,9 +7,15 @@ MCAP recording (``--mcap``) or a grid store (``--grid``). Sinks: ``--save FILE.r
 A deployment: the five plates as boxes of their real size and pose over sim time, the centre
 body's trajectory, the gust and air-velocity arrows, the hinge lines; time series of load factor,
 hinge moments, bending and deployment angles with the Table 2 limits; release, lock, contact and
-limit-violation events on the timeline; a blueprint laying it out. ``--frame`` picks the 3-D
-frame: ``follow`` (origin on A's CG, inertial axes: the 200 m fall does not run out of view),
-``body`` (fixed to A: the wings' motion relative to the fuselage) or ``inertial``.
+limit-violation events on the timeline; a blueprint laying it out. Two 3-D scenes: ``world`` in the
+frame ``--frame`` picks (``follow``: origin on A's CG, inertial axes, so the 200 m fall does not run
+out of view; ``inertial``; or ``body``) and ``body`` (fixed to A: the wings' motion relative to the
+fuselage). The blueprint's first view frames the aircraft (its camera tracks A at a stated
+distance), the trail is the last ``--trail`` seconds, plate labels are off, the time cursor is
+paused at the first release.
+
+Viewers started here listen on 127.0.0.1 unless ``--bind`` says otherwise: ``--spawn`` starts the
+native viewer (``rerun --bind``), ``--serve`` the web viewer (``rerun --serve-web --bind``).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from sim_core.interface.names import (
     FINISHED,
     LIMIT_VIOLATED,
     MARGIN_NAMES,
+    RELEASE,
     RUN_ENDING,
     STARTED,
 )
@@ -37,6 +44,15 @@ from sim_core.interface.names import (
 FRAMES = ("follow", "body", "inertial")
 BODY = BODY_NAMES
 COLOURS = {"A": (160, 160, 170), "B": (230, 120, 60), "C": (70, 140, 230)}
+TRAIL_S = 0.3  # s of A's path drawn behind it (about 20 m at 65 m/s): enough to show the
+# direction of flight without zooming the view out to the whole fall
+BIND = "127.0.0.1"  # viewers listen on loopback only unless --bind says otherwise
+# The cameras, in metres in each scene's axes, looking at A's CG. "world" (follow / inertial:
+# X0 down, Y0 east, Z0 south): from above, behind and to the right of the falling aircraft, close
+# enough (about 3 m) that the 2.4 m span and the 1 m fuselage fill most of the view. "body"
+# (A's FRD axes): from ahead, slightly right and above, so both deployment angles read directly.
+EYE_WORLD = {"position": (-1.4, 1.7, 2.0), "eye_up": (-1.0, 0.0, 0.0)}
+EYE_BODY = {"position": (2.8, 1.1, -1.3), "eye_up": (0.0, 0.0, -1.0)}
 
 
 # ---- data ------------------------------------------------------------------------------------
@@ -198,18 +214,17 @@ def poses(dep: ViewedRun, frame: str) -> dict[str, tuple[np.ndarray, np.ndarray]
 
 
 # ---- logging -------------------------------------------------------------------------------------
-def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=None) -> None:
-    """Log one deployment under ``prefix`` (entity paths world/..., plots/..., events)."""
+def _log_scene(dep: ViewedRun, frame: str, root: str, trail_s: float, rec) -> None:
+    """The aircraft in ``frame`` under entity ``root``: each body's pose over sim time with its
+    plates (static, in its own frame), the hinge lines, the recent trail, gust and air arrows."""
     import rerun as rr
 
-    from sim_core.evaluation import hinge_moment, limit_bounds
-
+    shapes, hinges = plates(dep.config)
+    P = poses(dep, frame)
     t = dep.t
     n = len(t)
     times = [rr.TimeColumn("sim_time", duration=t)]
-    shapes, hinges = plates(dep.config)
-    P = poses(dep, frame)
-    w = f"{prefix}world"
+    w = root
     # body frame: X forward, Y right, Z down; inertial axes: X0 down, Y0 east (right when facing
     # north), Z0 south (back)
     rr.log(
@@ -235,6 +250,7 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
                 quaternions=[rr.Quaternion(xyzw=s["quat"]) for s in boxes],
                 colors=[COLOURS[b]] * len(boxes),
                 labels=[s["name"] for s in boxes],
+                show_labels=False,  # the names are in the selection panel; on, they clutter
                 fill_mode="solid",
             ),
             static=True,
@@ -246,28 +262,26 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
     rr.log(
         f"{w}/A/hinge_lines",
         rr.LineStrips3D(
-            strips, colors=[(255, 220, 0)], radii=0.005, labels=["right hinge", "left hinge"]
+            strips,
+            colors=[(255, 220, 0)],
+            radii=0.005,
+            labels=["right hinge", "left hinge"],
+            show_labels=False,
         ),
         static=True,
         recording=rec,
     )
-    # trajectory of A (every 10th sample, growing), gust and air velocity at A
+    # the last trail_s of A's path (every 10th sample), gust and air velocity at A
     tA = P["A"][0]
-    if frame == "inertial":
-        for k in range(0, n, 10):
-            rr.set_time("sim_time", duration=float(t[k]), recording=rec)
-            rr.log(
-                f"{w}/trajectory",
-                rr.LineStrips3D([tA[: k + 1]], colors=[(200, 200, 200)]),
-                recording=rec,
-            )
-    elif frame == "follow":
+    if frame != "body":
         pA = np.column_stack([dep.cols["A_px"], dep.cols["A_py"], dep.cols["A_pz"]])
+        first = np.searchsorted(t, t - trail_s)  # the trail's first sample at each sample
         for k in range(0, n, 10):
             rr.set_time("sim_time", duration=float(t[k]), recording=rec)
+            path = tA[first[k] : k + 1] if frame == "inertial" else pA[first[k] : k + 1] - pA[k]
             rr.log(
                 f"{w}/trajectory",
-                rr.LineStrips3D([pA[: k + 1] - pA[k]], colors=[(200, 200, 200)]),
+                rr.LineStrips3D([path], colors=[(200, 200, 200)]),
                 recording=rec,
             )
     wind = np.array([0.0, -dep.config.gust.speed_mps, 0.0])
@@ -291,10 +305,30 @@ def log_deployment(dep: ViewedRun, frame: str = "follow", prefix: str = "", rec=
         )
         rr.log(
             f"{w}/{name}",
-            rr.Arrows3D.from_fields(colors=[colour], labels=[name]),
+            rr.Arrows3D.from_fields(colors=[colour], labels=[name], show_labels=False),
             static=True,
             recording=rec,
         )
+
+
+def log_deployment(
+    dep: ViewedRun,
+    frame: str = "follow",
+    prefix: str = "",
+    rec=None,
+    trail_s: float = TRAIL_S,
+) -> None:
+    """Log one deployment under ``prefix``: the 3-D scenes ``world`` (in ``frame``) and ``body``
+    (fixed to A), the plots and the events."""
+    import rerun as rr
+
+    from sim_core.evaluation import hinge_moment, limit_bounds
+
+    t = dep.t
+    n = len(t)
+    times = [rr.TimeColumn("sim_time", duration=t)]
+    _log_scene(dep, frame, f"{prefix}world", trail_s, rec)
+    _log_scene(dep, "body", f"{prefix}body", trail_s, rec)
     # time series with the limits
     lim = dep.config.limits
     c = dep.cols
@@ -373,13 +407,43 @@ def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_").lower()
 
 
-def blueprint(prefix: str = ""):
+def first_release(dep: ViewedRun) -> float:
+    """Sim time of the first release (s; the run's start without one): where the cursor opens."""
+    return min((float(e["t"]) for e in dep.events if e.get("kind") == RELEASE), default=0.0)
+
+
+def blueprint(prefix: str = "", frame: str = "follow"):
+    """The layout: the aircraft framed by a camera that tracks A, the body-frame scene beside
+    it, the events below; the margins' plots with their limits on the right; the time panel on
+    sim_time, paused."""
     import rerun.blueprint as rrb
 
+    def camera(eye: dict, track: str | None):
+        return rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital,
+            look_target=(0.0, 0.0, 0.0),
+            tracking_entity=track,
+            **eye,
+        )
+
+    world = f"/{prefix}world"
+    scene = EYE_BODY if frame == "body" else EYE_WORLD
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="deployment (3-D)", origin=f"/{prefix}world"),
+                rrb.Horizontal(
+                    rrb.Spatial3DView(
+                        name=f"aircraft ({frame} frame)",
+                        origin=world,
+                        eye_controls=camera(scene, f"{world}/A" if frame == "inertial" else None),
+                    ),
+                    rrb.Spatial3DView(
+                        name="body frame (fixed to A)",
+                        origin=f"/{prefix}body",
+                        eye_controls=camera(EYE_BODY, None),
+                    ),
+                    column_shares=[3, 2],
+                ),
                 rrb.TextLogView(name="events", origin=f"/{prefix}events"),
                 row_shares=[4, 1],
             ),
@@ -396,6 +460,7 @@ def blueprint(prefix: str = ""):
             ),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline="sim_time", play_state="paused", state="expanded"),
         collapse_panels=True,
     )
 
@@ -473,23 +538,108 @@ def register(sub: argparse._SubParsersAction):
     p.add_argument("--F", type=float, help="for a fresh simulation")
     p.add_argument("--t-sr", dest="T_SR", type=float, help="for a fresh simulation")
     p.add_argument("--frame", choices=FRAMES, default="follow", help="3-D frame (default follow)")
+    p.add_argument(
+        "--trail",
+        type=float,
+        default=TRAIL_S,
+        metavar="S",
+        help=f"s of path drawn (default {TRAIL_S})",
+    )
     p.add_argument("--no-trajectories", action="store_true", help="grid: maps only")
+    p.add_argument("--save", metavar="FILE.rrd", help="write a recording (no viewer needed)")
     out = p.add_mutually_exclusive_group()
-    out.add_argument("--save", metavar="FILE.rrd", help="write a recording (no viewer needed)")
-    out.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    out.add_argument("--spawn", action="store_true", help="open the native Rerun viewer")
+    out.add_argument(
+        "--serve", action="store_true", help="serve the web viewer until Ctrl-C (prints its URL)"
+    )
     out.add_argument("--connect", metavar="ADDR", help="stream to a running viewer (gRPC URL)")
+    p.add_argument(
+        "--bind", default=BIND, metavar="IP", help=f"address viewers listen on (default {BIND})"
+    )
+    p.add_argument("--web-port", type=int, default=9090, help="--serve: the page's port")
+    p.add_argument("--grpc-port", type=int, default=9876, help="--spawn/--serve: the data port")
     return cmd_view
 
 
-def cmd_view(args: argparse.Namespace) -> int:
-    import rerun as rr
+def rerun_executable() -> str:
+    """The rerun CLI of this environment (beside the Python interpreter), else on PATH."""
+    import shutil
+    import sys
 
-    from sim_core.config import ConfigError, load_config, parse_set
+    here = Path(sys.executable).with_name("rerun")
+    found = str(here) if here.exists() else shutil.which("rerun")
+    if not found:
+        from sim_core.config import ConfigError
 
-    if not (args.save or args.spawn or args.connect):
-        raise ConfigError("view needs one of --save FILE.rrd, --spawn or --connect ADDR")
+        raise ConfigError("no 'rerun' executable found (pip install rerun-sdk)")
+    return found
+
+
+def viewer_command(kind: str, bind: str, grpc_port: int, web_port: int, rrd: str = "") -> list:
+    """The argv of a viewer: "spawn" (native, listening for data on grpc_port) or "serve" (the
+    web viewer on web_port serving ``rrd`` over grpc_port); both bound to ``bind``."""
+    argv = [rerun_executable(), "--bind", bind, "--port", str(grpc_port)]
+    if kind == "serve":
+        argv += ["--serve-web", "--web-viewer-port", str(web_port), rrd]
+    return argv
+
+
+def web_url(bind: str, web_port: int, grpc_port: int, t_cursor: float | None = None) -> str:
+    """The web viewer's page for a --serve, the time cursor at ``t_cursor`` (s) if given."""
+    from urllib.parse import quote
+
+    host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
+    data = quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
+    when = "" if t_cursor is None else f"#when=sim_time@{t_cursor:.6f}s"
+    return f"http://{host}:{web_port}?url={data}{when}"
+
+
+def _wait_listening(host: str, port: int, proc, timeout: float = 30.0) -> None:
+    import socket
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the viewer exited with {proc.returncode}")
+        with socket.socket() as s:
+            if s.connect_ex((host, port)) == 0:
+                return
+        time.sleep(0.1)
+    raise RuntimeError(f"the viewer did not listen on {host}:{port} within {timeout:g} s")
+
+
+def _check_view_args(args: argparse.Namespace) -> None:
+    import ipaddress
+
+    from sim_core.config import ConfigError
+
+    if not (args.save or args.spawn or args.connect or args.serve):
+        raise ConfigError("view needs one of --save FILE.rrd, --spawn, --serve or --connect ADDR")
     if args.save and not Path(args.save).resolve().parent.is_dir():
         raise ConfigError(f"--save: directory '{Path(args.save).parent}' does not exist")
+    if args.save and args.connect:
+        raise ConfigError("--save and --connect: pick one (--connect streams, it writes nothing)")
+    if not (args.trail > 0 and math.isfinite(args.trail)):
+        raise ConfigError(f"--trail must be > 0 s, got {args.trail}")
+    try:
+        ipaddress.ip_address(args.bind)
+    except ValueError:
+        raise ConfigError(f"--bind must be an IP address, got {args.bind!r}") from None
+    for name in ("web_port", "grpc_port"):
+        if not 1 <= getattr(args, name) <= 65535:
+            raise ConfigError(f"--{name.replace('_', '-')} must be in 1..65535")
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    import subprocess
+    import tempfile
+
+    import rerun as rr
+
+    from sim_core.config import load_config, parse_set
+
+    _check_view_args(args)
     if args.grid:
         source = None
     elif args.run:
@@ -501,24 +651,71 @@ def cmd_view(args: argparse.Namespace) -> int:
             load_config(args.config, parse_set(args.overrides)), args.F, args.T_SR
         )
     rr.init("marsdeploy", spawn=False)
-    bp = None if args.grid else blueprint()
-    if args.save:
-        tmp = Path(args.save).with_name(f".{Path(args.save).name}.tmp")
+    bp = None if args.grid else blueprint(frame=args.frame)
+    save = args.save
+    if args.serve and not save:  # the web viewer serves a file: a temporary one
+        save = str(Path(tempfile.mkdtemp(prefix="marsdeploy-view-")) / "view.rrd")
+    viewer = None
+    if save:
+        tmp = Path(save).with_name(f".{Path(save).name}.tmp")
         rr.save(tmp, default_blueprint=bp)
     elif args.spawn:
-        rr.spawn(default_blueprint=bp)
+        viewer = subprocess.Popen(
+            viewer_command("spawn", args.bind, args.grpc_port, args.web_port),
+            start_new_session=True,
+        )
+        host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
+        _wait_listening(host, args.grpc_port, viewer)
+        rr.connect_grpc(f"rerun+http://{host}:{args.grpc_port}/proxy", default_blueprint=bp)
     else:
         rr.connect_grpc(args.connect, default_blueprint=bp)
     if args.grid:
         n = log_grid(args.grid, trajectories=not args.no_trajectories)
         what = f"grid of {n} design points"
     else:
-        log_deployment(source, args.frame)
+        log_deployment(source, args.frame, trail_s=args.trail)
         what = f"deployment {source.label} ({len(source.t)} samples, frame {args.frame})"
     rr.disconnect()
-    if args.save:
-        tmp.replace(args.save)
-        print(f"wrote {args.save}: {what}")
+    if save:
+        tmp.replace(save)
+        if args.save:
+            print(f"wrote {save}: {what}")
     else:
-        print(f"sent {what}")
+        print(
+            f"sent {what}" + (f" to the viewer on {args.bind}:{args.grpc_port}" if viewer else "")
+        )
+    if args.serve:
+        return _serve(args, save, None if source is None else first_release(source))
+    return 0
+
+
+def _serve(args: argparse.Namespace, rrd: str, t_cursor: float | None) -> int:
+    """Run the web viewer on ``rrd`` in the foreground until Ctrl-C / SIGTERM."""
+    import signal
+    import subprocess
+
+    proc = subprocess.Popen(
+        viewer_command("serve", args.bind, args.grpc_port, args.web_port, rrd),
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+    )
+
+    def stop(*_):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        print(f"serving {web_url(args.bind, args.web_port, args.grpc_port, t_cursor)}", flush=True)
+        proc.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        import os
+
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)  # the wrapper and the viewer it started
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
     return 0

@@ -1,0 +1,257 @@
+"""Pictures of a deployment in the real Rerun web viewer, and what a picture shows.
+
+``mars-deploy view --serve`` serves a recording to the web viewer; a headless Chromium (Playwright,
+software rendering by SwiftShader) opens the page and takes screenshots until the 3-D views and
+the plots have rendered. :func:`analyse` then reads the picture: the aircraft's bounding box in
+the first 3-D view (pixels that are neither the view's white background nor its light grid) and
+the limit lines and curves in each plot panel. The panel rectangles follow from the blueprint's
+shares (``viewer.blueprint``) in the fixed viewport :data:`VIEWPORT`.
+
+Used by ``tests/test_webview.py`` (the checks) and ``tools/viewer_figures.py`` (the docs' pictures).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+VIEWPORT = (1600, 900)  # px, the page size every picture is taken at
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--ignore-gpu-blocklist",
+]
+# The content area between the viewer's top bar and its expanded time panel, px in VIEWPORT
+# (measured on rerun-sdk 0.41 at 1600 x 900); the blueprint's shares divide it.
+CONTENT_Y = (36, 752)
+LEFT_SHARE = 3 / 5  # the 3-D views and events | the plots (viewer.blueprint column_shares)
+VIEW3D_SHARE = 3 / 5  # the tracked view | the body-frame view
+VIEW3D_ROWS = 4 / 5  # the 3-D views | the events (row_shares 4:1)
+PLOTS = ("load factor", "hinge moment", "bending", "deployment angle")
+TITLE_PX = 24  # a panel's title bar
+
+
+def browser() -> str | None:
+    """The Chromium executable, or None when none is installed."""
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@dataclass
+class Box:
+    """A rectangle in picture pixels: x0 <= x < x1, y0 <= y < y1."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+
+    @property
+    def area(self) -> int:
+        return max(self.x1 - self.x0, 0) * max(self.y1 - self.y0, 0)
+
+    def of(self, img: np.ndarray) -> np.ndarray:
+        return img[self.y0 : self.y1, self.x0 : self.x1]
+
+
+def panels(size: tuple[int, int] = VIEWPORT) -> dict[str, Box]:
+    """The blueprint's panels (below their title bars) in a picture of ``size``."""
+    w, _ = size
+    y0, y1 = CONTENT_Y
+    left = int(w * LEFT_SHARE)
+    view_w = int(left * VIEW3D_SHARE)
+    view_y1 = y0 + int((y1 - y0) * VIEW3D_ROWS)
+    out = {
+        "aircraft": Box(0, y0 + TITLE_PX, view_w, view_y1),
+        "body": Box(view_w, y0 + TITLE_PX, left, view_y1),
+    }
+    h = (y1 - y0) / len(PLOTS)
+    for i, name in enumerate(PLOTS):
+        out[name] = Box(left, int(y0 + i * h) + TITLE_PX, w, int(y0 + (i + 1) * h))
+    return out
+
+
+def _scene_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of drawn objects in a 3-D view: not the near-white background nor the light grey
+    grid (every channel above 200 and nearly equal), i.e. dark or coloured."""
+    rgb = img[..., :3].astype(int)
+    light_grey = (rgb.min(-1) > 200) & (rgb.max(-1) - rgb.min(-1) < 20)
+    return ~light_grey
+
+
+def _red(img: np.ndarray) -> np.ndarray:
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    return (r > 190) & (g < 120) & (b < 120)
+
+
+def _curves(img: np.ndarray) -> np.ndarray:
+    """Saturated, non-red pixels: the plotted series."""
+    rgb = img[..., :3].astype(int)
+    sat = rgb.max(-1) - rgb.min(-1)
+    return (sat > 60) & ~_red(img)
+
+
+def analyse(png: str | Path) -> dict:
+    """What the picture shows: the aircraft's bounding box as a share of the first 3-D view and
+    its centre (fractions of the view), the drawn share of the body view, and per plot the count
+    of limit-line and curve pixels."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(png).convert("RGB"))
+    p = panels((img.shape[1], img.shape[0]))
+    out: dict = {}
+    view = p["aircraft"]
+    mask = _scene_mask(view.of(img))
+    ys, xs = np.nonzero(mask)
+    if len(xs) < 50:
+        out["aircraft_share"], out["aircraft_centre"] = 0.0, None
+    else:
+        x0, x1 = np.percentile(xs, [1, 99])  # robust to a stray pixel
+        y0, y1 = np.percentile(ys, [1, 99])
+        out["aircraft_share"] = float((x1 - x0) * (y1 - y0) / view.area)
+        out["aircraft_centre"] = (
+            float((x0 + x1) / 2 / (view.x1 - view.x0)),
+            float((y0 + y1) / 2 / (view.y1 - view.y0)),
+        )
+    out["body_drawn"] = float(_scene_mask(p["body"].of(img)).mean())
+    out["plots"] = {
+        name: {
+            "limit_px": int(_red(p[name].of(img)).sum()),
+            "curve_px": int(_curves(p[name].of(img)).sum()),
+        }
+        for name in PLOTS
+    }
+    return out
+
+
+def rendered(a: dict) -> bool:
+    """The views have drawn: an aircraft in the first view, curves and limits in every plot."""
+    return a["aircraft_share"] > 0.02 and all(
+        v["limit_px"] > 50 and v["curve_px"] > 100 for v in a["plots"].values()
+    )
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Served:
+    """``mars-deploy view ARGS --serve`` in a process group of its own: the URL it prints, the
+    ports it was given; stopped (with the viewer it started) on exit."""
+
+    def __init__(self, view_args: list[str], bind: str | None = None, timeout: float = 120.0):
+        self.web_port, self.grpc_port = _free_port(), _free_port()
+        cmd = [sys.executable, "-m", "sim_core.cli", "view", *view_args, "--serve"]
+        cmd += ["--web-port", str(self.web_port), "--grpc-port", str(self.grpc_port)]
+        if bind is not None:
+            cmd += ["--bind", bind]
+        self.proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+        )
+        self.url = ""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            m = re.match(r"serving (\S+)", line)
+            if m:
+                self.url = m.group(1)
+                break
+        if not self.url:
+            self.stop()
+            raise RuntimeError(f"view --serve printed no URL: {self.proc.stderr.read()[-2000:]}")
+        self._wait_port(self.web_port, deadline)
+        self._wait_port(self.grpc_port, deadline)
+
+    def _wait_port(self, port: int, deadline: float) -> None:
+        import socket
+
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    return
+            time.sleep(0.2)
+        raise RuntimeError(f"nothing listens on port {port}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(20)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(10)
+        # the viewer the wrapper started runs in the same group: make sure it is gone too
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+    def __enter__(self) -> Served:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def screenshot(
+    url: str,
+    out: str | Path,
+    timeout: float = 180.0,
+    at_s: float | None = None,
+    progress=print,
+) -> dict:
+    """Open ``url`` in headless Chromium, screenshot every few seconds until :func:`rendered`
+    (or ``timeout`` s), optionally move the time cursor to ``at_s`` (s of sim time, typed into
+    the time panel's time field), and write the last picture to ``out``. Returns its
+    :func:`analyse`."""
+    from playwright.sync_api import sync_playwright
+
+    exe = browser()
+    if exe is None:
+        raise RuntimeError("no chromium installed (apt-get install chromium)")
+    out = Path(out)
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
+        try:
+            page = b.new_page(viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
+            page.goto(url)
+            t0 = time.monotonic()
+            a: dict = {}
+            while time.monotonic() - t0 < timeout:
+                time.sleep(5)
+                page.screenshot(path=str(out))
+                a = analyse(out)
+                progress(f"  {time.monotonic() - t0:5.0f} s: aircraft {a['aircraft_share']:.2f}")
+                if rendered(a):
+                    break
+            if at_s is not None and rendered(a):
+                x, y = TIME_FIELD
+                page.mouse.dblclick(x, y)
+                page.keyboard.press("Control+A")
+                page.keyboard.type(f"{at_s:g}s")
+                page.keyboard.press("Enter")
+                time.sleep(8)
+                page.screenshot(path=str(out))
+                a = analyse(out)
+            return a
+        finally:
+            b.close()
+
+
+# the time panel's current-time field (px in VIEWPORT), rerun-sdk 0.41
+TIME_FIELD = (390, 765)
