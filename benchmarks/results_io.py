@@ -1,6 +1,6 @@
 """Where benchmark and study results go: one JSON file each, with what produced them.
 
-Every figure the README and docs quote is rendered from one of these files by
+Every figure the docs quote is rendered from one of these files by
 ``tools/docs_results.py`` (and ``tests/test_docs.py`` checks that they agree), so a number in the
 docs always has a script and a results file behind it.
 """

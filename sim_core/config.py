@@ -443,7 +443,9 @@ class IntegratorConfig:
         "abm (Adams-Bashforth-Moulton PECE, the paper's) or dop853",
         options=INTEGRATOR_METHODS,
     )
-    rtol: float = spec("-", "assumption: margins converge to < 0.01 N m (README, Benchmarks)", gt=0)
+    rtol: float = spec(
+        "-", "assumption: margins converge to < 0.01 N m (docs/testing.md, Benchmarks)", gt=0
+    )
     atol: float = spec("-", "absolute tolerance, as rtol", gt=0)
     h_init_s: float = spec("s", "first step of the RK4 starting procedure")
     h_min_s: float = spec("s", "a smaller step is reported as numerical divergence", gt=0)

@@ -123,7 +123,8 @@ class SimulationResult:
         return tk, ys, auxs
 
     def timeseries(self, dt: float | None = None) -> dict[str, np.ndarray]:
-        """Named columns for ``timeseries.csv`` (units in README), at ``output.dt_s`` by default."""
+        """Named columns for ``timeseries.csv`` at ``output.dt_s`` by default (units in
+        docs/commands.md, "File formats")."""
         dt = self.config.output.dt_s if dt is None else dt
         t, y, aux = self.resample(dt)
         return timeseries_columns(self.model, t, y, aux)

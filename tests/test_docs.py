@@ -1,5 +1,6 @@
 """The docs quote only what a script measured: every generated block equals its results file,
-no timing or margin is typed into the prose, and every relative link resolves."""
+no timing or margin is typed into the prose, every relative link (and its #anchor) resolves, and
+the README stays a front page: within 15 kB, linking every docs page."""
 
 import re
 import sys
@@ -43,12 +44,68 @@ def test_no_measured_figure_outside_the_blocks(path):
     assert hits == [], f"{path.name}: move these into a generated block: {hits}"
 
 
+def _slug(heading: str) -> str:
+    """GitHub's anchor for a heading: link text kept, lower case, punctuation dropped, spaces to -."""
+    text = re.sub(r"!?\[([^\]]*)\]\([^)]*\)", r"\1", heading)
+    text = re.sub(r"<[^>]+>", "", text).strip().lower()
+    return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
+
+
+def _anchors(path: Path) -> set[str]:
+    """Every heading anchor of a Markdown file (outside code fences), repeats numbered as GitHub."""
+    text = re.sub(r"^```.*?^```", "", path.read_text(), flags=re.S | re.M)
+    seen: dict[str, int] = {}
+    out = set()
+    for m in re.finditer(r"^#{1,6}[ \t]+(.+?)[ \t#]*$", text, flags=re.M):
+        slug = _slug(m.group(1))
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        out.add(slug if n == 0 else f"{slug}-{n}")
+    return out
+
+
+def test_slugs_follow_github():
+    assert _slug("Rerun (`mars-deploy view`, rerun-sdk 0.41.0)") == (
+        "rerun-mars-deploy-view-rerun-sdk-0410"
+    )
+    assert _slug("Evaluation (Sec. 5.2)") == "evaluation-sec-52"
+    assert _slug("`integrator.rtol` and T_SR") == "integratorrtol-and-t_sr"
+
+
 @pytest.mark.parametrize("path", docs_results.DOCS, ids=lambda p: p.name)
 def test_relative_links_resolve(path):
+    """Every relative link names an existing file, and a #fragment an existing heading of it."""
     for target in re.findall(r"\]\(([^)\s]+)\)", path.read_text()):
-        if re.match(r"[a-z]+:", target) or target.startswith("#"):
+        if re.match(r"[a-z]+:", target):
             continue
-        assert (path.parent / target.split("#")[0]).exists(), f"{path.name}: {target}"
+        file, _, anchor = target.partition("#")
+        dest = (path.parent / file) if file else path
+        assert dest.exists(), f"{path.name}: {target}"
+        if anchor and dest.suffix == ".md":
+            assert anchor in _anchors(dest), f"{path.name}: {target} names no heading of {file}"
+
+
+README = ROOT / "README.md"
+PAGES = sorted((ROOT / "docs").glob("*.md"))
+
+
+def test_the_readme_is_a_front_page():
+    assert len(README.read_bytes()) <= 15_000, "README.md: move detail into docs/*.md"
+
+
+def test_the_readme_links_every_docs_page():
+    text = README.read_text()
+    assert len(PAGES) >= 3
+    for page in PAGES:
+        assert f"](docs/{page.name})" in text or f"](docs/{page.name}#" in text, page.name
+
+
+def test_the_readme_keeps_the_two_commands():
+    """CI runs .ci/run, which runs `make test`: the README's test command."""
+    text = README.read_text()
+    assert "## Set-up: two commands" in text
+    assert "make demo" in text and "make test" in text
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
 
 
 def test_the_configuration_table_is_generated_from_the_declarations():
@@ -60,7 +117,8 @@ def test_the_configuration_table_is_generated_from_the_declarations():
     for key, _, s in declared_keys():
         assert f"| `{key}` |" in table, key
         assert s.doc.replace("|", "\\|") in table, key
-    assert "[docs/configuration.md](docs/configuration.md)" in (ROOT / "README.md").read_text()
+    # the command line's --config / --set, which the table documents, links to it
+    assert "[configuration.md](configuration.md)" in (ROOT / "docs" / "commands.md").read_text()
 
 
 def test_the_documented_example_sequencer_runs(tmp_path, monkeypatch):

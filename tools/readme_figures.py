@@ -1,6 +1,6 @@
-"""The README's walkthrough pictures, made headlessly with matplotlib from a simulation:
-snapshots of the plates in body A's frame at the key instants, and the evaluated time series
-with the Table 2 limits.
+"""The walkthrough pictures (docs/commands.md, "Walkthrough"), made headlessly with matplotlib
+from a simulation: snapshots of the plates in body A's frame at the key instants, and the
+evaluated time series with the Table 2 limits.
 
     python tools/readme_figures.py [--out docs/figures]
 """

@@ -171,7 +171,7 @@ simulation:
 
 integrator:
   method: abm                         # abm (Adams-Bashforth-Moulton PECE, the paper's) or dop853
-  rtol: 1.0e-6                        # assumption: margins converge to < 0.01 N m (README)
+  rtol: 1.0e-6                        # assumption: margins converge to < 0.01 N m (docs/testing.md)
   atol: 1.0e-6
   h_init_s: 0.0005                    # first step of the RK4 starting procedure
   h_min_s: 1.0e-7                     # a smaller step is reported as numerical divergence

@@ -1,8 +1,8 @@
 """The graph's interface in one place: topics, message types and QoS.
 
 Plain data, no rclpy: the nodes, the offline MCAP writer and the readers all import it.
-A replacement flight-software node must only honour this contract (README, "Replacing the
-release sequencer"): subscribe to ``/clock`` and publish one ``std_msgs/msg/Header`` on
+A replacement flight-software node must only honour this contract (docs/graph.md, "Replacing
+the release sequencer"): subscribe to ``/clock`` and publish one ``std_msgs/msg/Header`` on
 ``/deployment/release/left`` and ``/deployment/release/right`` (reliable, transient local); and,
 for the simulator's lockstep mode, a ``std_msgs/msg/Header`` on ``/deployment/fsw_heartbeat``
 after each ``/clock`` it has processed: stamp = the earliest sim time at which it may act next

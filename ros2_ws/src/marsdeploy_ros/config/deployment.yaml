@@ -1,5 +1,6 @@
 # Parameters of the deployment graph (ros2 launch marsdeploy_ros deployment_launch.py, or
-# mars-deploy graph). Each node declares and validates these; see the README for all of them.
+# mars-deploy graph). Each node declares and validates these; docs/graph.md (Parameters) lists
+# all of them.
 # The deployment itself (F, T_SR, T_SL, dispersions, limits) is sim_core configuration: every
 # node reads it from the same config_file / overrides (mars-deploy graph passes one resolved
 # file), so it is not repeated here.
