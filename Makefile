@@ -68,6 +68,8 @@ results: $(STAMP)
 	$(BIN)/python tools/assumption_sensitivity.py
 	$(BIN)/python tools/montecarlo_check.py
 	$(BIN)/python tools/readme_figures.py
+	$(MAKE) browser
+	$(BIN)/python tools/viewer_figures.py
 	$(BIN)/python tools/docs_results.py --write
 
 clean:

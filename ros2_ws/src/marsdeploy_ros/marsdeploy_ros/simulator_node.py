@@ -146,6 +146,7 @@ class Simulator(Node):
             m.child_frame_id = b
         self.m_hinges = JointState(name=list(C.HINGE_NAMES))
         self.m_loads = JointState(name=list(C.LOAD_NAMES))
+        self.m_sensors = {t: ty() for t, ty in SENSOR_TYPES.items()}
         self._bs = np.empty((3, 13))
         self.setup(self.cfg)
 
@@ -335,7 +336,7 @@ class Simulator(Node):
         msgs = sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
         for topic, d in msgs:
-            self._pub(self.pub_sensors[topic], topic, fill(SENSOR_TYPES[topic](), d))
+            self._pub(self.pub_sensors[topic], topic, fill(self.m_sensors[topic], d))
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
