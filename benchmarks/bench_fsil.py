@@ -6,7 +6,11 @@
   SingleThreadedExecutor in every node instead of the EventsExecutor (MARSDEPLOY_EXECUTOR=single);
 * the node work as a real-time multiple: the simulator's stepping loop (verdict ``wall_time``) over
   the simulated time, per scenario of the suite (full-length runs only) and for one
-  ``mars-deploy graph --rtf 0`` with and without ``--record`` (the full graph: all four nodes).
+  ``mars-deploy graph --rtf 0`` with and without ``--record`` (the full graph: all four nodes);
+* where the recorded graph's time goes: each node's CPU time (user + system, read from /proc while
+  it runs) per simulated second, from two recorded graphs that differ only in how long they fly
+  after the last release (so start-up and imports cancel), and the real-time multiple that the
+  sum of the nodes' CPU allows on this machine's cores (a bound: perfect overlap, no waiting).
 
     python benchmarks/bench_fsil.py [--repeat 3]
 
@@ -49,6 +53,69 @@ def graph_run(domain: int, work: Path, record: bool) -> dict:
         cmd += ["--record", str(work / f"g{domain}.mcap")]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
     return json.loads(out.stdout)
+
+
+NODES = ("simulator", "release_sequencer", "monitor", "recorder")
+NODE_MODULES = {
+    "simulator": "simulator_node",
+    "release_sequencer": "sequencer_node",
+    "monitor": "monitor_node",
+    "recorder": "recorder_node",
+}
+
+
+def graph_cpu(domain: int, work: Path, after_s: float) -> tuple[dict[str, float], float]:
+    """One recorded ``mars-deploy graph --rtf 0`` flying ``after_s`` after the last release:
+    each node's CPU seconds (its last /proc reading, polled every 20 ms) and the simulated time."""
+    logs = work / f"cpu{domain}"
+    cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json"]
+    cmd += ["--domain-id", str(domain), "--logs", str(logs), "--record", str(logs) + ".mcap"]
+    cmd += ["--set", f"simulation.duration_after_last_release_s={after_s}"]
+    tick = os.sysconf("SC_CLK_TCK")
+    seen: dict[str, float] = {}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    while proc.poll() is None:
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                line = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+                if str(logs) not in line:
+                    continue
+                node = next(
+                    (n for n, m in NODE_MODULES.items() if f"marsdeploy_ros.{m}" in line), None
+                )
+                if node is None:
+                    continue
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+                seen[node] = (int(fields[11]) + int(fields[12])) / tick
+            except (OSError, IndexError, ValueError):
+                continue
+        time.sleep(0.02)
+    out = json.loads(proc.stdout.read())
+    if proc.returncode != 0:
+        raise RuntimeError(f"graph exited {proc.returncode}")
+    return seen, out["t_end"]
+
+
+def cpu_per_sim_s(domain: int, work: Path, repeat: int) -> dict:
+    """Each node's CPU seconds per simulated second of a recorded graph (median over repeats)."""
+    per: dict[str, list[float]] = {n: [] for n in NODES}
+    for k in range(repeat):
+        short, t_short = graph_cpu(domain + 2 * k, work, 2.0)
+        long, t_long = graph_cpu(domain + 2 * k + 1, work, 12.0)
+        for n in NODES:
+            per[n].append((long.get(n, 0.0) - short.get(n, 0.0)) / (t_long - t_short))
+    med = {n: statistics.median(v) for n, v in per.items()}
+    total = sum(med.values())
+    cores = os.cpu_count() or 1
+    return {
+        "cpu_s_per_sim_s": med,
+        "total_cpu_s_per_sim_s": total,
+        "cores": cores,
+        "rtf_bound": cores / total if total > 0 else None,
+        "simulator_rtf_bound": 1.0 / med["simulator"] if med["simulator"] > 0 else None,
+    }
 
 
 def stepping_rtf(res: dict) -> list[float]:
@@ -97,6 +164,7 @@ def main() -> int:
                 v = graph_run(dom + rec, work, rec)
                 graph[key].append(v["t_end"] / v["wall_time"])
         res["graph_rtf"] = {k: statistics.median(v) for k, v in graph.items()}
+        res["recorded_graph_cpu"] = cpu_per_sim_s(dom + 10, work, args.repeat)
     path = write_results("benchmarks/results_fsil.json", "benchmarks/bench_fsil.py", res)
     print(json.dumps(res, indent=2))
     print(f"wrote {path}")

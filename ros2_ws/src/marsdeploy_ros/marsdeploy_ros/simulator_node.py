@@ -244,8 +244,8 @@ class Simulator(Node):
         pub.publish(msg)
         self.counts[topic] += 1
 
-    def publish_state(self) -> None:
-        y, aux = self.dep.state()
+    def publish_state(self, y: np.ndarray, aux: np.ndarray) -> None:
+        """/clock, the truth and the loads of the state (y, aux) at the current time."""
         st = stamp(self.dep.t)
         self.m_clock.clock = st
         self._pub(self.pub_clock, C.CLOCK, self.m_clock)
@@ -325,13 +325,12 @@ class Simulator(Node):
                 )
                 self.publish_event(N.RELEASE, t, wing=w)
 
-    def publish_sensors(self) -> None:
+    def publish_sensors(self, y: np.ndarray, aux: np.ndarray) -> None:
         """The sensor samples of this step, before its /clock (the same samples as the offline
         loop's for the same seed and sample times). The latch switches (std_msgs/Bool, no stamp)
         go first; a sequencer acts on a /clock once the stamped samples of that time are in."""
         if not self.sensing:
             return
-        y, aux = self.dep.state()
         frame = self.sensors.sample(self.dep.t, y, aux, self.dep.mode)
         msgs = sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
@@ -472,8 +471,9 @@ class Simulator(Node):
         while True:
             self.take_commands()
             self.apply_due(self.dep.t)
-            self.publish_sensors()
-            self.publish_state()
+            y, aux = self.dep.state()  # once a step (inside a step: an RK4 landing, not free)
+            self.publish_sensors(y, aux)
+            self.publish_state(y, aux)
             self.flush_events()
             if self.lockstep:
                 self.wait_heartbeat(self.dep.t)
