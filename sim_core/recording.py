@@ -4,7 +4,9 @@ Same channels, schemas and QoS metadata as a recording of the ROS graph, so ever
 inspected, evaluated, exported and replayed with the same tools. Messages are encoded to CDR by
 :mod:`sim_core.interface.cdr` from the ros2msg definitions (the .msg files of the installed
 message packages; no rclpy). Log and publish times are the sim time (nanoseconds from the drop),
-the rate is the config's ``output.dt_s``.
+the rate is the config's ``output.dt_s``. Besides the graph's topics, the aircraft's shape
+(``/aircraft/geometry``, once) and its transforms (``/tf_static`` once, ``/tf`` at every sample),
+as the graph's recorder writes them, so Foxglove and RViz show the aircraft.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .evaluation import evaluate_series
+from .geometry import hinge_lines, plate_boxes
 from .interface import contract as C
 from .interface import messages as M
 from .interface.cdr import encoder
@@ -52,6 +55,12 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             config=cfg.to_dict(),
             offline=True,
         )
+        put(
+            C.GEOMETRY,
+            M.geometry_markers(plate_boxes(result.model), hinge_lines(result.model)),
+            0.0,
+        )
+        put(C.TF_STATIC, M.tf_static(), 0.0)
         pending = sorted(result.events, key=lambda e: e.t)
         bs = np.empty((3, 13))
         loads_rows: list[list[float]] = []
@@ -86,6 +95,7 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             put(C.CLOCK, {"clock": M.stamp(tk)}, tk)
             for i, b in enumerate(C.BODY_FRAMES):
                 put(C.ODOM[b], M.odometry(s, i, tk), tk)
+            put(C.TF, M.tf_bodies(s, tk), tk)
             put(C.HINGES, M.hinges(s, tk), tk)
             put(C.LOADS, M.loads(s, tk), tk)
             loads_rows.append(s.loads)

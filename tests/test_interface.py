@@ -3,6 +3,7 @@ bytes a node would receive) and mcap-ros2-support's reader (what every MCAP tool
 
 import math
 
+import numpy as np
 import pytest
 from conftest import require
 
@@ -49,6 +50,16 @@ def messages() -> dict[str, dict]:
         "sensor_msgs/msg/Imu": M.imu(FRAME, 0.0625, 0.5),
         "std_msgs/msg/Bool": M.latch(FRAME, "left"),
         "sensor_msgs/msg/FluidPressure": M.pressure(FRAME, "static", 0.25),
+        "visualization_msgs/msg/MarkerArray": M.geometry_markers(
+            [
+                M.PlateBox(
+                    "centre_wing", "A", (0.1, 0.0, -0.2), (0.5, 0.8, 0.05), (0.5, 0.5, 0.5, 0.5)
+                )
+            ],
+            [M.HingeLine((0.0, 0.4, 0.05), (-1.0, 0.0, 0.0))],
+            T,
+        ),
+        C.TF_TYPE: M.tf_bodies(SAMPLE, T),
         "diagnostic_msgs/msg/DiagnosticArray": {
             "header": M.header(T),
             "status": [
@@ -72,7 +83,12 @@ def messages() -> dict[str, dict]:
 
 
 def test_every_contract_type_is_covered():
-    assert {ty for _, ty, _ in C.TOPIC_SPECS} == set(messages())
+    assert {ty for _, ty, _ in C.RECORDED_TOPIC_SPECS} == set(messages())
+
+
+# the types a node publishes (their Python message package is installed with the graph); the
+# derived ones (tf2_msgs) are only written into recordings, so only the MCAP reader decodes them
+PUBLISHED_TYPES = sorted({ty for _, ty, _ in C.TOPIC_SPECS})
 
 
 def _same(decoded, expected, path=""):
@@ -88,7 +104,8 @@ def _same(decoded, expected, path=""):
     elif isinstance(expected, bytes):
         assert decoded in (expected, expected[0]), path
     elif isinstance(expected, float):
-        assert math.isclose(decoded, expected, rel_tol=0, abs_tol=0), path
+        # exact, or exactly the float32 of it (a float32 field: ColorRGBA)
+        assert decoded == expected or decoded == float(np.float32(expected)), path
     else:
         assert decoded == expected, path
 
@@ -108,7 +125,7 @@ def test_mcap_reader_decodes_what_we_encode(type_name):
     _same(decode(encoder(type_name)(msg)), msg)
 
 
-@pytest.mark.parametrize("type_name", sorted(messages()))
+@pytest.mark.parametrize("type_name", PUBLISHED_TYPES)
 def test_rclpy_deserializes_what_we_encode(type_name):
     require("rclpy")
     import importlib

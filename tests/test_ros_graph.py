@@ -25,7 +25,7 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap.stream_reader import StreamReader  # noqa: E402
 from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 
-from sim_core import load_config, simulate  # noqa: E402
+from sim_core import build_model, load_config, simulate  # noqa: E402
 from sim_core.interface import contract as C  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,6 +83,8 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     assert (share / "ament_index" / "resource_index" / "packages" / "marsdeploy_ros").exists()
     assert (share / "marsdeploy_ros" / "launch" / "deployment_launch.py").exists()
     assert (share / "marsdeploy_ros" / "config" / "deployment.yaml").exists()
+    site = tmp_path / "install" / "marsdeploy_ros" / "lib"
+    assert list(site.glob("python3*/site-packages/marsdeploy_ros/data/foxglove_layout.json"))
 
 
 def _agrees_with_simulate(v, cfg):
@@ -185,7 +187,7 @@ def test_recording_is_a_ros2_bag(nominal_run):
     v, rec = nominal_run
     header, s, meta, _counts, decoded = _mcap_summary(rec)
     assert header.profile == "ros2"
-    types = dict((t, ty) for t, ty, _ in Q.topic_table())
+    types = dict(C.TOPIC_TYPES)  # the graph's topics and the recorder's derived /tf, /tf_static
     for ch in s.channels.values():
         schema = s.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr"
@@ -194,6 +196,8 @@ def test_recording_is_a_ros2_bag(nominal_run):
         assert "offered_qos_profiles" in ch.metadata
         qos = ch.metadata["offered_qos_profiles"]
         assert "reliability: reliable" in qos
+    geometry = next(c for c in s.channels.values() if c.topic == C.GEOMETRY)  # latched
+    assert "durability: transient_local" in geometry.metadata["offered_qos_profiles"]
     odom = next(s.schemas[c.schema_id] for c in s.channels.values() if c.topic == C.ODOM["A"])
     text = odom.data.decode()
     assert "=" * 80 + "\nMSG: std_msgs/Header" in text
@@ -210,6 +214,45 @@ def test_recording_is_a_ros2_bag(nominal_run):
     assert verdict["status"] == v["status"]
 
 
+def test_recording_shows_the_aircraft(nominal_run):
+    """The simulator's latched geometry is recorded once; the recorder adds /tf_static once and
+    one /tf per sample whose poses are that sample's recorded odometry (the i-th /tf is the i-th
+    sample), stamped with its log time (Foxglove looks transforms up at its playback time)."""
+    from mcap.reader import make_reader
+
+    _, rec = nominal_run
+    msgs: dict[str, list] = {}
+    with open(rec, "rb") as fh:
+        r = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _s, ch, m, ros in r.iter_decoded_messages(log_time_order=True):
+            if ch.topic in (C.GEOMETRY, C.TF, C.TF_STATIC, *C.ODOM.values()):
+                msgs.setdefault(ch.topic, []).append((m.log_time, ros))
+    assert len(msgs[C.GEOMETRY]) == 1 and len(msgs[C.TF_STATIC]) == 1
+    markers = msgs[C.GEOMETRY][0][1].markers
+    model = build_model(load_config())
+    assert len([m for m in markers if m.type == 1]) == len(model.plate_names)
+    assert all(m.frame_locked and m.header.frame_id in C.BODY_FRAMES for m in markers)
+    static = {t.child_frame_id: t.header.frame_id for t in msgs[C.TF_STATIC][0][1].transforms}
+    assert static == {C.FRAME_INERTIAL: C.FRAME_WORLD, C.FRAME_BASE_LINK: "A"}
+    n = len(msgs[C.ODOM["A"]])
+    assert len(msgs[C.TF]) == n > 600
+    by_stamp = {
+        b: {(o.header.stamp.sec, o.header.stamp.nanosec): o for _, o in msgs[C.ODOM[b]]}
+        for b in C.BODY_FRAMES
+    }
+    for (log_tf, tf), (_, odom_a) in zip(msgs[C.TF], msgs[C.ODOM["A"]], strict=True):
+        key = (odom_a.header.stamp.sec, odom_a.header.stamp.nanosec)
+        assert [t.child_frame_id for t in tf.transforms] == list(C.BODY_FRAMES)
+        for t in tf.transforms:
+            assert t.header.frame_id == C.FRAME_INERTIAL
+            assert t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec == log_tf
+            pose = by_stamp[t.child_frame_id][key].pose.pose
+            assert (t.transform.translation.x, t.transform.rotation.w) == (
+                pose.position.x,
+                pose.orientation.w,
+            )
+
+
 def test_no_message_lost(nominal_run):
     v, rec = nominal_run
     _, _, _, counts, _ = _mcap_summary(rec)
@@ -218,6 +261,7 @@ def test_no_message_lost(nominal_run):
     for topic, n in published.items():
         assert counts.get(topic, 0) == n, topic
     assert counts[C.VERDICT] == 1
+    assert published[C.GEOMETRY] == counts[C.GEOMETRY] == 1
     assert counts[C.RELEASE["left"]] == 1 and counts[C.RELEASE["right"]] == 1
     assert counts[C.DIAGNOSTICS] == v["diagnostics_published"]
 

@@ -85,7 +85,7 @@ def test_mismatch_is_reported(tmp_path, offline, capsys):
     src = read_recording(offline[0])
     bad = tmp_path / "tampered.mcap"
     with McapRos2Writer(bad) as w:
-        types = {t: (ty, q) for t, ty, q in C.TOPIC_SPECS}
+        types = {t: (ty, q) for t, ty, q in C.RECORDED_TOPIC_SPECS}
         for m in src.messages:
             ty, q = types[m.topic]
             w.add_topic(m.topic, ty, [qos_from_spec(C.QOS_SPEC[q])])

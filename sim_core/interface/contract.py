@@ -35,6 +35,19 @@ LOADS = "/truth/loads"
 # Stamps: the sample's sim time (the /clock time base).
 FRAME_BASE_LINK = "base_link"
 FRD_TO_FLU = (1.0, -1.0, -1.0)  # the axis signs from body A (FRD) to base_link (FLU)
+# The frame tree of a recording (transforms: tf2_msgs/TFMessage on TF and TF_STATIC):
+#   FRAME_WORLD -> FRAME_INERTIAL -> A -> FRAME_BASE_LINK
+#                                 -> B
+#                                 -> C
+# FRAME_WORLD: a world-fixed frame with Z up (REP 105's "map"; REP 103's ENU axes: X east,
+# Y north, Z up), the same origin as FRAME_INERTIAL (on the ground below the drop point), so a
+# display with Z up shows the aircraft falling down the screen and "map" is RViz's default fixed
+# frame. The inertial frame is fixed in it; each body frame is in the inertial frame at every
+# sample (the pose its odometry carries: one parent per body, no composition); base_link is fixed
+# in A. Quaternions (w, x, y, z), child axes to parent axes:
+FRAME_WORLD = "map"
+INERTIAL_IN_WORLD = (0.5, 0.5, 0.5, -0.5)  # X0 down = -Z, Y0 east = X, Z0 south = -Y of map
+BASE_LINK_IN_A = (0.0, 1.0, 0.0, 0.0)  # half a turn about X: FLU from FRD (FRD_TO_FLU)
 IMU = "/aircraft/imu"  # sensor_msgs/Imu, frame base_link (FLU): linear_acceleration = specific force (m/s^2,
 # gravity not included), angular_velocity (rad/s); orientation not measured (its covariance[0]
 # = -1, the message's convention); a channel without data: NaN and its covariance[0] = -1
@@ -53,6 +66,17 @@ EVENTS = "/deployment/events"
 NODE_CONFIG = "/deployment/node_config"  # each node, once at start: JSON {"node", "config_hash",
 # "F", "T_SL", "T_SR"} of the configuration it loaded (the monitor checks that they agree)
 VERDICT = "/deployment/verdict"
+# the aircraft's shape: visualization_msgs/MarkerArray, one CUBE per plate in its body's frame and
+# the hinge lines in A's (sim_core.geometry, interface.messages.geometry_markers); published once
+# per run, latched (a display that joins later still gets it)
+GEOMETRY = "/aircraft/geometry"
+# transforms (tf2_msgs/TFMessage): TF per sample (each body in FRAME_INERTIAL), TF_STATIC once
+# (FRAME_INERTIAL in FRAME_WORLD, FRAME_BASE_LINK in A). In a recording only: tf2_msgs is not
+# among the message packages the graph installs, so no node publishes them; the offline writer
+# writes them from the samples and the graph's recorder derives them from the odometry it
+# records (DERIVED_TOPIC_SPECS).
+TF = "/tf"
+TF_STATIC = "/tf_static"
 DIAGNOSTICS = "/diagnostics"
 
 # the named scalar channels of LOADS (sensor_msgs/JointState: name[i] -> position[i])
@@ -106,6 +130,7 @@ TOPIC_SPECS = (
     + [(FSW_HEARTBEAT, "std_msgs/msg/Header", "STREAM")]
     + [(EVENTS, "std_msgs/msg/String", "EVENT_LOG"), (VERDICT, "std_msgs/msg/String", "LATCHED")]
     + [(NODE_CONFIG, "std_msgs/msg/String", "EVENT_LOG")]
+    + [(GEOMETRY, "visualization_msgs/msg/MarkerArray", "LATCHED")]
     + [(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "STREAM")]
     + [(IMU, "sensor_msgs/msg/Imu", "STREAM"), (ENCODERS, "sensor_msgs/msg/JointState", "STREAM")]
     + [(LATCH[w], "std_msgs/msg/Bool", "STREAM") for w in WINGS]
@@ -122,8 +147,15 @@ SUBSCRIBES = {
 }
 
 
-TOPIC_TYPES = {name: type_name for name, type_name, _ in TOPIC_SPECS}
-TOPIC_QOS = {name: qos for name, _, qos in TOPIC_SPECS}
+# topics a recording carries that no node of the graph publishes: the recorder writes them (TF
+# from the recorded odometry of each sample, TF_STATIC once when it opens a file), as the offline
+# writer does; the QoS is what their rosbag2 channel metadata states
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+DERIVED_TOPIC_SPECS = ((TF, TF_TYPE, "STREAM"), (TF_STATIC, TF_TYPE, "LATCHED"))
+RECORDED_TOPIC_SPECS = (*TOPIC_SPECS, *DERIVED_TOPIC_SPECS)  # everything a recording may hold
+
+TOPIC_TYPES = {name: type_name for name, type_name, _ in RECORDED_TOPIC_SPECS}
+TOPIC_QOS = {name: qos for name, _, qos in RECORDED_TOPIC_SPECS}
 MONITOR_OUTPUTS = (VERDICT, DIAGNOSTICS)  # what the monitor publishes (a replay leaves them out)
 
 

@@ -6,7 +6,9 @@ the message contents as dicts in the layout of their ROS 2 types, for the CDR en
 (:mod:`.cdr`). The rclpy nodes fill their messages from the same :class:`Sample`, so a recording
 made offline and one made through the graph carry the same numbers. Frames: positions in the
 inertial frame ``contract.FRAME_INERTIAL`` (X0 down, Y0 east, Z0 south), velocities in each
-body's frame (REP 103 twist convention), quaternions (w, x, y, z) body to inertial.
+body's frame (REP 103 twist convention), quaternions (w, x, y, z) body to inertial. The aircraft's shape (:class:`PlateBox`, :class:`HingeLine`, filled by
+:mod:`sim_core.geometry`) is a ``visualization_msgs/MarkerArray`` in the body frames, placed by
+the transforms of :func:`tf_bodies` and :func:`tf_static` (frame tree in ``contract``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,28 @@ class Sample:
     hinge_velocity: list[float]
     hinge_effort: list[float]
     loads: list[float]
+
+
+@dataclass(frozen=True)
+class PlateBox:
+    """One flat plate drawn as a box in its body's frame (``body`` = "A", "B" or "C"): centre
+    (m, relative to the body's CG, body axes FRD), size (chord, span, thickness; m, along the
+    plate's chordwise, spanwise and normal axes), orientation (w, x, y, z): plate axes to body
+    axes."""
+
+    name: str
+    body: str
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class HingeLine:
+    """A hinge axis in A's frame: a point on it (m, relative to A's CG) and its unit direction."""
+
+    point: tuple[float, float, float]
+    axis: tuple[float, float, float]
 
 
 def rotate_to_body(q, v) -> tuple[float, float, float]:
@@ -214,3 +238,116 @@ def frame_from_messages(
         f.dynamic_pressure_Pa = float(dynamic_msg["fluid_pressure"])
         f.pressure_valid = not (np.isnan(f.static_pressure_Pa) or np.isnan(f.dynamic_pressure_Pa))
     return f
+
+
+# ---- the aircraft's geometry and its transforms (contract.GEOMETRY, TF, TF_STATIC) -------------
+# visualization_msgs/Marker constants (Marker.msg): types and the action that adds or modifies
+MARKER_CUBE, MARKER_LINE_LIST, MARKER_ADD = 1, 5, 0
+# display only (no physics): each body's colour, RGBA in 0..1, the same hues as the Rerun viewer
+BODY_COLOURS = {
+    "A": (0.63, 0.63, 0.67, 1.0),  # centre body: grey
+    "B": (0.90, 0.47, 0.24, 1.0),  # right wing: orange
+    "C": (0.27, 0.55, 0.90, 1.0),  # left wing: blue
+}
+HINGE_COLOUR = (1.0, 0.86, 0.0, 1.0)  # yellow
+HINGE_LINE_WIDTH_M = 0.005  # display only: a thin line at the aircraft's scale (1 m chord)
+# display only: the drawn hinge line runs from HINGE_DRAWN_M[0] to HINGE_DRAWN_M[1] along the
+# axis direction from its point (the viewer's extent: past the hinge's ends on both sides)
+HINGE_DRAWN_M = (-0.3, 0.6)
+HINGE_NAMESPACE = "hinges"
+
+
+def _xyz(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def _quat(q) -> dict:
+    """geometry_msgs/Quaternion of (w, x, y, z)."""
+    return {"w": float(q[0]), "x": float(q[1]), "y": float(q[2]), "z": float(q[3])}
+
+
+def _rgba(c) -> dict:
+    return {"r": float(c[0]), "g": float(c[1]), "b": float(c[2]), "a": float(c[3])}
+
+
+def geometry_markers(
+    plates: list[PlateBox], hinges: list[HingeLine] | None = None, t: float = 0.0
+) -> dict:
+    """visualization_msgs/MarkerArray of the aircraft: one CUBE per plate in its body's frame
+    (header.frame_id = "A", "B" or "C"; pose = the plate's centre and orientation in that frame;
+    scale = chord, span, thickness in m), namespace = the body's name, id = the plate's index
+    within its body (stable: the model's plate order), colour per body, ``frame_locked`` so a
+    display moves it with its frame's transform at every instant, no lifetime (forever); and,
+    with ``hinges``, one LINE_LIST of the hinge axes in A's frame (namespace "hinges")."""
+    markers = []
+    per_body: dict[str, int] = {}
+    for p in plates:
+        k = per_body.get(p.body, 0)
+        per_body[p.body] = k + 1
+        markers.append(
+            {
+                "header": header(t, p.body),
+                "ns": p.body,
+                "id": k,
+                "type": MARKER_CUBE,
+                "action": MARKER_ADD,
+                "pose": {"position": _xyz(p.center), "orientation": _quat(p.orientation)},
+                "scale": _xyz(p.size),
+                "color": _rgba(BODY_COLOURS[p.body]),
+                "frame_locked": True,
+                "text": p.name,
+            }
+        )
+    if hinges:
+        points = []
+        for h in hinges:
+            for s in HINGE_DRAWN_M:
+                points.append(_xyz([h.point[i] + s * h.axis[i] for i in range(3)]))
+        markers.append(
+            {
+                "header": header(t, C.BODY_FRAMES[0]),
+                "ns": HINGE_NAMESPACE,
+                "id": 0,
+                "type": MARKER_LINE_LIST,
+                "action": MARKER_ADD,
+                "pose": {"orientation": _quat((1.0, 0.0, 0.0, 0.0))},
+                "scale": {"x": HINGE_LINE_WIDTH_M, "y": 0.0, "z": 0.0},
+                "color": _rgba(HINGE_COLOUR),
+                "points": points,
+                "frame_locked": True,
+            }
+        )
+    return {"markers": markers}
+
+
+def transform(parent: str, child: str, t: float, translation, rotation) -> dict:
+    """geometry_msgs/TransformStamped: the pose of ``child`` in ``parent`` (translation m,
+    rotation (w, x, y, z) child axes to parent axes) at sim time t (s)."""
+    return {
+        "header": header(t, parent),
+        "child_frame_id": child,
+        "transform": {"translation": _xyz(translation), "rotation": _quat(rotation)},
+    }
+
+
+def tf_bodies(s: Sample, t: float) -> dict:
+    """tf2_msgs/TFMessage of one sample: each body frame (A, B, C) in ``contract.FRAME_INERTIAL``,
+    the pose its odometry carries (position of the CG, body-to-inertial quaternion)."""
+    return {
+        "transforms": [
+            transform(C.FRAME_INERTIAL, b, t, s.position[i], s.orientation[i])
+            for i, b in enumerate(C.BODY_FRAMES)
+        ]
+    }
+
+
+def tf_static(t: float = 0.0) -> dict:
+    """tf2_msgs/TFMessage of the fixed transforms: ``contract.FRAME_INERTIAL`` in the world frame
+    ``contract.FRAME_WORLD`` (Z up) and ``contract.FRAME_BASE_LINK`` (FLU) in A (FRD)."""
+    zero = (0.0, 0.0, 0.0)
+    return {
+        "transforms": [
+            transform(C.FRAME_WORLD, C.FRAME_INERTIAL, t, zero, C.INERTIAL_IN_WORLD),
+            transform(C.BODY_FRAMES[0], C.FRAME_BASE_LINK, t, zero, C.BASE_LINK_IN_A),
+        ]
+    }

@@ -2,7 +2,8 @@
 
 The text is built the way rosbag2's MCAP storage builds it: the type's own .msg file, then every
 dependency once, depth first in sorted order, each after a line of 80 ``=`` and ``MSG: pkg/Type``.
-Works without rclpy: it reads the .msg files installed under ``<prefix>/share/<pkg>/msg``.
+Works without rclpy: it reads the .msg files installed under ``<prefix>/share/<pkg>/msg``; a type
+of a package that the PyPI message packages do not provide is in :data:`EMBEDDED`.
 """
 
 from __future__ import annotations
@@ -34,6 +35,13 @@ _TYPENAME = re.compile(r"^([a-zA-Z][a-zA-Z0-9_]*)/(?:(msg|srv)/)?([a-zA-Z][a-zA-
 DELIMITER = "=" * 80 + "\n"
 
 
+# .msg texts of types whose package is not installable from PyPI (only std, geometry, sensor, nav,
+# diagnostic, visualization and rosgraph messages are), verbatim from the ROS 2 Jazzy package
+# (comments left out: they are not part of the type); used only when no installed package has the
+# file. tf2_msgs/TFMessage: the transforms of a recording (contract.TF, TF_STATIC).
+EMBEDDED = {"tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+
+
 class DefinitionNotFoundError(LookupError):
     """No .msg file for a type."""
 
@@ -56,8 +64,16 @@ def msg_text(type_name: str) -> str:
     if not m:
         raise DefinitionNotFoundError(f"type name '{type_name}' is not pkg/Type or pkg/msg/Type")
     pkg, ns, name = m.group(1), m.group(2) or "msg", m.group(3)
-    path = share_dir(pkg) / ns / f"{name}.msg"
+    embedded = EMBEDDED.get(f"{pkg}/{ns}/{name}")
+    try:
+        path = share_dir(pkg) / ns / f"{name}.msg"
+    except DefinitionNotFoundError:
+        if embedded is not None:
+            return embedded
+        raise
     if not path.is_file():
+        if embedded is not None:
+            return embedded
         raise DefinitionNotFoundError(f"no definition for '{type_name}' at {path}")
     return path.read_text()
 

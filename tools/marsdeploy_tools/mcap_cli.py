@@ -275,8 +275,21 @@ def replay(
         for t in chosen:
             info_ = rec.topics[t]
             pkg, ns, name = info_.type.split("/")
-            cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+            try:
+                cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+            except ModuleNotFoundError:
+                # e.g. /tf (tf2_msgs/TFMessage): not among the PyPI message packages; a full
+                # ROS 2 installation has it. Asked for by name: an error; else left out, said so.
+                if topics:
+                    raise ConfigError(
+                        f"--topics: cannot replay {t}: package '{pkg}' is not installed"
+                    ) from None
+                print(f"not replayed: {t} (package '{pkg}' is not installed)", file=sys.stderr)
+                continue
             pubs[t] = node.create_publisher(cls, t, _qos(info_.qos))
+        unpublishable = [t for t in (wait_for or []) if t not in pubs]
+        if unpublishable:
+            raise ConfigError(f"--wait-for: cannot be replayed: {', '.join(unpublishable)}")
         deadline = time.monotonic() + wait_s
         while True:
             if wait_for:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -105,67 +104,26 @@ def from_mcap(path: str | Path) -> ViewedRun:
 
 
 # ---- geometry ----------------------------------------------------------------------------------
-def _quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation matrix (Shepperd)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        w, x, y, z = (
-            0.25 * s,
-            (R[2, 1] - R[1, 2]) / s,
-            (R[0, 2] - R[2, 0]) / s,
-            (R[1, 0] - R[0, 1]) / s,
-        )
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        w, x, y, z = (
-            (R[2, 1] - R[1, 2]) / s,
-            0.25 * s,
-            (R[0, 1] + R[1, 0]) / s,
-            (R[0, 2] + R[2, 0]) / s,
-        )
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        w, x, y, z = (
-            (R[0, 2] - R[2, 0]) / s,
-            (R[0, 1] + R[1, 0]) / s,
-            0.25 * s,
-            (R[1, 2] + R[2, 1]) / s,
-        )
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        w, x, y, z = (
-            (R[1, 0] - R[0, 1]) / s,
-            (R[0, 2] + R[2, 0]) / s,
-            (R[1, 2] + R[2, 1]) / s,
-            0.25 * s,
-        )
-    return (x, y, z, w)
-
-
-def plates(cfg) -> dict[str, list[dict]]:
-    """Each body's plates as boxes in its own frame (m): centre, half sizes, rotation."""
-    from sim_core import layout as L
+def plates(cfg) -> tuple[dict[str, list[dict]], list[tuple[np.ndarray, np.ndarray]]]:
+    """Each body's plates in Rerun's form (sim_core.geometry.plate_boxes, the one definition):
+    centre and half sizes in its own frame (m), rotation as (x, y, z, w); and the hinge axes
+    (point, unit direction) in A's frame."""
+    from sim_core.geometry import hinge_lines, plate_boxes
     from sim_core.model import build_model
 
     m = build_model(cfg)
     out: dict[str, list[dict]] = {b: [] for b in BODY}
-    t = cfg.geometry.plate_thickness_m
-    for name, row in zip(m.plate_names, m.plates, strict=True):
-        chord = row[L.PL_CHORD]
-        span = row[L.PL_AREA] / chord
-        R = np.column_stack(
-            [row[L.PL_X : L.PL_X + 3], row[L.PL_Y : L.PL_Y + 3], row[L.PL_Z : L.PL_Z + 3]]
-        )
-        out[BODY[int(row[L.PL_BODY])]].append(
+    for p in plate_boxes(m):
+        w, x, y, z = p.orientation
+        out[p.body].append(
             {
-                "name": name,
-                "center": row[L.PL_REF : L.PL_REF + 3].tolist(),
-                "half_size": [chord / 2, span / 2, t / 2],
-                "quat": _quat_from_matrix(R),
+                "name": p.name,
+                "center": list(p.center),
+                "half_size": [s / 2 for s in p.size],
+                "quat": (x, y, z, w),
             }
         )
-    hinges = [m.hinge(j) for j in range(2)]
+    hinges = [(np.array(h.point), np.array(h.axis)) for h in hinge_lines(m)]
     return out, hinges
 
 

@@ -161,12 +161,24 @@ def to_dict(msg):
     return msg
 
 
+def _element_class(msg, field: str):
+    """The message class of the elements of a sequence field (e.g. Marker of MarkerArray.markers)."""
+    import importlib
+
+    slot = msg.SLOT_TYPES[list(msg.get_fields_and_field_types()).index(field)]
+    t = slot.value_type
+    return getattr(importlib.import_module(".".join(t.namespaces)), t.name)
+
+
 def fill(msg, d: dict):
     """Set an rclpy message's fields from nested dicts and lists (the inverse of to_dict);
     returns the message."""
     for k, v in d.items():
         if isinstance(v, dict):
             fill(getattr(msg, k), v)
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            cls = _element_class(msg, k)
+            setattr(msg, k, [fill(cls(), e) for e in v])
         else:
             setattr(msg, k, v)
     return msg

@@ -5,6 +5,11 @@ re-encoded; latched topics are subscribed transient-local so their last message 
 that appear later are found by polling the graph (``discover``). Each channel is registered with
 the QoS its publishers offer. SIGINT / SIGTERM close the file cleanly; after SIGKILL the chunks
 already written stay readable.
+
+Besides what it receives, it writes the transforms of the aircraft (``/tf_static`` once when it
+opens a file, ``/tf`` once per sample from the three recorded ``/truth/{A,B,C}/odom`` messages of
+that stamp; ``contract.DERIVED_TOPIC_SPECS``), encoded by ``sim_core.interface.cdr``: no node
+publishes them, because ``tf2_msgs`` is not among the message packages the graph installs.
 """
 
 from __future__ import annotations
@@ -13,18 +18,23 @@ import json
 import time
 
 import rclpy
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
 
 from sim_core.interface import contract as C
-from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError
+from sim_core.interface import messages as M
+from sim_core.interface.cdr import encoder
+from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, qos_from_spec
 
 from . import qos as Q
 from .common import ParameterError, declare, make_executor, run_node
 
 SUITE_TOPICS = {t for t, _, _ in C.SUITE_TOPIC_SPECS}
+DERIVED_TOPICS = {t for t, _, _ in C.DERIVED_TOPIC_SPECS}
+ODOM_TOPICS = set(C.ODOM.values())
 
 
 def get_message(type_name: str):
@@ -99,6 +109,37 @@ class Recorder(Node):
         self.verdict_seen = False
         self.verdict = {}
         self.done = False
+        self.tf_pending: dict[tuple[int, int], dict[str, dict]] = {}  # stamp -> body -> transform
+        self.write_derived(C.TF_STATIC, M.tf_static(), time.time_ns())
+
+    def write_derived(self, topic: str, msg: dict, now: int) -> None:
+        """Write a message this recorder makes itself (contract.DERIVED_TOPIC_SPECS)."""
+        if topic not in self.writer.topics:
+            spec = C.QOS_SPEC[C.TOPIC_QOS[topic]]
+            self.writer.add_topic(topic, C.TOPIC_TYPES[topic], [qos_from_spec(spec)])
+        self.writer.write(topic, encoder(C.TOPIC_TYPES[topic])(msg), log_time_ns=now)
+
+    def derive_tf(self, data: bytes, now: int) -> None:
+        """One body's odometry to its transform; once the three bodies of a sample (one odometry
+        stamp) are in, one /tf message of them (A, B, C), logged when the last arrived and
+        stamped with that log time: a display looks transforms up at its playback time, which
+        in this recording is the receive time (the sample's sim time stays in its odometry)."""
+        m = deserialize_message(data, Odometry)
+        key = (m.header.stamp.sec, m.header.stamp.nanosec)
+        p, o = m.pose.pose.position, m.pose.pose.orientation
+        tr = M.transform(
+            m.header.frame_id, m.child_frame_id, 0.0, (p.x, p.y, p.z), (o.w, o.x, o.y, o.z)
+        )
+        got = self.tf_pending.setdefault(key, {})
+        got[m.child_frame_id] = tr
+        if len(got) == len(C.BODY_FRAMES):
+            del self.tf_pending[key]
+            self.write_tf([got[b] for b in C.BODY_FRAMES], now)
+
+    def write_tf(self, transforms: list[dict], now: int) -> None:
+        for tr in transforms:
+            tr["header"]["stamp"] = {"sec": now // 1_000_000_000, "nanosec": now % 1_000_000_000}
+        self.write_derived(C.TF, {"transforms": transforms}, now)
 
     def on_scenario(self, msg: String) -> None:
         """A suite's next scenario: a new file (the previous one was closed when complete)."""
@@ -141,6 +182,7 @@ class Recorder(Node):
                 or topic.startswith("/rosout")
                 or topic == "/parameter_events"
                 or topic in SUITE_TOPICS  # a suite's protocol: not part of a scenario's recording
+                or topic in DERIVED_TOPICS  # written by this recorder itself
             ):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
@@ -170,7 +212,9 @@ class Recorder(Node):
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
             self.writer.add_topic(topic, self.types[topic], offered)
         self.writer.write(topic, data, log_time_ns=now)
-        if topic == C.EVENTS:
+        if topic in ODOM_TOPICS:
+            self.derive_tf(data, now)
+        elif topic == C.EVENTS:
             e = json.loads(deserialize_message(data, String).data)
             if e.get("kind") == "finished":
                 self.finished_counts = e.get("published", {})
@@ -230,6 +274,10 @@ class Recorder(Node):
     def close(self) -> None:
         if self.writer is None:
             return
+        for key in sorted(self.tf_pending):  # a stamp whose odometry is not complete: what came
+            got = self.tf_pending[key]
+            self.write_tf([got[b] for b in C.BODY_FRAMES if b in got], time.time_ns())
+        self.tf_pending = {}
         counts = self.counts()
         self.writer.close()
         self.writer = None

@@ -22,14 +22,16 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
+from visualization_msgs.msg import MarkerArray
 
 from sim_core import DeploymentRun, build_model
 from sim_core.actuators import ReleaseActuator
 from sim_core.config import config_hash
 from sim_core.flight import run_end
+from sim_core.geometry import hinge_lines, plate_boxes
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
-from sim_core.interface.messages import sensor_messages
+from sim_core.interface.messages import geometry_markers, sensor_messages
 from sim_core.interface.sensors import ReleaseCommand
 from sim_core.sampling import sample
 from sim_core.sensors import SensorModel
@@ -108,6 +110,7 @@ class Simulator(Node):
             w: self.create_publisher(Header, C.RELEASE_APPLIED[w], Q.LATCHED) for w in C.WINGS
         }
         self.pub_events = self.create_publisher(String, C.EVENTS, Q.EVENT_LOG)
+        self.pub_geometry = self.create_publisher(MarkerArray, C.GEOMETRY, Q.LATCHED)
         # the flight software's sensors (sim_core.sensors), published at every step
         self.latch_topics = set(C.LATCH.values())
         self.pub_sensors = {
@@ -180,6 +183,7 @@ class Simulator(Node):
             C.LOADS,
             *C.RELEASE_APPLIED.values(),
             C.EVENTS,
+            C.GEOMETRY,
             *C.SENSOR_TOPICS,
         ]
 
@@ -279,6 +283,11 @@ class Simulator(Node):
             h.effort = smp.hinge_effort
             self._pub(self.pub_hinges, C.HINGES, h)
 
+    def publish_geometry(self) -> None:
+        """The aircraft's shape of this run's model, once at t = 0 (latched)."""
+        d = geometry_markers(plate_boxes(self.model), hinge_lines(self.model), self.dep.t)
+        self._pub(self.pub_geometry, C.GEOMETRY, fill(MarkerArray(), d))
+
     def publish_event(self, kind: str, t: float, **extra) -> None:
         msg = String(data=json.dumps({"t": t, "kind": kind, **extra}))
         self._pub(self.pub_events, C.EVENTS, msg)
@@ -350,6 +359,7 @@ class Simulator(Node):
             C.HINGES: self.pub_hinges,
             C.LOADS: self.pub_loads,
             C.EVENTS: self.pub_events,
+            C.GEOMETRY: self.pub_geometry,
             **{C.ODOM[b]: self.pub_odom[b] for b in C.BODY_FRAMES},
             **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS},
             **self.pub_sensors,
@@ -466,6 +476,7 @@ class Simulator(Node):
             config=self.cfg.to_dict(),
             **({} if self.scenario is None else {"scenario": self.scenario}),
         )
+        self.publish_geometry()
         wall0 = time.monotonic()
         k = 0
         while True:
@@ -507,6 +518,7 @@ class Simulator(Node):
             self.pub_hinges,
             self.pub_loads,
             self.pub_events,
+            self.pub_geometry,
             *self.pub_odom.values(),
             *self.pub_applied.values(),
         ]:
