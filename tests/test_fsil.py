@@ -129,6 +129,9 @@ def test_one_recording_per_scenario_with_every_message(example_run):
         assert counts[C.VERDICT] == 1, r["name"]
         assert counts[C.DIAGNOSTICS] == v["diagnostics_published"], r["name"]
         assert counts[C.ODOM["A"]] == counts[C.CLOCK]  # recorded: the truth is published
+        # each scenario's file shows its aircraft: its geometry, the fixed and per-sample transforms
+        assert counts[C.GEOMETRY] == counts[C.TF_STATIC] == 1, r["name"]
+        assert counts[C.TF] == counts[C.CLOCK], r["name"]
         assert C.SCENARIO not in counts  # the protocol is not part of a recording
 
 
