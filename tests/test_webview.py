@@ -17,7 +17,15 @@ from conftest import REQUIRE_ALL, require
 require("rerun")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from marsdeploy_tools import viewer  # noqa: E402
-from marsdeploy_tools.webshot import Served, analyse, browser, panels, screenshot  # noqa: E402
+from marsdeploy_tools.webshot import (  # noqa: E402
+    Served,
+    analyse,
+    browser,
+    content_bottom,
+    panels,
+    plot_drawn,
+    screenshot,
+)
 
 AIRCRAFT_SHARE_MIN = 0.08  # the aircraft's bounding box covers at least 8 % of the first 3-D view
 # (the whole-trail framing the blueprint replaced gave about 1 %)
@@ -100,5 +108,40 @@ def test_design_point_in_the_real_web_viewer(tmp_path):
     assert 0.2 < cx < 0.8 and 0.15 < cy < 0.85, a
     assert a["body_drawn"] > 0.02, a
     for name, v in a["plots"].items():
-        assert v["limit_px"] > 50 and v["curve_px"] > 100, (name, v)
+        assert plot_drawn(v), (name, v)
     assert set(panels()) == {"aircraft", "body", *a["plots"]}
+
+
+def test_picture_analysis_tells_a_framed_aircraft_from_a_speck(tmp_path):
+    """The analysis on drawn pictures: a framed aircraft passes, the old whole-trail framing
+    (the aircraft a speck beside a 200 m line) and a blank plot fail."""
+    import numpy as np
+    from PIL import Image
+
+    w, h = 1600, 900
+    img = np.full((h, w, 3), 255, np.uint8)
+    img[750] = 223  # the time panel's top border, across the whole width
+    p = panels((w, h), 750)
+    v = p["aircraft"]
+    for name in ("load factor", "hinge moment", "bending", "deployment angle"):
+        b = p[name]
+        img[b.y0 + 4, b.x0 : b.x1] = (220, 40, 40)  # a limit line
+        img[(b.y0 + b.y1) // 2, b.x0 : b.x1] = (80, 80, 220)  # a curve
+    framed = img.copy()
+    cx, cy = (v.x0 + v.x1) // 2, (v.y0 + v.y1) // 2
+    framed[cy - 80 : cy + 80, cx - 120 : cx + 120] = (70, 140, 230)
+    speck = img.copy()
+    speck[v.y0 : v.y1, v.x1 - 60] = (200, 200, 200)  # the trail: a thin line
+    speck[cy : cy + 6, v.x1 - 64 : v.x1 - 56] = (70, 140, 230)
+    blank = framed.copy()
+    b = p["bending"]
+    blank[b.y0 : b.y1, b.x0 : b.x1] = 255
+    results = {}
+    for name, pic in (("framed", framed), ("speck", speck), ("blank", blank)):
+        Image.fromarray(pic).save(tmp_path / f"{name}.png")
+        assert content_bottom(pic) == 750
+        results[name] = analyse(tmp_path / f"{name}.png")
+    assert results["framed"]["aircraft_share"] >= AIRCRAFT_SHARE_MIN
+    assert results["speck"]["aircraft_share"] < AIRCRAFT_SHARE_MIN
+    assert all(plot_drawn(x) for x in results["framed"]["plots"].values())
+    assert not plot_drawn(results["blank"]["plots"]["bending"])

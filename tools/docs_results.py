@@ -384,6 +384,23 @@ def bench_fsil() -> str:
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
+def bench_fsil_cpu() -> str:
+    d = load("benchmarks/results_fsil.json")
+    c = d["recorded_graph_cpu"]
+    per = c["cpu_s_per_sim_s"]
+    rows = [[f"`{n}`", f"{v:.3f} s", f"{1.0 / v:.1f}x" if v > 0 else "-"] for n, v in per.items()]
+    rows.append(
+        [
+            f"all four, on {c['cores']} cores",
+            f"{c['total_cpu_s_per_sim_s']:.3f} s",
+            f"{c['rtf_bound']:.1f}x",
+        ]
+    )
+    return _table(
+        ["node of a recorded graph", "CPU per simulated second", "real-time bound"], rows
+    ) + _source(d)
+
+
 def bench_view() -> str:
     d = load("benchmarks/results_view.json")
     rows = [
@@ -514,6 +531,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-refinement": bench_refinement,
     "bench-graph": bench_graph,
     "bench-fsil": bench_fsil,
+    "bench-fsil-cpu": bench_fsil_cpu,
     "bench-view": bench_view,
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,

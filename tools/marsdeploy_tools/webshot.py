@@ -5,7 +5,8 @@ software rendering by SwiftShader) opens the page and takes screenshots until th
 the plots have rendered. :func:`analyse` then reads the picture: the aircraft's bounding box in
 the first 3-D view (pixels that are neither the view's white background nor its light grid) and
 the limit lines and curves in each plot panel. The panel rectangles follow from the blueprint's
-shares (``viewer.blueprint``) in the fixed viewport :data:`VIEWPORT`.
+shares (``viewer.blueprint``) in the fixed viewport :data:`VIEWPORT`, between the viewer's top bar
+and the top border of its time panel, found in the picture (the viewer sizes that panel itself).
 
 Used by ``tests/test_webview.py`` (the checks) and ``tools/viewer_figures.py`` (the docs' pictures).
 """
@@ -31,9 +32,7 @@ CHROMIUM_ARGS = [
     "--enable-unsafe-swiftshader",
     "--ignore-gpu-blocklist",
 ]
-# The content area between the viewer's top bar and its expanded time panel, px in VIEWPORT
-# (measured on rerun-sdk 0.41 at 1600 x 900); the blueprint's shares divide it.
-CONTENT_Y = (36, 752)
+CONTENT_TOP = 36  # px: the viewer's top bar ends here (rerun-sdk 0.41)
 LEFT_SHARE = 3 / 5  # the 3-D views and events | the plots (viewer.blueprint column_shares)
 VIEW3D_SHARE = 3 / 5  # the tracked view | the body-frame view
 VIEW3D_ROWS = 4 / 5  # the 3-D views | the events (row_shares 4:1)
@@ -63,10 +62,24 @@ class Box:
         return img[self.y0 : self.y1, self.x0 : self.x1]
 
 
-def panels(size: tuple[int, int] = VIEWPORT) -> dict[str, Box]:
-    """The blueprint's panels (below their title bars) in a picture of ``size``."""
-    w, _ = size
-    y0, y1 = CONTENT_Y
+def content_bottom(img: np.ndarray) -> int:
+    """The row of the time panel's top border: the first row below the top bar that is one
+    non-white colour across the whole width (panels end at the column separators; this line
+    does not). The picture's height when there is none."""
+    rgb = img[..., :3].astype(int)
+    for y in range(CONTENT_TOP + 2 * TITLE_PX, rgb.shape[0]):
+        row = rgb[y]
+        first = row[0]
+        if first.min() < 250 and (np.abs(row - first).max(-1) <= 2).mean() > 0.99:
+            return y
+    return rgb.shape[0]
+
+
+def panels(size: tuple[int, int] = VIEWPORT, bottom: int | None = None) -> dict[str, Box]:
+    """The blueprint's panels (below their title bars) in a picture of ``size`` whose content
+    area ends at row ``bottom`` (the time panel's border, :func:`content_bottom`)."""
+    w, h_img = size
+    y0, y1 = CONTENT_TOP, h_img if bottom is None else bottom
     left = int(w * LEFT_SHARE)
     view_w = int(left * VIEW3D_SHARE)
     view_y1 = y0 + int((y1 - y0) * VIEW3D_ROWS)
@@ -76,7 +89,8 @@ def panels(size: tuple[int, int] = VIEWPORT) -> dict[str, Box]:
     }
     h = (y1 - y0) / len(PLOTS)
     for i, name in enumerate(PLOTS):
-        out[name] = Box(left, int(y0 + i * h) + TITLE_PX, w, int(y0 + (i + 1) * h))
+        # the top limit line is drawn right under the title bar: start a little higher
+        out[name] = Box(left, int(y0 + i * h) + TITLE_PX - 6, w, int(y0 + (i + 1) * h))
     return out
 
 
@@ -89,8 +103,9 @@ def _scene_mask(img: np.ndarray) -> np.ndarray:
 
 
 def _red(img: np.ndarray) -> np.ndarray:
+    """The limit lines' red (220, 40, 40), also where a thin line is blended with the white."""
     r, g, b = (img[..., k].astype(int) for k in range(3))
-    return (r > 190) & (g < 120) & (b < 120)
+    return (r > 180) & (r - g > 70) & (r - b > 70) & (abs(g - b) < 30)
 
 
 def _curves(img: np.ndarray) -> np.ndarray:
@@ -107,7 +122,7 @@ def analyse(png: str | Path) -> dict:
     from PIL import Image
 
     img = np.asarray(Image.open(png).convert("RGB"))
-    p = panels((img.shape[1], img.shape[0]))
+    p = panels((img.shape[1], img.shape[0]), content_bottom(img))
     out: dict = {}
     view = p["aircraft"]
     mask = _scene_mask(view.of(img))
@@ -135,9 +150,12 @@ def analyse(png: str | Path) -> dict:
 
 def rendered(a: dict) -> bool:
     """The views have drawn: an aircraft in the first view, curves and limits in every plot."""
-    return a["aircraft_share"] > 0.02 and all(
-        v["limit_px"] > 50 and v["curve_px"] > 100 for v in a["plots"].values()
-    )
+    return a["aircraft_share"] > 0.02 and all(plot_drawn(v) for v in a["plots"].values())
+
+
+def plot_drawn(v: dict) -> bool:
+    """A plot shows its limit line(s) and its curves: at least half a panel's width of each."""
+    return v["limit_px"] > 300 and v["curve_px"] > 300
 
 
 def _free_port() -> int:
@@ -240,7 +258,10 @@ def screenshot(
                 if rendered(a):
                     break
             if at_s is not None and rendered(a):
-                x, y = TIME_FIELD
+                from PIL import Image
+
+                x, dy = TIME_FIELD
+                y = content_bottom(np.asarray(Image.open(out).convert("RGB"))) + dy
                 page.mouse.dblclick(x, y)
                 page.keyboard.press("Control+A")
                 page.keyboard.type(f"{at_s:g}s")
@@ -253,5 +274,5 @@ def screenshot(
             b.close()
 
 
-# the time panel's current-time field (px in VIEWPORT), rerun-sdk 0.41
-TIME_FIELD = (390, 765)
+# the time panel's current-time field (px in VIEWPORT; y below the panel's top border), rerun-sdk 0.41
+TIME_FIELD = (390, 15)
