@@ -70,9 +70,14 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
         commands = sorted(result.flight.commands, key=lambda c: c["t"]) if result.flight else []
         commanded = sorted({c["wing"] for c in commands})
 
+        sent: set[str] = set()
+
         def commands_until(t_s: float) -> None:
             while commands and commands[0]["t"] <= t_s + 1e-12:
                 c = commands.pop(0)
+                if c["wing"] in sent:  # a repeat: the sequencer node sends one per wing
+                    continue
+                sent.add(c["wing"])
                 put(C.RELEASE[c["wing"]], M.header(c["t_cmd"], c["wing"]), c["t"])
 
         for k in range(len(t)):
@@ -107,7 +112,10 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
                 put(topic, msg, f.t)
         t_end = float(t[-1])
         ev = result.evaluation
-        published = {name: topic.count for name, topic in w.topics.items()}
+        # what the simulator node would count: not the sequencer's commands, not the transforms
+        # a graph's recorder derives
+        not_simulator = {*C.RELEASE.values(), *(t for t, _, _ in C.DERIVED_TOPIC_SPECS)}
+        published = {n: tp.count for n, tp in w.topics.items() if n not in not_simulator}
         published[C.EVENTS] = published.get(C.EVENTS, 0) + 1
         rel = {
             w_: next((e.t for e in result.events if e.kind == RELEASE and e.wing == w_), None)

@@ -16,7 +16,8 @@ import docs_results  # noqa: E402
 # measured-looking figures: wall times, speeds and rates, and margins (printed with a sign: +1.44);
 # configuration inputs (a 5 ms step, I_xz = -0.088) are not measurements and may stand in prose
 MEASURED = re.compile(
-    r"\b\d+(\.\d+)?\s?(ms wall|ms per|s wall|x real time|runs/s|msg/s|MB/s|Hz; )|\+\d+\.\d\d+\b"
+    r"\b\d+(\.\d+)?\s?(ms wall|ms per|s wall|x real time|runs/s|msg/s|MB/s|Hz; |us\b|µs|"
+    r"microseconds|s a scenario|x faster)|\+\d+\.\d\d+\b"
 )
 
 

@@ -645,6 +645,30 @@ def test_simulate_mcap_records_the_commands_and_actuations(cfg, tmp_path):
     st = applied.msg.stamp
     assert st.sec + st.nanosec * 1e-9 == pytest.approx(0.43, abs=1e-9)
     assert rec.event("finished")["commanded"] == ["left", "right"]
+    # what the simulator node counts: not the sequencer's commands, not the derived transforms
+    assert C.RELEASE["left"] not in rec.event("finished")["published"]
+
+
+class _Repeating(Sequencer):
+    """Commands the left wing again at every sample (a sequencer may; the node sends one)."""
+
+    needs_sensors = True
+
+    def step(self, frame):
+        return [ReleaseCommand("left", frame.t)] if frame.t < 0.1 else []
+
+
+def test_simulate_mcap_records_one_command_per_wing(cfg, tmp_path):
+    pytest.importorskip("mcap")
+    from marsdeploy_tools.recording import read_recording
+
+    from sim_core.recording import write_mcap
+
+    r = simulate(cfg, sequencer=_Repeating())
+    assert len([c for c in r.flight.commands if c["wing"] == "left"]) > 5
+    write_mcap(r, tmp_path / "run.mcap")
+    (m,) = read_recording(tmp_path / "run.mcap").of(C.RELEASE["left"])
+    assert m.msg.stamp.sec == 0 and m.msg.stamp.nanosec == 0  # the first one
 
 
 def test_grid_and_montecarlo_take_a_scenario(tmp_path, capsys):

@@ -104,8 +104,10 @@ def _same(decoded, expected, path=""):
     elif isinstance(expected, bytes):
         assert decoded in (expected, expected[0]), path
     elif isinstance(expected, float):
-        # exact, or exactly the float32 of it (a float32 field: ColorRGBA)
-        assert decoded == expected or decoded == float(np.float32(expected)), path
+        if ".color" in path:  # std_msgs/ColorRGBA's fields are float32: exactly its float32
+            assert decoded == float(np.float32(expected)), path
+        else:
+            assert decoded == expected, path
     else:
         assert decoded == expected, path
 

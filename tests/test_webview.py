@@ -27,8 +27,11 @@ from marsdeploy_tools.webshot import (  # noqa: E402
     screenshot,
 )
 
-AIRCRAFT_SHARE_MIN = 0.08  # the aircraft's bounding box covers at least 8 % of the first 3-D view
-# (the whole-trail framing the blueprint replaced gave about 1 %)
+# the wings' bounding box in the first 3-D view, as a share of the view: folded under the fuselage
+# at the start, and out at 1.6 s (a framing of the whole trail shows neither wing at all)
+SHARE_FOLDED_MIN = 0.03
+SHARE_DEPLOYING_MIN = 0.15
+SHARE_MAX = 0.9  # not a camera inside a plate
 
 
 def _listening(port: int) -> list[str]:
@@ -73,7 +76,9 @@ def test_spawned_viewer_binds_loopback():
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["--serve", "--bind", "localhost"], "--bind must be an IP address"),
+        (["--serve", "--bind", "localhost"], "--bind must be an IPv4 address"),
+        (["--serve", "--bind", "::1"], "--bind must be an IPv4 address"),
+        (["--save", "x.rrd", "--spawn"], "--save and --spawn: pick one"),
         (["--serve", "--web-port", "0"], "--web-port"),
         (["--save", "x.rrd", "--trail", "0"], "--trail"),
         (["--save", "x.rrd", "--connect", "rerun+http://127.0.0.1:1/proxy"], "pick one"),
@@ -90,8 +95,9 @@ def test_view_options_bad_input(args, needle, capsys, tmp_path, monkeypatch):
 
 def test_design_point_in_the_real_web_viewer(tmp_path):
     """The design point's recording, opened in the Rerun web viewer in Chromium: the first 3-D
-    view frames the aircraft (its bounding box covers a stated share of the view, near its
-    middle), the body-frame view is drawn, every plot has its limit lines and curves."""
+    view frames the aircraft (both wings seen, their box a stated share of the view near its
+    middle, at the start and with the cursor moved to 1.6 s), the body-frame view is drawn,
+    every plot has its limit lines and curves."""
     if browser() is None:
         msg = "NO BROWSER: chromium is not installed (apt-get install chromium); not checked"
         warnings.warn(msg, stacklevel=1)
@@ -99,17 +105,20 @@ def test_design_point_in_the_real_web_viewer(tmp_path):
             pytest.fail(msg)
         pytest.skip(msg)
     require("playwright")
-    png = tmp_path / "view.png"
+    start, later = tmp_path / "start.png", tmp_path / "later.png"
     with Served(["--save", str(tmp_path / "v.rrd")]) as srv:
-        a = screenshot(srv.url, png, timeout=240, progress=lambda s: print(s, flush=True))
-    assert a == analyse(png)
-    assert a["aircraft_share"] >= AIRCRAFT_SHARE_MIN, a
-    cx, cy = a["aircraft_centre"]
-    assert 0.2 < cx < 0.8 and 0.15 < cy < 0.85, a
-    assert a["body_drawn"] > 0.02, a
-    for name, v in a["plots"].items():
-        assert plot_drawn(v), (name, v)
-    assert set(panels()) == {"aircraft", "body", *a["plots"]}
+        screenshot(srv.url, later, timeout=240, at_s=1.6, start_png=start, progress=print)
+    for png, share_min in ((start, SHARE_FOLDED_MIN), (later, SHARE_DEPLOYING_MIN)):
+        a = analyse(png)
+        assert min(a["wing_px"].values()) >= 500, (png.name, a)
+        assert share_min <= a["aircraft_share"] <= SHARE_MAX, (png.name, a)
+        cx, cy = a["aircraft_centre"]
+        assert 0.2 < cx < 0.8 and 0.2 < cy < 0.8, (png.name, a)
+        assert a["body_drawn"] > 0.02, (png.name, a)
+        for name, v in a["plots"].items():
+            assert plot_drawn(v), (png.name, name, v)
+    # the cursor moved: the wings are out, so their box grew
+    assert analyse(later)["aircraft_share"] > 2 * analyse(start)["aircraft_share"]
 
 
 def test_picture_analysis_tells_a_framed_aircraft_from_a_speck(tmp_path):
@@ -129,10 +138,12 @@ def test_picture_analysis_tells_a_framed_aircraft_from_a_speck(tmp_path):
         img[(b.y0 + b.y1) // 2, b.x0 : b.x1] = (80, 80, 220)  # a curve
     framed = img.copy()
     cx, cy = (v.x0 + v.x1) // 2, (v.y0 + v.y1) // 2
-    framed[cy - 80 : cy + 80, cx - 120 : cx + 120] = (70, 140, 230)
+    framed[cy - 120 : cy + 120, cx - 180 : cx] = (70, 140, 230)  # left wing, blue
+    framed[cy - 120 : cy + 120, cx : cx + 180] = (230, 120, 60)  # right wing, orange
     speck = img.copy()
     speck[v.y0 : v.y1, v.x1 - 60] = (200, 200, 200)  # the trail: a thin line
-    speck[cy : cy + 6, v.x1 - 64 : v.x1 - 56] = (70, 140, 230)
+    speck[cy : cy + 3, v.x1 - 64 : v.x1 - 60] = (70, 140, 230)
+    speck[cy : cy + 3, v.x1 - 60 : v.x1 - 56] = (230, 120, 60)
     blank = framed.copy()
     b = p["bending"]
     blank[b.y0 : b.y1, b.x0 : b.x1] = 255
@@ -141,7 +152,7 @@ def test_picture_analysis_tells_a_framed_aircraft_from_a_speck(tmp_path):
         Image.fromarray(pic).save(tmp_path / f"{name}.png")
         assert content_bottom(pic) == 750
         results[name] = analyse(tmp_path / f"{name}.png")
-    assert results["framed"]["aircraft_share"] >= AIRCRAFT_SHARE_MIN
-    assert results["speck"]["aircraft_share"] < AIRCRAFT_SHARE_MIN
+    assert SHARE_DEPLOYING_MIN <= results["framed"]["aircraft_share"] <= SHARE_MAX
+    assert results["speck"]["aircraft_share"] < SHARE_FOLDED_MIN
     assert all(plot_drawn(x) for x in results["framed"]["plots"].values())
     assert not plot_drawn(results["blank"]["plots"]["bending"])

@@ -2,8 +2,8 @@
 
 Simulates the design point (F = 0.7, T_SR = 1.0 s; or ``--set`` overrides), saves it with
 ``mars-deploy view --save``, serves it with ``view --serve`` (loopback) and photographs the page in
-headless Chromium (``marsdeploy_tools.webshot``) with the time cursor moved to ``--at`` of the
-the run (s), where the right wing is on its way. Refuses to write a picture that did not render.
+headless Chromium (``marsdeploy_tools.webshot``) with the time cursor moved to ``--at`` s of
+sim time, where the right wing is on its way. Refuses to write a picture that did not render.
 
     python tools/viewer_figures.py [--at 1.6] [--out docs/figures/viewer_deployment.png]
 """

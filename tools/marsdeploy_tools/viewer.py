@@ -11,8 +11,9 @@ limit-violation events on the timeline; a blueprint laying it out. Two 3-D scene
 frame ``--frame`` picks (``follow``: origin on A's CG, inertial axes, so the 200 m fall does not run
 out of view; ``inertial``; or ``body``) and ``body`` (fixed to A: the wings' motion relative to the
 fuselage). The blueprint's first view frames the aircraft (its camera tracks A at a stated
-distance), the trail is the last ``--trail`` seconds, plate labels are off, the time cursor is
-paused at the first release.
+distance), the trail is the last ``--trail`` seconds, plate labels are off, the time panel is
+paused with the cursor at the start (the first release at the defaults: Rerun's blueprint has no
+setting for the cursor's time).
 
 Viewers started here listen on 127.0.0.1 unless ``--bind`` says otherwise: ``--spawn`` starts the
 native viewer (``rerun --bind``), ``--serve`` the web viewer (``rerun --serve-web --bind``).
@@ -24,19 +25,19 @@ import argparse
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from sim_core.interface.mcap_writer import RecordingError
-from sim_core.interface.messages import quat_to_matrix
+from sim_core.interface.messages import HINGE_DRAWN_M, quat_to_matrix
 from sim_core.interface.names import (
     BODY_NAMES,
     FAILURE,
     FINISHED,
     LIMIT_VIOLATED,
     MARGIN_NAMES,
-    RELEASE,
     RUN_ENDING,
     STARTED,
 )
@@ -217,7 +218,7 @@ def _log_scene(dep: ViewedRun, frame: str, root: str, trail_s: float, rec) -> No
         )
     strips = []
     for point, axis in hinges:
-        strips.append([(point - 0.3 * axis).tolist(), (point + 0.6 * axis).tolist()])
+        strips.append([(point + d * axis).tolist() for d in HINGE_DRAWN_M])
     rr.log(
         f"{w}/A/hinge_lines",
         rr.LineStrips3D(
@@ -364,11 +365,6 @@ def log_deployment(
 
 def _slug(name: str) -> str:
     return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_").lower()
-
-
-def first_release(dep: ViewedRun) -> float:
-    """Sim time of the first release (s; the run's start without one): where the cursor opens."""
-    return min((float(e["t"]) for e in dep.events if e.get("kind") == RELEASE), default=0.0)
 
 
 def blueprint(prefix: str = "", frame: str = "follow"):
@@ -543,14 +539,13 @@ def viewer_command(kind: str, bind: str, grpc_port: int, web_port: int, rrd: str
     return argv
 
 
-def web_url(bind: str, web_port: int, grpc_port: int, t_cursor: float | None = None) -> str:
-    """The web viewer's page for a --serve, the time cursor at ``t_cursor`` (s) if given."""
+def web_url(bind: str, web_port: int, grpc_port: int) -> str:
+    """The web viewer's page for a --serve, as this machine reaches it."""
     from urllib.parse import quote
 
-    host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
+    host = _local_host(bind)
     data = quote(f"rerun+http://{host}:{grpc_port}/proxy", safe="")
-    when = "" if t_cursor is None else f"#when=sim_time@{t_cursor:.6f}s"
-    return f"http://{host}:{web_port}?url={data}{when}"
+    return f"http://{host}:{web_port}?url={data}"
 
 
 def _wait_listening(host: str, port: int, proc, timeout: float = 30.0) -> None:
@@ -577,28 +572,42 @@ def _check_view_args(args: argparse.Namespace) -> None:
         raise ConfigError("view needs one of --save FILE.rrd, --spawn, --serve or --connect ADDR")
     if args.save and not Path(args.save).resolve().parent.is_dir():
         raise ConfigError(f"--save: directory '{Path(args.save).parent}' does not exist")
-    if args.save and args.connect:
-        raise ConfigError("--save and --connect: pick one (--connect streams, it writes nothing)")
+    for other in ("connect", "spawn"):
+        if args.save and getattr(args, other):
+            raise ConfigError(f"--save and --{other}: pick one (--{other} streams to a viewer)")
     if not (args.trail > 0 and math.isfinite(args.trail)):
         raise ConfigError(f"--trail must be > 0 s, got {args.trail}")
     try:
-        ipaddress.ip_address(args.bind)
+        ipaddress.IPv4Address(args.bind)
     except ValueError:
-        raise ConfigError(f"--bind must be an IP address, got {args.bind!r}") from None
+        raise ConfigError(f"--bind must be an IPv4 address, got {args.bind!r}") from None
     for name in ("web_port", "grpc_port"):
         if not 1 <= getattr(args, name) <= 65535:
             raise ConfigError(f"--{name.replace('_', '-')} must be in 1..65535")
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    import subprocess
+    import shutil
     import tempfile
+
+    _check_view_args(args)
+    scratch = tempfile.mkdtemp(prefix="marsdeploy-view-") if args.serve and not args.save else None
+    try:
+        return _view(args, args.save or (scratch and str(Path(scratch) / "view.rrd")))
+    finally:
+        if scratch:  # the file --serve served when no --save kept it
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _view(args: argparse.Namespace, save: str | None) -> int:
+    """Log the source to the sink ``save`` (a file), a spawned viewer or ``--connect``; then,
+    with ``--serve``, serve the file to the web viewer until stopped."""
+    import subprocess
 
     import rerun as rr
 
     from sim_core.config import load_config, parse_set
 
-    _check_view_args(args)
     if args.grid:
         source = None
     elif args.run:
@@ -611,9 +620,6 @@ def cmd_view(args: argparse.Namespace) -> int:
         )
     rr.init("marsdeploy", spawn=False)
     bp = None if args.grid else blueprint(frame=args.frame)
-    save = args.save
-    if args.serve and not save:  # the web viewer serves a file: a temporary one
-        save = str(Path(tempfile.mkdtemp(prefix="marsdeploy-view-")) / "view.rrd")
     viewer = None
     if save:
         tmp = Path(save).with_name(f".{Path(save).name}.tmp")
@@ -623,9 +629,13 @@ def cmd_view(args: argparse.Namespace) -> int:
             viewer_command("spawn", args.bind, args.grpc_port, args.web_port),
             start_new_session=True,
         )
-        host = "127.0.0.1" if args.bind in ("0.0.0.0", "::") else args.bind
-        _wait_listening(host, args.grpc_port, viewer)
-        rr.connect_grpc(f"rerun+http://{host}:{args.grpc_port}/proxy", default_blueprint=bp)
+        try:
+            _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
+        except RuntimeError:
+            _stop_group(viewer)
+            raise
+        url = f"rerun+http://{_local_host(args.bind)}:{args.grpc_port}/proxy"
+        rr.connect_grpc(url, default_blueprint=bp)
     else:
         rr.connect_grpc(args.connect, default_blueprint=bp)
     if args.grid:
@@ -644,37 +654,70 @@ def cmd_view(args: argparse.Namespace) -> int:
             f"sent {what}" + (f" to the viewer on {args.bind}:{args.grpc_port}" if viewer else "")
         )
     if args.serve:
-        return _serve(args, save, None if source is None else first_release(source))
+        return _serve(args, save)
     return 0
 
 
-def _serve(args: argparse.Namespace, rrd: str, t_cursor: float | None) -> int:
-    """Run the web viewer on ``rrd`` in the foreground until Ctrl-C / SIGTERM."""
+def _local_host(bind: str) -> str:
+    """Where this machine reaches a viewer bound to ``bind`` (any address: loopback)."""
+    return "127.0.0.1" if bind == "0.0.0.0" else bind
+
+
+def _stop_group(proc) -> None:
+    """Stop a viewer and everything in its process group (the ``rerun`` wrapper starts the real
+    binary as its child), also when the wrapper has already gone."""
+    import os
     import signal
     import subprocess
 
-    proc = subprocess.Popen(
-        viewer_command("serve", args.bind, args.grpc_port, args.web_port, rrd),
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-    )
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            continue
+        if sig == signal.SIGTERM:
+            try:  # a child that outlived its wrapper
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            return
+
+
+def _serve(args: argparse.Namespace, rrd: str) -> int:
+    """Run the web viewer on ``rrd`` until Ctrl-C, SIGTERM or SIGHUP; its address is printed
+    once both ports listen. Exit 0 when stopped, 1 when the viewer ended by itself."""
+    import signal
+    import subprocess
 
     def stop(*_):
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, stop)
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, stop)
+    proc = None
     try:
-        print(f"serving {web_url(args.bind, args.web_port, args.grpc_port, t_cursor)}", flush=True)
-        proc.wait()
+        proc = subprocess.Popen(
+            viewer_command("serve", args.bind, args.grpc_port, args.web_port, rrd),
+            start_new_session=True,
+            stdout=subprocess.DEVNULL,
+        )
+        host = _local_host(args.bind)
+        _wait_listening(host, args.web_port, proc)
+        _wait_listening(host, args.grpc_port, proc)
+        print(f"serving {web_url(args.bind, args.web_port, args.grpc_port)}", flush=True)
+        print(f"viewer process group {proc.pid}", flush=True)
+        code = proc.wait()
+        print(f"error: the web viewer exited by itself (code {code})", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        pass
+        return 0
+    except RuntimeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     finally:
-        import os
-
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)  # the wrapper and the viewer it started
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-    return 0
+        if proc is not None:
+            _stop_group(proc)

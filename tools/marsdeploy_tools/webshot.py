@@ -102,6 +102,16 @@ def _scene_mask(img: np.ndarray) -> np.ndarray:
     return ~light_grey
 
 
+def _wing_masks(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The right wing's orange and the left wing's blue plates (viewer.COLOURS B and C), lit or
+    shaded: the hue of each, whatever the brightness."""
+    rgb = img[..., :3].astype(int)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    orange = (r > 90) & (r - b > 60) & (r > g + 30) & (g > b)
+    blue = (b > 90) & (b - r > 60) & (b > g + 20) & (g > r)
+    return orange, blue
+
+
 def _red(img: np.ndarray) -> np.ndarray:
     """The limit lines' red (220, 40, 40), also where a thin line is blended with the white."""
     r, g, b = (img[..., k].astype(int) for k in range(3))
@@ -116,18 +126,22 @@ def _curves(img: np.ndarray) -> np.ndarray:
 
 
 def analyse(png: str | Path) -> dict:
-    """What the picture shows: the aircraft's bounding box as a share of the first 3-D view and
-    its centre (fractions of the view), the drawn share of the body view, and per plot the count
-    of limit-line and curve pixels."""
+    """What the picture shows: the bounding box of the wings' plates (both must be seen) as a
+    share of the first 3-D view and its centre (fractions of the view), the count of each wing's
+    pixels, the drawn share of the body view, and per plot the count of limit-line and curve
+    pixels."""
     from PIL import Image
 
     img = np.asarray(Image.open(png).convert("RGB"))
     p = panels((img.shape[1], img.shape[0]), content_bottom(img))
     out: dict = {}
     view = p["aircraft"]
-    mask = _scene_mask(view.of(img))
-    ys, xs = np.nonzero(mask)
-    if len(xs) < 50:
+    orange, blue = _wing_masks(view.of(img))
+    out["wing_px"] = {"right": int(orange.sum()), "left": int(blue.sum())}
+    # the aircraft's box: the two wings' pixels and the drawn pixels between them (the centre
+    # body), not the trail or the arrows elsewhere in the view
+    ys, xs = np.nonzero(orange | blue)
+    if min(out["wing_px"].values()) < 50:
         out["aircraft_share"], out["aircraft_centre"] = 0.0, None
     else:
         x0, x1 = np.percentile(xs, [1, 99])  # robust to a stray pixel
@@ -150,7 +164,7 @@ def analyse(png: str | Path) -> dict:
 
 def rendered(a: dict) -> bool:
     """The views have drawn: an aircraft in the first view, curves and limits in every plot."""
-    return a["aircraft_share"] > 0.02 and all(plot_drawn(v) for v in a["plots"].values())
+    return a["aircraft_share"] > 0.01 and all(plot_drawn(v) for v in a["plots"].values())
 
 
 def plot_drawn(v: dict) -> bool:
@@ -168,56 +182,63 @@ def _free_port() -> int:
 
 class Served:
     """``mars-deploy view ARGS --serve`` in a process group of its own: the URL it prints, the
-    ports it was given; stopped (with the viewer it started) on exit."""
+    ports it was given; stopped on exit, with the viewer it started (which ``view`` runs in a
+    process group of its own and names on its second line)."""
 
     def __init__(self, view_args: list[str], bind: str | None = None, timeout: float = 120.0):
+        import queue
+        import tempfile
+        import threading
+
         self.web_port, self.grpc_port = _free_port(), _free_port()
         cmd = [sys.executable, "-m", "sim_core.cli", "view", *view_args, "--serve"]
         cmd += ["--web-port", str(self.web_port), "--grpc-port", str(self.grpc_port)]
         if bind is not None:
             cmd += ["--bind", bind]
+        self.stderr = tempfile.TemporaryFile(mode="w+")  # read only on failure: never fills
         self.proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+            cmd, stdout=subprocess.PIPE, stderr=self.stderr, text=True, start_new_session=True
         )
-        self.url = ""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
-                break
-            m = re.match(r"serving (\S+)", line)
-            if m:
-                self.url = m.group(1)
-                break
-        if not self.url:
+        self.url, self.viewer_group = "", None
+        lines: queue.Queue = queue.Queue()
+        threading.Thread(
+            target=lambda: [lines.put(x) for x in self.proc.stdout], daemon=True
+        ).start()
+        try:
+            deadline = time.monotonic() + timeout
+            while not (self.url and self.viewer_group) and time.monotonic() < deadline:
+                try:
+                    line = lines.get(timeout=0.5)
+                except queue.Empty:
+                    if self.proc.poll() is not None:
+                        break
+                    continue
+                if m := re.match(r"serving (\S+)", line):
+                    self.url = m.group(1)
+                elif m := re.match(r"viewer process group (\d+)", line):
+                    self.viewer_group = int(m.group(1))
+            if not (self.url and self.viewer_group):
+                self.stderr.seek(0)
+                raise RuntimeError(f"view --serve did not start: {self.stderr.read()[-2000:]}")
+        except BaseException:
             self.stop()
-            raise RuntimeError(f"view --serve printed no URL: {self.proc.stderr.read()[-2000:]}")
-        self._wait_port(self.web_port, deadline)
-        self._wait_port(self.grpc_port, deadline)
-
-    def _wait_port(self, port: int, deadline: float) -> None:
-        import socket
-
-        while time.monotonic() < deadline:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    return
-            time.sleep(0.2)
-        raise RuntimeError(f"nothing listens on port {port}")
+            raise
 
     def stop(self) -> None:
+        groups = [self.proc.pid] + ([self.viewer_group] if self.viewer_group else [])
         if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGTERM)
+            os.killpg(self.proc.pid, signal.SIGTERM)  # view stops its viewer itself
             try:
                 self.proc.wait(20)
             except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(10)
-        # the viewer the wrapper started runs in the same group: make sure it is gone too
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+                pass
+        for g in groups:  # whatever is left of either group
+            try:
+                os.killpg(g, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if self.proc.poll() is None:
+            self.proc.wait(10)
 
     def __enter__(self) -> Served:
         return self
@@ -232,11 +253,12 @@ def screenshot(
     timeout: float = 180.0,
     at_s: float | None = None,
     progress=print,
+    start_png: str | Path | None = None,
 ) -> dict:
     """Open ``url`` in headless Chromium, screenshot every few seconds until :func:`rendered`
     (or ``timeout`` s), optionally move the time cursor to ``at_s`` (s of sim time, typed into
-    the time panel's time field), and write the last picture to ``out``. Returns its
-    :func:`analyse`."""
+    the time panel's time field; the picture before that kept as ``start_png`` if given), and
+    write the last picture to ``out``. Returns its :func:`analyse`."""
     from playwright.sync_api import sync_playwright
 
     exe = browser()
@@ -260,6 +282,8 @@ def screenshot(
             if at_s is not None and rendered(a):
                 from PIL import Image
 
+                if start_png is not None:
+                    Path(start_png).write_bytes(out.read_bytes())
                 x, dy = TIME_FIELD
                 y = content_bottom(np.asarray(Image.open(out).convert("RGB"))) + dy
                 page.mouse.dblclick(x, y)

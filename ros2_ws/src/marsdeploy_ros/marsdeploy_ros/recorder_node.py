@@ -274,9 +274,8 @@ class Recorder(Node):
     def close(self) -> None:
         if self.writer is None:
             return
-        for key in sorted(self.tf_pending):  # a stamp whose odometry is not complete: what came
-            got = self.tf_pending[key]
-            self.write_tf([got[b] for b in C.BODY_FRAMES if b in got], time.time_ns())
+        if self.tf_pending:  # a sample whose odometry did not all arrive: no transforms of it
+            self.get_logger().warn(f"{len(self.tf_pending)} sample(s) without all three odometries")
         self.tf_pending = {}
         counts = self.counts()
         self.writer.close()
