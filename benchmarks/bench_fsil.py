@@ -29,6 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from marsdeploy_ros.processes import MODULES, NODES
 from results_io import ROOT, write_results
 
 SUITE = ROOT / "benchmarks" / "fsil_suite20.yaml"
@@ -55,15 +56,6 @@ def graph_run(domain: int, work: Path, record: bool) -> dict:
     return json.loads(out.stdout)
 
 
-NODES = ("simulator", "release_sequencer", "monitor", "recorder")
-NODE_MODULES = {
-    "simulator": "simulator_node",
-    "release_sequencer": "sequencer_node",
-    "monitor": "monitor_node",
-    "recorder": "recorder_node",
-}
-
-
 def graph_cpu(domain: int, work: Path, after_s: float) -> tuple[dict[str, float], float]:
     """One recorded ``mars-deploy graph --rtf 0`` flying ``after_s`` after the last release:
     each node's CPU seconds (its last /proc reading, polled every 20 ms) and the simulated time."""
@@ -82,9 +74,7 @@ def graph_cpu(domain: int, work: Path, after_s: float) -> tuple[dict[str, float]
                 line = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
                 if str(logs) not in line:
                     continue
-                node = next(
-                    (n for n, m in NODE_MODULES.items() if f"marsdeploy_ros.{m}" in line), None
-                )
+                node = next((n for n, m in MODULES.items() if f"-m {m} " in line), None)
                 if node is None:
                     continue
                 fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
