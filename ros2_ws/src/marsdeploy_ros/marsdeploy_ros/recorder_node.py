@@ -210,6 +210,12 @@ class Recorder(Node):
     def write(self, topic: str, data: bytes, now: int) -> None:
         if topic not in self.writer.topics:
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+            if not offered:  # the graph cache may not list a writer whose first sample is here
+                offered = (
+                    [qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])]
+                    if topic in C.TOPIC_QOS  # the contract's publishers offer its QoS
+                    else [self.subs[topic].qos_profile]
+                )
             self.writer.add_topic(topic, self.types[topic], offered)
         self.writer.write(topic, data, log_time_ns=now)
         if topic in ODOM_TOPICS:
