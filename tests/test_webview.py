@@ -73,6 +73,30 @@ def test_spawned_viewer_binds_loopback():
     assert serve[1:3] == ["--bind", "10.0.0.5"] and "--serve-web" in serve
 
 
+def test_spawn_without_a_display_says_so(monkeypatch, capsys):
+    """``view --spawn`` really starts the native viewer (bound to loopback); without a display it
+    exits 1 with a clear message and leaves no viewer process behind."""
+    import subprocess
+
+    from sim_core.cli import main
+
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(var, raising=False)
+    started = []
+    real_popen = subprocess.Popen
+
+    def popen(*a, **k):
+        started.append(real_popen(*a, **k))
+        return started[-1]
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    assert main(["view", "--spawn", "--grpc-port", "9979"]) == 1
+    assert "needs a display" in capsys.readouterr().err
+    (viewer,) = started
+    assert viewer.args[1:5] == ["--bind", "127.0.0.1", "--port", "9979"]
+    assert viewer.poll() is not None
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

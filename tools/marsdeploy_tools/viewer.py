@@ -631,9 +631,13 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
         )
         try:
             _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
-        except RuntimeError:
+        except RuntimeError as exc:
             _stop_group(viewer)
-            raise
+            print(
+                f"error: {exc} (the native viewer needs a display; --serve runs the web viewer)",
+                file=sys.stderr,
+            )
+            return 1
         url = f"rerun+http://{_local_host(args.bind)}:{args.grpc_port}/proxy"
         rr.connect_grpc(url, default_blueprint=bp)
     else:
