@@ -47,11 +47,16 @@ def suite_run(domain: int, work: Path, extra: list[str], env: dict | None = None
     return wall, json.loads(out.stdout)
 
 
-def graph_run(domain: int, work: Path, record: bool) -> dict:
+def graph_cmd(domain: int, logs: Path, record: bool, *extra: str) -> list[str]:
+    """``mars-deploy graph --rtf 0 --json`` as a user types it, logs in ``logs``, recorded to
+    ``logs``.mcap when ``record``."""
     cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json"]
-    cmd += ["--domain-id", str(domain), "--logs", str(work / f"g{domain}")]
-    if record:
-        cmd += ["--record", str(work / f"g{domain}.mcap")]
+    cmd += ["--domain-id", str(domain), "--logs", str(logs)]
+    return cmd + (["--record", f"{logs}.mcap"] if record else []) + list(extra)
+
+
+def graph_run(domain: int, work: Path, record: bool) -> dict:
+    cmd = graph_cmd(domain, work / f"g{domain}", record)
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
     return json.loads(out.stdout)
 
@@ -60,9 +65,9 @@ def graph_cpu(domain: int, work: Path, after_s: float) -> tuple[dict[str, float]
     """One recorded ``mars-deploy graph --rtf 0`` flying ``after_s`` after the last release:
     each node's CPU seconds (its last /proc reading, polled every 20 ms) and the simulated time."""
     logs = work / f"cpu{domain}"
-    cmd = [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0", "--json"]
-    cmd += ["--domain-id", str(domain), "--logs", str(logs), "--record", str(logs) + ".mcap"]
-    cmd += ["--set", f"simulation.duration_after_last_release_s={after_s}"]
+    cmd = graph_cmd(
+        domain, logs, True, "--set", f"simulation.duration_after_last_release_s={after_s}"
+    )
     tick = os.sysconf("SC_CLK_TCK")
     seen: dict[str, float] = {}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

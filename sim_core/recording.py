@@ -21,7 +21,7 @@ from .geometry import hinge_lines, plate_boxes
 from .interface import contract as C
 from .interface import messages as M
 from .interface.cdr import encoder
-from .interface.mcap_writer import McapRos2Writer, qos_from_spec
+from .interface.mcap_writer import McapRos2Writer, contract_qos
 from .interface.names import FINISHED, RELEASE, RUN_ENDING, STARTED, WING_NAMES, failure_text
 from .sampling import sample
 from .simulation import SimulationResult
@@ -39,7 +39,7 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
 
         def put(topic: str, msg: dict, t_s: float) -> None:
             ty = C.TOPIC_TYPES[topic]
-            w.add_topic(topic, ty, [qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])])
+            w.add_topic(topic, ty, [contract_qos(topic)])
             ns = int(round(t_s * 1e9))
             w.write(topic, encoder(ty)(msg), log_time_ns=ns, publish_time_ns=ns)
 

@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from . import contract as C
 from .ros2msg import full_definition
 
 ROS_DISTRO = "jazzy"
@@ -95,6 +96,11 @@ def qos_from_spec(spec: dict) -> dict:
         "liveliness_lease_duration": dict(INFINITE),
         "avoid_ros_namespace_conventions": False,
     }
+
+
+def contract_qos(topic: str) -> dict:
+    """The QoS mapping the contract's publishers of ``topic`` offer (``contract.TOPIC_QOS``)."""
+    return qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])
 
 
 def qos_yaml(profiles: list[Any]) -> str:

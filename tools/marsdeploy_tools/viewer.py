@@ -632,7 +632,7 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
         try:
             _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
         except RuntimeError as exc:
-            _stop_group(viewer)
+            stop_group(viewer)
             print(
                 f"error: {exc} (the native viewer needs a display; --serve runs the web viewer)",
                 file=sys.stderr,
@@ -667,7 +667,7 @@ def _local_host(bind: str) -> str:
     return "127.0.0.1" if bind == "0.0.0.0" else bind
 
 
-def _stop_group(proc) -> None:
+def stop_group(proc) -> None:
     """Stop a viewer and everything in its process group (the ``rerun`` wrapper starts the real
     binary as its child), also when the wrapper has already gone."""
     import os
@@ -724,4 +724,4 @@ def _serve(args: argparse.Namespace, rrd: str) -> int:
         return 1
     finally:
         if proc is not None:
-            _stop_group(proc)
+            stop_group(proc)

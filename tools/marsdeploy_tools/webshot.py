@@ -133,8 +133,9 @@ def analyse(png: str | Path) -> dict:
     from PIL import Image
 
     img = np.asarray(Image.open(png).convert("RGB"))
-    p = panels((img.shape[1], img.shape[0]), content_bottom(img))
-    out: dict = {}
+    bottom = content_bottom(img)
+    p = panels((img.shape[1], img.shape[0]), bottom)
+    out: dict = {"content_bottom": bottom}
     view = p["aircraft"]
     orange, blue = _wing_masks(view.of(img))
     out["wing_px"] = {"right": int(orange.sum()), "left": int(blue.sum())}
@@ -225,20 +226,14 @@ class Served:
             raise
 
     def stop(self) -> None:
-        groups = [self.proc.pid] + ([self.viewer_group] if self.viewer_group else [])
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGTERM)  # view stops its viewer itself
+        from .viewer import stop_group
+
+        stop_group(self.proc)  # view stops its viewer itself on SIGTERM
+        if self.viewer_group:  # whatever is left of the viewer's own group
             try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                pass
-        for g in groups:  # whatever is left of either group
-            try:
-                os.killpg(g, signal.SIGKILL)
+                os.killpg(self.viewer_group, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        if self.proc.poll() is None:
-            self.proc.wait(10)
 
     def __enter__(self) -> Served:
         return self
@@ -280,12 +275,10 @@ def screenshot(
                 if rendered(a):
                     break
             if at_s is not None and rendered(a):
-                from PIL import Image
-
                 if start_png is not None:
                     Path(start_png).write_bytes(out.read_bytes())
                 x, dy = TIME_FIELD
-                y = content_bottom(np.asarray(Image.open(out).convert("RGB"))) + dy
+                y = a["content_bottom"] + dy
                 page.mouse.dblclick(x, y)
                 page.keyboard.press("Control+A")
                 page.keyboard.type(f"{at_s:g}s")

@@ -27,7 +27,7 @@ from std_msgs.msg import String
 from sim_core.interface import contract as C
 from sim_core.interface import messages as M
 from sim_core.interface.cdr import encoder
-from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, qos_from_spec
+from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
 
 from . import qos as Q
 from .common import ParameterError, declare, make_executor, run_node
@@ -115,8 +115,7 @@ class Recorder(Node):
     def write_derived(self, topic: str, msg: dict, now: int) -> None:
         """Write a message this recorder makes itself (contract.DERIVED_TOPIC_SPECS)."""
         if topic not in self.writer.topics:
-            spec = C.QOS_SPEC[C.TOPIC_QOS[topic]]
-            self.writer.add_topic(topic, C.TOPIC_TYPES[topic], [qos_from_spec(spec)])
+            self.writer.add_topic(topic, C.TOPIC_TYPES[topic], [contract_qos(topic)])
         self.writer.write(topic, encoder(C.TOPIC_TYPES[topic])(msg), log_time_ns=now)
 
     def derive_tf(self, data: bytes, now: int) -> None:
@@ -212,7 +211,7 @@ class Recorder(Node):
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
             if not offered:  # the graph cache may not list a writer whose first sample is here
                 offered = (
-                    [qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])]
+                    [contract_qos(topic)]
                     if topic in C.TOPIC_QOS  # the contract's publishers offer its QoS
                     else [self.subs[topic].qos_profile]
                 )
