@@ -243,7 +243,7 @@ def frame_from_messages(
 # ---- the aircraft's geometry and its transforms (contract.GEOMETRY, TF, TF_STATIC) -------------
 # visualization_msgs/Marker constants (Marker.msg): types and the action that adds or modifies
 MARKER_CUBE, MARKER_LINE_LIST, MARKER_ADD = 1, 5, 0
-# display only (no physics): each body's colour, RGBA in 0..1, the same hues as the Rerun viewer
+# display only (no physics): each body's colour, RGBA in 0..1 (the Rerun viewer draws these too)
 BODY_COLOURS = {
     "A": (0.63, 0.63, 0.67, 1.0),  # centre body: grey
     "B": (0.90, 0.47, 0.24, 1.0),  # right wing: orange

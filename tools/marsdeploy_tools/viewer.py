@@ -31,7 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from sim_core.interface.mcap_writer import RecordingError
-from sim_core.interface.messages import HINGE_DRAWN_M, quat_to_matrix
+from sim_core.interface.messages import (
+    BODY_COLOURS,
+    HINGE_COLOUR,
+    HINGE_DRAWN_M,
+    quat_to_matrix,
+)
 from sim_core.interface.names import (
     BODY_NAMES,
     FAILURE,
@@ -44,7 +49,9 @@ from sim_core.interface.names import (
 
 FRAMES = ("follow", "body", "inertial")
 BODY = BODY_NAMES
-COLOURS = {"A": (160, 160, 170), "B": (230, 120, 60), "C": (70, 140, 230)}
+# each body's colour and the hinges', as 8-bit RGB: the markers' colours (one definition)
+COLOURS = {b: tuple(round(255 * c) for c in rgba[:3]) for b, rgba in BODY_COLOURS.items()}
+HINGE_RGB = tuple(round(255 * c) for c in HINGE_COLOUR[:3])
 TRAIL_S = 0.3  # s of A's path drawn behind it (about 20 m at 65 m/s): enough to show the
 # direction of flight without zooming the view out to the whole fall
 BIND = "127.0.0.1"  # viewers listen on loopback only unless --bind says otherwise
@@ -223,7 +230,7 @@ def _log_scene(dep: ViewedRun, frame: str, root: str, trail_s: float, rec) -> No
         f"{w}/A/hinge_lines",
         rr.LineStrips3D(
             strips,
-            colors=[(255, 220, 0)],
+            colors=[HINGE_RGB],
             radii=0.005,
             labels=["right hinge", "left hinge"],
             show_labels=False,
