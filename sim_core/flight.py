@@ -27,7 +27,13 @@ from .interface.names import WING_NAMES
 from .interface.sensors import SensorFrame, time_frame
 from .model import Model
 from .sensors import SensorModel
-from .sequencers import Sequencer, load_sequencer, sample_index_after, sample_time
+from .sequencers import (
+    GuardedSequencer,
+    Sequencer,
+    load_guarded,
+    sample_index_after,
+    sample_time,
+)
 
 
 @dataclass
@@ -75,9 +81,17 @@ def run_end(cfg, times: list[float], all_commanded: bool, terminated: bool) -> f
 def run_flight(
     model: Model, sequencer: Sequencer | None = None, record_sensors: bool = False
 ) -> tuple[DeploymentRun, FlightLog]:
-    """Run the deployment under the sequencer (default: ``flight_software.sequencer``)."""
+    """Run the deployment under the sequencer (default: ``flight_software.sequencer``), guarded
+    (``sequencers.GuardedSequencer``): a sequencer that raises, or issues a command that cannot
+    be carried out (an unknown wing, a time that is not finite, before its frame or after
+    ``flight_software.max_time_s``), ends the run with a SequencerError naming it."""
     cfg = model.config
-    seq = load_sequencer(cfg.flight_software.sequencer) if sequencer is None else sequencer
+    if sequencer is None:
+        seq = load_guarded(cfg.flight_software.sequencer)
+    else:
+        seq = GuardedSequencer(
+            sequencer, f"{type(sequencer).__module__}:{type(sequencer).__name__}"
+        )
     seq.reset(cfg)
     act = ReleaseActuator(cfg)
     sensing = seq.needs_sensors or record_sensors

@@ -19,10 +19,15 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import re
+import sys
+import sysconfig
+import traceback
 from abc import ABC, abstractmethod
 
 from .config import SEQUENCER_NAMES, SEQUENCER_PATTERN, Config, ConfigError
+from .interface.names import WING_NAMES
 from .interface.sensors import ReleaseCommand, SensorFrame
 
 INF = math.inf
@@ -154,27 +159,191 @@ def reads_sensors(spec: str) -> bool:
     return BUILTIN[spec].needs_sensors if spec in BUILTIN else True
 
 
+def _import_module(mod_name: str):
+    """Import a user's sequencer module the one way every command does: the working directory
+    first, then ``PYTHONPATH`` and the installed packages (as ``python -m`` would)."""
+    cwd = os.getcwd()
+    if cwd not in sys.path:
+        sys.path.insert(0, cwd)
+    return importlib.import_module(mod_name)
+
+
 def load_sequencer(spec: str) -> Sequencer:
     """The sequencer a ``flight_software.sequencer`` string names: "fixed", "closed_loop" or
-    "module:Class" (imported; a Sequencer subclass built with no arguments). Not yet reset."""
+    "module:Class" (imported from the working directory, ``PYTHONPATH`` or the installed
+    packages; a Sequencer subclass built with no arguments). Not yet reset. A bad name, a module
+    that does not import or a class that is missing or not a Sequencer is a ConfigError naming
+    ``flight_software.sequencer``; an exception inside the module's import is a SequencerError
+    (the user's code failed, with its file and line)."""
+    key = "config key 'flight_software.sequencer'"
     if spec in BUILTIN:
         return BUILTIN[spec]()
     if spec in SEQUENCER_NAMES or not re.match(SEQUENCER_PATTERN, spec):
-        raise ConfigError(
-            f"config key 'flight_software.sequencer' must be fixed, closed_loop or module:Class, "
-            f"got {spec!r}"
-        )
+        raise ConfigError(f"{key} must be fixed, closed_loop or module:Class, got {spec!r}")
     mod_name, cls_name = spec.split(":")
     try:
-        mod = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ConfigError(
-            f"config key 'flight_software.sequencer': cannot import module '{mod_name}': {exc}"
-        ) from None
+        mod = _import_module(mod_name)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and mod_name.startswith(exc.name):  # the module itself
+            raise ConfigError(
+                f"{key}: no module named '{mod_name}' (looked in the working directory "
+                f"{os.getcwd()}, PYTHONPATH and the installed packages)"
+            ) from None
+        raise SequencerError(spec, "import", exc) from None
+    except Exception as exc:  # the user's module raised while importing
+        raise SequencerError(spec, "import", exc) from None
     cls = getattr(mod, cls_name, None)
+    if cls is None:
+        raise ConfigError(f"{key}: module '{mod_name}' ({mod.__file__}) has no '{cls_name}'")
     if not (isinstance(cls, type) and issubclass(cls, Sequencer)):
         raise ConfigError(
-            f"config key 'flight_software.sequencer': '{spec}' is not a sim_core.sequencers."
-            "Sequencer subclass"
+            f"{key}: '{spec}' is a {type(cls).__name__}, not a sim_core.sequencers.Sequencer "
+            "subclass"
         )
-    return cls()
+    try:
+        return cls()
+    except Exception as exc:
+        raise SequencerError(spec, "__init__", exc) from None
+
+
+# ---- a sequencer that misbehaves -----------------------------------------------------------------
+_LIBRARY_DIRS = tuple(
+    os.path.realpath(p)
+    for p in {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib", "purelib", "platlib")}
+)
+
+
+def code_location(tb) -> str:
+    """``file:line in function`` of the innermost frame of a traceback that is not in Python's
+    own library or an installed package (the user's code, or ours), else the innermost frame."""
+    frames = traceback.extract_tb(tb)
+    if not frames:
+        return "?"
+    mine = [f for f in frames if not os.path.realpath(f.filename).startswith(_LIBRARY_DIRS)]
+    f = (mine or frames)[-1]
+    return f"{f.filename}:{f.lineno} in {f.name}"
+
+
+class SequencerError(RuntimeError):
+    """The flight software failed: one of its methods raised, or it issued a command that cannot
+    be carried out. Not a physical outcome: a scenario that meets one is an error, never a
+    verdict. ``to_dict()`` is what the graph and the reports carry."""
+
+    def __init__(
+        self,
+        spec: str,
+        method: str,
+        exc: BaseException | None = None,
+        message: str | None = None,
+        t: float | None = None,
+    ):
+        self.spec, self.method, self.t = spec, method, t
+        if exc is not None:
+            self.type = type(exc).__name__
+            self.message = str(exc)
+            self.where = code_location(exc.__traceback__)
+            self.traceback = "".join(traceback.format_exception(exc)).rstrip()
+        else:
+            self.type, self.message, self.where, self.traceback = "InvalidCommand", message, "", ""
+        at = "" if t is None else f" at t = {t:.6g} s"
+        loc = f" ({self.where})" if self.where else ""
+        super().__init__(f"flight software '{spec}' {method}{at}: {self.type}: {self.message}{loc}")
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": "flight_software",
+            "sequencer": self.spec,
+            "method": self.method,
+            "t": self.t,
+            "type": self.type,
+            "message": self.message,
+            "where": self.where,
+            "traceback": self.traceback,
+            "text": str(self),
+        }
+
+
+def check_command(cmd, t_now: float, max_time_s: float, spec: str) -> ReleaseCommand:
+    """A sequencer's command, checked: a ReleaseCommand for a known wing at a finite time no
+    earlier than ``t_now`` (the frame it answers, s; 1e-9 s of rounding allowed) and no later
+    than ``max_time_s`` (``flight_software.max_time_s``: the latest a run goes on for a command
+    it has not had). Anything else is a SequencerError naming it."""
+
+    def bad(text: str) -> SequencerError:
+        return SequencerError(spec, "step", message=text, t=t_now)
+
+    if not isinstance(cmd, ReleaseCommand):
+        raise bad(f"step returned {cmd!r}, not a ReleaseCommand")
+    if cmd.wing not in WING_NAMES:
+        raise bad(f"release command for unknown wing {cmd.wing!r} (wings: right, left)")
+    t = cmd.t
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+        raise bad(f"release command for the {cmd.wing} wing at t = {t!r}: not a finite time")
+    if t < t_now - 1e-9:
+        raise bad(
+            f"release command for the {cmd.wing} wing at t = {t:.6g} s, before the frame it "
+            f"answers (t = {t_now:.6g} s)"
+        )
+    if t > max_time_s:
+        raise bad(
+            f"release command for the {cmd.wing} wing at t = {t:.6g} s, after "
+            f"flight_software.max_time_s = {max_time_s:g} s"
+        )
+    return ReleaseCommand(cmd.wing, float(max(t, t_now)))
+
+
+class GuardedSequencer:
+    """A sequencer as both flight loops drive it (``sim_core.flight`` and the graph's sequencer
+    node): every call's exception becomes a SequencerError with the user's file and line, every
+    command is checked (:func:`check_command`), a repeated command for a wing is dropped, and a
+    ``next_action`` that is not a time after ``t`` is an error."""
+
+    def __init__(self, seq: Sequencer, spec: str):
+        self.seq, self.spec = seq, spec
+        self.needs_sensors = bool(getattr(seq, "needs_sensors", True))
+        self.sent: set[str] = set()
+        self.max_time_s = math.inf
+
+    def _call(self, method: str, t: float | None, *args):
+        try:
+            return getattr(self.seq, method)(*args)
+        except SequencerError:
+            raise
+        except Exception as exc:
+            raise SequencerError(self.spec, method, exc, t=t) from None
+
+    def reset(self, cfg: Config) -> None:
+        self.sent = set()
+        self.max_time_s = cfg.flight_software.max_time_s
+        self._call("reset", None, cfg)
+
+    def step(self, frame: SensorFrame) -> list[ReleaseCommand]:
+        """The new commands of this frame (checked; repeats dropped)."""
+        out = self._call("step", frame.t, frame)
+        try:
+            cmds = list(out or [])
+        except TypeError:
+            raise SequencerError(
+                self.spec, "step", message=f"step returned {out!r}, not a list", t=frame.t
+            ) from None
+        new = []
+        for c in cmds:
+            c = check_command(c, frame.t, self.max_time_s, self.spec)
+            if c.wing not in self.sent:
+                self.sent.add(c.wing)
+                new.append(c)
+        return new
+
+    def next_action(self, t: float) -> float:
+        nxt = self._call("next_action", t, t)
+        ok = isinstance(nxt, (int, float)) and not isinstance(nxt, bool) and not math.isnan(nxt)
+        if not ok or nxt < t:
+            raise SequencerError(
+                self.spec, "next_action", message=f"returned {nxt!r}, not a time >= {t:g}", t=t
+            )
+        return float(nxt)
+
+
+def load_guarded(spec: str) -> GuardedSequencer:
+    """:func:`load_sequencer` wrapped in a :class:`GuardedSequencer` (not yet reset)."""
+    return GuardedSequencer(load_sequencer(spec), spec)

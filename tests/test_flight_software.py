@@ -650,7 +650,8 @@ def test_simulate_mcap_records_the_commands_and_actuations(cfg, tmp_path):
 
 
 class _Repeating(Sequencer):
-    """Commands the left wing again at every sample (a sequencer may; the node sends one)."""
+    """Commands the left wing again at every sample (a sequencer may; both loops keep the first:
+    sequencers.GuardedSequencer)."""
 
     needs_sensors = True
 
@@ -665,7 +666,7 @@ def test_simulate_mcap_records_one_command_per_wing(cfg, tmp_path):
     from sim_core.recording import write_mcap
 
     r = simulate(cfg, sequencer=_Repeating())
-    assert len([c for c in r.flight.commands if c["wing"] == "left"]) > 5
+    assert [c["t"] for c in r.flight.commands if c["wing"] == "left"] == [0.0]  # repeats dropped
     write_mcap(r, tmp_path / "run.mcap")
     (m,) = read_recording(tmp_path / "run.mcap").of(C.RELEASE["left"])
     assert m.msg.stamp.sec == 0 and m.msg.stamp.nanosec == 0  # the first one
