@@ -28,9 +28,9 @@ def data_file(name: str) -> Path:
 
 def dds_environment(domain_id: int | None = None, env: dict | None = None) -> dict:
     """The environment for a loopback-only graph: Fast DDS, the shipped profile, a domain ID."""
-    e = dict(os.environ if env is None else env)
-    e.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
-    e.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(data_file("fastdds_loopback.xml")))
+    from sim_core.interface.dds import loopback_environment
+
+    e = loopback_environment(env)
     if domain_id is not None:
         e["ROS_DOMAIN_ID"] = str(domain_id)
     elif "ROS_DOMAIN_ID" not in e:
