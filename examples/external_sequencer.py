@@ -6,16 +6,24 @@ or any language with a DDS binding. Run a suite with it in place of the shipped 
 
     mars-deploy fsil examples/fsil_suite.yaml --sequencer-cmd "python examples/external_sequencer.py"
 
-Per scenario it reads /deployment/scenario (JSON: id, T_SL, T_SR, fault, config_hash), answers
-"ready" on /deployment/node_config, then on each /clock releases a wing when its time has come
-(std_msgs/Header on /deployment/release/<wing>) and grants the simulator's lockstep on
-/deployment/fsw_heartbeat (stamp = the next sim time it may act, frame_id = wings commanded).
+Per scenario it reads /deployment/scenario (JSON: id, run, T_SL, T_SR, config_hash), answers
+"ready" on /deployment/node_config (with the scenario's id and run), then on each /clock releases
+a wing when its time has come (std_msgs/Header on /deployment/release/<wing>) and grants the
+simulator's lockstep on /deployment/fsw_heartbeat (stamp = the next sim time it may act,
+frame_id = wings commanded). Every subscription is made before the first scenario is answered.
+
+DDS stays on loopback: `mars-deploy fsil` starts it with the project's loopback Fast DDS profile
+in FASTRTPS_DEFAULT_PROFILES_FILE; started by hand without one, it uses the repository's copy
+(sim_core/interface/fastdds_loopback.xml), and refuses to start if it cannot find it.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import sys
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -75,6 +83,7 @@ class ExternalSequencer(Node):
         # "ready", with the configuration hash it was given (it runs that scenario's schedule)
         ready = {"node": self.get_name(), "scenario": sc["id"], "config_hash": sc["config_hash"]}
         ready.update(F=None, T_SL=sc["T_SL"], T_SR=sc["T_SR"])
+        ready["run"] = sc.get("run", "")  # the run it answers (runs sharing a domain are told apart)
         self.ready.publish(String(data=json.dumps(ready)))
 
     def on_clock(self, msg: Clock) -> None:
@@ -94,7 +103,26 @@ class ExternalSequencer(Node):
             self.last_grant = grant
 
 
+LOOPBACK_PROFILE = Path(__file__).resolve().parents[1] / "sim_core/interface/fastdds_loopback.xml"
+
+
+def use_loopback() -> None:
+    """Keep DDS on 127.0.0.1: a profile named in the environment, else the repository's."""
+    if os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or os.environ.get(
+        "FASTDDS_DEFAULT_PROFILES_FILE"
+    ):
+        return
+    if not LOOPBACK_PROFILE.is_file():
+        sys.exit(
+            "external_sequencer: no Fast DDS profile: set FASTRTPS_DEFAULT_PROFILES_FILE "
+            f"(the loopback one is {LOOPBACK_PROFILE.name} in sim_core/interface)"
+        )
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
+    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+
+
 def main() -> None:
+    use_loopback()
     rclpy.init()
     node = ExternalSequencer()
     try:

@@ -213,13 +213,19 @@ _LIBRARY_DIRS = tuple(
 )
 
 
+def is_library_file(filename: str) -> bool:
+    """Whether a source file belongs to Python's own library or an installed package (not to
+    the user's code or an editable checkout of ours)."""
+    return os.path.realpath(filename).startswith(_LIBRARY_DIRS)
+
+
 def code_location(tb) -> str:
     """``file:line in function`` of the innermost frame of a traceback that is not in Python's
     own library or an installed package (the user's code, or ours), else the innermost frame."""
     frames = traceback.extract_tb(tb)
     if not frames:
         return "?"
-    mine = [f for f in frames if not os.path.realpath(f.filename).startswith(_LIBRARY_DIRS)]
+    mine = [f for f in frames if not is_library_file(f.filename)]
     f = (mine or frames)[-1]
     return f"{f.filename}:{f.lineno} in {f.name}"
 

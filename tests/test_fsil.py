@@ -200,13 +200,13 @@ def test_an_external_sequencer_process_runs_the_suite(tmp_path, capsys):
 
 def test_a_node_on_another_configuration_is_caught_per_scenario(tmp_path):
     scenarios = load_suite(SUITE)[:2]
-    results, _ = run_suite(
+    results = run_suite(
         scenarios,
         load_config(),
         domain_id=domain(),
         log_dir=str(tmp_path),
         extra={"release_sequencer": {"T_SR": 0.5}},  # its own shorthand: another configuration
-    )
+    ).results
     for r in results:
         assert not r["met"]
         assert "did not all run" in r["message"] and "release_sequencer" in r["message"]

@@ -171,7 +171,32 @@ MONITOR_OUTPUTS = (VERDICT, DIAGNOSTICS)  # what the monitor publishes (a replay
 # not part of a recording.
 SCENARIO = "/deployment/scenario"
 RECORDER_STATUS = "/deployment/recorder_status"
+# a node's report of an error that ends the scenario (JSON: names.run_error plus "node",
+# "scenario", "run"): the shipped release sequencer's exception or impossible command, another
+# run's messages seen; the simulator ends the scenario on it
+NODE_ERROR = "/deployment/node_error"
 SUITE_TOPIC_SPECS = (
     (SCENARIO, "std_msgs/msg/String", "LATCHED"),
     (RECORDER_STATUS, "std_msgs/msg/String", "EVENT_LOG"),
+    (NODE_ERROR, "std_msgs/msg/String", "EVENT_LOG"),
 )
+
+# Runs are told apart: every JSON message of the graph (NODE_CONFIG, SCENARIO, EVENTS, VERDICT,
+# RECORDER_STATUS, NODE_ERROR) carries RUN_KEY, the run's id, and every subscriber ignores (and
+# reports) one of another run; the typed streams cannot carry it, so a subscriber checks that
+# each stream it reads has the one publisher it expects (a second one is another run on the same
+# domain: names.INTERFERENCE) and that its stamps only move forward within a scenario.
+RUN_KEY = "run"
+
+# What a flight software in its own process (``mars-deploy fsil --sequencer-cmd``) must do: its
+# node is named EXTERNAL_NODE; it subscribes to EXTERNAL_SUBSCRIBES (all of them, created before it
+# answers the first scenario), may subscribe to any of the sensor topics (every one is published
+# at every sample from t = 0 under --sequencer-cmd, whoever subscribes), and publishes
+# EXTERNAL_PUBLISHES: on NODE_CONFIG its ready for each scenario ({"node", "scenario", "run",
+# "config_hash"} of that scenario), on RELEASE one Header per wing it releases (stamp = the sim
+# time it commands), on FSW_HEARTBEAT its lockstep grant after each /clock. It answers each /clock
+# within the scenario's timeout, or the scenario ends as an error (names.NO_ANSWER).
+EXTERNAL_NODE = "release_sequencer"
+EXTERNAL_SUBSCRIBES = (SCENARIO, CLOCK)
+EXTERNAL_MAY_SUBSCRIBE = SENSOR_TOPICS
+EXTERNAL_PUBLISHES = (NODE_CONFIG, *RELEASE.values(), FSW_HEARTBEAT)

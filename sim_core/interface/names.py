@@ -36,3 +36,22 @@ def failure_text(kind: str, detail: str = "") -> str | None:
     if kind == DIVERGED:
         return detail or DIVERGED_FAILURE
     return None
+
+
+# what ends a scenario without a verdict (an error, never a physical outcome): the flight
+# software raised or issued an impossible command, gave no answer in time, a node of the graph
+# died, the scenario ran out of wall time, or another run's messages reached this one
+FLIGHT_SOFTWARE_ERROR = "flight_software"
+NO_ANSWER = "no_answer"
+NODE_DIED = "node_died"
+TIMEOUT = "timeout"
+INTERFERENCE = "interference"
+ERROR_KINDS = (FLIGHT_SOFTWARE_ERROR, NO_ANSWER, NODE_DIED, TIMEOUT, INTERFERENCE)
+
+
+def run_error(kind: str, text: str, **details) -> dict:
+    """One error of a run, as every part of the graph reports it: ``kind`` (ERROR_KINDS), a
+    one-line ``text``, and the details (node, t, type, where, traceback, ...)."""
+    if kind not in ERROR_KINDS:
+        raise ValueError(f"unknown run error kind {kind!r}")
+    return {"kind": kind, "text": text, **details}

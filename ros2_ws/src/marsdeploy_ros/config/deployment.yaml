@@ -10,10 +10,11 @@ simulator:
     rate_hz: 200.0             # publish rate, Hz of sim time
     real_time_factor: 1.0      # 1 = real time, 0 = as fast as possible
     wait_for: ["release_sequencer", "monitor", "recorder"]
-    startup_timeout: 30.0
+    startup_timeout: 30.0      # s to wait for the subscribers of wait_for
+    scenario_timeout: 120.0    # s of wall time the run may take, start-up included
 release_sequencer:
   ros__parameters:
-    fault: "none"              # none | both_at_once | never_right
+    heartbeat: true            # lockstep grants on /deployment/fsw_heartbeat
 monitor:
   ros__parameters:
     stall_timeout: 2.0         # s of wall time

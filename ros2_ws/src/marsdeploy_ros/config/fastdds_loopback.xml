@@ -1,1 +1,1 @@
-../marsdeploy_ros/data/fastdds_loopback.xml
+../../../../sim_core/interface/fastdds_loopback.xml

@@ -21,6 +21,7 @@ from std_msgs.msg import Bool, String
 from sim_core import Config, ConfigError, load_config
 from sim_core.config import config_hash, parse_set
 from sim_core.interface import contract as C
+from sim_core.interface.dds import use_loopback
 
 from . import qos as Q
 
@@ -103,6 +104,45 @@ def declare_config(node: Node) -> Config:
         raise ParameterError(str(exc)) from None
 
 
+def declare_run(node: Node) -> str:
+    """Declare ``run_id``: the id of the run this node belongs to ('' = an untagged run, e.g.
+    nodes started by hand). It tags every JSON message the node sends (contract.RUN_KEY), and
+    one of another run is ignored (:func:`of_this_run`)."""
+    node.run_id = declare(node, "run_id", "", "the run's id, in every JSON message ('' = none)")
+    return node.run_id
+
+
+def tag(node: Node, d: dict) -> String:
+    """A JSON message of this node's run (contract.RUN_KEY)."""
+    return String(data=json.dumps({**d, C.RUN_KEY: getattr(node, "run_id", "")}))
+
+
+def of_this_run(node: Node, d: dict, topic: str) -> bool:
+    """Whether a received JSON message belongs to this node's run; one of another run is logged
+    once per topic and counted in ``node.foreign`` (topic -> count)."""
+    if d.get(C.RUN_KEY, "") == getattr(node, "run_id", ""):
+        return True
+    foreign = node.__dict__.setdefault("foreign", {})
+    if topic not in foreign:
+        node.get_logger().error(
+            f"a message of another run ({d.get(C.RUN_KEY)!r}) on {topic}: another graph shares "
+            "this ROS domain; it is ignored"
+        )
+    foreign[topic] = foreign.get(topic, 0) + 1
+    return False
+
+
+def extra_publishers(node: Node, expected: dict[str, int]) -> list[str]:
+    """The streams with more publishers in the ROS graph than ``expected`` (topic -> count):
+    another run on this domain (contract.RUN_KEY's rule for the typed streams)."""
+    out = []
+    for topic, n in expected.items():
+        have = node.count_publishers(topic)
+        if have > n:
+            out.append(f"{topic} has {have} publishers, {n} expected")
+    return out
+
+
 def reload_config(node: Node, config_file: str) -> Config:
     """A suite's next scenario: its configuration file, then this node's own ``overrides`` and
     shorthands (as at start), so a node given a value of its own is caught per scenario too."""
@@ -124,7 +164,7 @@ def announce_config(node: Node, cfg: Config, scenario: str | None = None, pub=No
     }
     if scenario is not None:
         msg["scenario"] = scenario
-    pub.publish(String(data=json.dumps(msg)))
+    pub.publish(tag(node, msg))
     return pub
 
 
@@ -197,17 +237,40 @@ def seconds(t: Time) -> float:
     return t.sec + t.nanosec * 1e-9
 
 
-def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:
-    """rclpy.init, build the node, spin until done or Ctrl-C / SIGTERM, clean shutdown.
+def refuse_undeclared(node: Node) -> None:
+    """ParameterError for a parameter given to this node (parameters file, ``-p``) that it does
+    not declare: rclpy would drop it silently, and a misspelt or stale parameter must not pass
+    unnoticed."""
+    given = set(node._parameter_overrides)  # rclpy keeps them there; no public accessor
+    unknown = sorted(given - set(node._parameters))
+    if unknown:
+        raise ParameterError(
+            f"node '{node.get_name()}' has no parameter {', '.join(map(repr, unknown))} "
+            f"(its parameters: {', '.join(sorted(node._parameters))})"
+        )
 
-    Returns the process exit code: 0, or 2 for a bad parameter (the message names it).
+
+def _interrupt(signum, _frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:
+    """rclpy.init on loopback DDS (sim_core.interface.dds: the shipped profile unless the user's
+    environment names one), build the node, refuse parameters it does not declare, spin until
+    done or Ctrl-C / SIGTERM / SIGHUP, clean shutdown.
+
+    Returns the process exit code: 0, the node's ``exit_code``, or 2 for a bad parameter (the
+    message names it).
     """
+    use_loopback()
     rclpy.init(args=sys.argv)
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     node = None
     code = 0
     try:
         node = factory()
+        refuse_undeclared(node)
         if spin is None:
             # a timeout keeps Python in control, so SIGTERM (handled in Python) is seen promptly
             executor = make_executor(node.get_name())

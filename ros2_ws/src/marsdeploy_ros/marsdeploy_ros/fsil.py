@@ -2,11 +2,21 @@
 
 The graph starts once per suite (per job): the four node processes stay alive and the simulator
 conducts the suite over the protocol topics of ``sim_core.interface.contract`` (SCENARIO,
-NODE_CONFIG with the scenario id, VERDICT with the scenario id, RECORDER_STATUS): each scenario
-resets every node, the simulator runs it from t = 0 when all are ready, the monitor publishes its
-verdict (and writes it to the scenario's verdict file), the recorder closes that scenario's MCAP.
-``--jobs N`` runs N such graphs in parallel, each on its own ROS_DOMAIN_ID, the scenarios dealt
-out round-robin. Exit 0 when every scenario met its expected verdict, 1 otherwise, 2 bad input.
+NODE_CONFIG with the scenario id, VERDICT with the scenario id, RECORDER_STATUS, NODE_ERROR):
+each scenario resets every node, the simulator runs it from t = 0 when all are ready, the monitor
+publishes its verdict (and writes it to the scenario's verdict file), the recorder closes that
+scenario's MCAP. ``--jobs N`` runs N such graphs in parallel, each on a ROS domain of its own,
+the scenarios dealt out round-robin.
+
+A scenario either gives a verdict, judged against what it expects, or ends as an error (the
+flight software raised or gave no answer, a node died, its time ran out, another run
+interfered: ``names.ERROR_KINDS``): the graph (or the external flight software) is then
+restarted and the next scenario runs as if nothing had happened. Each scenario's wall time,
+start-up included, is bounded by its ``timeout:`` (else ``--timeout``).
+
+Exit codes: 0 every scenario met its expected verdict; 1 one did not or ended as an error; 2 bad
+input, before anything starts; 128 + the signal number when interrupted (every process stopped,
+the JUnit report written with the scenarios that did not run).
 """
 
 from __future__ import annotations
@@ -14,22 +24,25 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import random
 import re
 import shlex
+import socket
 import sys
-import tempfile
 import threading
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
+from sim_core.interface import names as N
 from sim_core.scenario import load_scenario, load_suite, reason_text
 
 from .processes import config_disagreement
 
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
+
+WATCHDOG_GRACE_S = 15.0  # s past a scenario's timeout before its whole graph is stopped
+MET, NOT_MET, ERROR, NOT_RUN = "met", "not met", "error", "not run"  # a scenario's outcome
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
@@ -46,16 +59,31 @@ def judge(expect, verdict: dict | None, error: str | None) -> tuple[bool, str]:
     return True, f"{verdict.get('status')}" + (f": {why}" if why else "")
 
 
-def junit_xml(suite_name: str, results: list[dict], wall: float) -> str:
-    """One ``testsuite`` with one ``testcase`` per scenario; a ``failure`` names the violated
-    limit or the failure reason."""
-    fails = sum(1 for r in results if not r["met"])
+def junit_xml(
+    suite_name: str,
+    results: list[dict],
+    wall: float,
+    started: float | None = None,
+    hostname: str | None = None,
+) -> str:
+    """One ``testsuite`` with one ``testcase`` per scenario: a ``failure`` (type "verdict")
+    names the violated limit or the failure reason of a verdict that missed its expectation, an
+    ``error`` (type the error's kind or exception) a scenario that gave no verdict, ``skipped``
+    one that did not run. A testcase's time is its scenario's (announcement to verdict); the
+    suite's is their sum, the root's the whole wall time with the graphs' start-up."""
+    counts = {k: sum(1 for r in results if r["outcome"] == k) for k in (NOT_MET, ERROR, NOT_RUN)}
+    total = sum(r.get("time", 0.0) for r in results)
+    stamp = datetime.fromtimestamp(started if started is not None else time.time(), UTC)
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f"<testsuites tests={quoteattr(str(len(results)))} failures={quoteattr(str(fails))}"
+        f"<testsuites tests={quoteattr(str(len(results)))} failures={quoteattr(str(counts[NOT_MET]))}"
+        f" errors={quoteattr(str(counts[ERROR]))} skipped={quoteattr(str(counts[NOT_RUN]))}"
         f" time={quoteattr(f'{wall:.3f}')}>",
         f"  <testsuite name={quoteattr(suite_name)} tests={quoteattr(str(len(results)))}"
-        f' failures={quoteattr(str(fails))} errors="0" time={quoteattr(f"{wall:.3f}")}>',
+        f" failures={quoteattr(str(counts[NOT_MET]))} errors={quoteattr(str(counts[ERROR]))}"
+        f" skipped={quoteattr(str(counts[NOT_RUN]))} time={quoteattr(f'{total:.3f}')}"
+        f" timestamp={quoteattr(stamp.isoformat(timespec='seconds'))}"
+        f" hostname={quoteattr(hostname or socket.gethostname())}>",
     ]
     for r in results:
         v = r.get("verdict") or {}
@@ -66,20 +94,30 @@ def junit_xml(suite_name: str, results: list[dict], wall: float) -> str:
         )
         out = json.dumps(
             {
+                "outcome": r["outcome"],
                 "status": v.get("status"),
                 "failure_reason": v.get("failure_reason"),
                 "margins": v.get("margins"),
                 "lock_time": v.get("lock_time"),
                 "release_time": v.get("release_time"),
+                "error": r.get("error"),
                 "recording": r.get("recording"),
+                "logs": r.get("logs"),
             }
         )
         lines.append(f"    <testcase {attrs}>")
-        if not r["met"]:
+        msg = quoteattr(r["message"])
+        if r["outcome"] == NOT_MET:
             lines.append(
-                f'      <failure message={quoteattr(r["message"])} type="verdict">'
-                f"{escape(r['message'])}</failure>"
+                f'      <failure message={msg} type="verdict">{escape(r["message"])}</failure>'
             )
+        elif r["outcome"] == ERROR:
+            e = r.get("error") or {}
+            kind = quoteattr(e.get("type") or e.get("kind") or "error")
+            body = e.get("traceback") or e.get("log") or r["message"]
+            lines.append(f"      <error message={msg} type={kind}>{escape(body)}</error>")
+        elif r["outcome"] == NOT_RUN:
+            lines.append(f"      <skipped message={msg}/>")
         lines.append(f"      <system-out>{escape(out)}</system-out>")
         lines.append("    </testcase>")
     lines += ["  </testsuite>", "</testsuites>", ""]
@@ -91,66 +129,171 @@ def _safe(name: str) -> str:
     return re.sub(r"[^\w.-]+", "_", name).strip("_") or "scenario"
 
 
+def _read(path: str) -> dict | None:
+    p = Path(path)
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+@dataclasses.dataclass
+class Job:
+    """One graph's share of a suite: its scenarios (resolved entries), its domain and run id."""
+
+    index: int
+    entries: list[dict]
+    work: Path
+    domain: int
+    run_id: str
+    reports: dict = dataclasses.field(default_factory=dict)  # entry id -> {"error", "time"}
+    startup: float = 0.0  # s of wall time the graphs took to start (each restart counted)
+    restarts: int = 0
+
+
 def run_job(
-    entries: list[dict],
-    work: Path,
-    domain_id: int,
+    job: Job,
     rtf: float,
     record: bool,
     sequencer_cmd: list[str] | None,
-    timeout: float,
-    extra: dict | None = None,
-) -> dict:
-    """One graph for a list of scenarios (already resolved to config files); returns
-    {"wall": s, "failed": {node: exit code}, "logs": {...}, "finished": [mtime per verdict]}."""
+    extra: dict | None,
+    stop: threading.Event,
+    dds_profile: str | None = None,
+) -> None:
+    """Run a job's scenarios through one graph; after a scenario that ended as an error, stop
+    the graph and start a new one for the scenarios after it. Fills ``job.reports`` for the
+    scenarios that ended as an error; the others have their verdict and outcome files. Returns
+    when every scenario is done or ``stop`` is set."""
     from .processes import Graph, data_file, dds_environment
 
-    work.mkdir(parents=True, exist_ok=True)
-    suite_file = work / "suite.json"
-    suite_file.write_text(json.dumps({"scenarios": entries}, indent=1))
-    first = entries[0]["config_file"]
-    wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
-    params = {
-        "simulator": {
-            "config_file": first,
-            "real_time_factor": float(rtf),
-            "suite_file": str(suite_file),
-            "wait_for": wait_for,
-            "scenario_timeout": float(timeout),
-        },
-        "release_sequencer": {"config_file": first, "suite": True},
-        "monitor": {
-            "config_file": first,
-            "suite": True,
-            "wait_for_subscribers": 1 if record else 0,
-        },
-        "recorder": {"suite": True, "output": str(work / "unused.mcap")},
-    }
-    for node, p in (extra or {}).items():  # e.g. a node given a parameter of its own (tests)
-        params.setdefault(node, {}).update(p)
-    env = dds_environment(domain_id)
-    nodes = tuple(
-        n
-        for n in ("monitor", "recorder", "release_sequencer", "simulator")
-        if record or n != "recorder"
-    )
-    commands = {"release_sequencer": sequencer_cmd} if sequencer_cmd else None
-    t0 = time.monotonic()
-    graph = Graph(params, data_file("deployment.yaml"), env, work, nodes, commands)
-    try:
-        code = graph.wait("simulator", timeout * len(entries) + 60.0, watch=True)
-        failed = graph.failed()
-    finally:
-        graph.stop_all()
-    logs = {n: graph.tail(n, 15) for n in graph.procs}
-    return {
-        "wall": time.monotonic() - t0,
-        "t0_wall": time.time() - (time.monotonic() - t0),
-        "failed": failed if code is None or failed else {},
-        "simulator_exit": code,
-        "logs": logs,
-        "domain_id": domain_id,
-    }
+    job.work.mkdir(parents=True, exist_ok=True)
+    env = dds_environment(job.domain, profile=dds_profile)
+    remaining = list(job.entries)
+    while remaining and not stop.is_set():
+        attempt = job.restarts
+        suite_file = job.work / (f"suite.{attempt}.json" if attempt else "suite.json")
+        suite_file.write_text(json.dumps({"scenarios": remaining}, indent=1))
+        first = remaining[0]["config_file"]
+        wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
+        common = {"config_file": first, "suite": True, "run_id": job.run_id}
+        params = {
+            "simulator": {
+                "config_file": first,
+                "run_id": job.run_id,
+                "real_time_factor": float(rtf),
+                "suite_file": str(suite_file),
+                "wait_for": wait_for,
+                "publish_sensors": sequencer_cmd is not None,
+            },
+            "release_sequencer": {**common, "suite_file": str(suite_file)},
+            "monitor": {**common, "wait_for_subscribers": 1 if record else 0},
+            "recorder": {
+                "suite": True,
+                "run_id": job.run_id,
+                "output": str(job.work / "unused.mcap"),
+            },
+        }
+        for node, p in (extra or {}).items():  # e.g. a node given a parameter of its own (tests)
+            params.setdefault(node, {}).update(p)
+        nodes = tuple(
+            n
+            for n in ("monitor", "recorder", "release_sequencer", "simulator")
+            if record or n != "recorder"
+        )
+        commands = {"release_sequencer": sequencer_cmd} if sequencer_cmd else None
+        suffix = f".{attempt}" if attempt else ""
+        graph = Graph(params, data_file("deployment.yaml"), env, job.work, nodes, commands, suffix)
+        watchdog = None
+        try:
+            watchdog = _watch(graph, remaining, stop)
+        finally:
+            graph.stop_all()
+        job.startup += _startup(graph, remaining)
+        pending = [e for e in remaining if not _completed(e)]
+        if not pending or stop.is_set():
+            remaining = pending
+            break
+        current = pending[0]
+        outcome = _read(current["outcome_file"]) or {}
+        error = outcome.get("error")
+        t_start = _scenario_start(graph, remaining, current)
+        if error is None:
+            dead = [n for n, c in graph.failed().items() if not (n == "simulator" and c == 3)]
+            if dead:
+                error = graph.death(dead[0])
+            elif watchdog is not None:
+                error = watchdog
+            else:
+                error = N.run_error(
+                    N.NODE_DIED,
+                    "the graph ended before the scenario's verdict",
+                    log=graph.tail("simulator", 30),
+                )
+        ended = outcome.get("ended_wall") or time.time()
+        job.reports[current["id"]] = {
+            "error": error,
+            "time": max(0.0, ended - (outcome.get("started_wall") or t_start)),
+            "logs": {n: str(p) for n, p in graph.logs.items()},
+        }
+        remaining = remaining[remaining.index(current) + 1 :]
+        job.restarts += 1
+
+
+def _completed(e: dict) -> bool:
+    """A scenario that gave its verdict (and whose outcome the simulator wrote without error)."""
+    o = _read(e["outcome_file"])
+    return o is not None and o.get("error") is None and Path(e["verdict_file"]).exists()
+
+
+def _scenario_start(graph, entries: list[dict], current: dict) -> float:
+    """Wall time (epoch s) at which ``current`` began: the previous scenario's end, or the
+    graph's start."""
+    i = entries.index(current)
+    prev = _read(entries[i - 1]["outcome_file"]) if i else None
+    if prev and prev.get("ended_wall"):
+        return prev["ended_wall"]
+    return time.time() - (time.monotonic() - graph.started)
+
+
+def _startup(graph, entries: list[dict]) -> float:
+    """s from the graph's start to its first scenario's start (0 if none started)."""
+    o = _read(entries[0]["outcome_file"]) if entries else None
+    if not o or not o.get("started_wall"):
+        return 0.0
+    t0 = time.time() - (time.monotonic() - graph.started)
+    return max(0.0, o["started_wall"] - t0)
+
+
+def _watch(graph, entries: list[dict], stop: threading.Event) -> dict | None:
+    """Wait until the simulator ends, a node dies, ``stop`` is set, or the scenario under way
+    overruns its timeout by WATCHDOG_GRACE_S (then its error, names.TIMEOUT, is returned)."""
+    while not stop.is_set():
+        if graph.procs["simulator"].poll() is not None or graph.failed():
+            return None
+        current = next((e for e in entries if _read(e["outcome_file"]) is None), None)
+        if current is None:
+            return None
+        t0 = _scenario_start(graph, entries, current)
+        if time.time() - t0 > current["timeout"] + WATCHDOG_GRACE_S:
+            return N.run_error(
+                N.TIMEOUT,
+                f"no verdict within the scenario's {current['timeout']:g} s (the graph did not "
+                f"end it itself within {WATCHDOG_GRACE_S:g} s more: stopped)",
+                log=graph.tail("simulator", 30),
+            )
+        time.sleep(0.05)
+    return None
+
+
+@dataclasses.dataclass
+class SuiteReport:
+    """A suite's run: one result per scenario (suite order), the wall time (s), when it
+    started (epoch s), the kept log directory (None: removed), each job's domain, run id,
+    start-up time and restarts, and the interruption that ended it early (None: ran through)."""
+
+    results: list[dict]
+    wall: float
+    started: float
+    logs: str | None
+    jobs: list[dict]
+    interrupted: BaseException | None = None
 
 
 def run_suite(
@@ -165,13 +308,21 @@ def run_suite(
     timeout: float = 120.0,
     log_dir: str | None = None,
     extra: dict | None = None,
-) -> tuple[list[dict], float]:
-    """Run every scenario through the graph; (results in suite order, wall time s)."""
+    share_domain: bool = False,
+    dds_profile: str | None = None,
+    stop: threading.Event | None = None,
+) -> SuiteReport:
+    """Run every scenario through the graph. Each job takes its own domain (``domain_id`` + job
+    number when given, else free ones) and run id. ``stop`` ends every job early; so does an
+    exception in the calling thread (a signal: every graph is stopped first, then the report
+    says what ran, the rest NOT_RUN, and ``interrupted`` holds it)."""
     from sim_core.config import config_hash, resolved_yaml
     from sim_core.fileio import atomic_write_text
 
-    work = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-fsil-"))
-    work.mkdir(parents=True, exist_ok=True)
+    from .processes import RunDirectory, new_run_id, take_domain
+
+    run_dir = RunDirectory(log_dir, "marsdeploy-fsil-")
+    work = run_dir.path
     rec = Path(record_dir).resolve() if record_dir else None
     if rec:
         rec.mkdir(parents=True, exist_ok=True)
@@ -182,74 +333,129 @@ def run_suite(
         d.mkdir(parents=True, exist_ok=True)
         atomic_write_text(d / "config.yaml", resolved_yaml(cfg))
         hashes.append(config_hash(cfg))
+        for f in ("verdict.json", "outcome.json"):
+            (d / f).unlink(missing_ok=True)
         entries.append(
             {
                 "id": sc.name,
                 "config_file": str(d / "config.yaml"),
                 "record": str(rec / f"{i:03d}-{_safe(sc.name)}.mcap") if rec else "",
                 "verdict_file": str(d / "verdict.json"),
+                "outcome_file": str(d / "outcome.json"),
+                "timeout": float(getattr(sc, "timeout", None) or timeout),
             }
         )
-        vf = d / "verdict.json"
-        if vf.exists():
-            vf.unlink()
-    jobs = max(1, min(jobs, len(entries)))
-    if domain_id is None:
-        domain_id = random.Random(os.getpid() ^ time.time_ns()).randint(10, 200)
-    share = [list(range(j, len(entries), jobs)) for j in range(jobs)]
-    reports: list[dict | None] = [None] * jobs
-    t0 = time.monotonic()
+    n_jobs = max(1, min(jobs, len(entries)))
+    stop = stop or threading.Event()
+    leases, job_list = [], []
+    try:
+        for j in range(n_jobs):
+            lease = take_domain(None if domain_id is None else domain_id + j, share_domain)
+            leases.append(lease)
+            idx = list(range(j, len(entries), n_jobs))
+            job_list.append(
+                Job(j, [entries[i] for i in idx], work / f"job{j}", lease.domain, new_run_id())
+            )
+        t0 = time.monotonic()
+        started = time.time()
+        failures: list[BaseException] = []
 
-    def one(j: int) -> None:
-        reports[j] = run_job(
-            [entries[i] for i in share[j]],
-            work / f"job{j}",
-            (domain_id + j) % 233,
-            rtf,
-            rec is not None,
-            sequencer_cmd,
-            timeout,
-            extra,
-        )
+        def one(job: Job) -> None:
+            try:
+                run_job(job, rtf, rec is not None, sequencer_cmd, extra, stop, dds_profile)
+            except BaseException as exc:  # reported after every job stopped
+                failures.append(exc)
+                stop.set()
 
-    threads = [threading.Thread(target=one, args=(j,)) for j in range(jobs)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    wall = time.monotonic() - t0
-    results: list[dict] = [{} for _ in entries]
-    for j, idx in enumerate(share):
-        rep = reports[j] or {"failed": {"?": None}, "logs": {}, "t0_wall": time.time()}
-        prev = rep["t0_wall"]
-        for i in idx:
-            e, sc = entries[i], scenarios[i]
-            vf = Path(e["verdict_file"])
-            verdict, error, dt = None, None, 0.0
-            if vf.exists():
-                verdict = json.loads(vf.read_text())
-                m = vf.stat().st_mtime
-                dt, prev = max(0.0, m - prev), m
-                error = _config_error(verdict, hashes[i], sc.name)
-            else:
-                logs = "".join(f"\n--- {n} log:\n{t}" for n, t in rep["logs"].items())
-                error = f"no verdict (nodes that failed: {rep['failed']}){logs}"
+        threads = [threading.Thread(target=one, args=(job,)) for job in job_list]
+        for t in threads:
+            t.start()
+        interrupted = None
+        try:
+            while any(t.is_alive() for t in threads):
+                for t in threads:
+                    t.join(0.1)
+        except BaseException as exc:  # a signal: stop every graph, then report what ran
+            interrupted = exc
+            stop.set()
+            for t in threads:
+                t.join()
+        wall = time.monotonic() - t0
+    finally:
+        for lease in leases:
+            lease.release()
+    if failures and interrupted is None:
+        raise failures[0]
+    results = _results(scenarios, entries, hashes, job_list, stop.is_set(), interrupted)
+    kept = run_dir.finish(all(r["outcome"] == MET for r in results))
+    for r in results:
+        if kept is None:
+            r["logs"] = None
+    jobs_info = [
+        {
+            "job": job.index,
+            "domain_id": job.domain,
+            "run_id": job.run_id,
+            "startup_s": job.startup,
+            "restarts": job.restarts,
+        }
+        for job in job_list
+    ]
+    return SuiteReport(results, wall, started, kept, jobs_info, interrupted)
+
+
+def _results(scenarios, entries, hashes, job_list, stopped: bool, interrupted) -> list[dict]:
+    """Each scenario's result: its verdict judged (MET / NOT_MET), its error, or NOT_RUN."""
+    by_id = {e["id"]: (job, e) for job in job_list for e in job.entries}
+    why_not = "the suite was interrupted" + (
+        f" ({interrupted})" if interrupted and str(interrupted) else ""
+    )
+    results = []
+    for i, sc in enumerate(scenarios):
+        job, e = by_id[sc.name]
+        verdict = _read(e["verdict_file"])
+        outcome = _read(e["outcome_file"]) or {}
+        report = job.reports.get(sc.name)
+        base = {
+            "name": sc.name,
+            "expect": dataclasses.asdict(sc.expect),
+            "verdict": None,
+            "error": None,
+            "status": None,
+            "reason": None,
+            "time": 0.0,
+            "job": job.index,
+            "domain_id": job.domain,
+            "run_id": job.run_id,
+            "recording": e["record"] or None,
+            "logs": str(job.work),
+        }
+        if report is not None:
+            err = report["error"]
+            base.update(outcome=ERROR, met=False, error=err, time=report["time"])
+            base["message"] = f"error ({err.get('kind')}): {err.get('text')}"
+        elif verdict is not None and outcome and outcome.get("error") is None:
+            error = _config_error(verdict, hashes[i], sc.name) or (verdict.get("error") or {}).get(
+                "text"
+            )
             met, message = judge(sc.expect, verdict, error)
-            results[i] = {
-                "name": sc.name,
-                "expect": dataclasses.asdict(sc.expect),
-                "met": met,
-                "message": message,
-                "status": (verdict or {}).get("status"),
-                "reason": reason_text(verdict) if verdict else None,
-                "verdict": verdict,
-                "time": dt,
-                "job": j,
-                "domain_id": rep.get("domain_id"),
-                "recording": e["record"] or None,
-                "logs": str(work / f"job{j}"),
-            }
-    return results, wall
+            base.update(
+                outcome=MET if met else NOT_MET,
+                met=met,
+                message=message,
+                verdict=verdict,
+                status=verdict.get("status"),
+                reason=reason_text(verdict),
+                time=max(0.0, outcome["ended_wall"] - outcome["started_wall"]),
+            )
+            if verdict.get("error"):
+                base.update(outcome=ERROR, error=verdict["error"])
+        else:
+            base.update(
+                outcome=NOT_RUN, met=False, message=f"not run: {why_not}" if stopped else "not run"
+            )
+        results.append(base)
+    return results
 
 
 def _config_error(verdict: dict, expected: str, name: str) -> str | None:
@@ -263,7 +469,12 @@ def _config_error(verdict: dict, expected: str, name: str) -> str | None:
 
 
 # ---- the mars-deploy sub-command ------------------------------------------------------------
+JOBS_MAX = 16  # parallel graphs: each is four processes; more than the cores only queues them
+
+
 def register_fsil(sub: argparse._SubParsersAction):
+    from .processes import add_dds_options
+
     p = sub.add_parser(
         "fsil",
         help="run a suite of scenarios through the ROS 2 node graph (JUnit, recordings)",
@@ -280,11 +491,17 @@ def register_fsil(sub: argparse._SubParsersAction):
     g.add_argument(
         "--sequencer-cmd",
         metavar="CMD",
-        help="run this command as the release_sequencer (flight software in its own process)",
+        help="run this command as the release_sequencer (flight software in its own process; "
+        "a scenario's own sequencer is then not used)",
     )
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
     p.add_argument("--record", metavar="DIR", help="one MCAP per scenario in this directory")
-    p.add_argument("--jobs", type=int, default=1, help="parallel graphs (own domain ids)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help=f"parallel graphs, each on its own domain (1..{JOBS_MAX})",
+    )
     p.add_argument("--config", metavar="FILE", help="base configuration under every scenario")
     p.add_argument(
         "--set",
@@ -295,61 +512,136 @@ def register_fsil(sub: argparse._SubParsersAction):
         help="override one base config value (repeatable)",
     )
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
+    add_dds_options(p, "first ROS_DOMAIN_ID (job j takes this + j)")
     p.add_argument(
-        "--domain-id", type=int, default=None, help="first ROS_DOMAIN_ID (default: random)"
+        "--timeout",
+        type=float,
+        default=120.0,
+        help="s of wall time each scenario may take, start-up included (a scenario's own "
+        "'timeout:' first); past it, the scenario is an error",
     )
-    p.add_argument("--timeout", type=float, default=120.0, help="s to wait for each verdict")
-    p.add_argument("--logs", metavar="DIR", help="keep the node logs and configs here")
+    p.add_argument(
+        "--logs",
+        metavar="DIR",
+        help="keep the node logs and configs here (default: a temporary directory, removed "
+        "when every scenario met its expectation, kept and named otherwise)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     return cmd_fsil
 
 
 def cmd_fsil(args: argparse.Namespace) -> int:
     from sim_core.config import ConfigError
+    from sim_core.fileio import check_output_dir, check_output_file
 
-    from .processes import check_run_options, resolve_config
+    from .processes import (
+        RaiseOnSignals,
+        check_command,
+        check_dds_profile,
+        check_run_options,
+        exit_code_of,
+        resolve_config,
+    )
 
-    check_run_options(args.rtf, args.domain_id)
-    if args.jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    check_run_options(args.rtf, args.domain_id, args.timeout)
+    check_dds_profile(args.dds_profile)
+    if not 1 <= args.jobs <= JOBS_MAX:
+        raise ConfigError(f"--jobs must lie in 1..{JOBS_MAX}, got {args.jobs}")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
-    if args.sequencer_cmd is not None and not cmd:
-        raise ConfigError("--sequencer-cmd: empty command")
+    if args.sequencer_cmd is not None:
+        if not cmd:
+            raise ConfigError("--sequencer-cmd: empty command")
+        check_command(cmd)
+    for opt, check in (
+        ("junit", check_output_file),
+        ("record", check_output_dir),
+        ("logs", check_output_dir),
+    ):
+        if getattr(args, opt):
+            check(getattr(args, opt), f"--{opt}")
     over = list(args.overrides)
     if args.sequencer:  # flight_software.sequencer for every scenario without its own
         over.append(f"flight_software.sequencer={args.sequencer}")
     base = resolve_config(args.config, over)
     scenarios = load_suite(args.suite)
-    for sc in scenarios:  # every configuration resolves before any graph starts
-        sc.config(base)
-    for opt in ("junit",):
-        f = getattr(args, opt)
-        if f and not Path(f).resolve().parent.exists():
-            raise ConfigError(f"--{opt}: directory '{Path(f).parent}' does not exist")
-    results, wall = run_suite(
-        scenarios,
-        base,
-        record_dir=args.record,
-        jobs=args.jobs,
-        rtf=args.rtf,
-        sequencer_cmd=cmd,
-        domain_id=args.domain_id,
-        timeout=args.timeout,
-        log_dir=args.logs,
-    )
+    configs = [sc.config(base) for sc in scenarios]  # every one resolves before a graph starts
+    if cmd is None:
+        from sim_core.sequencers import load_sequencer
+
+        for spec in dict.fromkeys(c.flight_software.sequencer for c in configs):
+            load_sequencer(spec)  # a bad name: exit 2 now (its import errors: the scenario's)
+    else:
+        own = [
+            sc.name
+            for sc, c in zip(scenarios, configs, strict=True)
+            if c.flight_software.sequencer != "fixed"
+        ]
+        if own:
+            print(
+                f"fsil: warning: --sequencer-cmd runs '{args.sequencer_cmd}' for every scenario; "
+                f"the sequencer of {', '.join(own)} is not used",
+                file=sys.stderr,
+            )
+    with RaiseOnSignals():
+        report = run_suite(
+            scenarios,
+            base,
+            record_dir=args.record,
+            jobs=args.jobs,
+            rtf=args.rtf,
+            sequencer_cmd=cmd,
+            domain_id=args.domain_id,
+            timeout=args.timeout,
+            log_dir=args.logs,
+            share_domain=args.share_domain,
+            dds_profile=args.dds_profile,
+        )
+    results = report.results
     if args.junit:
-        Path(args.junit).write_text(junit_xml(Path(args.suite).stem, results, wall))
+        from sim_core.fileio import atomic_write_text
+
+        atomic_write_text(
+            args.junit, junit_xml(Path(args.suite).stem, results, report.wall, report.started)
+        )
     met = sum(r["met"] for r in results)
     if args.json:
-        print(json.dumps({"wall_time": wall, "met": met, "scenarios": results}, indent=2))
+        out = {
+            "wall_time": report.wall,
+            "met": met,
+            "logs": report.logs,
+            "jobs": report.jobs,
+            "interrupted": str(report.interrupted) if report.interrupted else None,
+            "scenarios": results,
+        }
+        print(json.dumps(out, indent=2))
     else:
-        w = max(len(r["name"]) for r in results)
-        for r in results:
-            mark = "ok  " if r["met"] else "FAIL"
-            exp = r["expect"]["status"] or "any"
-            print(f"{mark} {r['name']:<{w}}  expected {exp:<8} {r['message']}"[:300])
-        print(f"fsil: {met} of {len(results)} scenarios met their expected verdict in {wall:.1f} s")
+        _print_table(results)
+        errors = sum(r["outcome"] == ERROR for r in results)
+        not_run = sum(r["outcome"] == NOT_RUN for r in results)
+        print(
+            f"fsil: {met} of {len(results)} scenarios met their expected verdict"
+            + (f", {errors} ended as an error" if errors else "")
+            + (f", {not_run} did not run" if not_run else "")
+            + f" in {report.wall:.1f} s"
+            + (f"; logs in {report.logs}" if report.logs else "")
+        )
+    if report.interrupted is not None:
+        sys.stderr.write(f"fsil: interrupted ({report.interrupted}); every node stopped\n")
+        return exit_code_of(report.interrupted)
     if met != len(results):
         sys.stderr.write("fsil: some scenarios did not meet their expected verdict\n")
         return 1
     return 0
+
+
+def _print_table(results: list[dict]) -> None:
+    """One line per scenario (the whole message), and under an error its traceback or log."""
+    w = max(len(r["name"]) for r in results)
+    marks = {MET: "ok   ", NOT_MET: "FAIL ", ERROR: "ERROR", NOT_RUN: "SKIP "}
+    for r in results:
+        exp = r["expect"]["status"] or "any"
+        print(f"{marks[r['outcome']]} {r['name']:<{w}}  expected {exp:<8} {r['message']}")
+        if r["outcome"] == ERROR:
+            detail = (r.get("error") or {}).get("traceback")
+            if detail:
+                print("\n".join("      " + line for line in detail.splitlines()))

@@ -4,8 +4,15 @@ wait for the monitor's verdict, print it, and stop the graph.
 Separate processes, not one executor: the nodes then talk over real DDS exactly as in a launched
 graph (and as a user's replacement flight software would), and a stalled or crashed node cannot
 take the others down. DDS stays on 127.0.0.1 through the shipped Fast DDS profile unless
-FASTRTPS_DEFAULT_PROFILES_FILE points elsewhere; each run gets its own ROS_DOMAIN_ID unless one is
-set.
+``--dds-profile`` or FASTRTPS_DEFAULT_PROFILES_FILE names another. Each run takes a ROS domain of
+its own (sim_core.interface.dds: a random free one; ``--domain-id`` or an exported ROS_DOMAIN_ID
+is refused when in use, unless ``--share-domain``) and an id that tags its messages.
+
+Exit codes: 0 a verdict (whatever its status; with ``--scenario``, one that meets the scenario's
+expectation); 1 no verdict (the run ended as an error: the flight software raised, gave no
+answer, a node died, the time ran out, another run interfered) or, with ``--scenario``, a
+verdict that does not meet the expectation; 2 bad input, before anything starts; 128 + the
+signal number when interrupted (every node stopped).
 """
 
 from __future__ import annotations
@@ -14,7 +21,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -23,12 +29,19 @@ from .processes import (  # noqa: F401  (re-exported: the graph's API)
     NODES,
     Graph,
     GraphError,
+    RunDirectory,
+    add_dds_options,
+    check_dds_profile,
     check_run_options,
     config_disagreement,
     data_file,
     dds_environment,
+    new_run_id,
     resolve_config,
+    take_domain,
 )
+
+VERDICT_GRACE_S = 15.0  # s after the run's timeout for the monitor's verdict and the shutdown
 
 # --fault: the release faults of the configuration (sim_core.actuators in the simulator node)
 FAULT_OVERRIDES = {
@@ -62,6 +75,8 @@ def run_graph(
     log_dir: str | None = None,
     extra: dict | None = None,
     cfg=None,
+    share_domain: bool = False,
+    dds_profile: str | None = None,
 ) -> dict:
     """Run one deployment through the graph; returns the monitor's verdict (plus run details).
 
@@ -70,7 +85,10 @@ def run_graph(
     once here (:func:`resolve_config`). It is written whole to
     ``config.yaml`` in the log directory, and that one file is every node's ``config_file``. The
     nodes report the hash of what they loaded; the run fails (GraphError) if any differs from the
-    resolved configuration's, or if the graph produced no verdict in time.
+    resolved configuration's. A run that ends without a verdict (names.ERROR_KINDS) raises
+    GraphError carrying the error. ``timeout`` (s of wall time) bounds the run, start-up
+    included. Without ``log_dir`` the logs go to a temporary directory, removed after a run that
+    gave its verdict, kept (and named in the error) otherwise.
     """
     from sim_core.config import config_hash, resolved_yaml
     from sim_core.fileio import atomic_write_text
@@ -81,66 +99,110 @@ def run_graph(
         raise ValueError("run_graph: pass either cfg or config/overrides/F/T_SR/T_SL, not both")
     cfg = with_fault(cfg, fault)
     expected_hash = config_hash(cfg)
-    log_path = Path(log_dir or tempfile.mkdtemp(prefix="marsdeploy-graph-"))
-    log_path.mkdir(parents=True, exist_ok=True)
-    config_file = log_path / "config.yaml"
-    atomic_write_text(
-        config_file,
-        "# the resolved configuration of this graph run (every key)\n" + resolved_yaml(cfg),
-    )
-    verdict_file = log_path / "verdict.json"
-    if verdict_file.exists():
-        verdict_file.unlink()
-    common = {"config_file": str(config_file)}
-    sim = {**common, "real_time_factor": float(rtf)}
-    if rate_hz is not None:
-        sim["rate_hz"] = float(rate_hz)
-    seq = dict(common)
-    wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
-    sim["wait_for"] = wait_for
-    mon = {
-        **common,
-        "verdict_file": str(verdict_file),
-        "wait_for_subscribers": 1 if record else 0,
-    }
-    rec = {"output": str(Path(record).resolve()) if record else str(log_path / "unused.mcap")}
-    params = {"simulator": sim, "release_sequencer": seq, "monitor": mon, "recorder": rec}
-    for node, p in (extra or {}).items():
-        params.setdefault(node, {}).update(p)
-    env = dds_environment(domain_id)
-    nodes = tuple(n for n in NODES if record or n != "recorder")
-    graph = Graph(params, data_file("deployment.yaml"), env, log_path, nodes)
-    t0 = time.monotonic()
+    run_dir = RunDirectory(log_dir, "marsdeploy-graph-")
+    log_path = run_dir.path
+    lease = None
+    ok = False
     try:
-        code = graph.wait("monitor", timeout, watch=True)
-        if code is None or not verdict_file.exists():
-            bad = graph.failed()
-            logs = "".join(f"\n--- {n} log:\n{graph.tail(n)}" for n in (bad or graph.procs))
-            raise GraphError(f"no verdict within {timeout:g} s (nodes that failed: {bad}){logs}")
-        if record:
-            if graph.wait("recorder", 30.0) is None:
-                graph.stop("recorder")
-        graph.wait("simulator", 10.0)
-    finally:
-        graph.stop_all()
-    verdict = json.loads(verdict_file.read_text())
-    verdict["graph"] = {
-        "domain_id": int(env["ROS_DOMAIN_ID"]),
-        "logs": str(log_path),
-        "recording": str(Path(record).resolve()) if record else None,
-        "wall_time": time.monotonic() - t0,
-        "exit_codes": {n: p.returncode for n, p in graph.procs.items()},
-        "config_file": str(config_file),
-        "config_hash": expected_hash,
-    }
-    detail = config_disagreement(verdict, expected_hash)
-    if detail is not None:
-        raise GraphError(
-            f"the nodes did not all run the requested configuration {expected_hash} "
-            f"({detail}); the verdict is not of the scenario asked for. Logs and the "
-            f"verdict: {log_path}"
+        lease = take_domain(domain_id, share_domain)
+        run_id = new_run_id()
+        config_file = log_path / "config.yaml"
+        atomic_write_text(
+            config_file,
+            "# the resolved configuration of this graph run (every key)\n" + resolved_yaml(cfg),
         )
-    return verdict
+        verdict_file, outcome_file = log_path / "verdict.json", log_path / "outcome.json"
+        for f in (verdict_file, outcome_file):
+            f.unlink(missing_ok=True)
+        common = {"config_file": str(config_file), "run_id": run_id}
+        sim = {
+            **common,
+            "real_time_factor": float(rtf),
+            "scenario_timeout": float(timeout),
+            "outcome_file": str(outcome_file),
+        }
+        if rate_hz is not None:
+            sim["rate_hz"] = float(rate_hz)
+        sim["wait_for"] = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
+        mon = {
+            **common,
+            "verdict_file": str(verdict_file),
+            "wait_for_subscribers": 1 if record else 0,
+        }
+        rec = {
+            "output": str(Path(record).resolve()) if record else str(log_path / "unused.mcap"),
+            "run_id": run_id,
+        }
+        params = {
+            "simulator": sim,
+            "release_sequencer": dict(common),
+            "monitor": mon,
+            "recorder": rec,
+        }
+        for node, p in (extra or {}).items():
+            params.setdefault(node, {}).update(p)
+        env = dds_environment(lease.domain, profile=dds_profile)
+        nodes = tuple(n for n in NODES if record or n != "recorder")
+        t0 = time.monotonic()
+        graph = Graph(params, data_file("deployment.yaml"), env, log_path, nodes)
+        try:
+            graph.wait("monitor", timeout + VERDICT_GRACE_S, watch=True)
+            failed = graph.failed()
+            if record and verdict_file.exists() and not failed:
+                if graph.wait("recorder", 30.0) is None:
+                    graph.stop("recorder")
+            graph.wait("simulator", 10.0)
+        finally:
+            graph.stop_all()
+        error = _run_error(graph, outcome_file, verdict_file, failed, timeout)
+        if error is not None:
+            raise GraphError(f"the run gave no verdict: {error['text']} (logs: {log_path})", error)
+        verdict = json.loads(verdict_file.read_text())
+        verdict["graph"] = {
+            "domain_id": lease.domain,
+            "shared_domain": lease.shared,
+            "run_id": run_id,
+            "logs": str(log_path),
+            "recording": str(Path(record).resolve()) if record else None,
+            "wall_time": time.monotonic() - t0,
+            "exit_codes": {n: p.returncode for n, p in graph.procs.items()},
+            "config_file": str(config_file),
+            "config_hash": expected_hash,
+        }
+        detail = config_disagreement(verdict, expected_hash)
+        if detail is not None:
+            raise GraphError(
+                f"the nodes did not all run the requested configuration {expected_hash} "
+                f"({detail}); the verdict is not of the scenario asked for. Logs and the "
+                f"verdict: {log_path}"
+            )
+        ok = True
+        return verdict
+    finally:
+        if lease is not None:
+            lease.release()
+        kept = run_dir.finish(ok)
+        if ok and kept is None:
+            verdict["graph"]["logs"] = None
+
+
+def _run_error(graph, outcome_file: Path, verdict_file: Path, failed: dict, timeout: float):
+    """The run's error (names.run_error), or None when it gave a verdict: the simulator's
+    outcome first (it knows why the scenario ended), then a node that died, then the monitor's
+    verdict (another run seen), then no verdict at all."""
+    from sim_core.interface import names as N
+
+    outcome = json.loads(outcome_file.read_text()) if outcome_file.exists() else {}
+    if outcome.get("error"):
+        return outcome["error"]
+    dead = [n for n in failed if n != "simulator" or failed[n] != 3]
+    if dead:
+        return graph.death(dead[0])
+    if not verdict_file.exists():
+        return N.run_error(
+            N.TIMEOUT, f"no verdict within {timeout:g} s", log=graph.tail("simulator", 20)
+        )
+    return json.loads(verdict_file.read_text()).get("error")
 
 
 # ---- the mars-deploy sub-command ---------------------------------------------------------------
@@ -182,9 +244,19 @@ def register(sub: argparse._SubParsersAction):
         help="a scenario file (config overrides over --config/--set, dispersions, seed, "
         "sequencer, expect)",
     )
-    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random)")
-    p.add_argument("--timeout", type=float, default=300.0, help="s to wait for the verdict")
-    p.add_argument("--logs", metavar="DIR", help="keep the node logs here")
+    add_dds_options(p, "ROS_DOMAIN_ID")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=300.0,
+        help="s of wall time the run may take, start-up included; past it, an error",
+    )
+    p.add_argument(
+        "--logs",
+        metavar="DIR",
+        help="keep the node logs here (default: a temporary directory, removed after a run "
+        "that gave its verdict, kept and named otherwise)",
+    )
     p.add_argument("--json", action="store_true", help="print the verdict as JSON")
     from .fsil import register_fsil
 
@@ -192,20 +264,22 @@ def register(sub: argparse._SubParsersAction):
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    from sim_core.config import ConfigError
+    from sim_core.fileio import check_output_dir, check_output_file
 
-    check_run_options(args.rtf, args.domain_id)
+    check_run_options(args.rtf, args.domain_id, args.timeout)
+    check_dds_profile(args.dds_profile)
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:
-        from sim_core.scenario import load_scenario
+        from sim_core.scenario import load_scenario  # MERGE: the ::NAME reader
 
         scenario = load_scenario(args.scenario)
         cfg = scenario.config(cfg)
+    with_fault(cfg, args.fault)
     if args.record:
-        rec = Path(args.record)
-        if not rec.parent.exists():
-            raise ConfigError(f"--record: directory '{rec.parent}' does not exist")
+        check_output_file(args.record, "--record")
+    if args.logs:
+        check_output_dir(args.logs, "--logs")
     try:
         v = run_graph(
             cfg=cfg,
@@ -215,10 +289,18 @@ def cmd_graph(args: argparse.Namespace) -> int:
             domain_id=args.domain_id,
             timeout=args.timeout,
             log_dir=args.logs,
+            share_domain=args.share_domain,
+            dds_profile=args.dds_profile,
         )
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
+        tb = (exc.error or {}).get("traceback")
+        if tb:
+            print(tb, file=sys.stderr)
+        if args.json and exc.error is not None:
+            print(json.dumps({"error": exc.error}, indent=2))
         return 1
+    met = True
     if scenario is not None:
         from .fsil import judge
 
@@ -228,9 +310,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
             "expect": dataclasses.asdict(scenario.expect),
             "met": met,
         }
+    code = 0 if met else 1
     if args.json:
         print(json.dumps(v, indent=2))
-        return 0
+        return code
     if scenario is not None:
         exp = scenario.expect.status
         print(f"scenario {scenario.name}: expected {exp}, {'met' if met else 'NOT met'}: {message}")
@@ -246,10 +329,13 @@ def cmd_graph(args: argparse.Namespace) -> int:
         f"left {rt.get('left')}; locked right {lt.get('right')}, left {lt.get('left')}"
     )
     g = v["graph"]
+    logs = g["logs"] or "not kept (--logs DIR keeps them)"
     print(
-        f"graph: domain {g['domain_id']}, {g['wall_time']:.1f} s wall, logs in {g['logs']}; "
-        f"every node ran configuration {g['config_hash']} ({g['config_file']})"
+        f"graph: domain {g['domain_id']}, run {g['run_id']}, {g['wall_time']:.1f} s wall, logs "
+        f"{logs}; every node ran configuration {g['config_hash']}"
     )
     if g["recording"]:
         print(f"recording: {g['recording']}")
-    return 0
+    if not met:
+        print("mars-deploy graph: the scenario's expectation is not met", file=sys.stderr)
+    return code

@@ -31,7 +31,10 @@ from .common import (
     announce_config,
     declare,
     declare_config,
+    declare_run,
+    extra_publishers,
     make_executor,
+    of_this_run,
     reload_config,
     run_node,
     seconds,
@@ -92,6 +95,7 @@ class Monitor(Node):
             "nodes that must report running this monitor's configuration",
         )
         self.suite = declare(self, "suite", False, "wait for /deployment/scenario resets")
+        declare_run(self)
         self.scenario: str | None = None
         self.configs_by_scenario: dict[str | None, dict[str, dict]] = {}
         self.reset(self.cfg)
@@ -145,9 +149,13 @@ class Monitor(Node):
         self.stalled = False
         self.done = False
         self.diag_count = 0
+        self.out_of_order: list[str] = []  # loads stamps that did not move forward
+        self.foreign = {}  # topic -> messages of another run seen (common.of_this_run)
 
     def on_scenario(self, msg: String) -> None:
         sc = json.loads(msg.data)
+        if not of_this_run(self, sc, C.SCENARIO):
+            return
         try:
             cfg = reload_config(self, sc["config_file"])
         except Exception as exc:
@@ -168,7 +176,12 @@ class Monitor(Node):
         if missing:
             self.get_logger().error(f"loads message lacks {missing}")
             return
-        self.t.append(seconds(msg.header.stamp))
+        t = seconds(msg.header.stamp)
+        if self.t and t <= self.t[-1] and len(self.out_of_order) < 5:
+            # one simulator publishes its samples in time order, once each: a stamp that does
+            # not move forward is another simulator's on this domain
+            self.out_of_order.append(f"t = {t:.6g} s after t = {self.t[-1]:.6g} s")
+        self.t.append(t)
         for k, v in values.items():
             self.series.setdefault(k, []).append(v)
         if len(self.t) % self.every == 0:
@@ -177,11 +190,16 @@ class Monitor(Node):
 
     def on_event(self, msg: String) -> None:
         e = json.loads(msg.data)
+        if not of_this_run(self, e, C.EVENTS):
+            return
         kind = e.get("kind")
         if kind == N.LOCK:
             self.lock_time[e["wing"]] = e["t"]
         elif kind in N.RUN_ENDING:
             self.failure = N.failure_text(kind, e.get("detail", ""))
+        elif kind == N.FINISHED and e.get("error") is not None:
+            self.done = True  # the scenario ended as an error: no verdict (the simulator says why)
+            self.get_logger().error(f"the run ended as an error: {e['error'].get('text')}")
         elif kind == N.FINISHED and self.finished is None:
             self.finished = e
             self.release_time.update({k: v for k, v in e.get("release_time", {}).items()})
@@ -195,7 +213,7 @@ class Monitor(Node):
 
     def on_node_config(self, msg: String) -> None:
         d = json.loads(msg.data)
-        if d.get("node") == self.get_name():
+        if d.get("node") == self.get_name() or not of_this_run(self, d, C.NODE_CONFIG):
             return
         sid = d.get("scenario")
         self.configs_by_scenario.setdefault(sid, {})[d.get("node", "?")] = d
@@ -374,7 +392,31 @@ class Monitor(Node):
         )
         if self.scenario is not None:
             d["scenario"] = self.scenario
+        d[C.RUN_KEY] = self.run_id
+        isolation = self.isolation_problems()
+        if isolation:
+            d["error"] = N.run_error(
+                N.INTERFERENCE,
+                "another run shares this ROS domain: " + "; ".join(isolation),
+                node=self.get_name(),
+            )
         return d
+
+    def isolation_problems(self) -> list[str]:
+        """What shows that another run's data reached this one: loads stamps that did not move
+        forward, more samples than the simulator published, a second publisher of the loads or
+        the events, JSON messages of another run."""
+        out = (
+            [f"/truth/loads out of order ({', '.join(self.out_of_order)})"]
+            if self.out_of_order
+            else []
+        )
+        expected = (self.finished or {}).get("published", {}).get(C.LOADS)
+        if expected is not None and len(self.t) > expected:
+            out.append(f"{len(self.t)} loads samples received, {expected} published")
+        out += extra_publishers(self, {C.LOADS: 1, C.EVENTS: 1})
+        out += [f"{n} message(s) of another run on {t}" for t, n in self.foreign.items()]
+        return out
 
     def publish_verdict(self) -> None:
         self.publish_diagnostics()

@@ -1,17 +1,30 @@
-"""The graph's node processes: the loopback DDS environment, starting the four nodes (or a
-replacement command for one) as separate processes with their logs, and the one configuration
-resolution of a run. Used by ``mars-deploy graph`` and ``mars-deploy fsil``."""
+"""The graph's node processes: the loopback DDS environment of a run (its own domain, its run id),
+starting the four nodes (or a replacement command for one) as separate processes with their
+logs, stopping every one of them whatever happens, what a dead node left in its log, and the one
+configuration resolution of a run. Used by ``mars-deploy graph`` and ``mars-deploy fsil``."""
 
 from __future__ import annotations
 
 import os
-import random
+import re
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+import uuid
 from importlib import resources
 from pathlib import Path
+
+from sim_core.interface import names as N
+from sim_core.interface.dds import (
+    DomainBusyError,
+    DomainLease,
+    lease_domain,
+    loopback_environment,
+    requested_domain,
+)
 
 NODES = ("monitor", "recorder", "release_sequencer", "simulator")
 MODULES = {
@@ -20,23 +33,46 @@ MODULES = {
     "monitor": "marsdeploy_ros.monitor_node",
     "recorder": "marsdeploy_ros.recorder_node",
 }
+STOP_GRACE_S = 5.0  # s a node gets after SIGINT to close its files before it is killed
+SCENARIO_ERROR_EXIT = 3  # the simulator's exit code when a scenario ended as an error
 
 
 def data_file(name: str) -> Path:
     return Path(str(resources.files("marsdeploy_ros") / "data" / name))
 
 
-def dds_environment(domain_id: int | None = None, env: dict | None = None) -> dict:
-    """The environment for a loopback-only graph: Fast DDS, the shipped profile, a domain ID."""
-    from sim_core.interface.dds import loopback_environment
-
-    e = loopback_environment(env)
-    if domain_id is not None:
-        e["ROS_DOMAIN_ID"] = str(domain_id)
-    elif "ROS_DOMAIN_ID" not in e:
-        e["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ time.time_ns()).randint(10, 200))
+def dds_environment(
+    domain_id: int | None = None, env: dict | None = None, profile: str | None = None
+) -> dict:
+    """The environment of a loopback-only participant (sim_core.interface.dds): Fast DDS, the
+    shipped profile unless ``profile`` or the environment names another, ``domain_id`` if given."""
+    e = loopback_environment(env, domain_id, profile)
     e["PYTHONUNBUFFERED"] = "1"
     return e
+
+
+def new_run_id() -> str:
+    """A run's id: 12 hex digits, random (contract.RUN_KEY)."""
+    return uuid.uuid4().hex[:12]
+
+
+def take_domain(domain_id: int | None, share: bool):
+    """The run's domain lease: ``domain_id`` (or an exported ROS_DOMAIN_ID) if free, else a
+    ConfigError (exit 2) unless ``share``; without either, a free random one."""
+    from sim_core.config import ConfigError
+
+    try:
+        requested = domain_id if domain_id is not None else requested_domain()
+        return lease_domain(requested, share)
+    except (DomainBusyError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def _pdeathsig_prefix() -> list[str]:
+    """A prefix that makes a child die with the thread that started it, even when this process
+    is killed with SIGKILL (util-linux setpriv --pdeathsig, Linux); empty where unavailable."""
+    setpriv = shutil.which("setpriv")
+    return [setpriv, "--pdeathsig", "TERM", "--"] if setpriv else []
 
 
 def _ros_args(params: dict) -> list[str]:
@@ -55,7 +91,7 @@ def _ros_args(params: dict) -> list[str]:
 
 
 class Graph:
-    """The running graph: four processes with their logs."""
+    """The running graph: one process (and process group) per node, each with its log."""
 
     def __init__(
         self,
@@ -65,28 +101,44 @@ class Graph:
         log_dir: Path,
         nodes: tuple[str, ...] = NODES,
         commands: dict[str, list[str]] | None = None,
+        log_suffix: str = "",
     ):
         """``commands``: a node's process replaced by this command (e.g. an external flight
-        software as the release_sequencer), started with the same environment."""
+        software as the release_sequencer), started with the same environment. Every process
+        is the leader of its own process group (so its children stop with it) and dies with the
+        thread that started it."""
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
-        for name in nodes:
-            self.logs[name] = log_dir / f"{name}.log"
-            fh = open(self.logs[name], "w")
-            cmd = (commands or {}).get(name) or [
-                sys.executable,
-                "-m",
-                MODULES[name],
-                "--ros-args",
-                "--params-file",
-                str(params_file),
-                *_ros_args(params.get(name, {})),
-            ]
-            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
-            fh.close()
+        self.started = time.monotonic()
+        prefix = _pdeathsig_prefix()
+        try:
+            for name in nodes:
+                self.logs[name] = log_dir / f"{name}{log_suffix}.log"
+                cmd = (commands or {}).get(name) or [
+                    sys.executable,
+                    "-m",
+                    MODULES[name],
+                    "--ros-args",
+                    "--params-file",
+                    str(params_file),
+                    *_ros_args(params.get(name, {})),
+                ]
+                with open(self.logs[name], "w") as fh:
+                    self.procs[name] = subprocess.Popen(
+                        [*prefix, *cmd],
+                        env=env,
+                        stdout=fh,
+                        stderr=subprocess.STDOUT,
+                        stdin=subprocess.DEVNULL,
+                        start_new_session=True,
+                    )
+        except BaseException:
+            self.stop_all()
+            raise
 
-    def wait(self, name: str, timeout: float, watch: bool = False) -> int | None:
-        """Wait for one node to exit; with ``watch``, give up as soon as another node fails."""
+    def wait(self, name: str, timeout: float, watch: bool = False, stop=None) -> int | None:
+        """Wait for one node to exit; with ``watch``, give up as soon as another node fails;
+        ``stop`` (a threading.Event) ends the wait early. None: it did not exit."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             code = self.procs[name].poll()
@@ -94,34 +146,132 @@ class Graph:
                 return code
             if watch and self.failed():
                 return None
+            if stop is not None and stop.is_set():
+                return None
             time.sleep(0.02)
         return None
 
     def failed(self) -> dict[str, int]:
+        """The nodes that have exited with a non-zero code (a node's own end is 0)."""
         return {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
 
-    def stop(self, name: str, grace: float = 5.0) -> int:
+    def stop(self, name: str, grace: float = STOP_GRACE_S) -> int:
+        """SIGINT to the node's process group, SIGKILL after ``grace`` s."""
         p = self.procs[name]
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            _signal_group(p, signal.SIGINT)
             try:
                 p.wait(timeout=grace)
             except subprocess.TimeoutExpired:
-                p.kill()
+                _signal_group(p, signal.SIGKILL)
                 p.wait()
+        _signal_group(p, signal.SIGKILL)  # whatever the node itself started
         return p.returncode
 
     def stop_all(self) -> None:
-        for name in reversed(list(self.procs)):
-            self.stop(name)
+        """Stop every node: SIGINT to all at once, then SIGKILL what is left after the grace."""
+        live = [p for p in self.procs.values() if p.poll() is None]
+        for p in live:
+            _signal_group(p, signal.SIGINT)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for p in live:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for p in self.procs.values():
+            _signal_group(p, signal.SIGKILL)
+            if p.poll() is None:
+                p.wait()
 
     def tail(self, name: str, lines: int = 20) -> str:
-        text = self.logs[name].read_text(errors="replace").splitlines()
+        try:
+            text = self.logs[name].read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
         return "\n".join(text[-lines:])
+
+    def death(self, name: str) -> dict:
+        """The error of a node that exited when it should not have (names.NODE_DIED): its exit
+        code and, from its log, the exception it raised (type, message, file:line)."""
+        code = self.procs[name].poll()
+        what = f"exit code {code}" if code is None or code >= 0 else f"signal {-code}"
+        log = self.logs[name].read_text(errors="replace") if self.logs[name].exists() else ""
+        tb = python_traceback(log)
+        text = f"node '{name}' died ({what})"
+        if tb:
+            text += f": {tb['type']}: {tb['message']}" + (
+                f" ({tb['where']})" if tb["where"] else ""
+            )
+        return N.run_error(
+            N.NODE_DIED, text, node=name, exit_code=code, **(tb or {}), log=self.tail(name, 40)
+        )
+
+
+def _signal_group(p: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(p.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+_FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+), in (?P<func>.+)$')
+
+
+def python_traceback(log: str) -> dict | None:
+    """The last Python traceback in a log: {type, message, where (the innermost frame outside
+    Python's library and the installed packages, as sequencers.code_location), traceback}."""
+    start = log.rfind("Traceback (most recent call last):")
+    if start < 0:
+        return None
+    lines = log[start:].splitlines()
+    frames, end = [], len(lines)
+    for i, line in enumerate(lines[1:], 1):
+        m = _FRAME.match(line)
+        if m:
+            frames.append(m.groupdict())
+        elif not line.startswith(" ") and frames:
+            end = i + 1
+            break
+    last = lines[end - 1] if end - 1 < len(lines) else ""
+    typ, _, message = last.partition(": ")
+    from sim_core.sequencers import is_library_file
+
+    mine = [f for f in frames if not is_library_file(f["file"])]
+    f = (mine or frames or [None])[-1]
+    where = f"{f['file']}:{f['line']} in {f['func']}" if f else ""
+    return {
+        "type": typ.strip(),
+        "message": message.strip(),
+        "where": where,
+        "traceback": "\n".join(lines[:end]),
+    }
 
 
 class GraphError(RuntimeError):
-    """The graph produced no verdict, or its nodes did not all run the requested configuration."""
+    """The graph produced no verdict, or its nodes did not all run the requested configuration.
+    ``error``: the run error (names.run_error) when the run ended as one."""
+
+    def __init__(self, message: str, error: dict | None = None):
+        super().__init__(message)
+        self.error = error
+
+
+class RunDirectory:
+    """Where a run's logs go: ``log_dir`` if given (kept), else a temporary directory that is
+    removed at the end unless the run went wrong (then kept, and its path said)."""
+
+    def __init__(self, log_dir: str | None, prefix: str):
+        self.keep = log_dir is not None
+        self.path = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix=prefix))
+        self.path.mkdir(parents=True, exist_ok=True)
+
+    def finish(self, ok: bool) -> str | None:
+        """Remove a temporary directory of a run that went right; the path kept, else None."""
+        if self.keep or not ok:
+            return str(self.path)
+        shutil.rmtree(self.path, ignore_errors=True)
+        return None
 
 
 def resolve_config(
@@ -158,11 +308,129 @@ def config_disagreement(verdict: dict, expected_hash: str) -> str | None:
     return None
 
 
-def check_run_options(rtf: float, domain_id: int | None) -> None:
-    """ConfigError (exit 2) for a negative real-time factor or a domain id outside 0..232."""
+TIMEOUT_MAX_S = 86400.0  # s: a day; a scenario of a few seconds of flight never needs more
+RTF_MAX = 1000.0  # the simulator node's real_time_factor bound
+
+
+def check_run_options(rtf: float, domain_id: int | None, timeout: float | None = None) -> None:
+    """ConfigError (exit 2), before anything starts, for a real-time factor that is not a number
+    in [0, RTF_MAX], a domain id outside what Fast DDS takes, or a timeout that is not a number
+    of seconds in (0, TIMEOUT_MAX_S]."""
+    import math
+
+    from sim_core.config import ConfigError
+    from sim_core.interface.dds import check_domain_id
+
+    if not (math.isfinite(rtf) and 0 <= rtf <= RTF_MAX):
+        raise ConfigError(
+            f"--rtf must be a number in [0, {RTF_MAX:g}] (0: as fast as possible), got {rtf}"
+        )
+    if domain_id is not None:
+        try:
+            check_domain_id(domain_id)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+    if timeout is not None and not (math.isfinite(timeout) and 0 < timeout <= TIMEOUT_MAX_S):
+        raise ConfigError(
+            f"--timeout must be a number of seconds in (0, {TIMEOUT_MAX_S:g}], got {timeout}"
+        )
+
+
+def check_command(cmd: list[str]) -> None:
+    """ConfigError (exit 2) for a --sequencer-cmd whose program cannot be found or run."""
     from sim_core.config import ConfigError
 
-    if rtf < 0:
-        raise ConfigError(f"--rtf must be >= 0, got {rtf}")
-    if domain_id is not None and not 0 <= domain_id <= 232:
-        raise ConfigError(f"--domain-id must lie in 0..232, got {domain_id}")
+    prog = cmd[0]
+    path = shutil.which(prog)
+    if path is None:
+        why = "not found" if not Path(prog).exists() else "not executable"
+        raise ConfigError(f"--sequencer-cmd: program '{prog}' {why}")
+
+
+def add_dds_options(p, what: str) -> None:
+    """--domain-id, --share-domain and --dds-profile (graph, fsil)."""
+    p.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help=f"{what} (default: a free one; an exported ROS_DOMAIN_ID is used if free); a "
+        "domain in use is refused",
+    )
+    p.add_argument(
+        "--share-domain",
+        action="store_true",
+        help="take the requested domain even if other DDS participants use it (e.g. your own "
+        "ROS tools); every run's messages still carry its id",
+    )
+    p.add_argument(
+        "--dds-profile",
+        metavar="FILE",
+        help="a Fast DDS profile of your own instead of the shipped loopback-only one (e.g. to "
+        "run across a network)",
+    )
+
+
+def check_dds_profile(path: str | None) -> None:
+    from sim_core.config import ConfigError
+
+    if path is not None and not Path(path).is_file():
+        raise ConfigError(f"--dds-profile: no such file '{path}'")
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT, SIGTERM or SIGHUP reached the command: ``signum`` says which."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class RaiseOnSignals:
+    """While active, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread, so
+    a command stops every process it started and writes what it has (the handlers before are
+    put back after)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __enter__(self):
+        self.old = {s: signal.getsignal(s) for s in self.SIGNALS}
+        for s in self.SIGNALS:
+            signal.signal(s, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum, _frame):
+        raise Interrupted(signum)
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self.old.items():
+            signal.signal(s, h)
+
+
+def exit_code_of(exc: BaseException) -> int:
+    """128 + the signal number of an interruption (130 for a plain KeyboardInterrupt)."""
+    return 128 + getattr(exc, "signum", signal.SIGINT)
+
+
+__all__ = [
+    "MODULES",
+    "NODES",
+    "DomainLease",
+    "Graph",
+    "GraphError",
+    "Interrupted",
+    "RaiseOnSignals",
+    "RunDirectory",
+    "add_dds_options",
+    "check_command",
+    "check_dds_profile",
+    "check_run_options",
+    "config_disagreement",
+    "data_file",
+    "dds_environment",
+    "exit_code_of",
+    "new_run_id",
+    "python_traceback",
+    "resolve_config",
+    "take_domain",
+]

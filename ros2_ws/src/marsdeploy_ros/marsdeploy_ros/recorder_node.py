@@ -30,11 +30,12 @@ from sim_core.interface.cdr import encoder
 from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
 
 from . import qos as Q
-from .common import ParameterError, declare, make_executor, run_node
+from .common import ParameterError, declare, declare_run, make_executor, of_this_run, run_node, tag
 
 SUITE_TOPICS = {t for t, _, _ in C.SUITE_TOPIC_SPECS}
 DERIVED_TOPICS = {t for t, _, _ in C.DERIVED_TOPIC_SPECS}
 ODOM_TOPICS = set(C.ODOM.values())
+JSON_TOPICS = {C.NODE_CONFIG, C.EVENTS, C.VERDICT}  # tagged with their run (contract.RUN_KEY)
 
 
 def get_message(type_name: str):
@@ -74,6 +75,7 @@ class Recorder(Node):
             raise ParameterError(f"parameter 'chunk_size' must be >= 1024, got {chunk}")
         self.chunk = chunk
         self.suite = declare(self, "suite", False, "one MCAP per /deployment/scenario")
+        declare_run(self)
         self.writer: McapRos2Writer | None = None
         self.scenario: str | None = None
         self.held: dict[str, list[tuple[str, bytes, int]]] = {}  # scenario id -> early reports
@@ -143,6 +145,8 @@ class Recorder(Node):
     def on_scenario(self, msg: String) -> None:
         """A suite's next scenario: a new file (the previous one was closed when complete)."""
         sc = json.loads(msg.data)
+        if not of_this_run(self, sc, C.SCENARIO):
+            return
         if self.writer is not None:
             self.get_logger().warn(f"closing the incomplete recording {self.output}")
             self.close()
@@ -155,9 +159,7 @@ class Recorder(Node):
         for topic, data, t in self.held.pop(self.scenario, []):
             self.write(topic, data, t)
         self.pub_status.publish(
-            String(
-                data=json.dumps({"scenario": self.scenario, "state": "open", "path": self.output})
-            )
+            tag(self, {"scenario": self.scenario, "state": "open", "path": self.output})
         )
 
     def _subscribe(self, topic: str, type_name: str, latched: bool) -> None:
@@ -196,9 +198,13 @@ class Recorder(Node):
 
     def on_message(self, topic: str, data: bytes) -> None:
         now = time.time_ns()  # receive time is the log time
+        if topic in JSON_TOPICS:
+            d = json.loads(deserialize_message(data, String).data)
+            if not of_this_run(self, d, topic):
+                return  # another run's: not part of this one's recording
         if self.suite and topic == C.NODE_CONFIG:
             # a node may be ready for a scenario before this recorder has opened its file
-            sid = json.loads(deserialize_message(data, String).data).get("scenario")
+            sid = d.get("scenario")
             if sid != self.scenario or self.writer is None:
                 self.held.setdefault(sid, []).append((topic, data, now))
                 return
@@ -221,6 +227,14 @@ class Recorder(Node):
             self.derive_tf(data, now)
         elif topic == C.EVENTS:
             e = json.loads(deserialize_message(data, String).data)
+            if e.get("kind") == "finished" and e.get("error") is not None:
+                # the scenario ended as an error: no verdict comes; keep what was recorded
+                self.get_logger().warn(f"the run ended as an error: {e['error'].get('text')}")
+                if self.suite:
+                    self.close()
+                else:
+                    self.done = True
+                return
             if e.get("kind") == "finished":
                 self.finished_counts = e.get("published", {})
                 self.finished_release = e.get("release_time", {})
@@ -235,15 +249,14 @@ class Recorder(Node):
                 counts = self.counts()
                 self.close()
                 self.pub_status.publish(
-                    String(
-                        data=json.dumps(
-                            {
-                                "scenario": self.scenario,
-                                "state": "closed",
-                                "path": self.output,
-                                "counts": counts,
-                            }
-                        )
+                    tag(
+                        self,
+                        {
+                            "scenario": self.scenario,
+                            "state": "closed",
+                            "path": self.output,
+                            "counts": counts,
+                        },
                     )
                 )
 

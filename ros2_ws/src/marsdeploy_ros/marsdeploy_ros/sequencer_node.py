@@ -1,18 +1,26 @@
 """release_sequencer: the flight software under test, a ``sim_core.sequencers.Sequencer`` run in
 the graph. The class comes from ``flight_software.sequencer`` of the node's configuration
 (``fixed``: the left wing at T_SL, the right at T_SR; ``closed_loop``; or ``module:Class``), the
-same object the offline loop drives. On each /clock it gets a ``SensorFrame`` built from the
-sensor topics of that sample time (only when it needs sensors: it then subscribes to them) and
-publishes each of its release commands as one std_msgs/Header on /deployment/release/<wing>,
-stamped with the commanded time. In lockstep its heartbeat grants the simulator up to the
-sequencer's ``next_action``.
+same object the offline loop drives, behind the same guard (``sequencers.GuardedSequencer``). On
+each /clock it gets a ``SensorFrame`` built from the sensor topics of that sample time (only
+when it needs sensors) and publishes each of its release commands as one std_msgs/Header on
+/deployment/release/<wing>, stamped with the commanded time. In lockstep its heartbeat grants
+the simulator up to the sequencer's ``next_action``.
+
+A sequencer that raises, or issues a command that cannot be carried out, is reported on
+/deployment/node_error (its exception, message and file:line) and then does nothing more: the
+simulator ends the scenario as an error. A /clock that goes back within a scenario (another
+simulator on this domain) is reported the same way.
 
 The release faults (late, stuck, both at once) and the latency are the actuator's
 (``sim_core.actuators`` in the simulator node), set in the configuration's ``faults`` and
 ``actuators`` sections, not here.
 
-With ``suite`` it stays alive for a suite of scenarios: each /deployment/scenario message resets
-it (its configuration from the scenario's file) and it announces itself ready on
+With ``suite_file`` (a suite's job) it stays alive for the suite's scenarios: at start it loads
+every sequencer the job's scenarios name and runs it once on a frame of the time alone (imports
+and compiled code done before any scenario's clock starts), and subscribes to the sensor topics
+if any of them reads sensors; each /deployment/scenario message of its run resets it (its
+configuration from the scenario's file) and it announces itself ready on
 /deployment/node_config with the scenario id.
 """
 
@@ -25,9 +33,10 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header, String
 
 from sim_core.interface import contract as C
+from sim_core.interface import names as N
 from sim_core.interface.messages import frame_from_messages
 from sim_core.interface.sensors import time_frame
-from sim_core.sequencers import load_sequencer
+from sim_core.sequencers import GuardedSequencer, SequencerError, load_guarded
 
 from . import qos as Q
 from .common import (
@@ -35,20 +44,40 @@ from .common import (
     announce_config,
     declare,
     declare_config,
+    declare_run,
+    extra_publishers,
+    of_this_run,
     reload_config,
     run_node,
     seconds,
     stamp,
+    tag,
     to_dict,
 )
 
 STAMPED = (C.IMU, C.ENCODERS, C.PRESSURE_STATIC, C.PRESSURE_DYNAMIC)  # published every sample
 
 
+def warm_up(spec: str, cfg) -> GuardedSequencer:
+    """Load the sequencer ``spec`` names, reset it with ``cfg`` and run it once on a frame of
+    t = 0 alone (every channel invalid), so its imports and any code compiled on first use are
+    done before a scenario's clock starts. An exception of the import or the reset is raised
+    (SequencerError); one of that first step is not (a real frame may differ)."""
+    seq = load_guarded(spec)
+    seq.reset(cfg)
+    try:
+        seq.step(time_frame(0.0))
+        seq.next_action(0.0)
+    except SequencerError:
+        pass
+    return seq
+
+
 class ReleaseSequencer(Node):
     def __init__(self) -> None:
         super().__init__("release_sequencer")
         self.cfg = declare_config(self)
+        declare_run(self)
         self.heartbeat = declare(
             self,
             "heartbeat",
@@ -56,14 +85,40 @@ class ReleaseSequencer(Node):
             "publish /deployment/fsw_heartbeat after each /clock (lockstep)",
         )
         self.suite = declare(self, "suite", False, "wait for /deployment/scenario resets")
+        suite_file = declare(
+            self, "suite_file", "", "the job's scenarios (JSON): sequencers loaded at start"
+        )
         self.pubs = {w: self.create_publisher(Header, C.RELEASE[w], Q.LATCHED) for w in C.WINGS}
         self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, Q.STREAM)
+        self.pub_error = self.create_publisher(String, C.NODE_ERROR, Q.EVENT_LOG)
         self.scenario: str | None = None
         self.latest: dict[str, object] = {}
-        self.sensor_subs: list = []
+        # every sequencer of the run, loaded once: spec -> the sequencer, or its load error
+        self.loaded: dict[str, GuardedSequencer | SequencerError] = {}
+        configs = [self.cfg]
+        if suite_file:
+            with open(suite_file) as fh:
+                configs = [
+                    reload_config(self, sc["config_file"]) for sc in json.load(fh)["scenarios"]
+                ]
+        for cfg in configs:
+            spec = cfg.flight_software.sequencer
+            if spec not in self.loaded:
+                try:
+                    self.loaded[spec] = warm_up(spec, cfg)
+                except SequencerError as exc:
+                    self.loaded[spec] = exc
+        # the sensor subscriptions are made now, before the simulator publishes anything: one
+        # made later would first receive the whole kept history of every earlier scenario
+        reads = any(getattr(s, "needs_sensors", False) for s in self.loaded.values())
+        self.sensor_subs = [
+            self.create_subscription(ty, t, lambda m, t=t: self.on_sensor(t, m), Q.STREAM)
+            for t, ty in SENSOR_TYPES.items()
+            if reads
+        ]
         self.reset(self.cfg)
-        # the sensor subscriptions (made by reset) come before the clock's: the executor then
-        # hands this /clock's samples to on_sensor before on_clock sees the clock
+        # the sensor subscriptions come before the clock's: the executor then hands this /clock's
+        # samples to on_sensor before on_clock sees the clock
         self.create_subscription(Clock, C.CLOCK, self.on_clock, Q.STREAM)
         if self.suite:
             self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
@@ -73,20 +128,40 @@ class ReleaseSequencer(Node):
 
     # ---- the flight-software logic -------------------------------------------------------------
     def reset(self, cfg) -> None:
-        """A new run: the configured Sequencer, reset; nothing sent yet."""
+        """A new run: the configured Sequencer (loaded once per run), reset; nothing sent yet."""
         self.cfg = cfg
-        self.seq = load_sequencer(cfg.flight_software.sequencer)
-        self.seq.reset(cfg)
-        if self.seq.needs_sensors and not self.sensor_subs:
-            self.sensor_subs = [
-                self.create_subscription(ty, t, lambda m, t=t: self.on_sensor(t, m), Q.STREAM)
-                for t, ty in SENSOR_TYPES.items()
-            ]
+        self.failed = False
         self.latest.clear()
         self.clock_t: float | None = None  # a /clock waiting for its sensor samples
-        self.sent: set[str] = set()
+        self.last_clock = -1.0
         self.last_beat: tuple[float, str] | None = None
         self.started = not self.suite  # in a suite: from the scenario's first /clock (t = 0)
+        spec = cfg.flight_software.sequencer
+        if spec not in self.loaded:
+            try:
+                self.loaded[spec] = warm_up(spec, cfg)
+            except SequencerError as exc:
+                self.loaded[spec] = exc
+        seq = self.loaded[spec]
+        try:
+            if isinstance(seq, SequencerError):
+                raise seq
+            self.seq = seq
+            self.seq.reset(cfg)
+        except SequencerError as exc:
+            self.seq = None
+            if self.suite and self.scenario is None:
+                return  # a suite's start: reported when a scenario that uses it comes
+            self.report(exc.to_dict())
+
+    def report(self, error: dict) -> None:
+        """The run cannot go on: say why on /deployment/node_error; act no more."""
+        self.failed = True
+        d = {**error, "node": self.get_name(), "scenario": self.scenario}
+        self.pub_error.publish(tag(self, d))
+        self.get_logger().error(error.get("text", str(error)))
+        if error.get("traceback"):
+            self.get_logger().error(error["traceback"])
 
     def _stamped_at(self, topic: str, t: float) -> dict | None:
         d = self.latest.get(topic)
@@ -121,14 +196,17 @@ class ReleaseSequencer(Node):
 
     def on_scenario(self, msg: String) -> None:
         sc = json.loads(msg.data)
+        if not of_this_run(self, sc, C.SCENARIO):
+            return
         try:
             cfg = reload_config(self, sc["config_file"])
-            self.reset(cfg)
         except Exception as exc:  # reported; the monitor then sees no confirmation
             self.get_logger().error(f"scenario {sc.get('id')}: {exc}")
             return
         self.scenario = sc["id"]
-        announce_config(self, cfg, self.scenario, self.pub_config)
+        self.reset(cfg)
+        if not self.failed:
+            announce_config(self, cfg, self.scenario, self.pub_config)
 
     def on_clock(self, msg: Clock) -> None:
         t = seconds(msg.clock)
@@ -138,26 +216,46 @@ class ReleaseSequencer(Node):
             if t > 1e-12 or self.scenario is None:
                 return
             self.started = True
+        if self.failed:
+            return
+        if t < self.last_clock - 1e-12:
+            others = extra_publishers(self, {C.CLOCK: 1})
+            self.report(
+                N.run_error(
+                    N.INTERFERENCE,
+                    f"/clock went back from t = {self.last_clock:.6g} s to {t:.6g} s within a "
+                    "scenario: another simulator publishes on this ROS domain"
+                    + (f" ({'; '.join(others)})" if others else ""),
+                    t=self.last_clock,
+                )
+            )
+            return
+        self.last_clock = t
         self.clock_t = t
         self.act(t)
 
     def act(self, t: float) -> None:
         """Step the sequencer on the /clock of ``t`` once its sensor frame is complete; publish
         its commands, then the heartbeat that lets the simulator go on."""
+        if self.failed:
+            return
         frame = self.frame(t)
         if frame is None:
             return
         self.clock_t = None
-        for cmd in self.seq.step(frame):
-            if cmd.wing in self.sent:
-                continue
+        try:
+            commands = self.seq.step(frame)
+            grant = self.seq.next_action(t)
+        except SequencerError as exc:
+            self.report(exc.to_dict())
+            return
+        for cmd in commands:  # checked, one per wing (GuardedSequencer)
             self.pubs[cmd.wing].publish(Header(stamp=stamp(cmd.t), frame_id=cmd.wing))
-            self.sent.add(cmd.wing)
             self.get_logger().info(
                 f"commanded the {cmd.wing} wing at t = {t:.3f} s for {cmd.t:.3f} s"
             )
         if self.heartbeat:  # grant: the sequencer may act next at next_action
-            beat = (self.seq.next_action(t), ",".join(sorted(self.sent)))
+            beat = (grant, ",".join(sorted(self.seq.sent)))
             if beat != self.last_beat:  # a grant only changes when a release is due
                 self.pub_hb.publish(Header(stamp=stamp(min(beat[0], 1e9)), frame_id=beat[1]))
                 self.last_beat = beat

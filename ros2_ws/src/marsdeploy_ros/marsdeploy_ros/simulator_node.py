@@ -27,6 +27,7 @@ from visualization_msgs.msg import MarkerArray
 from sim_core import DeploymentRun, build_model
 from sim_core.actuators import ReleaseActuator
 from sim_core.config import config_hash
+from sim_core.fileio import atomic_write_text
 from sim_core.flight import run_end
 from sim_core.geometry import hinge_lines, plate_boxes
 from sim_core.interface import contract as C
@@ -43,13 +44,27 @@ from .common import (
     announce_config,
     declare,
     declare_config,
+    declare_run,
+    extra_publishers,
     fill,
     make_executor,
+    of_this_run,
     reload_config,
     run_node,
     seconds,
     stamp,
+    tag,
 )
+
+EXIT_SCENARIO_ERROR = 3  # the scenario ended as an error (its outcome file says why)
+
+
+class ScenarioError(Exception):
+    """The scenario cannot give a verdict: ``error`` (names.run_error) says why."""
+
+    def __init__(self, error: dict):
+        super().__init__(error.get("text", ""))
+        self.error = error
 
 
 class Simulator(Node):
@@ -74,20 +89,40 @@ class Simulator(Node):
             ["release_sequencer", "monitor", "recorder"],
             "nodes whose subscriptions must match before t = 0",
         )
-        self.startup_timeout = declare(
-            self, "startup_timeout", 30.0, "s to wait for them", 0.0, 3600.0
-        )
         self.lockstep = declare(
             self, "lockstep", True, "after each /clock, wait for the flight software's heartbeat"
         )
         self.lockstep_timeout = declare(
-            self, "lockstep_timeout", 5.0, "s of wall time to wait for a heartbeat", 0.0, 3600.0
+            self,
+            "lockstep_timeout",
+            0.0,
+            "s of wall time for the flight software's answer to one /clock (0: the scenario's "
+            "timeout alone bounds it)",
+            0.0,
+            3600.0,
         )
         self.suite_file = declare(
             self, "suite_file", "", "JSON list of scenarios to conduct ('' = one run)"
         )
         self.scenario_timeout = declare(
-            self, "scenario_timeout", 60.0, "s to wait for a scenario's verdict", 0.0, 3600.0
+            self,
+            "scenario_timeout",
+            120.0,
+            "s of wall time a scenario may take, start-up included (a suite entry's own "
+            "'timeout' first); past it the scenario is an error",
+            0.001,
+            86400.0,
+        )
+        self.startup_timeout = declare(
+            self,
+            "startup_timeout",
+            30.0,
+            "s to wait at start for the subscriptions of wait_for (within scenario_timeout)",
+            0.0,
+            3600.0,
+        )
+        self.outcome_file = declare(
+            self, "outcome_file", "", "write the run's outcome (JSON: times, error) here"
         )
         self.publish_all = declare(
             self,
@@ -95,6 +130,15 @@ class Simulator(Node):
             False,
             "publish the odometry and hinge truth even when nobody subscribes at t = 0",
         )
+        self.sensors_always = declare(
+            self,
+            "publish_sensors",
+            False,
+            "publish every sensor topic at every sample from t = 0, whoever subscribes (a "
+            "flight software in its own process)",
+        )
+        declare_run(self)
+        self.t_started = time.monotonic()  # the first scenario's wall time counts from here
         self.lockstep_param = self.lockstep
         self.scenario: str | None = None
         self.dt = 1.0 / self.rate
@@ -141,6 +185,8 @@ class Simulator(Node):
             )
         self.beat = threading.Condition()
         self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, Q.STREAM)
+        self.node_error: dict | None = None  # a node's report that ends the current scenario
+        self.create_subscription(String, C.NODE_ERROR, self.on_node_error, Q.EVENT_LOG)
         # reusable messages (mutated in place each step)
         self.m_clock = Clock()
         self.m_odom = {b: Odometry() for b in C.BODY_FRAMES}
@@ -170,6 +216,8 @@ class Simulator(Node):
         # whether the configured flight software reads the sensors (then they are published
         # from t = 0 even without another subscriber); the flight software's code is not run here
         self.fsw_needs_sensors = reads_sensors(cfg.flight_software.sequencer)
+        with self.beat:
+            self.node_error = None
         self.grant = 0.0  # the flight software's next possible action time (lockstep)
         self.counts = {t: 0 for t, _, _ in Q.topic_table() if t in self._published_topics()}
         self._events_sent = 0
@@ -203,8 +251,20 @@ class Simulator(Node):
             self.grant = max(self.grant, seconds(msg.stamp))
             self.beat.notify_all()
 
+    def on_node_error(self, msg: String) -> None:
+        d = json.loads(msg.data)
+        if not of_this_run(self, d, C.NODE_ERROR) or d.get("scenario") != self.scenario:
+            return
+        with self.beat:
+            self.node_error = d
+            self.beat.notify_all()
+        with self.proto:
+            self.proto.notify_all()
+
     def on_node_config(self, msg: String) -> None:
         d = json.loads(msg.data)
+        if not of_this_run(self, d, C.NODE_CONFIG):
+            return
         if d.get("scenario") is not None:
             with self.proto:
                 self.ready.setdefault(d["scenario"], set()).add(d.get("node", "?"))
@@ -212,6 +272,8 @@ class Simulator(Node):
 
     def on_verdict(self, msg: String) -> None:
         d = json.loads(msg.data)
+        if not of_this_run(self, d, C.VERDICT):
+            return
         if d.get("scenario") is not None:
             with self.proto:
                 self.verdicts[d["scenario"]] = d
@@ -219,6 +281,8 @@ class Simulator(Node):
 
     def on_recorder_status(self, msg: String) -> None:
         d = json.loads(msg.data)
+        if not of_this_run(self, d, C.RECORDER_STATUS):
+            return
         with self.proto:
             if d.get("state") == "open":
                 self.ready.setdefault(d["scenario"], set()).add("recorder")
@@ -226,22 +290,54 @@ class Simulator(Node):
                 self.recorded[d["scenario"]] = d
             self.proto.notify_all()
 
-    def wait_for_reply(self, what, timeout: float, name: str) -> bool:
+    def remaining(self) -> float:
+        """s of wall time left to the current scenario."""
+        return self.deadline - time.monotonic()
+
+    def raise_node_error(self) -> None:
+        if self.node_error is not None:
+            d = dict(self.node_error)
+            d.pop(C.RUN_KEY, None)
+            raise ScenarioError(d)
+
+    def wait_for_reply(self, what, name: str) -> None:
+        """Wait (within the scenario's time) until ``what()``; ScenarioError otherwise."""
         with self.proto:
-            ok = self.proto.wait_for(what, timeout)
+            ok = self.proto.wait_for(
+                lambda: what() or self.node_error is not None, max(0.0, self.remaining())
+            )
+        self.raise_node_error()
         if not ok:
-            self.get_logger().error(f"scenario {self.scenario}: no {name} within {timeout:g} s")
-        return ok
+            raise ScenarioError(
+                N.run_error(
+                    N.TIMEOUT,
+                    f"no {name} within the scenario's {self.timeout:g} s",
+                    node="simulator",
+                )
+            )
 
     def wait_heartbeat(self, t: float) -> None:
-        """Lockstep: a /clock at or beyond the grant is published; wait for a newer grant."""
+        """Lockstep: a /clock at or beyond the grant is published; wait for a newer grant, within
+        ``lockstep_timeout`` (when set) and the scenario's time. No answer is an error, never a
+        run that goes on without its flight software."""
+        limit = max(0.0, self.remaining())
+        if self.lockstep_timeout > 0:
+            limit = min(limit, self.lockstep_timeout)
         with self.beat:
-            if self.grant > t + 1e-12:
-                return
-            ok = self.beat.wait_for(lambda: self.grant > t + 1e-12, self.lockstep_timeout)
+            ok = self.beat.wait_for(
+                lambda: self.grant > t + 1e-12 or self.node_error is not None, limit
+            )
+        self.raise_node_error()
         if not ok:
-            self.get_logger().warn(f"no flight-software heartbeat for t = {t:.3f} s; lockstep off")
-            self.lockstep = False
+            raise ScenarioError(
+                N.run_error(
+                    N.NO_ANSWER,
+                    f"the flight software gave no answer to the /clock of t = {t:.3f} s "
+                    f"within {limit:.3g} s",
+                    node=C.EXTERNAL_NODE,
+                    t=t,
+                )
+            )
 
     # ---- publishing ----------------------------------------------------------------------------
     def _pub(self, pub, topic: str, msg) -> None:
@@ -290,7 +386,7 @@ class Simulator(Node):
         self._pub(self.pub_geometry, C.GEOMETRY, fill(MarkerArray(), d))
 
     def publish_event(self, kind: str, t: float, **extra) -> None:
-        msg = String(data=json.dumps({"t": t, "kind": kind, **extra}))
+        msg = tag(self, {"t": t, "kind": kind, **extra})
         self._pub(self.pub_events, C.EVENTS, msg)
 
     def flush_events(self) -> None:
@@ -347,8 +443,12 @@ class Simulator(Node):
             self._pub(self.pub_sensors[topic], topic, fill(self.m_sensors[topic], d))
 
     # ---- main loop -------------------------------------------------------------------------------
-    def wait_for_graph(self) -> None:
-        """Block until every expected node's subscriptions have matched our publishers."""
+    def wait_for_graph(self, reads_sensors_: bool) -> None:
+        """Block until every expected node's subscriptions have matched our publishers (within
+        ``startup_timeout``; then it starts anyway and the scenario's readiness decides).
+        ``reads_sensors_``: the shipped sequencer of this run reads the sensors, so its sensor
+        subscriptions are waited for too (a sequencer in its own process subscribes to what it
+        likes; under ``publish_sensors`` every sensor is published whoever subscribes)."""
         need: dict[str, int] = {}
         for node in self.wait_for:
             for topic in C.SUBSCRIBES.get(node, []):
@@ -364,10 +464,10 @@ class Simulator(Node):
             **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS},
             **self.pub_sensors,
         }
-        if "release_sequencer" in self.wait_for and self.fsw_needs_sensors:
+        if "release_sequencer" in self.wait_for and reads_sensors_ and not self.sensors_always:
             for topic in C.SENSOR_TOPICS:  # a sensor-driven sequencer reads them from t = 0
                 need[topic] = need.get(topic, 0) + 1
-        deadline = time.monotonic() + self.startup_timeout
+        deadline = time.monotonic() + min(self.startup_timeout, max(0.0, self.remaining()))
         while True:
             missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
             if not missing:
@@ -404,50 +504,108 @@ class Simulator(Node):
         self._executor.add_node(self)
         self._spinner = threading.Thread(target=self._spin, daemon=True)
         self._spinner.start()
-        self.wait_for_graph()
         if not self.suite_file:
-            self.run_scenario()
+            self.timeout, self.deadline = (
+                self.scenario_timeout,
+                self.t_started + self.scenario_timeout,
+            )
+            self.wait_for_graph(self.fsw_needs_sensors)
+            self.attempt(None, self.run_scenario, self.outcome_file)
             return
         with open(self.suite_file) as fh:
             scenarios = json.load(fh)["scenarios"]
+        configs = {sc["id"]: reload_config(self, sc["config_file"]) for sc in scenarios}
+        reads = any(reads_sensors(c.flight_software.sequencer) for c in configs.values())
+        first = scenarios[0] if scenarios else {}
+        self.timeout = float(first.get("timeout") or self.scenario_timeout)
+        self.deadline = self.t_started + self.timeout  # the first one's time includes start-up
+        self.wait_for_graph(reads)
         for i, sc in enumerate(scenarios):
-            self.conduct(i, sc)
+            if i:
+                self.timeout = float(sc.get("timeout") or self.scenario_timeout)
+                self.deadline = time.monotonic() + self.timeout
+            ok = self.attempt(
+                sc["id"],
+                lambda i=i, sc=sc: self.conduct(i, sc, configs[sc["id"]]),
+                sc.get("outcome_file", ""),
+            )
+            if not ok:
+                return  # the graph is restarted for the scenarios after this one
 
-    def conduct(self, index: int, sc: dict) -> None:
-        """One scenario of a suite: announce it, reset, wait for every node's ready, run, wait
-        for the verdict (and the closed recording)."""
-        sid = sc["id"]
+    def attempt(self, scenario: str | None, body, outcome_file: str) -> bool:
+        """Run one scenario (``body``); write its outcome (wall times, sim end time, and the
+        error if it ended as one). An error ends the conducting: exit code 3."""
+        self.scenario = scenario
+        started = time.time()
+        error = None
         try:
-            cfg = reload_config(self, sc["config_file"])
-        except Exception as exc:
-            self.get_logger().error(f"scenario {sid}: {exc}")
-            return
-        self.scenario = sid
+            body()
+        except ScenarioError as exc:
+            error = exc.error
+            self.get_logger().error(f"scenario {scenario}: {error.get('text')}")
+            self.exit_code = EXIT_SCENARIO_ERROR
+            if hasattr(self, "dep"):
+                self.publish_event_finished(0.0, error)
+        if outcome_file:
+            out = {
+                "scenario": scenario,
+                C.RUN_KEY: self.run_id,
+                "started_wall": started,
+                "ended_wall": time.time(),
+                "t_end": getattr(self, "dep", None) and self.dep.t,
+                "error": error,
+            }
+            atomic_write_text(outcome_file, json.dumps(out) + "\n")
+        return error is None
+
+    def check_isolation(self) -> None:
+        """ScenarioError when a stream this node reads or writes has more publishers than this
+        run's: another run on the same domain (names.INTERFERENCE)."""
+        extra = extra_publishers(
+            self,
+            {C.CLOCK: 1, C.LOADS: 1, C.FSW_HEARTBEAT: 1, **{C.RELEASE[w]: 1 for w in C.WINGS}},
+        )
+        foreign = getattr(self, "foreign", {})
+        if extra or foreign:
+            text = "; ".join(
+                extra + [f"{n} message(s) of another run on {t}" for t, n in foreign.items()]
+            )
+            raise ScenarioError(
+                N.run_error(
+                    N.INTERFERENCE,
+                    f"another run shares this ROS domain: {text}",
+                    node="simulator",
+                )
+            )
+
+    def conduct(self, index: int, sc: dict, cfg) -> None:
+        """One scenario of a suite: announce it, reset, wait for every node's ready, run, wait
+        for the verdict (and the closed recording), all within the scenario's time."""
+        sid = sc["id"]
         self.setup(cfg)
         d = cfg.deployment
-        text = json.dumps(
-            {
-                "id": sid,
-                "index": index,
-                "config_file": sc["config_file"],
-                "config_hash": self.config_hash,
-                "T_SL": d.T_SL,
-                "T_SR": d.T_SR,
-                "record": sc.get("record", ""),
-                "verdict_file": sc.get("verdict_file", ""),
-            }
-        )
-        self.pub_scenario.publish(String(data=text))
+        body = {
+            "id": sid,
+            "index": index,
+            "config_file": sc["config_file"],
+            "config_hash": self.config_hash,
+            "T_SL": d.T_SL,
+            "T_SR": d.T_SR,
+            "timeout": self.timeout,
+            "record": sc.get("record", ""),
+            "verdict_file": sc.get("verdict_file", ""),
+        }
+        self.pub_scenario.publish(tag(self, body))
         announce_config(self, cfg, sid, self.pub_config)
         need = set(self.wait_for)
-        if not self.wait_for_reply(
-            lambda: need <= self.ready.get(sid, set()), self.startup_timeout, "ready from all"
-        ):
-            self.get_logger().warn(f"ready: {sorted(self.ready.get(sid, set()))} of {need}")
+        self.wait_for_reply(
+            lambda: need <= self.ready.get(sid, set()),
+            f"ready from {', '.join(sorted(need - self.ready.get(sid, set())))}",
+        )
         self.run_scenario()
-        self.wait_for_reply(lambda: sid in self.verdicts, self.scenario_timeout, "verdict")
+        self.wait_for_reply(lambda: sid in self.verdicts, "verdict from the monitor")
         if "recorder" in need:
-            self.wait_for_reply(lambda: sid in self.recorded, self.scenario_timeout, "recording")
+            self.wait_for_reply(lambda: sid in self.recorded, "closed recording")
 
     def run_scenario(self) -> None:
         self.wanted = {
@@ -457,9 +615,12 @@ class Simulator(Node):
         }
         self.sensing = (
             self.publish_all
+            or self.sensors_always
             or self.fsw_needs_sensors
             or self.pub_sensors[C.IMU].get_subscription_count() > 0
         )
+        self.raise_node_error()  # e.g. a sequencer that could not be loaded
+        self.check_isolation()
         self.get_logger().info(
             f"F={self.cfg.deployment.F:g}, rate {self.rate:g} Hz, real-time factor {self.rtf:g}"
         )
@@ -480,6 +641,17 @@ class Simulator(Node):
         wall0 = time.monotonic()
         k = 0
         while True:
+            if self.remaining() < 0:
+                raise ScenarioError(
+                    N.run_error(
+                        N.TIMEOUT,
+                        f"the scenario ran out of its {self.timeout:g} s of wall time at "
+                        f"t = {self.dep.t:.3f} s",
+                        node="simulator",
+                        t=self.dep.t,
+                    )
+                )
+            self.raise_node_error()
             self.take_commands()
             self.apply_due(self.dep.t)
             y, aux = self.dep.state()  # once a step (inside a step: an RK4 landing, not free)
@@ -507,6 +679,7 @@ class Simulator(Node):
                     time.sleep(delay)
         self.dep.finish()
         wall = time.monotonic() - wall0
+        self.check_isolation()
         self.counts[C.EVENTS] += 1  # the finished event itself
         self.publish_event_finished(wall)
         if self.suite_file:
@@ -523,29 +696,29 @@ class Simulator(Node):
             *self.pub_odom.values(),
             *self.pub_applied.values(),
         ]:
-            pub.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
+            # slow readers too, within the run's time
+            pub.wait_for_all_acked(timeout=Duration(seconds=max(1.0, self.remaining())))
         self.get_logger().info(f"finished at t = {self.dep.t:.3f} s in {wall:.2f} s wall")
 
-    def publish_event_finished(self, wall: float) -> None:
-        counts = dict(self.counts)
-        msg = String(
-            data=json.dumps(
-                {
-                    "t": self.dep.t,
-                    "kind": N.FINISHED,
-                    "wall_time": wall,
-                    "failure": self.dep.failure,
-                    "release_time": self.dep.release_time,
-                    "lock_time": self.dep.lock_time,
-                    "commanded": sorted(self.taken),  # wings whose command reached the actuator
-                    "published": counts,
-                    "F": self.cfg.deployment.F,
-                    "config_hash": self.config_hash,
-                    **({} if self.scenario is None else {"scenario": self.scenario}),
-                }
-            )
-        )
-        self.pub_events.publish(msg)
+    def publish_event_finished(self, wall: float, error: dict | None = None) -> None:
+        """The run's last event: how it ended and what was published; with ``error`` the
+        scenario gave no verdict (the monitor then gives none)."""
+        d = {
+            "t": self.dep.t,
+            "kind": N.FINISHED,
+            "wall_time": wall,
+            "failure": self.dep.failure,
+            "release_time": self.dep.release_time,
+            "lock_time": self.dep.lock_time,
+            "commanded": sorted(self.taken),  # wings whose command reached the actuator
+            "published": dict(self.counts),
+            "F": self.cfg.deployment.F,
+            "config_hash": self.config_hash,
+            **({} if self.scenario is None else {"scenario": self.scenario}),
+        }
+        if error is not None:
+            d["error"] = error
+        self.pub_events.publish(tag(self, d))
 
 
 def main() -> None:
