@@ -138,3 +138,138 @@ def test_the_documented_example_sequencer_runs(tmp_path, monkeypatch):
     assert rel["left"] == 0.0
     first = next(f for f in frames if f.encoder_valid[1] and f.encoder_angle[1] >= 1.047)
     assert rel["right"] == first.t
+
+
+# ---- the command-line reference -------------------------------------------------------------------
+COMMANDS_MD = ROOT / "docs" / "commands.md"
+
+
+def _section(reference: str, name: str) -> str:
+    """The text of one command's entry in the generated reference."""
+    return reference.split(f" `{name}`\n", 1)[1].split("\n#", 1)[0]
+
+
+def test_the_command_reference_equals_the_parsers():
+    """The index and the reference in docs/commands.md are what the parsers give now: every
+    command and sub-command, each option with its value, default and help."""
+    import docs_commands
+
+    parser = docs_commands.command_parser()
+    blocks = dict(docs_results.blocks(COMMANDS_MD.read_text()))
+    assert blocks["commands"] == docs_commands.command_index(parser)  # else: --write
+    assert blocks["command-reference"] == docs_commands.command_reference(parser)
+    names = [n for n, _, _ in docs_commands.commands(parser)]
+    for must in ("simulate", "trim", "grid", "montecarlo", "graph", "fsil", "mcap replay", "view"):
+        assert f"mars-deploy {must}" in names  # the plugin commands included
+    for name, p, _ in docs_commands.commands(parser):
+        assert f"[`{name}`](#{docs_commands.anchor(name)})" in blocks["commands"]
+        section = _section(blocks["command-reference"], name)
+        assert docs_commands.usage(p) in section
+        for a in p._actions:
+            for opt in a.option_strings:  # -h, --help: in the usage, not the table
+                assert "--help" in a.option_strings or f"`{opt}" in section, (name, opt)
+
+
+def test_the_reference_follows_a_change_of_a_parser():
+    """An option added, removed or re-worded, or a new command, changes the rendered text: the
+    docs then fail the check above until regenerated."""
+    import docs_commands
+
+    from sim_core.cli import build_parser
+
+    parser = build_parser()
+    sub = docs_commands._subparsers(parser)
+    fsil = sub.choices["fsil"]
+    fsil.add_argument(
+        "--repeat", type=int, default=3, metavar="N", help="run each scenario N times"
+    )
+    junit = next(a for a in fsil._actions if "--junit" in a.option_strings)
+    fsil._remove_action(junit)
+    rtf = next(a for a in fsil._actions if "--rtf" in a.option_strings)
+    rtf.help = "a re-worded help"
+    new = sub.add_parser("newcmd", help="a command added later")
+    new.add_argument("--level", choices=["low", "high"], default="low", help="how much")
+
+    reference = docs_commands.command_reference(parser)
+    assert reference != dict(docs_results.blocks(COMMANDS_MD.read_text()))["command-reference"]
+    section = _section(reference, "mars-deploy fsil")
+    assert "| `--repeat` | `N` | `3` | run each scenario N times |" in section
+    assert "[--repeat N]" in section and "--junit" not in section
+    assert "| `--rtf` | `RTF` | `0.0` | a re-worded help |" in section
+    assert "| `--level` | `{low,high}` | `low` | how much |" in _section(
+        reference, "mars-deploy newcmd"
+    )
+    assert "[`mars-deploy newcmd`](#mars-deploy-newcmd) | a command added later |" in (
+        docs_commands.command_index(parser)
+    )
+
+
+def test_the_reference_depends_on_neither_terminal_nor_machine(tmp_path):
+    """Regenerated elsewhere (another directory, a 40-column terminal, no PYTHONPATH) the blocks
+    are the same; no ROS node, not even rclpy, is needed; no path or host name of this machine."""
+    import os
+    import socket
+    import subprocess
+
+    import docs_commands
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["COLUMNS"] = "40"
+    script = (
+        f"import sys; sys.path.insert(0, {str(ROOT / 'tools')!r}); import docs_results; "
+        "rc = docs_results.main(['--check']); "
+        "assert 'rclpy' not in sys.modules, 'rclpy imported'; sys.exit(rc)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    text = docs_commands.command_index() + docs_commands.command_reference()
+    for local in (str(ROOT), str(Path.home()), socket.gethostname()):
+        assert local not in text, local
+    for _, p, _ in docs_commands.commands(docs_commands.command_parser()):
+        assert max(map(len, docs_commands.usage(p).splitlines())) <= docs_commands.USAGE_WIDTH
+
+
+def test_every_option_the_docs_give_a_command_exists():
+    """Each `--option` the README and docs/*.md attribute to a `mars-deploy` command (the rule:
+    docs_commands.option_mentions) is an option of that command's parser."""
+    assert docs_results.unknown_options() == []
+
+
+def test_option_mentions_follow_the_rule():
+    """Options of other programs and options named alone are not ours; a sub-command's options
+    are its own; every bad mention is reported, with its line."""
+    import docs_commands
+
+    text = "\n".join(
+        [
+            "Run `mars-deploy fsil ... --fault` and `graph --fault none --nope`.",  # 1
+            "`colcon build --symlink-install`, `rerun --serve-web --bind 0.0.0.0`, `pytest --lf`,",
+            "`--no-such-option` alone, `mcap replay FILE --rate 2`, `mcap info FILE --rate 2`,",
+            "`grid rescore DIR --set evaluation.load_factor=aero_lift`, `mars-deploy\nview --bad`.",
+            "",
+            "| command | what |",  # 7
+            "|---|---|",
+            "| `mars-deploy simulate` | `--json`, `--out DIR`, `--wrong`, `view --trail 1` |",
+            "",
+            "```sh",  # 11
+            "mars-deploy graph --record a.mcap --nope  # then --not-this; mars-deploy trim --x",
+            "make demo && mars-deploy simulate --F 0.7 --bogus | tee out.txt --tee-option",
+            "mars-deploy fsil SUITE.yaml \\",
+            "    --jobs 2 --missing",
+            "ros2 run marsdeploy_ros simulator --ros-args -p x:=1",
+            "```",
+        ]
+    )
+    assert docs_commands.unknown_options({"x.md": text}) == [
+        "x.md:1: `mars-deploy fsil --fault`",
+        "x.md:1: `mars-deploy graph --nope`",
+        "x.md:3: `mars-deploy mcap info --rate`",
+        "x.md:4: `mars-deploy view --bad`",
+        "x.md:9: `mars-deploy simulate --wrong`",
+        "x.md:12: `mars-deploy graph --nope`",
+        "x.md:12: `mars-deploy trim --x`",
+        "x.md:13: `mars-deploy simulate --bogus`",
+        "x.md:14: `mars-deploy fsil --missing`",
+    ]

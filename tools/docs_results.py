@@ -8,8 +8,10 @@ A Markdown file (README.md, docs/*.md) holds generated blocks::
 
 Each NAME has one renderer below, reading one results file (written by a benchmark or a study
 script, ``make bench`` / ``make results``), or, for ``config``, the configuration's declarations
-(``sim_core.config``). ``--write`` re-renders every block in place;
-``--check`` (and ``tests/test_docs.py``) fails naming each block that differs from its results.
+(``sim_core.config``), or, for ``commands`` and ``command-reference``, the ``mars-deploy``
+parsers (``docs_commands``). ``--write`` re-renders every block in place;
+``--check`` (and ``tests/test_docs.py``) fails naming each block that differs from its source,
+and each ``--option`` the prose gives a command that does not have it.
 
     python tools/docs_results.py --write | --check
 """
@@ -23,21 +25,24 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from sim_core.interface.names import MARGIN_NAMES
-
 ROOT = Path(__file__).resolve().parents[1]
+# This checkout's packages ahead of any installed copy: the blocks describe the tree they are in.
+for _path in (ROOT / "ros2_ws" / "src" / "marsdeploy_ros", ROOT / "tools", ROOT):
+    if str(_path) in sys.path:
+        sys.path.remove(str(_path))
+    sys.path.insert(0, str(_path))
+
+import docs_commands  # noqa: E402
+from docs_commands import markdown_table as _table  # noqa: E402
+
+from sim_core.interface.names import MARGIN_NAMES  # noqa: E402
+
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- results:([\w-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
 
 
 def load(path: str) -> dict:
     return json.loads((ROOT / path).read_text())
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
 
 
 def _source(d: dict) -> str:
@@ -538,6 +543,8 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
     "config": config,
     "fsil-montecarlo": fsil_montecarlo,
+    "commands": docs_commands.command_index,
+    "command-reference": docs_commands.command_reference,
 }
 
 
@@ -566,6 +573,18 @@ def stale_blocks() -> list[str]:
     return out
 
 
+def prose(text: str) -> str:
+    """The text with every generated block's body blanked (line numbers kept)."""
+    return BLOCK.sub(lambda m: m.group(1) + re.sub(r"[^\n]", "", m.group(3)) + m.group(4), text)
+
+
+def unknown_options() -> list[str]:
+    """'file:line: `command --option`' for each option the prose of the docs gives a command
+    whose parser lacks it (the generated blocks are the parsers' own text)."""
+    texts = {str(p.relative_to(ROOT)): prose(p.read_text()) for p in DOCS}
+    return docs_commands.unknown_options(texts)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     g = ap.add_mutually_exclusive_group(required=True)
@@ -583,7 +602,10 @@ def main(argv: list[str] | None = None) -> int:
     stale = stale_blocks()
     for s in stale:
         print(f"stale: {s}", file=sys.stderr)
-    return 1 if stale else 0
+    unknown = unknown_options()
+    for u in unknown:
+        print(f"no such option: {u}", file=sys.stderr)
+    return 1 if stale or unknown else 0
 
 
 if __name__ == "__main__":
