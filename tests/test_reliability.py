@@ -1,0 +1,580 @@
+"""Reliability of the graph commands (`mars-deploy graph`, `mars-deploy fsil`): flight software
+that raises, hangs or commands the impossible is an error of its scenario, never a verdict, and
+the suite goes on; the first use of a sequencer is done before its scenario's clock starts; an
+external flight software that reads one sensor gets it; runs on one machine keep to their own
+ROS domains and their verdicts are their own; every ending stops every process and writes what
+it has; bad input is refused before anything starts.
+
+Each test runs its commands in a temporary working directory holding tests/misbehaving_fsw.py
+(a user's sequencer module is imported from the working directory) and lets every graph take a
+free domain of its own unless it tests the domain rules.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from conftest import require
+
+require("rclpy")
+require("marsdeploy_ros")
+
+import misbehaving_fsw as fsw  # noqa: E402
+
+from sim_core import load_config, simulate  # noqa: E402
+from sim_core.interface import names as N  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+FSW_FILE = Path(fsw.__file__)
+
+
+@pytest.fixture
+def work(tmp_path):
+    """A working directory with the misbehaving flight software in it."""
+    shutil.copy(FSW_FILE, tmp_path / FSW_FILE.name)
+    return tmp_path
+
+
+def _env(extra: dict | None) -> dict:
+    """This process's environment without a ROS_DOMAIN_ID (each run draws a free domain), plus
+    ``extra``."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    return {**env, **(extra or {})}
+
+
+def mars_deploy(args, cwd, timeout=300, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "sim_core.cli", *args],
+        cwd=cwd,
+        env=_env(env),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def start(args, cwd, env=None) -> subprocess.Popen:
+    env = _env(env)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim_core.cli", *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (from /proc's parent links), at this moment."""
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d.name))
+    out, todo = set(), [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+def alive(pids: set[int]) -> set[int]:
+    live = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            live.add(p)
+    return live
+
+
+def suite(path: Path, *scenarios: str) -> Path:
+    path.write_text("scenarios:\n" + "".join(f"  - {s}\n" for s in scenarios))
+    return path
+
+
+def junit_cases(path: Path) -> dict[str, ET.Element]:
+    return {c.get("name"): c for c in ET.parse(path).getroot().iter("testcase")}
+
+
+# ---- flight software that misbehaves ------------------------------------------------------------
+def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
+    """Scenario 1's exception is its own error (JUnit <error> with the exception, its message and
+    the user's file:line); the scenarios after it run in a restarted graph as if nothing had
+    happened, each with its own time."""
+    s = suite(
+        work / "s.yaml",
+        "{name: boom, sequencer: 'misbehaving_fsw:Boom'}",
+        "{name: nominal, expect: {status: success}}",
+        "{name: late, config: {deployment.T_SR: 2.0}, expect: {status: success}}",
+    )
+    out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--logs", "logs"], work)
+    assert out.returncode == 1, out.stdout + out.stderr
+    cases = junit_cases(work / "r.xml")
+    err = cases["boom"].find("error")
+    assert err is not None and cases["boom"].find("failure") is None
+    assert err.get("type") == "RuntimeError"
+    where = f"misbehaving_fsw.py:{fsw.line_of('BOOM_LINE')}"
+    assert "boom" in err.get("message") and where in err.get("message")
+    assert "Traceback" in err.text and 'raise RuntimeError("boom")' in err.text
+    for name in ("nominal", "late"):
+        assert len(cases[name]) == 1 and cases[name][0].tag == "system-out", name  # passed
+        assert float(cases[name].get("time")) > 0.2, name  # a real run, not scenario 1's echo
+    # the console shows the whole message, the exception first, then its traceback
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("ERROR") and "boom" in ln)
+    assert "RuntimeError: boom" in line and where in line
+    assert 'raise RuntimeError("boom")' in out.stdout
+
+
+def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
+    """No answer to a /clock is an error of its scenario ("no answer"), reached within the
+    scenario's own timeout, start-up included; the next scenario runs normally."""
+    s = suite(
+        work / "s.yaml",
+        "{name: hang, sequencer: 'misbehaving_fsw:Hang', timeout: 15}",
+        "{name: nominal, expect: {status: success}}",
+    )
+    t0 = time.monotonic()
+    out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--json"], work)
+    wall = time.monotonic() - t0
+    assert out.returncode == 1, out.stdout + out.stderr
+    res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    assert res["hang"]["outcome"] == "error"
+    assert res["hang"]["error"]["kind"] == N.NO_ANSWER
+    assert "no answer" in res["hang"]["message"]
+    assert 10.0 < res["hang"]["time"] < 16.0  # bounded by its timeout
+    assert res["nominal"]["outcome"] == "met"
+    assert wall < 15.0 + 60.0
+    assert junit_cases(work / "r.xml")["hang"].find("error").get("type") == N.NO_ANSWER
+
+
+@pytest.mark.parametrize(
+    ("cls", "needle"),
+    [
+        ("Boom", "RuntimeError: boom"),
+        ("FarFuture", "after flight_software.max_time_s"),
+        ("NotATime", "not a finite time"),
+    ],
+)
+def test_graph_and_simulate_report_a_flight_software_error(cls, needle, work):
+    """The same error offline and in the graph: exit 1, the sequencer named, the reason, and
+    for an exception the user's file:line; the graph keeps its logs and says where."""
+    spec = f"misbehaving_fsw:{cls}"
+    off = mars_deploy(["simulate", "--sequencer", spec], work, timeout=120)
+    assert off.returncode == 1, off.stdout + off.stderr
+    assert needle in off.stderr and spec in off.stderr
+    g = mars_deploy(
+        ["graph", "--set", f"flight_software.sequencer={spec}", "--timeout", "60"], work
+    )
+    assert g.returncode == 1, g.stdout + g.stderr
+    assert needle in g.stderr and spec in g.stderr
+    if cls == "Boom":
+        where = f"misbehaving_fsw.py:{fsw.line_of('BOOM_LINE')}"
+        assert where in off.stderr and where in g.stderr
+    logs = g.stderr.split("(logs: ")[1].split(")")[0]
+    assert Path(logs, "simulator.log").exists()  # kept after a run that went wrong
+    shutil.rmtree(logs)
+
+
+def test_a_hanging_graph_run_is_an_error_not_a_verdict(work):
+    t0 = time.monotonic()
+    g = mars_deploy(
+        ["graph", "--set", "flight_software.sequencer=misbehaving_fsw:Hang", "--timeout", "15"],
+        work,
+    )
+    assert g.returncode == 1, g.stdout + g.stderr
+    assert "no answer" in g.stderr and "monitor verdict" not in g.stdout
+    assert time.monotonic() - t0 < 15.0 + 30.0
+
+
+def test_the_first_use_of_a_sequencer_is_done_before_its_clock(work, monkeypatch):
+    """A sequencer whose first step takes 8 s (code compiled on first use, imports) in a suite
+    that, like the example suite, switches sequencers and records: the release sequencer loads
+    and runs each one before any clock starts, so no lockstep answer is late (here bounded at
+    5 s per /clock, the old lapse) and each verdict is the offline one."""
+    from marsdeploy_ros.fsil import run_suite
+
+    from sim_core.scenario import load_suite
+
+    monkeypatch.chdir(work)
+    s = suite(
+        work / "s.yaml",
+        "{name: nominal}",
+        "{name: slow, sequencer: 'misbehaving_fsw:SlowFirstUse'}",
+        "{name: closed_loop, sequencer: closed_loop}",
+    )
+    scenarios = load_suite(s)
+    rep = run_suite(
+        scenarios,
+        load_config(),
+        record_dir=str(work / "rec"),
+        log_dir=str(work / "logs"),
+        extra={"simulator": {"lockstep_timeout": 5.0}},
+    )
+    by = {r["name"]: r for r in rep.results}
+    for sc in scenarios:
+        r = by[sc.name]
+        assert r["outcome"] == "met", (sc.name, r["message"])
+        ref = simulate(sc.config(load_config())).evaluation
+        assert r["verdict"]["status"] == ref.status
+        assert r["verdict"]["lock_time"] == pytest.approx(ref.lock_time, abs=1e-9)
+    assert by["slow"]["time"] < fsw.SLOW_FIRST_STEP_S  # its first step was not in its run
+    sim_log = (work / "logs" / "job0" / "simulator.log").read_text()
+    assert "no answer" not in sim_log and "lockstep off" not in sim_log
+
+
+def test_an_external_flight_software_reading_one_sensor(work):
+    """Under --sequencer-cmd every sensor is published from t = 0 whoever subscribes: a node that
+    reads only the encoders (and not the IMU) releases the right wing from what it reads, at the
+    sample the same logic picks offline, and the suite starts as soon as it is ready."""
+    ext = work / "encoder_fsw.py"
+    ext.write_text(ENCODER_FSW)
+    s = suite(work / "s.yaml", "{name: a}", "{name: b, config: {gust.speed_mps: 36.0}}")
+    cmd = f"{sys.executable} {ext}"
+    out = mars_deploy(["fsil", str(s), "--sequencer-cmd", cmd, "--json", "--junit", "r.xml"], work)
+    assert out.returncode == 0, out.stdout + out.stderr
+    res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    from sim_core.scenario import load_suite
+
+    for sc in load_suite(s):
+        ref = simulate(sc.config(load_config()), sequencer=EncoderTrigger()).flight
+        t_right = next(a["t"] for a in ref.actuations if a["wing"] == "right")
+        assert res[sc.name]["verdict"]["release_time"]["right"] == pytest.approx(t_right, abs=1e-9)
+    assert float(junit_cases(work / "r.xml")["a"].get("time")) < 20.0
+
+
+TRIGGER_RAD = 2.6  # rad: the left encoder reading that releases the right wing (about 149 deg)
+
+ENCODER_FSW = f'''
+"""An external flight software that reads only /aircraft/encoders (plain rclpy)."""
+import json, math, os
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header, String
+
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LOG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class Fsw(Node):
+    def __init__(self):
+        super().__init__("release_sequencer")
+        self.rel = {{w: self.create_publisher(Header, "/deployment/release/" + w, LATCHED)
+                    for w in ("right", "left")}}
+        self.hb = self.create_publisher(Header, "/deployment/fsw_heartbeat", STREAM)
+        self.ready = self.create_publisher(String, "/deployment/node_config", LOG)
+        self.create_subscription(JointState, "/aircraft/encoders", self.on_enc, STREAM)
+        self.create_subscription(String, "/deployment/scenario", self.on_sc, LATCHED)
+        self.create_subscription(Clock, "/clock", self.on_clock, STREAM)
+        self.enc, self.clock, self.sent, self.running = {{}}, None, set(), False
+
+    def on_sc(self, m):
+        sc = json.loads(m.data)
+        self.enc, self.clock, self.sent, self.running = {{}}, None, set(), False
+        self.ready.publish(String(data=json.dumps({{"node": "release_sequencer", "scenario": sc["id"],
+            "run": sc["run"], "config_hash": sc["config_hash"]}})))
+
+    def on_enc(self, m):
+        t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        self.enc[round(t * 1e6)] = m.position[1]
+        self.act()
+
+    def on_clock(self, m):
+        t = m.clock.sec + m.clock.nanosec * 1e-9
+        if not self.running and t > 1e-12:
+            return
+        self.running, self.clock = True, m.clock
+        self.act()
+
+    def act(self):
+        if self.clock is None:
+            return
+        t = self.clock.sec + self.clock.nanosec * 1e-9
+        left = self.enc.get(round(t * 1e6))
+        if left is None:
+            return  # the encoders of this sample come before its clock
+        if "left" not in self.sent:
+            self.rel["left"].publish(Header(stamp=self.clock, frame_id="left"))
+            self.sent.add("left")
+        if "right" not in self.sent and left >= {TRIGGER_RAD}:
+            self.rel["right"].publish(Header(stamp=self.clock, frame_id="right"))
+            self.sent.add("right")
+        nxt = 1e9 if len(self.sent) == 2 else t + 1e-6
+        self.hb.publish(Header(stamp=self._stamp(nxt), frame_id=",".join(sorted(self.sent))))
+        self.clock = None
+
+    @staticmethod
+    def _stamp(t):
+        from builtin_interfaces.msg import Time
+        s = math.floor(t)
+        return Time(sec=int(s), nanosec=min(int(round((t - s) * 1e9)), 999_999_999))
+
+
+rclpy.init()
+n = Fsw()
+try:
+    rclpy.spin(n)
+except Exception:
+    pass
+'''
+
+
+class EncoderTrigger(fsw.Sequencer):
+    """The external node's logic as a Sequencer (offline reference)."""
+
+    def reset(self, cfg):
+        super().reset(cfg)
+        self.sent = set()
+
+    def step(self, frame):
+        out = []
+        if "left" not in self.sent:
+            self.sent.add("left")
+            out.append(fsw.ReleaseCommand("left", frame.t))
+        if "right" not in self.sent and frame.encoder_angle[1] >= TRIGGER_RAD:
+            self.sent.add("right")
+            out.append(fsw.ReleaseCommand("right", frame.t))
+        return out
+
+
+# ---- runs side by side ---------------------------------------------------------------------------
+def _graph_json(proc: subprocess.Popen, timeout: float = 300) -> tuple[int, dict, str]:
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, (json.loads(out) if out.strip().startswith("{") else {}), err
+
+
+def _alone(F: float) -> dict:
+    """What the run of ``F`` gives offline: its status and lock times."""
+    cfg = load_config().replace(**{"deployment.F": F})
+    r = simulate(cfg)
+    return {"status": r.evaluation.status, "lock_time": r.evaluation.lock_time}
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.4, 1.5])
+def test_a_requested_domain_in_use_is_refused(delay, work):
+    """`graph --domain-id D` twice (and an exported ROS_DOMAIN_ID twice): the second is refused
+    before it starts anything (exit 2, the domain named), the first gives its own verdict."""
+    from sim_core.interface.dds import RANDOM_DOMAINS
+
+    d = RANDOM_DOMAINS.stop + 20 + int(delay * 10)  # above the random range: no other test's
+    first = start(["graph", "--domain-id", str(d), "--json"], work)
+    time.sleep(delay)
+    second = mars_deploy(["graph", "--domain-id", str(d), "--F", "0.5", "--json"], work, timeout=60)
+    env_second = mars_deploy(["graph", "--json"], work, timeout=60, env={"ROS_DOMAIN_ID": str(d)})
+    code, v, err = _graph_json(first)
+    assert code == 0, err
+    assert second.returncode == 2 and f"ROS domain {d} is in use" in second.stderr
+    assert env_second.returncode == 2 and f"ROS domain {d} is in use" in env_second.stderr
+    ref = _alone(0.7)
+    assert v["status"] == ref["status"] and v["lock_time"] == pytest.approx(ref["lock_time"])
+    assert v["graph"]["domain_id"] == d
+
+
+def test_runs_started_together_keep_to_their_own_domains(work):
+    """Two graphs started at once with different configurations, neither asking for a domain:
+    each takes a free one and each verdict is its own configuration's, sample for sample."""
+    a = start(["graph", "--json"], work)
+    b = start(["graph", "--F", "0.5", "--json"], work)
+    (ca, va, ea), (cb, vb, eb) = _graph_json(a), _graph_json(b)
+    assert ca == 0 and cb == 0, ea + eb
+    assert va["graph"]["domain_id"] != vb["graph"]["domain_id"]
+    for v, F in ((va, 0.7), (vb, 0.5)):
+        ref = _alone(F)
+        assert v["status"] == ref["status"], F
+        assert v["lock_time"] == pytest.approx(ref["lock_time"], abs=1e-9), F
+        assert v["samples"] == v["published"]["/truth/loads"], F
+
+
+def test_runs_sharing_a_domain_never_take_each_others_verdict(work):
+    """With --share-domain two runs on one domain: each gives its own configuration's verdict or
+    ends as an error naming the other run (interference), never the other's numbers."""
+    from sim_core.interface.dds import RANDOM_DOMAINS
+
+    d = RANDOM_DOMAINS.stop + 40
+    a = start(["graph", "--domain-id", str(d), "--share-domain", "--json"], work)
+    time.sleep(0.4)
+    b = start(["graph", "--domain-id", str(d), "--share-domain", "--F", "0.5", "--json"], work)
+    for (code, v, err), F in ((_graph_json(a), 0.7), (_graph_json(b), 0.5)):
+        if code == 0:
+            ref = _alone(F)
+            assert v["status"] == ref["status"], (F, err)
+            assert v["lock_time"] == pytest.approx(ref["lock_time"], abs=1e-9), F
+        else:
+            assert code == 1 and "another run" in err, err
+
+
+# ---- every ending stops everything ---------------------------------------------------------------
+LONG_SUITE = [f"{{name: s{i}, config: {{deployment.T_SR: {0.5 + 0.1 * i:.1f}}}}}" for i in range(8)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_a_signal_stops_every_process_and_writes_the_junit(sig, work):
+    s = suite(work / "s.yaml", *LONG_SUITE)
+    p = start(["fsil", str(s), "--junit", "r.xml", "--logs", "logs"], work)
+    deadline = time.monotonic() + 240
+    while not list((work / "logs" / "scenarios").glob("*/verdict.json")):
+        assert time.monotonic() < deadline and p.poll() is None, p.communicate()
+        time.sleep(0.2)
+    tree = descendants(p.pid)
+    assert tree  # the nodes
+    p.send_signal(sig)
+    p.communicate(timeout=60)
+    assert p.returncode == 128 + sig
+    time.sleep(0.5)
+    assert not alive(tree), "left running: " + str(alive(tree))
+    cases = junit_cases(work / "r.xml")
+    assert len(cases) == len(LONG_SUITE)
+    skipped = [n for n, c in cases.items() if c.find("skipped") is not None]
+    assert skipped and "interrupted" in cases[skipped[0]].find("skipped").get("message")
+    assert any(c.find("skipped") is None and c.find("error") is None for c in cases.values())
+
+
+def test_a_killed_graph_leaves_no_node(work):
+    """SIGTERM to `graph` stops its nodes; SIGKILL too (each node dies with it)."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        p = start(["graph", "--rtf", "1", "--logs", f"logs{sig}"], work)
+        deadline = time.monotonic() + 120
+        while "F=" not in _read(work / f"logs{sig}" / "simulator.log"):
+            assert time.monotonic() < deadline and p.poll() is None
+            time.sleep(0.2)
+        tree = descendants(p.pid)
+        p.send_signal(sig)
+        p.communicate(timeout=60)
+        time.sleep(1.0)
+        assert not alive(tree), (sig, alive(tree))
+
+
+def _read(p: Path) -> str:
+    try:
+        return p.read_text()
+    except OSError:
+        return ""
+
+
+def test_a_node_killed_mid_suite_is_that_scenarios_error(work):
+    s = suite(work / "s.yaml", *LONG_SUITE[:4])
+    p = start(["fsil", str(s), "--rtf", "1", "--json", "--logs", "logs"], work)
+    deadline = time.monotonic() + 240
+    while not list((work / "logs" / "scenarios").glob("*/verdict.json")):
+        assert time.monotonic() < deadline and p.poll() is None, p.communicate()
+        time.sleep(0.2)
+    time.sleep(0.5)
+    monitor = next(
+        pid for pid in descendants(p.pid) if "monitor_node" in _read(Path(f"/proc/{pid}/cmdline"))
+    )
+    os.kill(monitor, signal.SIGKILL)
+    out, err = p.communicate(timeout=400)
+    res = json.loads(out)["scenarios"]
+    killed = [r for r in res if r["outcome"] == "error"]
+    assert len(killed) == 1 and killed[0]["error"]["kind"] == N.NODE_DIED, err
+    assert "monitor" in killed[0]["message"]
+    assert [r["outcome"] for r in res].count("met") == len(res) - 1
+
+
+def test_no_leftovers(work, tmp_path_factory):
+    """A run without --logs leaves no directory behind when it gave its verdict; a missing
+    external program is refused before anything starts."""
+    import tempfile
+
+    before = set(Path(tempfile.gettempdir()).glob("marsdeploy-*"))
+    g = mars_deploy(["graph"], work)
+    assert g.returncode == 0, g.stderr
+    assert "not kept" in g.stdout
+    s = suite(work / "s.yaml", "{name: a}")
+    f = mars_deploy(["fsil", str(s)], work)
+    assert f.returncode == 0, f.stderr
+    assert set(Path(tempfile.gettempdir()).glob("marsdeploy-*")) == before
+    t0 = time.monotonic()
+    x = mars_deploy(["fsil", str(s), "--sequencer-cmd", "/nonexistent/bin"], work, timeout=60)
+    assert x.returncode == 2 and "/nonexistent/bin" in x.stderr
+    assert time.monotonic() - t0 < 20.0
+
+
+# ---- bad input, refused before anything starts ---------------------------------------------------
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["graph", "--rtf", "nan"], "--rtf"),
+        (["graph", "--rtf", "inf"], "--rtf"),
+        (["graph", "--timeout", "-1"], "--timeout"),
+        (["graph", "--timeout", "0"], "--timeout"),
+        (["graph", "--timeout", "nan"], "--timeout"),
+        (["graph", "--record", "/tmp"], "--record"),
+        (["graph", "--record", "/proc/x.mcap"], "--record"),
+        (["graph", "--logs", "/proc/x"], "--logs"),
+        (["graph", "--set", "flight_software.sequencer=nomodule:X"], "nomodule"),
+        (["graph", "--domain-id", "232"], "--domain-id"),
+        (["graph", "--dds-profile", "/nonexistent.xml"], "--dds-profile"),
+        (["fsil", "SUITE", "--sequencer", "misbehaving_fsw:Nope"], "has no 'Nope'"),
+        (["fsil", "SUITE", "--sequencer", "nomodule:X"], "no module named 'nomodule'"),
+        (["fsil", "SUITE", "--junit", "/proc/x.xml"], "--junit"),
+        (["fsil", "SUITE", "--jobs", "0"], "--jobs"),
+        (["fsil", "SUITE", "--timeout", "0"], "--timeout"),
+    ],
+)
+def test_bad_input_is_refused_before_anything_starts(args, needle, work):
+    s = suite(work / "s.yaml", "{name: a}")
+    args = [str(s) if a == "SUITE" else a for a in args]
+    t0 = time.monotonic()
+    out = mars_deploy(args, work, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert needle in out.stderr
+    assert "internal error" not in out.stderr
+    assert time.monotonic() - t0 < 20.0  # no graph was started
+
+
+def test_every_node_refuses_a_parameter_it_does_not_declare(tmp_path):
+    """rclpy drops an undeclared parameter silently; the nodes refuse it (exit 2 naming it), and
+    the shipped parameters file holds only parameters its nodes declare."""
+    import yaml
+    from marsdeploy_ros.processes import MODULES, data_file, dds_environment
+
+    shipped = yaml.safe_load(data_file("deployment.yaml").read_text())
+    for node, module in MODULES.items():
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                module,
+                "--ros-args",
+                "--params-file",
+                str(data_file("deployment.yaml")),
+                "-p",
+                "no_such_parameter:=1.0",
+                "-p",
+                f"output:={tmp_path / 'x.mcap'}",
+            ],
+            env=dds_environment(),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert out.returncode == 2, (node, out.stderr)
+        assert "no_such_parameter" in out.stderr, node
+        declared = out.stderr.split("its parameters: ")[1]
+        for key in shipped.get(node, {}).get("ros__parameters", {}):
+            assert f"{key}," in declared + ",", (node, key)
