@@ -10,7 +10,9 @@ Per scenario it reads /deployment/scenario (JSON: id, run, T_SL, T_SR, config_ha
 "ready" on /deployment/node_config (with the scenario's id and run), then on each /clock releases
 a wing when its time has come (std_msgs/Header on /deployment/release/<wing>) and grants the
 simulator's lockstep on /deployment/fsw_heartbeat (stamp = the next sim time it may act,
-frame_id = wings commanded). Every subscription is made before the first scenario is answered.
+frame_id = wings commanded). Each release and heartbeat names the scenario it answers: "@" and
+the scenario's index after its frame_id. Every subscription is made before the first scenario is
+answered.
 
 DDS stays on loopback: `mars-deploy fsil` starts it with the project's loopback Fast DDS profile
 in FASTRTPS_DEFAULT_PROFILES_FILE; started by hand without one, it uses the repository's copy
@@ -75,15 +77,19 @@ class ExternalSequencer(Node):
         self.sent: set[str] = set()
         self.running = False
         self.last_grant = None
+        self.mark = ""
 
     def on_scenario(self, msg: String) -> None:
         sc = json.loads(msg.data)
         self.schedule = {"left": sc["T_SL"], "right": sc["T_SR"]}
+        self.mark = f"@{sc['index']}"  # every answer names the scenario it belongs to
         self.sent, self.running, self.last_grant = set(), False, None
         # "ready", with the configuration hash it was given (it runs that scenario's schedule)
         ready = {"node": self.get_name(), "scenario": sc["id"], "config_hash": sc["config_hash"]}
         ready.update(F=None, T_SL=sc["T_SL"], T_SR=sc["T_SR"])
-        ready["run"] = sc.get("run", "")  # the run it answers (runs sharing a domain are told apart)
+        ready["run"] = sc.get(
+            "run", ""
+        )  # the run it answers (runs sharing a domain are told apart)
         self.ready.publish(String(data=json.dumps(ready)))
 
     def on_clock(self, msg: Clock) -> None:
@@ -94,12 +100,12 @@ class ExternalSequencer(Node):
             self.running = True
         for wing, t_cmd in self.schedule.items():
             if wing not in self.sent and t >= t_cmd - 1e-9:
-                self.release[wing].publish(Header(stamp=msg.clock, frame_id=wing))
+                self.release[wing].publish(Header(stamp=msg.clock, frame_id=wing + self.mark))
                 self.sent.add(wing)
         nxt = min((tc for w, tc in self.schedule.items() if w not in self.sent), default=FAR)
         grant = (nxt, ",".join(sorted(self.sent)))
         if grant != self.last_grant:  # the simulator runs freely up to the grant
-            self.heartbeat.publish(Header(stamp=stamp_of(nxt), frame_id=grant[1]))
+            self.heartbeat.publish(Header(stamp=stamp_of(nxt), frame_id=grant[1] + self.mark))
             self.last_grant = grant
 
 

@@ -141,6 +141,15 @@ def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
     line = next(ln for ln in out.stdout.splitlines() if ln.startswith("ERROR") and "boom" in ln)
     assert "RuntimeError: boom" in line and where in line
     assert 'raise RuntimeError("boom")' in out.stdout
+    # the report's times: each case its own scenario's, the suite their sum, when and where
+    root = ET.parse(work / "r.xml").getroot()
+    ts = root.find("testsuite")
+    assert float(ts.get("time")) == pytest.approx(
+        sum(float(c.get("time")) for c in cases.values()), abs=2e-3
+    )
+    assert float(root.get("time")) > float(ts.get("time"))  # the graphs' start-ups besides
+    assert ts.get("timestamp") and ts.get("hostname")
+    assert ts.get("errors") == "1" and ts.get("failures") == "0"
 
 
 def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
@@ -246,15 +255,22 @@ def test_an_external_flight_software_reading_one_sensor(work):
     sample the same logic picks offline, and the suite starts as soon as it is ready."""
     ext = work / "encoder_fsw.py"
     ext.write_text(ENCODER_FSW)
-    s = suite(work / "s.yaml", "{name: a}", "{name: b, config: {gust.speed_mps: 36.0}}")
+    s = suite(
+        work / "s.yaml",
+        "{name: a}",
+        "{name: b, config: {gust.speed_mps: 36.0}, sequencer: closed_loop}",
+    )
     cmd = f"{sys.executable} {ext}"
-    out = mars_deploy(["fsil", str(s), "--sequencer-cmd", cmd, "--json", "--junit", "r.xml"], work)
+    args = ["fsil", str(s), "--sequencer-cmd", cmd, "--json", "--junit", "r.xml", "--logs", "logs"]
+    out = mars_deploy(args, work)
     assert out.returncode == 0, out.stdout + out.stderr
+    assert "the sequencer of b is not used" in out.stderr  # said, not silently ignored
     res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
     from sim_core.scenario import load_suite
 
     for sc in load_suite(s):
-        ref = simulate(sc.config(load_config()), sequencer=EncoderTrigger()).flight
+        cfg = sc.config(load_config()).replace(**{"flight_software.sequencer": "fixed"})
+        ref = simulate(cfg, sequencer=EncoderTrigger()).flight
         t_right = next(a["t"] for a in ref.actuations if a["wing"] == "right")
         assert res[sc.name]["verdict"]["release_time"]["right"] == pytest.approx(t_right, abs=1e-9)
     assert float(junit_cases(work / "r.xml")["a"].get("time")) < 20.0
@@ -290,16 +306,21 @@ class Fsw(Node):
         self.create_subscription(JointState, "/aircraft/encoders", self.on_enc, STREAM)
         self.create_subscription(String, "/deployment/scenario", self.on_sc, LATCHED)
         self.create_subscription(Clock, "/clock", self.on_clock, STREAM)
-        self.enc, self.clock, self.sent, self.running = {{}}, None, set(), False
+        self.enc, self.clock, self.sent, self.running, self.t_last = {{}}, None, set(), False, 0.0
 
     def on_sc(self, m):
         sc = json.loads(m.data)
-        self.enc, self.clock, self.sent, self.running = {{}}, None, set(), False
+        self.enc, self.clock, self.sent, self.running, self.t_last = {{}}, None, set(), False, 0.0
+        self.mark = "@" + str(sc["index"])
         self.ready.publish(String(data=json.dumps({{"node": "release_sequencer", "scenario": sc["id"],
             "run": sc["run"], "config_hash": sc["config_hash"]}})))
 
     def on_enc(self, m):
         t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        # only the samples of this scenario's next clock: a sample stamped later is still queued
+        # from the previous scenario (the simulator runs ahead once both wings are commanded)
+        if t > (self.t_last + 0.0051 if self.running else 1e-12):
+            return
         self.enc[round(t * 1e6)] = m.position[1]
         self.act()
 
@@ -307,7 +328,7 @@ class Fsw(Node):
         t = m.clock.sec + m.clock.nanosec * 1e-9
         if not self.running and t > 1e-12:
             return
-        self.running, self.clock = True, m.clock
+        self.running, self.clock, self.t_last = True, m.clock, t
         self.act()
 
     def act(self):
@@ -318,13 +339,14 @@ class Fsw(Node):
         if left is None:
             return  # the encoders of this sample come before its clock
         if "left" not in self.sent:
-            self.rel["left"].publish(Header(stamp=self.clock, frame_id="left"))
+            self.rel["left"].publish(Header(stamp=self.clock, frame_id="left" + self.mark))
             self.sent.add("left")
         if "right" not in self.sent and left >= {TRIGGER_RAD}:
-            self.rel["right"].publish(Header(stamp=self.clock, frame_id="right"))
+            self.rel["right"].publish(Header(stamp=self.clock, frame_id="right" + self.mark))
             self.sent.add("right")
         nxt = 1e9 if len(self.sent) == 2 else t + 1e-6
-        self.hb.publish(Header(stamp=self._stamp(nxt), frame_id=",".join(sorted(self.sent))))
+        wings = ",".join(sorted(self.sent))
+        self.hb.publish(Header(stamp=self._stamp(nxt), frame_id=wings + self.mark))
         self.clock = None
 
     @staticmethod
@@ -575,6 +597,6 @@ def test_every_node_refuses_a_parameter_it_does_not_declare(tmp_path):
         )
         assert out.returncode == 2, (node, out.stderr)
         assert "no_such_parameter" in out.stderr, node
-        declared = out.stderr.split("its parameters: ")[1]
+        declared = out.stderr.split("(its parameters: ")[1].split(")")[0].split(", ")
         for key in shipped.get(node, {}).get("ros__parameters", {}):
-            assert f"{key}," in declared + ",", (node, key)
+            assert key in declared, (node, key)

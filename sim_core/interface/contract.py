@@ -62,6 +62,11 @@ RELEASE_APPLIED = {w: f"/deployment/release_applied/{w}" for w in WINGS}
 FSW_HEARTBEAT = "/deployment/fsw_heartbeat"  # lockstep: stamp = the sim time of the sender's
 # next possible action (the simulator publishes no /clock beyond it before a newer heartbeat);
 # frame_id = comma-separated wings commanded so far
+# In a suite, a heartbeat and a release command also name the scenario they answer: frame_id +
+# SCENARIO_MARK + the scenario's "index" (from SCENARIO), e.g. "left,right@3" or "right@3". The
+# simulator drops one of another scenario: the flight software may still be working off the
+# previous scenario's clocks when the next one starts, and its late answers must not reach it.
+SCENARIO_MARK = "@"
 EVENTS = "/deployment/events"
 NODE_CONFIG = "/deployment/node_config"  # each node, once at start: JSON {"node", "config_hash",
 # "F", "T_SL", "T_SR"} of the configuration it loaded (the monitor checks that they agree)

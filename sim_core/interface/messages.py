@@ -103,6 +103,22 @@ def header(t: float, frame: str = "") -> dict:
     return {"stamp": stamp(t), "frame_id": frame}
 
 
+def scenario_frame(frame_id: str, index: int | None) -> str:
+    """The frame_id of a heartbeat or release command in a suite: its content, then
+    ``contract.SCENARIO_MARK`` and the index of the scenario it answers (None: a single run,
+    unmarked)."""
+    return frame_id if index is None else f"{frame_id}{C.SCENARIO_MARK}{index}"
+
+
+def split_scenario_frame(frame_id: str) -> tuple[str, int | None]:
+    """(content, scenario index or None) of a heartbeat's or release command's frame_id; a mark
+    that is not an index gives index -1 (belongs to no scenario)."""
+    body, mark, index = frame_id.rpartition(C.SCENARIO_MARK)
+    if not mark:
+        return frame_id, None
+    return body, int(index) if index.isdigit() else -1
+
+
 def odometry(s: Sample, i: int, t: float) -> dict:
     """nav_msgs/Odometry of body ``i`` (0 = A, 1 = B, 2 = C)."""
     p, o, v, w = s.position[i], s.orientation[i], s.linear[i], s.angular[i]

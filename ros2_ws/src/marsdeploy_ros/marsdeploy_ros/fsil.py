@@ -566,10 +566,13 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     scenarios = load_suite(args.suite)
     configs = [sc.config(base) for sc in scenarios]  # every one resolves before a graph starts
     if cmd is None:
-        from sim_core.sequencers import load_sequencer
+        from sim_core.sequencers import SequencerError, load_sequencer
 
         for spec in dict.fromkeys(c.flight_software.sequencer for c in configs):
-            load_sequencer(spec)  # a bad name: exit 2 now (its import errors: the scenario's)
+            try:
+                load_sequencer(spec)  # a bad name, a missing module or class: exit 2 now
+            except SequencerError:
+                pass  # the user's module raised on import: the error of each scenario using it
     else:
         own = [
             sc.name

@@ -276,22 +276,36 @@ def cmd_graph(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         cfg = scenario.config(cfg)
     with_fault(cfg, args.fault)
+    from sim_core.sequencers import SequencerError, load_sequencer
+
+    try:  # a bad name is refused now (exit 2), before any node starts
+        load_sequencer(cfg.flight_software.sequencer)
+    except SequencerError as exc:  # the user's module raised on import: no run can be made
+        print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
+        print(exc.traceback, file=sys.stderr)
+        return 1
     if args.record:
         check_output_file(args.record, "--record")
     if args.logs:
         check_output_dir(args.logs, "--logs")
+    from .processes import Interrupted, RaiseOnSignals, exit_code_of
+
     try:
-        v = run_graph(
-            cfg=cfg,
-            record=args.record,
-            rtf=args.rtf,
-            fault=args.fault,
-            domain_id=args.domain_id,
-            timeout=args.timeout,
-            log_dir=args.logs,
-            share_domain=args.share_domain,
-            dds_profile=args.dds_profile,
-        )
+        with RaiseOnSignals():
+            v = run_graph(
+                cfg=cfg,
+                record=args.record,
+                rtf=args.rtf,
+                fault=args.fault,
+                domain_id=args.domain_id,
+                timeout=args.timeout,
+                log_dir=args.logs,
+                share_domain=args.share_domain,
+                dds_profile=args.dds_profile,
+            )
+    except Interrupted as exc:  # every node was stopped on the way out (run_graph's finally)
+        print(f"mars-deploy graph: interrupted ({exc}); every node stopped", file=sys.stderr)
+        return exit_code_of(exc)
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         tb = (exc.error or {}).get("traceback")

@@ -394,12 +394,15 @@ class RaiseOnSignals:
 
     def __enter__(self):
         self.old = {s: signal.getsignal(s) for s in self.SIGNALS}
+        self.fired = False
         for s in self.SIGNALS:
             signal.signal(s, self._raise)
         return self
 
-    @staticmethod
-    def _raise(signum, _frame):
+    def _raise(self, signum, _frame):
+        if self.fired:  # the first one is being handled: let the stopping finish
+            return
+        self.fired = True
         raise Interrupted(signum)
 
     def __exit__(self, *exc) -> None:

@@ -34,7 +34,7 @@ from std_msgs.msg import Header, String
 
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
-from sim_core.interface.messages import frame_from_messages
+from sim_core.interface.messages import frame_from_messages, scenario_frame
 from sim_core.interface.sensors import time_frame
 from sim_core.sequencers import GuardedSequencer, SequencerError, load_guarded
 
@@ -92,6 +92,7 @@ class ReleaseSequencer(Node):
         self.pub_hb = self.create_publisher(Header, C.FSW_HEARTBEAT, Q.STREAM)
         self.pub_error = self.create_publisher(String, C.NODE_ERROR, Q.EVENT_LOG)
         self.scenario: str | None = None
+        self.scenario_index: int | None = None  # marks this scenario's answers (a suite's)
         self.latest: dict[str, object] = {}
         # every sequencer of the run, loaded once: spec -> the sequencer, or its load error
         self.loaded: dict[str, GuardedSequencer | SequencerError] = {}
@@ -203,7 +204,7 @@ class ReleaseSequencer(Node):
         except Exception as exc:  # reported; the monitor then sees no confirmation
             self.get_logger().error(f"scenario {sc.get('id')}: {exc}")
             return
-        self.scenario = sc["id"]
+        self.scenario, self.scenario_index = sc["id"], int(sc["index"])
         self.reset(cfg)
         if not self.failed:
             announce_config(self, cfg, self.scenario, self.pub_config)
@@ -250,14 +251,16 @@ class ReleaseSequencer(Node):
             self.report(exc.to_dict())
             return
         for cmd in commands:  # checked, one per wing (GuardedSequencer)
-            self.pubs[cmd.wing].publish(Header(stamp=stamp(cmd.t), frame_id=cmd.wing))
+            frame = scenario_frame(cmd.wing, self.scenario_index)
+            self.pubs[cmd.wing].publish(Header(stamp=stamp(cmd.t), frame_id=frame))
             self.get_logger().info(
                 f"commanded the {cmd.wing} wing at t = {t:.3f} s for {cmd.t:.3f} s"
             )
         if self.heartbeat:  # grant: the sequencer may act next at next_action
             beat = (grant, ",".join(sorted(self.seq.sent)))
             if beat != self.last_beat:  # a grant only changes when a release is due
-                self.pub_hb.publish(Header(stamp=stamp(min(beat[0], 1e9)), frame_id=beat[1]))
+                frame = scenario_frame(beat[1], self.scenario_index)
+                self.pub_hb.publish(Header(stamp=stamp(min(beat[0], 1e9)), frame_id=frame))
                 self.last_beat = beat
 
 

@@ -32,7 +32,7 @@ from sim_core.flight import run_end
 from sim_core.geometry import hinge_lines, plate_boxes
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
-from sim_core.interface.messages import geometry_markers, sensor_messages
+from sim_core.interface.messages import geometry_markers, sensor_messages, split_scenario_frame
 from sim_core.interface.sensors import ReleaseCommand
 from sim_core.sampling import sample
 from sim_core.sensors import SensorModel
@@ -141,6 +141,8 @@ class Simulator(Node):
         self.t_started = time.monotonic()  # the first scenario's wall time counts from here
         self.lockstep_param = self.lockstep
         self.scenario: str | None = None
+        self.scenario_index: int | None = None  # a suite's current scenario (SCENARIO_MARK)
+        self.stale: dict[str, int] = {}  # topic -> answers of another scenario dropped
         self.dt = 1.0 / self.rate
         self.exit_code = 0
 
@@ -237,14 +239,29 @@ class Simulator(Node):
         ]
 
     # ---- callbacks ---------------------------------------------------------------------------
+    def of_this_scenario(self, frame_id: str, topic: str) -> str | None:
+        """The content of a heartbeat's or release command's frame_id if it answers the current
+        scenario (contract.SCENARIO_MARK; a single run's are unmarked), else None (counted)."""
+        body, index = split_scenario_frame(frame_id)
+        if index == self.scenario_index:
+            return body
+        with self.lock:
+            self.stale[topic] = self.stale.get(topic, 0) + 1
+        return None
+
     def on_release(self, wing: str, msg: Header) -> None:
+        if self.of_this_scenario(msg.frame_id, C.RELEASE[wing]) is None:
+            return
         with self.lock:
             self.pending[wing] = seconds(msg.stamp)
             self.commanded_cv.notify_all()
 
     def on_heartbeat(self, msg: Header) -> None:
+        wings = self.of_this_scenario(msg.frame_id, C.FSW_HEARTBEAT)
+        if wings is None:
+            return
         with self.lock:
-            for w in msg.frame_id.split(","):
+            for w in wings.split(","):
                 if w in C.WINGS:
                     self.pending.setdefault(w, None)
         with self.beat:
@@ -329,11 +346,18 @@ class Simulator(Node):
             )
         self.raise_node_error()
         if not ok:
+            dropped = self.stale.get(C.FSW_HEARTBEAT, 0)
             raise ScenarioError(
                 N.run_error(
                     N.NO_ANSWER,
                     f"the flight software gave no answer to the /clock of t = {t:.3f} s "
-                    f"within {limit:.3g} s",
+                    f"within {limit:.3g} s"
+                    + (
+                        f" ({dropped} heartbeat(s) not marked with this scenario's index "
+                        f"{C.SCENARIO_MARK}{self.scenario_index} were dropped)"
+                        if dropped
+                        else ""
+                    ),
                     node=C.EXTERNAL_NODE,
                     t=t,
                 )
@@ -582,6 +606,9 @@ class Simulator(Node):
         """One scenario of a suite: announce it, reset, wait for every node's ready, run, wait
         for the verdict (and the closed recording), all within the scenario's time."""
         sid = sc["id"]
+        with self.lock:
+            self.scenario_index = index  # from now on, answers to earlier scenarios are dropped
+            self.stale = {}
         self.setup(cfg)
         d = cfg.deployment
         body = {
