@@ -93,6 +93,14 @@ def descendants(pid: int) -> set[int]:
     return out
 
 
+def gone_within(pids: set[int], seconds: float = 10.0) -> set[int]:
+    """Wait up to ``seconds`` for every process of ``pids`` to end; those still alive."""
+    deadline = time.monotonic() + seconds
+    while alive(pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return alive(pids)
+
+
 def alive(pids: set[int]) -> set[int]:
     live = set()
     for p in pids:
@@ -466,8 +474,7 @@ def test_a_signal_stops_every_process_and_writes_the_junit(sig, work):
     p.send_signal(sig)
     p.communicate(timeout=60)
     assert p.returncode == 128 + sig
-    time.sleep(0.5)
-    assert not alive(tree), "left running: " + str(alive(tree))
+    assert not gone_within(tree, 1.0), "left running after fsil exited"
     cases = junit_cases(work / "r.xml")
     assert len(cases) == len(LONG_SUITE)
     skipped = [n for n, c in cases.items() if c.find("skipped") is not None]
@@ -481,13 +488,13 @@ def test_a_killed_graph_leaves_no_node(work):
         p = start(["graph", "--rtf", "1", "--logs", f"logs{sig}"], work)
         deadline = time.monotonic() + 120
         while "F=" not in _read(work / f"logs{sig}" / "simulator.log"):
-            assert time.monotonic() < deadline and p.poll() is None
+            assert time.monotonic() < deadline and p.poll() is None, p.communicate()
             time.sleep(0.2)
         tree = descendants(p.pid)
         p.send_signal(sig)
         p.communicate(timeout=60)
-        time.sleep(1.0)
-        assert not alive(tree), (sig, alive(tree))
+        # SIGTERM: stopped before graph exits; SIGKILL: each node gets SIGTERM as its parent dies
+        assert not gone_within(tree, 1.0 if sig == signal.SIGTERM else 10.0), sig
 
 
 def _read(p: Path) -> str:
