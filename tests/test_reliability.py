@@ -406,22 +406,30 @@ def _alone(F: float) -> dict:
 
 @pytest.mark.parametrize("delay", [0.0, 0.4, 1.5])
 def test_a_requested_domain_in_use_is_refused(delay, work):
-    """`graph --domain-id D` twice (and an exported ROS_DOMAIN_ID twice): the second is refused
-    before it starts anything (exit 2, the domain named), the first gives its own verdict."""
+    """`graph --domain-id D` started twice, the second ``delay`` s after the first, with another
+    configuration, and a third asking for D through an exported ROS_DOMAIN_ID: one of them takes
+    the domain and gives its own configuration's verdict, the others are refused before they
+    start anything (exit 2, the domain named)."""
     from sim_core.interface.dds import RANDOM_DOMAINS
 
     d = RANDOM_DOMAINS.stop + 20 + int(delay * 10)  # above the random range: no other test's
-    first = start(["graph", "--domain-id", str(d), "--json"], work)
+    runs = {0.7: start(["graph", "--domain-id", str(d), "--json"], work)}
     time.sleep(delay)
-    second = mars_deploy(["graph", "--domain-id", str(d), "--F", "0.5", "--json"], work, timeout=60)
-    env_second = mars_deploy(["graph", "--json"], work, timeout=60, env={"ROS_DOMAIN_ID": str(d)})
-    code, v, err = _graph_json(first)
-    assert code == 0, err
-    assert second.returncode == 2 and f"ROS domain {d} is in use" in second.stderr
-    assert env_second.returncode == 2 and f"ROS domain {d} is in use" in env_second.stderr
-    ref = _alone(0.7)
-    assert v["status"] == ref["status"] and v["lock_time"] == pytest.approx(ref["lock_time"])
-    assert v["graph"]["domain_id"] == d
+    runs[0.5] = start(["graph", "--domain-id", str(d), "--F", "0.5", "--json"], work)
+    runs[0.6] = start(["graph", "--F", "0.6", "--json"], work, env={"ROS_DOMAIN_ID": str(d)})
+    done = {F: _graph_json(p) for F, p in runs.items()}
+    winners = [F for F, (code, _, _) in done.items() if code == 0]
+    assert len(winners) == 1, {F: (c, e[-300:]) for F, (c, _, e) in done.items()}
+    for F, (code, v, err) in done.items():
+        if F in winners:
+            ref = _alone(F)
+            assert v["status"] == ref["status"], F
+            assert v["lock_time"] == pytest.approx(ref["lock_time"], abs=1e-9), F
+            assert v["graph"]["domain_id"] == d
+        else:
+            assert code == 2 and f"ROS domain {d} is in use" in err, (F, err)
+    if delay >= 1.5:
+        assert winners == [0.7]  # by then the first holds it
 
 
 def test_runs_started_together_keep_to_their_own_domains(work):
