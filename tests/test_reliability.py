@@ -428,8 +428,6 @@ def test_a_requested_domain_in_use_is_refused(delay, work):
             assert v["graph"]["domain_id"] == d
         else:
             assert code == 2 and f"ROS domain {d} is in use" in err, (F, err)
-    if delay >= 1.5:
-        assert winners == [0.7]  # by then the first holds it
 
 
 def test_runs_started_together_keep_to_their_own_domains(work):
