@@ -21,12 +21,25 @@ $(STAMP): pyproject.toml $(ROS_PKG)/setup.py | $(BIN)/python
 	$(BIN)/python -m pip install -q -e $(ROS_PKG)
 	touch $(STAMP)
 
+# tf2_msgs (the recordings' /tf and /tf_static) is not among the PyPI message wheels: generated
+# from its definition with the wheels' rosidl generators, compiled (cc, c++) and installed into
+# the venv, so `mcap replay` publishes the transforms (marsdeploy_tools.msgbuild; nothing is
+# built where Python already imports tf2_msgs, e.g. a sourced ROS 2 install).
+MSGS := $(VENV)/.msgs-built
+$(MSGS): $(STAMP) tools/marsdeploy_tools/msgbuild.py sim_core/interface/ros2msg.py
+	@command -v c++ >/dev/null || { command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && \
+	  { apt-get install -y -qq g++ >/dev/null || \
+	    { apt-get update -qq && apt-get install -y -qq g++ >/dev/null; }; }; } || \
+	  echo "warning: no C++ compiler could be installed; msgbuild will say what it lacks"
+	$(BIN)/python -m marsdeploy_tools.msgbuild
+	touch $(MSGS)
+
 # The main job: the paper's design point through the ROS 2 graph, recorded to MCAP.
-demo: $(STAMP)
+demo: $(MSGS)
 	mkdir -p runs/demo
 	$(BIN)/mars-deploy graph --F 0.7 --t-sr 1.0 --record runs/demo/deployment.mcap --logs runs/demo/logs
 
-lint: $(STAMP)
+lint: $(MSGS)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
@@ -47,7 +60,7 @@ browser:
 pytest: lint browser
 	MARSDEPLOY_REQUIRE_ALL=1 $(BIN)/python -m pytest -q -rs
 
-mutation: $(STAMP)
+mutation: $(MSGS)
 	$(BIN)/python tools/mutation_check.py --jobs 2
 
 bench: $(STAMP)

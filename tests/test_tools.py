@@ -9,10 +9,12 @@ from conftest import require
 require("mcap_ros2")
 require("marsdeploy_tools")
 
-from marsdeploy_tools.recording import read_recording  # noqa: E402
+from marsdeploy_tools.recording import read_recording, stamp_seconds  # noqa: E402
 from mcap.writer import Writer  # noqa: E402
 
 from sim_core.cli import main  # noqa: E402
+from sim_core.config import from_dict  # noqa: E402
+from sim_core.evaluation import live_margins  # noqa: E402
 from sim_core.interface import contract as C  # noqa: E402
 from sim_core.interface.cdr import encoder  # noqa: E402
 from sim_core.interface.mcap_writer import McapRos2Writer, qos_from_spec  # noqa: E402
@@ -208,3 +210,79 @@ def test_a_file_without_its_summary_loses_no_message_but_says_so(offline, tmp_pa
     assert d["messages"] == total
     assert d["lost_messages"] == 0
     assert any("no summary section" in p for p in d["problems"])
+
+
+def _unfinished(src_path, out_path, cut_s: float = 1.5):
+    """The recording of a run whose simulator was killed at ``cut_s`` of sim time: nothing after
+    it, no ``finished`` event and no verdict (the recorder closed the file properly)."""
+    src = read_recording(src_path)
+    types = {t: (ty, q) for t, ty, q in C.RECORDED_TOPIC_SPECS}
+    kept = 0
+    with McapRos2Writer(out_path) as w:
+        for m in src.messages:
+            if m.log_ns > cut_s * 1e9 or m.topic == C.VERDICT:
+                continue
+            if m.topic == C.EVENTS and json.loads(m.msg.data)["kind"] == "finished":
+                continue
+            ty, q = types[m.topic]
+            w.add_topic(m.topic, ty, [qos_from_spec(C.QOS_SPEC[q])])
+            w.write(m.topic, m.data, m.log_ns, m.publish_ns)
+            kept += m.topic == C.LOADS
+    return kept
+
+
+def test_an_unfinished_run_gives_no_verdict_and_exit_4(offline, tmp_path, capsys):
+    """A killed simulator (no 'finished' event): info and evaluate say the run did not finish,
+    evaluate recomputes no status (only the margins so far) and both exit 4, as export does."""
+    path = tmp_path / "killed.mcap"
+    n = _unfinished(offline[0], path)
+    assert main(["mcap", "info", str(path)]) == 4
+    out = capsys.readouterr()
+    assert "the run did not finish" in out.out and "the run did not finish" in out.err
+    assert main(["mcap", "info", str(path), "--json"]) == 4
+    d = json.loads(capsys.readouterr().out)
+    assert d["finished"] is False and d["damaged"] is False and d["verdict"] is None
+    assert main(["mcap", "evaluate", str(path)]) == 4
+    out = capsys.readouterr()
+    assert "the run did not finish" in out.out and "no verdict" in out.out
+    assert "so far, not a verdict" in out.out
+    for word in ("recomputed", "success", "danger", "failure", "matches"):
+        assert word not in out.out
+    assert main(["mcap", "evaluate", str(path), "--json"]) == 4
+    e = json.loads(capsys.readouterr().out)
+    assert e["finished"] is False and e["status"] is None and e["margins"] is None
+    assert e["samples"] == n > 0 and e["t_last"] <= 1.5
+    assert e["match"] is None
+    rec = read_recording(path)  # the margins so far: what a live monitor shows at the cut
+    loads = rec.of(C.LOADS)
+    t = [stamp_seconds(m.msg.header) for m in loads]
+    cols = {k: [m.msg.position[i] for m in loads] for i, k in enumerate(loads[0].msg.name)}
+    cfg = from_dict(rec.event("started")["config"])
+    expected = live_margins(t, cols, cfg.limits, cfg.evaluation.load_factor)
+    assert e["margins_so_far"] == pytest.approx(expected)
+    assert main(["mcap", "export", str(path), "--out", str(tmp_path / "x")]) == 4
+    assert "the run did not finish" in capsys.readouterr().err
+
+
+def test_a_directory_is_not_a_recording(tmp_path, capsys):
+    assert main(["mcap", "info", str(tmp_path)]) == 2
+    assert "is a directory, not a recording" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("where", ["file", "proc", "sys"])
+def test_export_out_is_checked_before_any_work(offline, tmp_path, capsys, where):
+    """--out at an existing file, /proc or /sys: exit 2 naming --out, nothing written."""
+    target = {
+        "file": tmp_path / "taken.txt",
+        "proc": "/proc/marsdeploy-export",
+        "sys": "/sys/marsdeploy-export",
+    }[where]
+    if where == "file":
+        target.write_text("keep me\n")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["mcap", "export", str(offline[0]), "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    if where == "file":
+        assert target.read_text() == "keep me\n"

@@ -1,10 +1,16 @@
 """``mars-deploy mcap info | evaluate | export | replay FILE``: recorded deployments.
 
-Exit codes: 0 done on an intact recording (for ``evaluate``: the recomputed verdict matches the
-recorded one); 2 bad input or a file that is not a recording; 3 ``evaluate`` found a mismatch; 4
-the recording is damaged: the command ran on what could be salvaged and said what was lost (never
-0 for a damaged file, and 4 rather than 3); 5 ``replay``: a ``--wait-for`` topic had no subscriber within ``--wait`` s
-(nothing was published).
+Exit codes: 0 done on an intact recording of a finished run (for ``evaluate``: the recomputed
+verdict matches the recorded one); 2 bad input or a file that is not a recording; 3 ``evaluate``
+found a mismatch; 4 the recording is damaged, or its run did not finish (no ``finished`` event on
+/deployment/events: the simulator was killed): the command ran on what the file holds and said
+what is missing (never 0 for such a file, and 4 rather than 3; ``evaluate`` of an unfinished run
+gives no verdict, only the margins of the samples so far); 5 ``replay``: a ``--wait-for`` topic
+had no subscriber within ``--wait`` s (nothing was published).
+
+``replay``'s DDS participant binds 127.0.0.1 only (sim_core.interface.dds.LOOPBACK_PROFILE)
+unless the user names another Fast DDS profile: ``--dds-profile FILE``, else an exported
+``FASTRTPS_DEFAULT_PROFILES_FILE``.
 """
 
 from __future__ import annotations
@@ -21,15 +27,21 @@ from typing import Any
 
 import numpy as np
 
-from sim_core.fileio import atomic_write_text
+from sim_core.fileio import atomic_write_text, check_output_dir
 from sim_core.interface import contract as C
+from sim_core.interface import dds
 from sim_core.interface import names as N
 from sim_core.interface.mcap_writer import RecordingError
 
-from .recording import Recording, read_recording, stamp_seconds, timeseries_columns
+from .recording import (
+    EXIT_DAMAGED,
+    Recording,
+    read_recording,
+    stamp_seconds,
+    timeseries_columns,
+)
 
 EXIT_MISMATCH = 3
-EXIT_DAMAGED = 4
 EXIT_NO_SUBSCRIBER = 5
 
 
@@ -46,16 +58,17 @@ def _open(path: str) -> Recording:
         raise ConfigError(str(exc)) from None
     for p in rec.problems:
         print(f"warning: {p}", file=sys.stderr)
-    if rec.damaged:
-        print(f"warning: {rec.damage_report()}", file=sys.stderr)
+    for line in rec.losses():
+        print(f"warning: {line}", file=sys.stderr)
     return rec
 
 
 def _done(rec: Recording, code: int = 0) -> int:
-    """The exit code: a damaged recording is never a plain success, and its damage outranks a
-    mismatch (which the lost samples may explain)."""
-    if rec.damaged:
-        print(f"mars-deploy mcap: {rec.damage_report()}; exit {EXIT_DAMAGED}", file=sys.stderr)
+    """The exit code: a damaged or unfinished recording is never a plain success, and what it
+    lacks outranks a mismatch (which the lost samples may explain)."""
+    losses = rec.losses()
+    if losses:
+        print(f"mars-deploy mcap: {'; '.join(losses)}; exit {EXIT_DAMAGED}", file=sys.stderr)
         return EXIT_DAMAGED
     return code
 
@@ -72,6 +85,7 @@ def info(rec: Recording) -> dict[str, Any]:
         "partial": rec.partial,
         "damaged": rec.damaged,
         "lost_messages": rec.lost_messages,
+        "finished": rec.finished,
         "messages": len(rec.messages),
         "duration_s": (max(end) - min(span)) * 1e-9 if span else 0.0,
         "sim_time": rec.sim_time_range(),
@@ -104,6 +118,7 @@ def _print_info(d: dict) -> None:
         f"{d['file']}: {d['messages']} messages, {d['duration_s']:.3f} s"
         + (" (PARTIAL: the file ends early)" if d["partial"] else "")
         + (f" (DAMAGED: {lost} messages lost)" if d["damaged"] else "")
+        + ("" if d["finished"] else " (UNFINISHED: the run did not finish)")
     )
     if d["sim_time"]:
         print(f"sim time {d['sim_time'][0]:.3f} .. {d['sim_time'][1]:.3f} s")
@@ -120,6 +135,8 @@ def _print_info(d: dict) -> None:
         + ("" if p["config"] else " (no config recorded)")
     )
     v = d["verdict"]
+    if not d["finished"]:
+        print(f"the run did not finish: no '{N.FINISHED}' event on {C.EVENTS}")
     if v:
         print(
             f"verdict: {v['status']}"
@@ -127,20 +144,24 @@ def _print_info(d: dict) -> None:
             + f", margins {json.dumps(v.get('margins'))}"
         )
     else:
-        print("verdict: none recorded")
+        print("verdict: none recorded" + ("" if d["finished"] else " (the run did not finish)"))
 
 
 # ---- evaluate --------------------------------------------------------------------------------
 def evaluate(rec: Recording) -> dict[str, Any]:
-    """Recompute the evaluation from the recorded loads through sim_core, beside the verdict."""
+    """Recompute the evaluation from the recorded loads through sim_core, beside the verdict.
+
+    A run that did not finish has no verdict to recompute: ``status``, ``failure_reason`` and
+    ``margins`` are None and ``margins_so_far`` holds the Eq. (13) margins of the samples it has
+    (sim_core.evaluation.live_margins, what a live monitor shows), up to ``t_last``."""
     from sim_core.config import from_dict, load_config
-    from sim_core.evaluation import evaluate_series
+    from sim_core.evaluation import evaluate_series, live_margins
 
     loads = rec.of(C.LOADS)
-    if not loads:
+    if not loads and rec.finished:
         raise RecordingError(f"'{rec.path}' has no {C.LOADS} messages to evaluate")
     t = np.array([stamp_seconds(m.msg.header) for m in loads])
-    names = list(loads[0].msg.name)
+    names = list(loads[0].msg.name) if loads else []
     vals = np.array([list(m.msg.position) for m in loads])
     series = {n: vals[:, i] for i, n in enumerate(names)}
     started = rec.event(N.STARTED)
@@ -153,13 +174,34 @@ def evaluate(rec: Recording) -> dict[str, Any]:
             lock[e["wing"]] = e["t"]
         elif e.get("kind") in N.RUN_ENDING:
             failure = N.failure_text(e["kind"], e.get("detail", ""))
+    recorded = rec.verdict()
+    common = {
+        "samples": len(t),
+        "recorded_verdict": recorded,
+        "finished": rec.finished,
+        "partial": rec.partial,
+        "damaged": rec.damaged,
+        "lost_messages": rec.lost_messages,
+    }
+    if not rec.finished:
+        so_far = live_margins(t, series, cfg.limits, cfg.evaluation.load_factor) if loads else None
+        return {
+            "status": None,
+            "failure_reason": None,
+            "margins": None,
+            "margins_so_far": so_far,
+            "t_last": float(t[-1]) if loads else None,
+            "lock_time": lock,
+            "failure_so_far": failure,
+            "match": None,
+            "mismatch": [],
+            **common,
+        }
     failure = finished.get("failure") or failure
     t_end = finished.get("t", float(t[-1]))
     ev = evaluate_series(t, series, cfg.limits, lock, t_end, failure, cfg.evaluation.load_factor)
     out = ev.to_dict()
-    out["samples"] = len(t)
-    recorded = rec.verdict()
-    out["recorded_verdict"] = recorded
+    out.update(common)
     mismatch = []
     if recorded:
         if recorded.get("status") != ev.status:
@@ -170,9 +212,6 @@ def evaluate(rec: Recording) -> dict[str, Any]:
                 mismatch.append(f"margin {k} {v:.9g} != recorded {r}")
     out["match"] = None if recorded is None else not mismatch
     out["mismatch"] = mismatch
-    out["partial"] = rec.partial
-    out["damaged"] = rec.damaged
-    out["lost_messages"] = rec.lost_messages
     return out
 
 
@@ -240,6 +279,69 @@ def _qos(spec: list[dict]):
     )
 
 
+def check_dds_profile(path: str, what: str) -> str:
+    """A Fast DDS XML profile file named by ``what`` (``--dds-profile`` or the environment
+    variable): ConfigError unless it is a readable XML file whose root is ``<profiles>`` or
+    ``<dds>`` (Fast DDS ignores a profile it cannot load and falls back to its defaults, which
+    bind every interface)."""
+    import xml.etree.ElementTree as ET
+
+    from sim_core.config import ConfigError
+
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ConfigError(f"{what}: no such file: '{path}'")
+    try:
+        root = ET.parse(p).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ConfigError(f"{what}: '{path}' is not a readable XML file ({exc})") from None
+    if root.tag.rsplit("}", 1)[-1] not in ("profiles", "dds"):
+        raise ConfigError(
+            f"{what}: '{path}' is not a Fast DDS profile (root <{root.tag}>, not <profiles>)"
+        )
+    return str(p.resolve())
+
+
+def dds_profile(requested: str | None) -> str | None:
+    """The profile a replay's participant is to use: ``--dds-profile`` if given, else the one an
+    exported FASTRTPS_DEFAULT_PROFILES_FILE names, each checked (:func:`check_dds_profile`);
+    None: the loopback profile."""
+    import os
+
+    if requested is not None:
+        return check_dds_profile(requested, "--dds-profile")
+    for k in dds.PROFILE_ENVS:
+        if os.environ.get(k):
+            return check_dds_profile(os.environ[k], k)
+    return None
+
+
+def _message_class(type_name: str):
+    """The rclpy message class of ``pkg/msg/Type``; ModuleNotFoundError when its package is not
+    installed."""
+    import importlib
+
+    pkg, ns, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+
+
+def _not_installed(topic: str, type_name: str) -> str:
+    """Why ``topic`` cannot be replayed and what provides its message package."""
+    from .msgbuild import buildable
+
+    pkg = type_name.split("/")[0]
+    how = (
+        "built from its definition by `python -m marsdeploy_tools.msgbuild` (make runs it), or "
+        "provided by a sourced ROS 2 installation"
+        if buildable(type_name)
+        else "a ROS 2 installation that has it, sourced, provides it"
+    )
+    return (
+        f"{topic} ({type_name}): the Python package '{pkg}' is not installed; rclpy publishes "
+        f"only types whose package and compiled type support it can import ({how})"
+    )
+
+
 def replay(
     rec: Recording,
     rate: float = 1.0,
@@ -247,18 +349,18 @@ def replay(
     wait_s: float = 5.0,
     linger_s: float = 2.0,
     wait_for: list[str] | None = None,
+    profile: str | None = None,
 ) -> dict[str, int]:
     """Republish the recording with its timing (scaled by ``rate``; 0 = as fast as possible) and
-    each topic's recorded QoS, /clock included. Monitor outputs are left out unless asked for.
+    each topic's recorded QoS, /clock and the transforms included: every message is the
+    recorded CDR, unchanged. Monitor outputs are left out unless asked for.
+
+    The participant uses the Fast DDS ``profile`` file if given, else the one the environment
+    names, else the loopback profile (sim_core.interface.dds.use_loopback: 127.0.0.1 only).
 
     Before the first message it waits (up to ``wait_s``) until every topic in ``wait_for`` has a
     subscriber (else NoSubscriberError, nothing published), or, without ``wait_for``, until any
     topic has one (then it starts anyway)."""
-    import importlib
-
-    import rclpy
-    from rclpy.duration import Duration
-
     from sim_core.config import ConfigError
 
     chosen = topics or [t for t in rec.topics if t not in C.MONITOR_OUTPUTS]
@@ -268,28 +370,26 @@ def replay(
     not_replayed = [t for t in (wait_for or []) if t not in chosen]
     if not_replayed:
         raise ConfigError(f"--wait-for: not among the replayed topics: {', '.join(not_replayed)}")
+    dds.use_loopback(profile)  # before rclpy creates the participant
+    import rclpy
+    from rclpy.duration import Duration
+
+    classes = {}
+    for t in chosen:
+        try:
+            classes[t] = _message_class(rec.topics[t].type)
+        except ModuleNotFoundError:
+            why = _not_installed(t, rec.topics[t].type)
+            if topics:  # asked for by name: an error; else left out, said so
+                raise ConfigError(f"--topics: cannot replay {why}") from None
+            print(f"not replayed: {why}", file=sys.stderr)
+    unpublishable = [t for t in (wait_for or []) if t not in classes]
+    if unpublishable:
+        raise ConfigError(f"--wait-for: cannot be replayed: {', '.join(unpublishable)}")
     rclpy.init()
     node = rclpy.create_node("mcap_replay")
     try:
-        pubs = {}
-        for t in chosen:
-            info_ = rec.topics[t]
-            pkg, ns, name = info_.type.split("/")
-            try:
-                cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
-            except ModuleNotFoundError:
-                # e.g. /tf (tf2_msgs/TFMessage): not among the PyPI message packages; a full
-                # ROS 2 installation has it. Asked for by name: an error; else left out, said so.
-                if topics:
-                    raise ConfigError(
-                        f"--topics: cannot replay {t}: package '{pkg}' is not installed"
-                    ) from None
-                print(f"not replayed: {t} (package '{pkg}' is not installed)", file=sys.stderr)
-                continue
-            pubs[t] = node.create_publisher(cls, t, _qos(info_.qos))
-        unpublishable = [t for t in (wait_for or []) if t not in pubs]
-        if unpublishable:
-            raise ConfigError(f"--wait-for: cannot be replayed: {', '.join(unpublishable)}")
+        pubs = {t: node.create_publisher(c, t, _qos(rec.topics[t].qos)) for t, c in classes.items()}
         deadline = time.monotonic() + wait_s
         while True:
             if wait_for:
@@ -324,7 +424,7 @@ def _publish(rec: Recording, pubs: dict, rate: float, linger_s: float, Duration)
             delay = t0 + (m.log_ns - t0_rec) * 1e-9 / rate - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-        pubs[m.topic].publish(m.data)
+        pubs[m.topic].publish(m.data)  # the recorded CDR bytes (rclpy publishes them raw)
         counts[m.topic] += 1
     for p in pubs.values():
         p.wait_for_all_acked(timeout=Duration(seconds=60.0))  # slow readers too
@@ -353,21 +453,71 @@ def register(sub: argparse._SubParsersAction):
         "--wait",
         type=float,
         default=5.0,
-        help="s to wait for subscribers first (with --wait-for: then exit 4)",
+        help=f"s to wait for subscribers first (with --wait-for: then exit {EXIT_NO_SUBSCRIBER})",
     )
     r.add_argument(
         "--wait-for",
         nargs="+",
         metavar="TOPIC",
         help="topics that must each have a subscriber before the replay starts; "
-        "exit 4 if one has none within --wait s",
+        f"exit {EXIT_NO_SUBSCRIBER} if one has none within --wait s",
+    )
+    r.add_argument(
+        "--dds-profile",
+        metavar="FILE",
+        help="Fast DDS XML profile for the replay's participant (default: an exported "
+        f"{dds.PROFILE_ENV}, else {dds.LOOPBACK_PROFILE.name}: 127.0.0.1 only)",
     )
     return cmd_mcap
+
+
+DAMAGED_NOTE = " (DAMAGED recording: salvaged samples only)"
+
+
+def _print_evaluation(d: dict) -> None:
+    if not d["finished"]:
+        print(f"the run did not finish (no '{N.FINISHED}' event on {C.EVENTS}): no verdict")
+        m = d["margins_so_far"]
+        if m is not None:
+            print(
+                f"margins of the {d['samples']} samples up to t = {d['t_last']:.3f} s (so far, "
+                f"not a verdict): load factor {m['load_factor']:+.6f}, hinge moment "
+                f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m"
+                + DAMAGED_NOTE
+                * d["damaged"]
+            )
+        if d["recorded_verdict"] is not None:
+            print("a verdict is recorded although the run did not finish; not compared")
+        return
+    m = d["margins"]
+    print(
+        f"recomputed: {d['status']}"
+        + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
+        + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
+        f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
+        f"from {d['samples']} samples" + DAMAGED_NOTE * d["damaged"]
+    )
+    if d["match"] is None:
+        print("no verdict recorded to compare with")
+    elif d["match"]:
+        print("matches the recorded verdict")
+    else:
+        print("MISMATCH with the recorded verdict: " + "; ".join(d["mismatch"]))
 
 
 def cmd_mcap(args: argparse.Namespace) -> int:
     from sim_core.config import ConfigError
 
+    out = None
+    profile = None
+    if args.mcap_command == "export":
+        out = check_output_dir(args.out, "--out")  # before any work
+    if args.mcap_command == "replay":
+        if not (args.rate >= 0 and math.isfinite(args.rate)):
+            raise ConfigError(f"--rate must be a finite number >= 0, got {args.rate}")
+        if not (args.wait >= 0 and math.isfinite(args.wait)):
+            raise ConfigError(f"--wait must be a finite number >= 0 s, got {args.wait}")
+        profile = dds_profile(args.dds_profile)
     rec = _open(args.file)
     if args.mcap_command == "info":
         d = info(rec)
@@ -378,35 +528,16 @@ def cmd_mcap(args: argparse.Namespace) -> int:
             d = evaluate(rec)
         except RecordingError as exc:
             raise ConfigError(str(exc)) from None
-        if args.json:
-            print(json.dumps(d, indent=2))
-        else:
-            m = d["margins"]
-            print(
-                f"recomputed: {d['status']}"
-                + (f" ({d['failure_reason']})" if d["failure_reason"] else "")
-                + f"; margins load factor {m['load_factor']:+.6f}, hinge moment "
-                f"{m['hinge_moment']:+.6f} N m, wing bending {m['wing_bending']:+.6f} N m "
-                f"from {d['samples']} samples"
-                + (" (DAMAGED recording: salvaged samples only)" if d["damaged"] else "")
-            )
-            if d["match"] is None:
-                print("no verdict recorded to compare with")
-            elif d["match"]:
-                print("matches the recorded verdict")
-            else:
-                print("MISMATCH with the recorded verdict: " + "; ".join(d["mismatch"]))
+        print(json.dumps(d, indent=2)) if args.json else _print_evaluation(d)
         return _done(rec, EXIT_MISMATCH if d["match"] is False else 0)
     if args.mcap_command == "export":
-        files = export(rec, Path(args.out))
+        files = export(rec, out)
         print(f"wrote {len(files)} files to {args.out}")
         return _done(rec)
-    if args.rate < 0:
-        raise ConfigError(f"--rate must be >= 0, got {args.rate}")
-    if args.wait < 0:
-        raise ConfigError(f"--wait must be >= 0, got {args.wait}")
     try:
-        counts = replay(rec, args.rate, args.topics, args.wait, wait_for=args.wait_for)
+        counts = replay(
+            rec, args.rate, args.topics, args.wait, wait_for=args.wait_for, profile=profile
+        )
     except NoSubscriberError as exc:
         print(f"mars-deploy mcap replay: error: {exc}", file=sys.stderr)
         return EXIT_NO_SUBSCRIBER

@@ -11,6 +11,12 @@ chunk by chunk and says what was lost (:attr:`Recording.damaged`, ``problems``,
   what the cut chunk held is not known;
 * a missing or unreadable summary section (statistics, indexes) is reported, and when the
   statistics are there the number of lost messages is exact: recorded minus salvaged.
+
+A recording whose run did not finish (no ``finished`` event on ``/deployment/events``: the
+simulator was killed, or the recorder stopped first) is intact but incomplete
+(:attr:`Recording.finished`). Both are one rule for every command that reads a recording
+(:meth:`Recording.losses`): it runs on what the file holds, says what is missing, and exits
+:data:`EXIT_DAMAGED`, never 0.
 """
 
 from __future__ import annotations
@@ -30,8 +36,10 @@ from mcap_ros2.decoder import DecoderFactory
 from sim_core.interface import contract as C
 from sim_core.interface.mcap_writer import RecordingError
 from sim_core.interface.messages import quat_to_matrix
+from sim_core.interface.names import FINISHED
 
 MAGIC = b"\x89MCAP0\r\n"
+EXIT_DAMAGED = 4  # a damaged or unfinished recording: the command ran on what it holds
 
 
 @dataclass
@@ -82,6 +90,24 @@ class Recording:
             " (cut short)" if self.partial else ""
         )
 
+    @property
+    def finished(self) -> bool:
+        """The run's last event (``finished`` on /deployment/events) is in the recording."""
+        return self.event(FINISHED) is not None
+
+    def unfinished_report(self) -> str:
+        """One line saying that the run did not finish."""
+        return (
+            f"'{self.path}': the run did not finish (no '{FINISHED}' event on {C.EVENTS}: the "
+            "simulator was stopped, or the recording ended, before the end of the run)"
+        )
+
+    def losses(self) -> list[str]:
+        """What the recording lacks, one line each (empty: intact and finished)."""
+        return ([self.damage_report()] if self.damaged else []) + (
+            [] if self.finished else [self.unfinished_report()]
+        )
+
     def of(self, topic: str) -> list[Message]:
         return [m for m in self.messages if m.topic == topic]
 
@@ -104,8 +130,12 @@ class Recording:
 
 
 def _check_file(path: Path) -> None:
-    if not path.is_file():
+    if not path.exists():
         raise RecordingError(f"no such file: '{path}'")
+    if path.is_dir():
+        raise RecordingError(f"'{path}' is a directory, not a recording")
+    if not path.is_file():
+        raise RecordingError(f"'{path}' is not a regular file")
     with open(path, "rb") as fh:
         head = fh.read(len(MAGIC))
     if head != MAGIC:
