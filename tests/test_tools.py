@@ -11,6 +11,7 @@ require("marsdeploy_tools")
 
 from marsdeploy_tools.recording import read_recording, stamp_seconds  # noqa: E402
 from mcap.writer import Writer  # noqa: E402
+from recording_copies import unfinished_copy  # noqa: E402
 
 from sim_core.cli import main  # noqa: E402
 from sim_core.config import from_dict  # noqa: E402
@@ -212,30 +213,11 @@ def test_a_file_without_its_summary_loses_no_message_but_says_so(offline, tmp_pa
     assert any("no summary section" in p for p in d["problems"])
 
 
-def _unfinished(src_path, out_path, cut_s: float = 1.5):
-    """The recording of a run whose simulator was killed at ``cut_s`` of sim time: nothing after
-    it, no ``finished`` event and no verdict (the recorder closed the file properly)."""
-    src = read_recording(src_path)
-    types = {t: (ty, q) for t, ty, q in C.RECORDED_TOPIC_SPECS}
-    kept = 0
-    with McapRos2Writer(out_path) as w:
-        for m in src.messages:
-            if m.log_ns > cut_s * 1e9 or m.topic == C.VERDICT:
-                continue
-            if m.topic == C.EVENTS and json.loads(m.msg.data)["kind"] == "finished":
-                continue
-            ty, q = types[m.topic]
-            w.add_topic(m.topic, ty, [qos_from_spec(C.QOS_SPEC[q])])
-            w.write(m.topic, m.data, m.log_ns, m.publish_ns)
-            kept += m.topic == C.LOADS
-    return kept
-
-
 def test_an_unfinished_run_gives_no_verdict_and_exit_4(offline, tmp_path, capsys):
     """A killed simulator (no 'finished' event): info and evaluate say the run did not finish,
     evaluate recomputes no status (only the margins so far) and both exit 4, as export does."""
     path = tmp_path / "killed.mcap"
-    n = _unfinished(offline[0], path)
+    n = unfinished_copy(offline[0], path)
     assert main(["mcap", "info", str(path)]) == 4
     out = capsys.readouterr()
     assert "the run did not finish" in out.out and "the run did not finish" in out.err

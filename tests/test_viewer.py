@@ -209,3 +209,119 @@ def test_limit_lines_are_labelled_from_the_configuration(tmp_path):
     assert "/plots/load_factor/limit_max_4" in ents
     assert "/plots/hinge_moment/limit_max_18_n_m" not in ents
     assert {"/plots/bending/limit_min__16_n_m", "/plots/bending/limit_max_26_n_m"} <= set(ents)
+
+
+# ---- endings: exit codes, nothing left behind ---------------------------------------------------
+def _listing(d):
+    return sorted(p.name for p in d.iterdir())
+
+
+def test_save_leaves_nothing_when_logging_fails(tmp_path, monkeypatch, capsys):
+    """An exception while logging: no temporary file, and an existing FILE is left as it was."""
+    from marsdeploy_tools import viewer
+
+    out = tmp_path / "out.rrd"
+    out.write_bytes(b"an older recording")
+
+    def planted(*a, **k):
+        raise RuntimeError("planted failure")
+
+    monkeypatch.setattr(viewer, "log_deployment", planted)
+    assert main(["view", "--save", str(out)]) == 1
+    assert "planted failure" in capsys.readouterr().err
+    assert _listing(tmp_path) == ["out.rrd"]
+    assert out.read_bytes() == b"an older recording"
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_save_interrupted_leaves_nothing(tmp_path, sig):
+    """Ctrl-C or SIGTERM while the file is being written: exit 130, no temporary file."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out.rrd"
+    argv = [sys.executable, "-m", "sim_core.cli", "view", "--save", str(out)]
+    # 3001 samples: about a second of logging to interrupt
+    p = subprocess.Popen([*argv, "--set", "output.dt_s=0.001"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not any(n.startswith(".") for n in _listing(tmp_path)):
+        assert p.poll() is None and time.monotonic() < deadline, "no temporary file was seen"
+        time.sleep(0.01)
+    p.send_signal(getattr(signal, sig))
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted" in err
+    assert _listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("where", ["dir", "proc", "sys"])
+def test_save_where_no_file_can_be_written(tmp_path, capsys, where):
+    target = {"dir": tmp_path / "a.rrd", "proc": "/proc/x.rrd", "sys": "/sys/x.rrd"}[where]
+    if where == "dir":
+        target.mkdir()
+    assert main(["view", "--save", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert "--save" in err and "Traceback" not in err
+    assert _listing(tmp_path) == (["a.rrd"] if where == "dir" else [])
+    if where == "dir":
+        assert _listing(target) == []
+
+
+@pytest.mark.parametrize("source", ["dir", "/proc", "/sys", "/proc/self/status"])
+def test_mcap_that_is_not_a_recording_file(tmp_path, capsys, source):
+    path = tmp_path if source == "dir" else source
+    assert main(["view", "--mcap", str(path), "--save", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "--mcap" in err and "Traceback" not in err
+    assert not (tmp_path / "x.rrd").exists()
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("recorded") / "run.mcap"
+    assert main(["simulate", "--mcap", str(path)]) == 0
+    return path
+
+
+def test_mcap_of_a_damaged_or_unfinished_recording_exits_4(recorded, tmp_path, capsys):
+    """One rule with the mcap commands: viewed from what the file holds, what it lacks said,
+    exit 4."""
+    from recording_copies import cut_copy, unfinished_copy
+
+    cut, killed = tmp_path / "cut.mcap", tmp_path / "killed.mcap"
+    cut_copy(recorded, cut)
+    unfinished_copy(recorded, killed)
+    for path, needle in ((cut, "is damaged"), (killed, "the run did not finish")):
+        rrd = tmp_path / f"{path.stem}.rrd"
+        assert main(["view", "--mcap", str(path), "--save", str(rrd)]) == 4
+        err = capsys.readouterr().err
+        assert needle in err and "exit 4" in err
+        ents, _ = read_rrd(rrd)
+        assert 0 < ents["/world/B"][0] < 601  # what the file holds
+
+
+def test_connect_to_a_dead_port_fails(capsys):
+    """Nothing listens there: exit 1 saying so, never "sent" (the Rerun SDK's flush fails)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # free once closed
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    assert main(["view", "--connect", url]) == 1
+    out = capsys.readouterr()
+    assert f"nothing listens at {url}" in out.err
+    assert "sent" not in out.out
+
+
+@pytest.mark.parametrize("addr", ["bogus", "http://127.0.0.1:9876/proxy", "rerun+http://:1/proxy"])
+def test_connect_to_something_that_is_not_an_address(addr, capsys):
+    import time
+
+    t0 = time.monotonic()
+    assert main(["view", "--connect", addr]) == 2
+    err = capsys.readouterr().err
+    assert "--connect" in err and "Traceback" not in err
+    assert time.monotonic() - t0 < 5.0  # refused before any simulation

@@ -17,6 +17,14 @@ setting for the cursor's time).
 
 Viewers started here listen on 127.0.0.1 unless ``--bind`` says otherwise: ``--spawn`` starts the
 native viewer (``rerun --bind``), ``--serve`` the web viewer (``rerun --serve-web --bind``).
+
+Exit codes: 0 done; 1 the data did not reach a viewer (``--connect``: nothing listens at the
+address; ``--spawn``: no viewer started), or an internal error; 2 bad input (naming the option,
+before any work; nothing written); 4 ``--mcap`` of a damaged recording or of a run that did not
+finish (marsdeploy_tools.recording's rule: viewed from what the file holds, after saying what is
+missing); 130 interrupted (Ctrl-C, SIGTERM, SIGHUP; they are how ``--serve`` is stopped, exit
+0). ``--save`` writes a temporary file beside FILE and renames it at the end: however the command
+ends otherwise, the temporary file is removed and FILE is left as it was.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -52,6 +61,9 @@ BODY = BODY_NAMES
 # each body's colour and the hinges', as 8-bit RGB: the markers' colours (one definition)
 COLOURS = {b: tuple(round(255 * c) for c in rgba[:3]) for b, rgba in BODY_COLOURS.items()}
 HINGE_RGB = tuple(round(255 * c) for c in HINGE_COLOUR[:3])
+FLUSH_TIMEOUT_S = 120.0  # s a connected viewer may take to receive a whole recording (a grid
+# with every point's trajectories is tens of MB); an address where nothing listens fails after
+# the Rerun SDK's own connect timeout (5 s in 0.41), not this
 TRAIL_S = 0.3  # s of A's path drawn behind it (about 20 m at 65 m/s): enough to show the
 # direction of flight without zooming the view out to the whole fall
 BIND = "127.0.0.1"  # viewers listen on loopback only unless --bind says otherwise
@@ -68,11 +80,14 @@ class ViewedRun:
     """One deployment loaded for viewing (a fresh simulation, a ``simulate --out`` directory or a
     recording): columns with simulate's time-series names, the config, and the events."""
 
-    def __init__(self, cols: dict, config, events: list[dict], label: str):
+    def __init__(
+        self, cols: dict, config, events: list[dict], label: str, losses: list[str] | None = None
+    ):
         self.cols = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
         self.config = config
         self.events = events
         self.label = label
+        self.losses = losses or []  # what a damaged or unfinished recording lacks
 
     @property
     def t(self) -> np.ndarray:
@@ -114,18 +129,16 @@ def from_mcap(path: str | Path) -> ViewedRun:
     try:
         rec = read_recording(path)
     except RecordingError as exc:
-        raise ConfigError(str(exc)) from None
-    if rec.damaged:
-        import sys
-
-        print(f"warning: {rec.damage_report()}; viewing what was salvaged", file=sys.stderr)
+        raise ConfigError(f"--mcap: {exc}") from None
+    for line in rec.losses():
+        print(f"warning: {line}; viewing what it holds", file=sys.stderr)
     cols = timeseries_columns(rec)
     if not len(cols.get("t", [])):
-        raise ConfigError(f"'{path}' holds no aircraft states to view")
+        raise ConfigError(f"--mcap: '{path}' holds no aircraft states to view")
     started = rec.event(STARTED)
     cfg = from_dict(started["config"]) if started and started.get("config") else load_config()
     events = [e for e in rec.events() if e.get("kind") not in (STARTED, FINISHED)]
-    return ViewedRun(cols, cfg, events, Path(path).stem)
+    return ViewedRun(cols, cfg, events, Path(path).stem, rec.losses())
 
 
 # ---- geometry ----------------------------------------------------------------------------------
@@ -573,12 +586,22 @@ def _wait_listening(host: str, port: int, proc, timeout: float = 30.0) -> None:
 def _check_view_args(args: argparse.Namespace) -> None:
     import ipaddress
 
+    import rerun as rr
+
     from sim_core.config import ConfigError
+    from sim_core.fileio import check_output_file
 
     if not (args.save or args.spawn or args.connect or args.serve):
         raise ConfigError("view needs one of --save FILE.rrd, --spawn, --serve or --connect ADDR")
-    if args.save and not Path(args.save).resolve().parent.is_dir():
-        raise ConfigError(f"--save: directory '{Path(args.save).parent}' does not exist")
+    if args.save:
+        check_output_file(args.save, "--save")
+    if args.connect is not None:
+        try:
+            rr.GrpcSink(args.connect)  # Rerun's own parsing of the address (connects nothing)
+        except (RuntimeError, ValueError) as exc:
+            raise ConfigError(
+                f"--connect: {exc} (a viewer's gRPC address: rerun+http://HOST:PORT/proxy)"
+            ) from None
     for other in ("connect", "spawn"):
         if args.save and getattr(args, other):
             raise ConfigError(f"--save and --{other}: pick one (--{other} streams to a viewer)")
@@ -593,17 +616,29 @@ def _check_view_args(args: argparse.Namespace) -> None:
             raise ConfigError(f"--{name.replace('_', '-')} must be in 1..65535")
 
 
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_view(args: argparse.Namespace) -> int:
     import shutil
+    import signal
     import tempfile
+    import threading
 
     _check_view_args(args)
+    # SIGTERM and SIGHUP end the command as Ctrl-C does: through every cleanup below
+    main_thread = threading.current_thread() is threading.main_thread()
+    sigs = (signal.SIGTERM, signal.SIGHUP) if main_thread else ()
+    previous = {sig: signal.signal(sig, _interrupt) for sig in sigs}
     scratch = tempfile.mkdtemp(prefix="marsdeploy-view-") if args.serve and not args.save else None
     try:
         return _view(args, args.save or (scratch and str(Path(scratch) / "view.rrd")))
     finally:
         if scratch:  # the file --serve served when no --save kept it
             shutil.rmtree(scratch, ignore_errors=True)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _view(args: argparse.Namespace, save: str | None) -> int:
@@ -614,6 +649,8 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
     import rerun as rr
 
     from sim_core.config import load_config, parse_set
+
+    from .recording import EXIT_DAMAGED
 
     if args.grid:
         source = None
@@ -628,45 +665,72 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
     rr.init("marsdeploy", spawn=False)
     bp = None if args.grid else blueprint(frame=args.frame)
     viewer = None
-    if save:
-        tmp = Path(save).with_name(f".{Path(save).name}.tmp")
-        rr.save(tmp, default_blueprint=bp)
-    elif args.spawn:
-        viewer = subprocess.Popen(
-            viewer_command("spawn", args.bind, args.grpc_port, args.web_port),
-            start_new_session=True,
-        )
-        try:
-            _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
-        except RuntimeError as exc:
-            stop_group(viewer)
-            print(
-                f"error: {exc} (the native viewer needs a display; --serve runs the web viewer)",
-                file=sys.stderr,
+    tmp = None  # the file being written, until it is renamed to ``save``
+    try:
+        if save:
+            # beside FILE (one file system, so the rename is atomic), this process's own name
+            tmp = str(Path(save).with_name(f".{Path(save).name}.{os.getpid()}.tmp"))
+            rr.save(tmp, default_blueprint=bp)  # creates the file at once
+        elif args.spawn:
+            viewer = subprocess.Popen(
+                viewer_command("spawn", args.bind, args.grpc_port, args.web_port),
+                start_new_session=True,
             )
-            return 1
-        url = f"rerun+http://{_local_host(args.bind)}:{args.grpc_port}/proxy"
-        rr.connect_grpc(url, default_blueprint=bp)
-    else:
-        rr.connect_grpc(args.connect, default_blueprint=bp)
-    if args.grid:
-        n = log_grid(args.grid, trajectories=not args.no_trajectories)
-        what = f"grid of {n} design points"
-    else:
-        log_deployment(source, args.frame, trail_s=args.trail)
-        what = f"deployment {source.label} ({len(source.t)} samples, frame {args.frame})"
-    rr.disconnect()
-    if save:
-        tmp.replace(save)
-        if args.save:
-            print(f"wrote {save}: {what}")
-    else:
-        print(
-            f"sent {what}" + (f" to the viewer on {args.bind}:{args.grpc_port}" if viewer else "")
-        )
-    if args.serve:
-        return _serve(args, save)
-    return 0
+            try:
+                _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
+            except RuntimeError as exc:
+                stop_group(viewer)
+                print(
+                    f"error: {exc} (the native viewer needs a display; --serve runs the web "
+                    "viewer)",
+                    file=sys.stderr,
+                )
+                return 1
+            url = f"rerun+http://{_local_host(args.bind)}:{args.grpc_port}/proxy"
+            rr.connect_grpc(url, default_blueprint=bp)
+        else:
+            url = args.connect
+            rr.connect_grpc(url, default_blueprint=bp)
+        if args.grid:
+            n = log_grid(args.grid, trajectories=not args.no_trajectories)
+            what = f"grid of {n} design points"
+        else:
+            log_deployment(source, args.frame, trail_s=args.trail)
+            what = f"deployment {source.label} ({len(source.t)} samples, frame {args.frame})"
+        if not save:
+            # the SDK's answer to whether the data went out: its flush fails when the gRPC
+            # connection was never made (or was lost) within its connect timeout
+            try:
+                rr.get_global_data_recording().flush(timeout_sec=FLUSH_TIMEOUT_S)
+            except RuntimeError as exc:
+                where = "--connect" if args.connect else "the spawned viewer"
+                print(
+                    f"error: {where}: nothing listens at {url}, so nothing was sent (Rerun: {exc})",
+                    file=sys.stderr,
+                )
+                rr.disconnect()  # the SDK's last connection attempt (5 s in 0.41)
+                return 1
+        rr.disconnect()
+        if save:
+            os.replace(tmp, save)
+            tmp = None
+            if args.save:
+                print(f"wrote {save}: {what}")
+        else:
+            print(
+                f"sent {what}"
+                + (f" to the viewer on {args.bind}:{args.grpc_port}" if viewer else f" to {url}")
+            )
+    finally:
+        if tmp is not None:  # an error, an exception or an interruption before the rename
+            rr.disconnect()  # closes the file
+            Path(tmp).unlink(missing_ok=True)
+    code = _serve(args, save) if args.serve else 0
+    losses = source.losses if source is not None else []
+    if losses and code == 0:
+        print(f"mars-deploy view: {'; '.join(losses)}; exit {EXIT_DAMAGED}", file=sys.stderr)
+        return EXIT_DAMAGED
+    return code
 
 
 def _local_host(bind: str) -> str:
@@ -701,15 +765,9 @@ def stop_group(proc) -> None:
 def _serve(args: argparse.Namespace, rrd: str) -> int:
     """Run the web viewer on ``rrd`` until Ctrl-C, SIGTERM or SIGHUP; its address is printed
     once both ports listen. Exit 0 when stopped, 1 when the viewer ended by itself."""
-    import signal
     import subprocess
 
-    def stop(*_):
-        raise KeyboardInterrupt
-
-    for sig in (signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, stop)
-    proc = None
+    proc = None  # cmd_view turns SIGTERM and SIGHUP into KeyboardInterrupt
     try:
         proc = subprocess.Popen(
             viewer_command("serve", args.bind, args.grpc_port, args.web_port, rrd),
