@@ -140,9 +140,8 @@ def _generate(package: str, types: list[str], deps: list[str], src: Path, gen: P
     # the generators find their templates through the ament index
     prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
     os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join([str(ros_prefix()), *filter(None, prefixes)])
-    logging.getLogger("rosidl_cli").setLevel(
-        logging.ERROR
-    )  # the wheels register entry points twice
+    # the wheels register the generators' entry points twice, and it says so for each
+    logging.getLogger("rosidl_cli").setLevel(logging.ERROR)
     for cls, name in (
         (GenerateC, "c"),
         (GenerateCTypesupport, "typesupport_c"),
@@ -152,6 +151,17 @@ def _generate(package: str, types: list[str], deps: list[str], src: Path, gen: P
     ):
         with contextlib.redirect_stdout(io.StringIO()):  # a line per file read and written
             cls(name).generate(package, files, include, gen / name / package)
+    for t in types:  # the hash a full ROS 2 installation's package has, or these would not match
+        expected = KNOWN_HASHES.get(t)
+        got = type_hash(gen / "c" / package / "msg" / f"{t.split('/')[-1]}.json", t)
+        if expected is not None and got != expected:
+            raise BuildError(f"{t}: type hash {got}, the ROS 2 package's is {expected}")
+
+
+def type_hash(description: Path, type_name: str) -> str:
+    """The RIHS01 hash of ``type_name`` in a type description file the generators wrote."""
+    d = json.loads(description.read_text())
+    return next(h["hash_string"] for h in d["type_hashes"] if h["type_name"] == type_name)
 
 
 def _compile(argv: list[str]) -> None:
