@@ -43,6 +43,10 @@ class DomainBusyError(ValueError):
     """The requested domain is used by another participant or held by another run."""
 
 
+class ProfileError(ValueError):
+    """A Fast DDS profile file that cannot be used (the message names where it was given)."""
+
+
 def port_base(domain: int) -> int:
     """The domain's first RTPS port (its multicast discovery port)."""
     return PORT_BASE + DOMAIN_GAIN * domain
@@ -160,6 +164,39 @@ def lease_domain(
         f"no free ROS domain in {RANDOM_DOMAINS.start}..{RANDOM_DOMAINS.stop - 1}: every one is "
         "used by a participant or held by another run"
     )
+
+
+def check_profile(path: str, what: str) -> str:
+    """A Fast DDS XML profile named by ``what`` (``--dds-profile`` or the environment variable),
+    resolved: ProfileError unless it is a readable XML file whose root is ``<profiles>`` or
+    ``<dds>`` (Fast DDS ignores a profile it cannot load and falls back to its defaults, which
+    bind every interface)."""
+    import xml.etree.ElementTree as ET
+
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ProfileError(f"{what}: no such file: '{path}'")
+    try:
+        root = ET.parse(p).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ProfileError(f"{what}: '{path}' is not a readable XML file ({exc})") from None
+    if root.tag.rsplit("}", 1)[-1] not in ("profiles", "dds"):
+        raise ProfileError(
+            f"{what}: '{path}' is not a Fast DDS profile (root <{root.tag}>, not <profiles>)"
+        )
+    return str(p.resolve())
+
+
+def chosen_profile(requested: str | None = None, env: dict | None = None) -> str | None:
+    """The profile a participant is to use: ``requested`` (``--dds-profile``) if given, else the
+    one the environment names, each checked (:func:`check_profile`); None: LOOPBACK_PROFILE."""
+    if requested is not None:
+        return check_profile(requested, "--dds-profile")
+    e = os.environ if env is None else env
+    for k in PROFILE_ENVS:
+        if e.get(k):
+            return check_profile(e[k], k)
+    return None
 
 
 def user_profile(env: dict | None = None) -> str | None:

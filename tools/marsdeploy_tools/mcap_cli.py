@@ -279,41 +279,15 @@ def _qos(spec: list[dict]):
     )
 
 
-def check_dds_profile(path: str, what: str) -> str:
-    """A Fast DDS XML profile file named by ``what`` (``--dds-profile`` or the environment
-    variable): ConfigError unless it is a readable XML file whose root is ``<profiles>`` or
-    ``<dds>`` (Fast DDS ignores a profile it cannot load and falls back to its defaults, which
-    bind every interface)."""
-    import xml.etree.ElementTree as ET
-
+def dds_profile(requested: str | None) -> str | None:
+    """The profile a replay's participant is to use (sim_core.interface.dds.chosen_profile);
+    a bad one is a ConfigError (exit 2)."""
     from sim_core.config import ConfigError
 
-    p = Path(path).expanduser()
-    if not p.is_file():
-        raise ConfigError(f"{what}: no such file: '{path}'")
     try:
-        root = ET.parse(p).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise ConfigError(f"{what}: '{path}' is not a readable XML file ({exc})") from None
-    if root.tag.rsplit("}", 1)[-1] not in ("profiles", "dds"):
-        raise ConfigError(
-            f"{what}: '{path}' is not a Fast DDS profile (root <{root.tag}>, not <profiles>)"
-        )
-    return str(p.resolve())
-
-
-def dds_profile(requested: str | None) -> str | None:
-    """The profile a replay's participant is to use: ``--dds-profile`` if given, else the one an
-    exported FASTRTPS_DEFAULT_PROFILES_FILE names, each checked (:func:`check_dds_profile`);
-    None: the loopback profile."""
-    import os
-
-    if requested is not None:
-        return check_dds_profile(requested, "--dds-profile")
-    for k in dds.PROFILE_ENVS:
-        if os.environ.get(k):
-            return check_dds_profile(os.environ[k], k)
-    return None
+        return dds.chosen_profile(requested)
+    except dds.ProfileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _message_class(type_name: str):

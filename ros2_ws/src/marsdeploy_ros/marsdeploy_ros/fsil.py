@@ -544,7 +544,7 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     )
 
     check_run_options(args.rtf, args.domain_id, args.timeout)
-    check_dds_profile(args.dds_profile)
+    profile = check_dds_profile(args.dds_profile)  # bad: exit 2
     if not 1 <= args.jobs <= JOBS_MAX:
         raise ConfigError(f"--jobs must lie in 1..{JOBS_MAX}, got {args.jobs}")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
@@ -597,7 +597,7 @@ def cmd_fsil(args: argparse.Namespace) -> int:
             timeout=args.timeout,
             log_dir=args.logs,
             share_domain=args.share_domain,
-            dds_profile=args.dds_profile,
+            dds_profile=profile,
         )
     results = report.results
     if args.junit:

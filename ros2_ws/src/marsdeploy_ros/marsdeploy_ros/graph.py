@@ -267,7 +267,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     from sim_core.fileio import check_output_dir, check_output_file
 
     check_run_options(args.rtf, args.domain_id, args.timeout)
-    check_dds_profile(args.dds_profile)
+    profile = check_dds_profile(args.dds_profile)  # bad: exit 2
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:
@@ -301,7 +301,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
                 timeout=args.timeout,
                 log_dir=args.logs,
                 share_domain=args.share_domain,
-                dds_profile=args.dds_profile,
+                dds_profile=profile,
             )
     except Interrupted as exc:  # every node was stopped on the way out (run_graph's finally)
         print(f"mars-deploy graph: interrupted ({exc}); every node stopped", file=sys.stderr)

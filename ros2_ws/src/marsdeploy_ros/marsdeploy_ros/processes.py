@@ -370,11 +370,17 @@ def add_dds_options(p, what: str) -> None:
     )
 
 
-def check_dds_profile(path: str | None) -> None:
+def check_dds_profile(path: str | None) -> str | None:
+    """The run's Fast DDS profile (sim_core.interface.dds.chosen_profile): ``--dds-profile``,
+    else an exported one, each checked; None: the loopback profile. ConfigError (exit 2) for one
+    that cannot be used."""
     from sim_core.config import ConfigError
+    from sim_core.interface.dds import ProfileError, chosen_profile
 
-    if path is not None and not Path(path).is_file():
-        raise ConfigError(f"--dds-profile: no such file '{path}'")
+    try:
+        return chosen_profile(path)
+    except ProfileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 class Interrupted(KeyboardInterrupt):
