@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import ipaddress
 import os
+import shutil
 import socket
 import struct
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 from typing import NamedTuple
@@ -160,3 +162,25 @@ def sample_while_running(
         time.sleep(interval_s)
     proc.wait(30)
     return seen
+
+
+def namespaces_work() -> bool:
+    """Whether a loopback-only network namespace can be made here (unshare and ip, as root)."""
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    r = subprocess.run([*NAMESPACE, "true"], capture_output=True, timeout=30)
+    return r.returncode == 0
+
+
+def run_in_namespace(
+    argv: list[str], env: dict | None = None, timeout_s: float = 240.0, cwd=None
+) -> tuple[int, str, str, set[Socket]]:
+    """Run ``argv`` in a loopback-only network namespace: (exit code, stdout, stderr, every
+    socket its process tree held while it ran)."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        # files, not pipes: nothing reads them until the process has exited
+        p = subprocess.Popen([*NAMESPACE, *argv], stdout=out, stderr=err, env=env, cwd=cwd)
+        seen = sample_while_running(p, timeout_s=timeout_s)
+        out.seek(0)
+        err.seek(0)
+        return p.returncode, out.read(), err.read(), seen

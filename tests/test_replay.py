@@ -8,9 +8,7 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import netcheck as nc
@@ -31,14 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 240.0  # one replay run, the machine busy (a recording of 7223 messages at --rate 0)
 
 
-def _namespaces_work() -> bool:
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        return False
-    r = subprocess.run([*nc.NAMESPACE, "true"], capture_output=True, timeout=30)
-    return r.returncode == 0
-
-
-if not _namespaces_work():
+if not nc.namespaces_work():
     if REQUIRE_ALL:
         raise RuntimeError("network namespaces (unshare -n, ip) are needed for the replay tests")
     pytest.skip("no network namespace (unshare -n) here", allow_module_level=True)
@@ -59,13 +50,7 @@ def _env(**extra: str) -> dict:
 
 def run_in_namespace(argv: list[str], env: dict | None = None):
     """(exit code, stdout, stderr, every socket its process tree held while it ran)."""
-    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        # files, not pipes: nothing reads them until the process has exited
-        p = subprocess.Popen([*nc.NAMESPACE, *argv], stdout=out, stderr=err, env=env or _env())
-        seen = nc.sample_while_running(p, timeout_s=TIMEOUT_S)
-        out.seek(0)
-        err.seek(0)
-        return p.returncode, out.read(), err.read(), seen
+    return nc.run_in_namespace(argv, env or _env(), TIMEOUT_S)
 
 
 def replay_argv(path, *args) -> list[str]:
