@@ -29,6 +29,7 @@ require("rclpy")
 require("marsdeploy_ros")
 
 import misbehaving_fsw as fsw  # noqa: E402
+import netcheck as nc  # noqa: E402
 
 from sim_core import load_config, simulate  # noqa: E402
 from sim_core.interface import names as N  # noqa: E402
@@ -75,22 +76,8 @@ def start(args, cwd, env=None) -> subprocess.Popen:
 
 
 def descendants(pid: int) -> set[int]:
-    """Every process below ``pid`` (from /proc's parent links), at this moment."""
-    children: dict[int, list[int]] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            children.setdefault(ppid, []).append(int(d.name))
-    out, todo = set(), [pid]
-    while todo:
-        for c in children.get(todo.pop(), []):
-            if c not in out:
-                out.add(c)
-                todo.append(c)
-    return out
+    """Every process below ``pid``, at this moment."""
+    return set(nc.descendants(pid)) - {pid}
 
 
 def gone_within(pids: set[int], seconds: float = 10.0) -> set[int]:

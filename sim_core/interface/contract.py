@@ -76,10 +76,10 @@ VERDICT = "/deployment/verdict"
 # per run, latched (a display that joins later still gets it)
 GEOMETRY = "/aircraft/geometry"
 # transforms (tf2_msgs/TFMessage): TF per sample (each body in FRAME_INERTIAL), TF_STATIC once
-# (FRAME_INERTIAL in FRAME_WORLD, FRAME_BASE_LINK in A). In a recording only: tf2_msgs is not
-# among the message packages the graph installs, so no node publishes them; the offline writer
-# writes them from the samples and the graph's recorder derives them from the odometry it
-# records (DERIVED_TOPIC_SPECS).
+# (FRAME_INERTIAL in FRAME_WORLD, FRAME_BASE_LINK in A). In a recording only (no node publishes
+# them live; tf2_msgs is not among the PyPI message packages, and `make` builds it only for
+# `mcap replay`: marsdeploy_tools.msgbuild): the offline writer writes them from the samples and
+# the graph's recorder derives them from the odometry it records (DERIVED_TOPIC_SPECS).
 TF = "/tf"
 TF_STATIC = "/tf_static"
 DIAGNOSTICS = "/diagnostics"

@@ -9,7 +9,8 @@ already written stay readable.
 Besides what it receives, it writes the transforms of the aircraft (``/tf_static`` once when it
 opens a file, ``/tf`` once per sample from the three recorded ``/truth/{A,B,C}/odom`` messages of
 that stamp; ``contract.DERIVED_TOPIC_SPECS``), encoded by ``sim_core.interface.cdr``: no node
-publishes them, because ``tf2_msgs`` is not among the message packages the graph installs.
+publishes them live (``tf2_msgs`` is not among the PyPI message packages the graph is built on;
+``make`` builds it for ``mcap replay`` alone).
 """
 
 from __future__ import annotations
