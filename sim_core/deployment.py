@@ -28,6 +28,7 @@ from scipy.optimize import brentq
 from . import layout as L
 from . import steppers as S
 from .dynamics import W_MASS, WORK_SIZE, rhs
+from .evaluation import LoadsBlock, hold_rows
 from .events import KINDS, N_EVENTS, event_values
 from .interface.names import (
     CONTACT,
@@ -142,13 +143,17 @@ class DeploymentRun:
             r.mode[:n][keep].copy(),
         )
 
-    def loads_between(self, t0: float, t1: float) -> np.ndarray:
-        """The loads (layout.A_*) of the accepted steps and event points with t0 < t <= t1."""
+    def loads_between(self, t0: float, t1: float) -> LoadsBlock:
+        """The accepted steps and event points (times, loads layout.A_*) whose refined extremes a
+        sample published at t1 (s, at most the current time) holds when the one before was
+        published at t0 (:func:`sim_core.evaluation.hold_rows`). Every row up to the current time
+        is final (a cut only drops the step beyond it), so over consecutive samples the blocks
+        give exactly the extremes of the finished run's samples."""
+        if t1 > self.t:
+            raise ValueError(f"loads up to t={t1} asked for; the run is at {self.t}")
         r = self.record
-        t = r.t[: r.n]
-        i0 = int(np.searchsorted(t, t0, side="right"))
-        i1 = int(np.searchsorted(t, t1 + 1e-12, side="right"))
-        return r.aux[i0:i1].copy()
+        rows = hold_rows(r.t[: r.n], t0, t1)
+        return LoadsBlock(r.t[rows].copy(), r.aux[rows].copy())
 
     # ---- internals ------------------------------------------------------------------------
     def _restart(self, t: float, y: np.ndarray) -> None:

@@ -15,6 +15,11 @@ Evaluated time series (at every accepted integrator step and event point):
   the evaluated value is the larger of ``M_hinge_B`` and ``-M_hinge_C``;
 * centre-wing bending ``M_b/2`` by Eq. (15).
 
+Extremes: each series' samples, and at every interior local extreme the vertex of the parabola
+through it and its two neighbours (:func:`refined`), so a peak between integrator steps is not
+under-read; the refinement of a sample needs only its neighbours, so the graph's peak hold
+(:func:`hold_rows`, :func:`interval_extremes`) carries exactly these extremes block by block.
+
 Margin (Eq. 13): ``min(min(value) - low, high - max(value))`` over the one or two limits given;
 margins follow from the series' extrema alone, so a stored run is re-scored under other limits or
 another load-factor definition without simulating it again (:func:`margins_from_extrema`).
@@ -26,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -39,8 +45,9 @@ LOAD_FACTOR_SERIES = {
     "aero_lift": "load_factor_lift",
     "accelerometer": "load_factor_accel",
 }
-# Series whose extremes between two published samples travel with each sample as <name>_min and
-# <name>_max (peak hold: a latch's impact rings faster than a 200 Hz stream samples it).
+# Series whose refined extremes over the integrator's steps travel with each published sample as
+# <name>_min and <name>_max (peak hold: a latch's impact rings faster than a 200 Hz stream samples
+# it); the evaluated margins of a held stream are those of the steps themselves.
 PEAK_HOLD = ("load_factor", "hinge_moment", "M_bending")
 AUX_SERIES = {  # named series of a loads array (layout.A_*)
     "load_factor_accel": L.A_LOAD_FACTOR_ACCEL,
@@ -64,27 +71,37 @@ def hinge_moment_series(aux: np.ndarray) -> np.ndarray:
     return hinge_moment(aux[:, L.A_M_HINGE_B], aux[:, L.A_M_HINGE_C])
 
 
-def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
-    """Maximum (sign = 1) or minimum (sign = -1) of a sampled series.
+def refined(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> np.ndarray:
+    """Each sample of a series, raised (sign = 1; lowered: sign = -1) at every interior local
+    maximum (minimum) with increasing times around it to the vertex of the parabola through it and
+    its two neighbours: the extreme between samples that the sampling under-reads.
 
-    The extreme sample is refined by the vertex of the parabola through it and its two
-    neighbours, so a peak between integrator steps is not under-read by the sampling.
+    The vertex of a local maximum lies within half a spacing of it, so the refinement is at most
+    |v''| h^2 / 8 for samples h apart. Each element depends on that sample and its neighbours
+    only, so a series cut into overlapping blocks gives the same elements (the peak hold).
     """
     v = sign * np.asarray(values, float)
-    i = int(np.argmax(v))
-    best = float(v[i])
-    if 0 < i < len(v) - 1:
-        t0, t1, t2 = t[i - 1], t[i], t[i + 1]
-        v0, v1, v2 = v[i - 1], v[i], v[i + 1]
-        if t0 < t1 < t2:
+    t = np.asarray(t, float)
+    r = v.copy()
+    if len(v) >= 3:
+        t0, t1, t2 = t[:-2], t[1:-1], t[2:]
+        v0, v1, v2 = v[:-2], v[1:-1], v[2:]
+        with np.errstate(divide="ignore", invalid="ignore"):
             # divided differences of the interpolating parabola
             d1 = (v1 - v0) / (t1 - t0)
             d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
-            if d2 < 0:
-                tv = 0.5 * (t0 + t1) - d1 / (2 * d2)
-                if t0 <= tv <= t2:
-                    best = max(best, float(v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)))
-    return sign * best
+            tv = 0.5 * (t0 + t1) - d1 / (2 * d2)
+            top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
+        local = (t0 < t1) & (t1 < t2) & (v1 >= v0) & (v1 >= v2) & (d2 < 0)
+        inside = local & (t0 <= tv) & (tv <= t2)
+        r[1:-1] = np.where(inside, np.maximum(v1, top), v1)
+    return sign * r
+
+
+def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
+    """Maximum (sign = 1) or minimum (sign = -1) of a sampled series, peak-refined
+    (:func:`refined`)."""
+    return sign * float(np.max(sign * refined(t, values, sign)))
 
 
 def eq13(lowest: float, highest: float, low: float | None, high: float | None) -> float:
@@ -192,26 +209,67 @@ def _with_evaluated(series: dict, load_factor: str) -> dict[str, np.ndarray]:
     return s
 
 
-def extrema_of(t: np.ndarray, series: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-    """Peak-refined min and max of every series; a PEAK_HOLD series' ``<name>_min`` and
-    ``<name>_max`` companions (the extremes between samples), where present, widen its own."""
+def extrema_of(
+    t: np.ndarray, series: dict[str, np.ndarray], load_factor: str | None = None
+) -> dict[str, dict[str, float]]:
+    """Peak-refined min and max of every series. A PEAK_HOLD series with its ``<name>_min`` and
+    ``<name>_max`` companions (a published stream: each sample holds the refined extremes of the
+    integrator's steps since the one before, :func:`interval_extremes`) takes its extremes from
+    them and from its last sample (the run's end point, which the stream publishes before the run
+    is finished, so no hold has it), not from its samples in between (interpolated points, not
+    steps); the evaluated load factor's own series (``load_factor``'s, e.g. load_factor_aero)
+    gets the held extremes of "load_factor"."""
     ex = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
     for k in PEAK_HOLD:
-        if k in ex and f"{k}_max" in series and len(series[f"{k}_max"]):
-            ex[k]["max"] = max(ex[k]["max"], float(np.max(series[f"{k}_max"])))
-            ex[k]["min"] = min(ex[k]["min"], float(np.min(series[f"{k}_min"])))
+        lo, hi = series.get(f"{k}_min"), series.get(f"{k}_max")
+        if k not in ex or lo is None or hi is None or not np.isfinite(hi).any():
+            continue
+        last = float(np.asarray(series[k])[-1])
+        ex[k] = {
+            "min": min(float(np.nanmin(lo)), last),
+            "max": max(float(np.nanmax(hi)), last),
+        }
+        if k == "load_factor" and load_factor is not None:
+            ex[LOAD_FACTOR_SERIES[load_factor]] = dict(ex[k])
     return ex
 
 
-def interval_extremes(aux: np.ndarray, load_factor: str = "aero_normal") -> dict[str, float]:
-    """``<name>_min`` and ``<name>_max`` of the PEAK_HOLD series over a block of loads rows
-    (the integrator's steps between two published samples); NaN for an empty block."""
+class LoadsBlock(NamedTuple):
+    """Consecutive samples of a run, sample times ``t`` (s) and loads ``aux`` (layout.A_*): the
+    rows a published sample's peak hold is computed from (:func:`hold_rows`)."""
+
+    t: np.ndarray
+    aux: np.ndarray
+
+
+def hold_rows(t: np.ndarray, t0: float, t1: float) -> slice:
+    """The rows of a run's samples (times ``t``, s, non-decreasing, every row final up to t1)
+    whose refined extremes a sample published at t1 holds when the one before was published at
+    t0: those up to t1, from two before the first at or after t0.
+
+    Every row whose successor lies in [t0, t1] is interior to the block, so refined with its
+    final neighbours (:func:`refined`); the block's first and last rows enter unrefined (their
+    own refinement is an earlier or a later block's). Over consecutive samples every row is
+    covered with its run's refinement, rows added at t0 after the sample there (a release at
+    that time) included; rows repeated in two blocks change no extreme."""
+    i0 = int(np.searchsorted(t, t0, side="left"))
+    i1 = int(np.searchsorted(t, t1, side="right"))
+    return slice(max(i0 - 2, 0), i1)
+
+
+def interval_extremes(
+    t: np.ndarray, aux: np.ndarray, load_factor: str = "aero_normal"
+) -> dict[str, float]:
+    """``<name>_min`` and ``<name>_max`` of the PEAK_HOLD series over a block of rows of a run's
+    samples (:func:`hold_rows`; times ``t``, s, loads ``aux``), each row peak-refined by its
+    neighbours in the block (:func:`refined`); NaN for an empty block."""
     if len(aux) == 0:
         return {f"{k}_{m}": math.nan for k in PEAK_HOLD for m in ("min", "max")}
     s = _with_evaluated(aux_series(aux), load_factor)
     out = {}
     for k in PEAK_HOLD:
-        out[f"{k}_min"], out[f"{k}_max"] = float(np.min(s[k])), float(np.max(s[k]))
+        out[f"{k}_min"] = float(np.min(refined(t, s[k], -1.0)))
+        out[f"{k}_max"] = float(np.max(refined(t, s[k], 1.0)))
     return out
 
 
@@ -226,7 +284,7 @@ def live_margins(
     s = _with_evaluated(series, load_factor)
     keys = [*PEAK_HOLD, *(f"{k}_{m}" for k in PEAK_HOLD for m in ("min", "max"))]
     return margins_from_extrema(
-        extrema_of(t, {k: s[k] for k in keys if k in s}), limits, load_factor
+        extrema_of(t, {k: s[k] for k in keys if k in s}, load_factor), limits, load_factor
     )
 
 
@@ -244,7 +302,7 @@ def evaluate_series(
     others present get their extrema reported."""
     t = np.asarray(t, float)
     s = _with_evaluated(series, load_factor)
-    extrema = extrema_of(t, s)
+    extrema = extrema_of(t, s, load_factor)
     margins = margins_from_extrema(extrema, limits, load_factor)
     status, reason, danger = status_of(margins, lock_time, t_end, failure)
     return Evaluation(status, reason, margins, extrema, dict(lock_time), danger)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluation import evaluate_series
+from .evaluation import LoadsBlock, evaluate_series, hold_rows
 from .geometry import hinge_lines, plate_boxes
 from .interface import contract as C
 from .interface import messages as M
@@ -93,7 +93,8 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
                     put(C.RELEASE_APPLIED[e.wing], M.header(e.t, e.wing), e.t)
                 event(e.kind, e.t, wing=e.wing, detail=e.detail)  # "contact" ends the run
             t_prev = float(t[k - 1]) if k else -1.0
-            between = result.aux[(result.t > t_prev) & (result.t <= tk + 1e-12)]  # peak hold
+            rows = hold_rows(result.t, t_prev, tk)  # peak hold, as the simulator node's
+            between = LoadsBlock(result.t[rows], result.aux[rows])
             s = sample(
                 result.model.P, y[k], aux[k], bs, result.config.evaluation.load_factor, between
             )

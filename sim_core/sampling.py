@@ -15,6 +15,7 @@ from .evaluation import (
     AUX_SERIES,
     LOAD_FACTOR_SERIES,
     PEAK_HOLD,
+    LoadsBlock,
     hinge_moment,
     interval_extremes,
 )
@@ -27,10 +28,12 @@ def sample(
     aux: np.ndarray,
     bs: np.ndarray | None = None,
     load_factor: str = "aero_normal",
-    between: np.ndarray | None = None,
+    between: LoadsBlock | None = None,
 ) -> Sample:
     """The message contents of one state; ``load_factor`` is the evaluated definition;
-    ``between``: the loads of the integrator's steps since the previous sample (peak hold)."""
+    ``between``: the integrator's steps the peak hold covers (``DeploymentRun.loads_between``,
+    :func:`sim_core.evaluation.hold_rows`), whose refined extremes the ``<name>_min/_max``
+    channels carry; without it they are this state's own values."""
     bs = np.empty((3, 13)) if bs is None else bs
     body_states(y, P, bs)
     pos, ori, lin, ang = [], [], [], []
@@ -56,8 +59,9 @@ def sample(
         a[L.A_ALPHA],
         a[L.A_BETA],
     ]
-    rows = aux[None, :] if between is None or len(between) == 0 else np.vstack([between, aux])
-    ext = interval_extremes(rows, load_factor)
+    if between is None:
+        between = LoadsBlock(np.zeros(1), aux[None, :])
+    ext = interval_extremes(between.t, between.aux, load_factor)
     loads += [ext[f"{k}_{m}"] for k in PEAK_HOLD for m in ("min", "max")]
     return Sample(
         pos,
