@@ -18,6 +18,12 @@ from sim_core.dynamics import body_states
 
 REQUIRE_ALL = os.environ.get("MARSDEPLOY_REQUIRE_ALL") == "1"
 
+# |graph - simulate| for a margin (N m for the moments): the graph's simulator steps the same run
+# and its loads' peak hold carries the refined extremes of every integrator step, float64 on the
+# wire, so its monitor evaluates the same numbers; only float rounding is left (the offline
+# replica of the nodes, tests/test_sampling.py, shows why and measures it: 0 to 4e-15).
+GRAPH_MARGIN_TOL = 1e-12
+
 
 def require(module: str):
     """Import an independent check's engine; skip without it, unless REQUIRE_ALL (then fail)."""
@@ -80,4 +86,4 @@ def kinetic_energy(model, y):
     return ke
 
 
-__all__ = ["L", "kinetic_energy", "momenta", "require"]
+__all__ = ["GRAPH_MARGIN_TOL", "L", "kinetic_energy", "momenta", "require"]

@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import require
+from conftest import GRAPH_MARGIN_TOL, require
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -28,7 +28,7 @@ from sim_core.interface import contract as C  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = ROOT / "examples" / "fsil_suite.yaml"
 _DOMAIN = [150 + 3 * (os.getpid() % 20)]
-TOL = {"load_factor": 1e-3, "hinge_moment": 2e-3, "wing_bending": 1e-3}  # as test_ros_graph
+MARGINS = ("load_factor", "hinge_moment", "wing_bending")
 
 
 def domain(n: int = 1) -> int:
@@ -68,9 +68,8 @@ def test_example_suite_meets_every_expected_verdict(example_run):
 
 
 def test_each_verdict_agrees_with_the_offline_simulation(example_run):
-    """Status, failure reason and lock times are simulate's for every scenario; the margins within
-    test_ros_graph's tolerance at the design point (off it, the graph's 200 Hz peak hold and
-    simulate's refined peak differ by more, as in a single `mars-deploy graph`)."""
+    """Status, failure reason, lock times and margins are simulate's for every scenario (the
+    margins to conftest.GRAPH_MARGIN_TOL: the same numbers, float rounding aside)."""
     out, _, _ = example_run
     res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
     base = load_config()
@@ -85,9 +84,11 @@ def test_each_verdict_agrees_with_the_offline_simulation(example_run):
             else:
                 assert v["lock_time"][w] == pytest.approx(ref.lock_time[w], abs=1e-9)
         assert v["config"]["agree"] is True
-    ref = simulate(base).evaluation
-    for k in TOL:
-        assert res["nominal"]["verdict"]["margins"][k] == pytest.approx(ref.margins[k], abs=TOL[k])
+        for k in MARGINS:
+            assert v["margins"][k] == pytest.approx(ref.margins[k], abs=GRAPH_MARGIN_TOL), (
+                sc.name,
+                k,
+            )
 
 
 def test_a_reset_scenario_is_a_fresh_graph_run(example_run, tmp_path):

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import require
+from conftest import GRAPH_MARGIN_TOL, require
 
 rclpy = require("rclpy")
 require("marsdeploy_ros")
@@ -39,12 +39,8 @@ def domain() -> int:
     return _DOMAIN[0]
 
 
-# The published loads carry, besides each 200 Hz sample, the extremes of the integrator's steps
-# since the previous sample (peak hold), so the monitor sees every step's extremes, as simulate
-# does; what remains is simulate's parabola refinement of a peak between its own steps, which the
-# peak hold does not repeat: at most a few 1e-4 (N m for the moments) at the latch's impact
-# (measured at the design point: 4.6e-4 N m, 2e-5, 1e-5).
-TOL = {"load_factor": 1e-3, "hinge_moment": 2e-3, "wing_bending": 1e-3}
+# the graph's margins against simulate's (conftest.GRAPH_MARGIN_TOL: the same numbers)
+TOL = dict.fromkeys(("load_factor", "hinge_moment", "wing_bending"), GRAPH_MARGIN_TOL)
 
 
 @pytest.fixture(scope="module")

@@ -52,14 +52,10 @@ MARGINS = ("load_factor", "hinge_moment", "wing_bending")
 # step's refinement (at most |v''| h^2 / 8, h <= integrator.h_max_s) is added per run
 # (end_refinement) and is 0 on every run here (no extreme lies in the last 4 ms).
 FLOAT_TOL = 1e-12
-# A command's time travels as a whole-nanosecond stamp that the nodes read back as
-# sec + nanosec * 1e-9 (marsdeploy_ros.common.seconds), not always the double nearest the stamp:
-# a sequencer commanding at times of its own (BetweenSamples: frame.t + 2.1 ms) may then have a
-# wing released up to STAMP_ULPS ulps from simulate's time, and the lock times and margins move
-# by that times their sensitivity to a release time (about 1 s/s and 4 N m/s: 1e-15): within
-# FLOAT_TOL. Every other case releases at simulate's times exactly.
-STAMP_ULPS = 2
-STAMPED = {"user_sequencer_between_samples"}
+# A command's time travels as a whole-nanosecond stamp (marsdeploy_ros.common.stamp) that the
+# nodes read back as the double nearest it (common.seconds): a sequencer commanding at times of
+# its own (BetweenSamples: frame.t + 2.1 ms) has its wing released at simulate's time exactly,
+# like every other case.
 
 
 def _stamped(t: float) -> float:
@@ -68,7 +64,7 @@ def _stamped(t: float) -> float:
     nsec = int(round((t - sec) * 1e9))
     if nsec >= 1_000_000_000:
         sec, nsec = sec + 1, nsec - 1_000_000_000
-    return sec + nsec * 1e-9
+    return (sec * 1_000_000_000 + nsec) / 1e9
 
 
 class BetweenSamples(Sequencer):
@@ -227,7 +223,7 @@ def _case(name):
 @pytest.mark.parametrize("name", CASES)
 def test_graph_stream_evaluates_to_simulates_verdict(name):
     """Status and failure reason exactly simulate's; release and lock times and the finished
-    run's samples bit for bit (to STAMP_ULPS for a sequencer's own command times); the margins
+    run's samples bit for bit (a sequencer's own command times included); the margins
     within FLOAT_TOL plus the last step's refinement (0 here), the live margins at the end too."""
     cfg, seq = _case(name)
     res = simulate(cfg, sequencer=seq() if seq else None)
@@ -239,16 +235,11 @@ def test_graph_stream_evaluates_to_simulates_verdict(name):
         w: next((e.t for e in res.events if e.kind == N.RELEASE and e.wing == w), None)
         for w in N.WING_NAMES
     }
-    if name in STAMPED:
-        for w, t_rel in released.items():
-            assert abs(dep.release_time[w] - t_rel) <= STAMP_ULPS * np.spacing(t_rel), w
-            assert ev.lock_time[w] == pytest.approx(ref.lock_time[w], abs=FLOAT_TOL), w
-    else:
-        assert dep.release_time == released
-        assert ev.lock_time == ref.lock_time
-        t, y, aux, _ = dep.samples()
-        assert np.array_equal(t, res.t) and np.array_equal(y, res.y)
-        assert np.array_equal(aux, res.aux)
+    assert dep.release_time == released
+    assert ev.lock_time == ref.lock_time
+    t, y, aux, _ = dep.samples()
+    assert np.array_equal(t, res.t) and np.array_equal(y, res.y)
+    assert np.array_equal(aux, res.aux)
     assert end_refinement(res) == 0.0
     bound = FLOAT_TOL + end_refinement(res)
     for k in MARGINS:

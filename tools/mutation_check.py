@@ -40,6 +40,7 @@ FAST_TESTS = [
     "tests/test_mujoco.py",
     "tests/test_config.py",
     "tests/test_flight_software.py",
+    "tests/test_sampling.py",  # the graph's peak hold against simulate (last: the slowest)
 ]
 TIMEOUT_S = 600  # per mutant
 
@@ -173,6 +174,10 @@ MUTANTS = [
            "the accelerometer's white noise sampled at half the configured bandwidth"),
     Mutant("atmosphere_pressure", "sim_core/data/defaults.yaml",
            "p0_kPa: 0.699", "p0_kPa: 0.769", "the surface pressure 10 % high"),
+    Mutant("peak_hold_start", "sim_core/evaluation.py",
+           "return slice(max(i0 - 2, 0), i1)",
+           "return slice(i0, i1)",
+           "the graph's peak hold leaving out the steps that end at the previous sample"),
 ]  # fmt: skip
 
 
@@ -180,6 +185,7 @@ def copy_project(dest: Path) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache")
     shutil.copytree(ROOT / "sim_core", dest / "sim_core", ignore=ignore)
     shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
+    shutil.copytree(ROOT / "examples", dest / "examples", ignore=ignore)  # the example suite
     shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
 
 

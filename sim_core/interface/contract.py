@@ -99,7 +99,8 @@ LOAD_NAMES = (
     "airspeed",  # m/s
     "alpha_A",  # deg
     "beta_A",  # deg
-    # peak hold: the extremes over the integrator's steps since the previous sample (NaN: none)
+    # peak hold: the refined extremes over the integrator's steps since the previous sample, the
+    # steps ending at it included (evaluation.hold_rows, interval_extremes; NaN: none)
     "load_factor_min",
     "load_factor_max",
     "hinge_moment_min",

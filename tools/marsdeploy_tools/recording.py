@@ -278,8 +278,8 @@ def summary_counts(path: str | Path) -> dict[str, int]:
 
 
 def stamp_seconds(h) -> float:
-    """The stamp of a decoded std_msgs/Header in seconds."""
-    return h.stamp.sec + h.stamp.nanosec * 1e-9
+    """The stamp of a decoded std_msgs/Header in seconds (the double nearest it)."""
+    return (h.stamp.sec * 1_000_000_000 + h.stamp.nanosec) / 1e9
 
 
 def timeseries_columns(rec: Recording) -> dict[str, list]:

@@ -234,7 +234,10 @@ def stamp(t: float) -> Time:
 
 
 def seconds(t: Time) -> float:
-    return t.sec + t.nanosec * 1e-9
+    """builtin_interfaces/Time -> s: the double nearest the stamp (a whole-nanosecond time such
+    as every k / rate_hz sample time comes back exactly; sec + nanosec * 1e-9 may miss it by an
+    ulp)."""
+    return (t.sec * 1_000_000_000 + t.nanosec) / 1e9
 
 
 def refuse_undeclared(node: Node) -> None:
