@@ -1,28 +1,55 @@
 """``mars-deploy``: the command line.
 
-Exit codes: 0 a finished simulation whatever its status; 2 bad input (the message names the key or
-value); 1 an internal error.
+Exit codes, one rule for every command of this module:
+
+* 0: the command did its work. A finished simulation exits 0 whatever its status (success,
+  danger or failure), and so do a grid and a Monte Carlo whose runs fail.
+* 1: the command ran, but what it was asked for does not hold or does not exist: the expected
+  verdict of ``simulate --scenario`` is not met; the flight software failed (a sequencer raised,
+  or issued a command that cannot be carried out: "mars-deploy: error: flight software ...",
+  naming the sequencer, the exception and its file:line; such a run is never stored as a physical
+  failure); the trim has no solution. Also an internal error ("mars-deploy: internal error: ...").
+* 2: bad input, refused before any work: the message names the option, the config key or the
+  file, and the bad value; nothing is written.
+* 128 + N: stopped by signal N (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP): "interrupted"; a grid or a
+  Monte Carlo keeps every finished run in its store, and the same command resumes it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, load_config, parse_set
-from .fileio import write_files_atomically
-from .interface.names import BODY_NAMES, WING_NAMES
+from .config import Config, ConfigError, load_config, parse_set
+from .fileio import check_output_dir, check_output_file, write_files_atomically
+from .interface.names import BODY_NAMES, RELEASE, WING_NAMES
+from .scenario import Scenario, load_scenario_ref
+from .sequencers import SequencerError, load_sequencer
 from .simulation import SimulationResult, simulate, with_design
-from .trim import trim
+from .trim import TrimError, trim
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+EXIT_NOT_MET = 1  # the command ran; its expectation, flight software or solution failed
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled as Ctrl-C is: what has finished is kept, exit 128 + signal."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,7 +73,7 @@ def _config_args(p: argparse.ArgumentParser) -> None:
         "--scenario",
         metavar="FILE",
         help="scenario YAML (docs/fsil.md): overrides, dispersions, faults, seed, sequencer; "
-        "applied after --config, before --set",
+        "applied after --config, before --set; SUITE.yaml::NAME picks one scenario of a suite",
     )
 
 
@@ -131,16 +158,22 @@ def _exec_args(p: argparse.ArgumentParser, default_out: str) -> None:
     )
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace) -> tuple[Config, Scenario | None]:
+    """The configuration (defaults, --config, --scenario, --set, --sequencer) and the scenario."""
     overrides = parse_set(args.overrides)
     if getattr(args, "sequencer", None):
         overrides["flight_software.sequencer"] = args.sequencer
     if not getattr(args, "scenario", None):
-        return load_config(args.config, overrides)
-    from .scenario import load_scenario
+        return load_config(args.config, overrides), None
+    scenario = load_scenario_ref(args.scenario, "--scenario")
+    cfg = scenario.config(load_config(args.config))
+    return (cfg.replace(**overrides) if overrides else cfg), scenario
 
-    cfg = load_scenario(args.scenario).config(load_config(args.config))
-    return cfg.replace(**overrides) if overrides else cfg
+
+def _check_sequencer(cfg: Config) -> None:
+    """Load the configured sequencer once before any run: a bad name, a missing module or class
+    is a ConfigError (exit 2), an exception of the user's module a SequencerError (exit 1)."""
+    load_sequencer(cfg.flight_software.sequencer)
 
 
 def _float_text(x: float) -> str:
@@ -190,28 +223,41 @@ def full_summary(result: SimulationResult) -> dict[str, Any]:
     return d
 
 
+def release_times(result: SimulationResult) -> dict[str, float | None]:
+    """When each wing's hinge was released in the run (s; None: never), whatever the schedule."""
+    out: dict[str, float | None] = dict.fromkeys(WING_NAMES)
+    for ev in result.events:
+        if ev.kind == RELEASE and ev.wing in out and out[ev.wing] is None:
+            out[ev.wing] = ev.t
+    return out
+
+
 def _verdict_line(result: SimulationResult) -> str:
     e = result.evaluation
     m = e.margins
+    d = result.config.deployment
     lt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in e.lock_time.items()}
-    line = (
-        f"F={result.config.deployment.F:g} T_SR={result.config.deployment.T_SR:g} s: "
-        f"{e.status.upper()}"
-    )
+    rt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in release_times(result).items()}
+    line = f"F={d.F:g}: {e.status.upper()}"
     if e.failure_reason:
         line += f" ({e.failure_reason})"
     line += (
         f"; margins load factor {m['load_factor']:+.3f}, hinge moment {m['hinge_moment']:+.3f} "
-        f"N m, wing bending {m['wing_bending']:+.3f} N m; locked right {lt['right']}, "
-        f"left {lt['left']}; {result.wall_time * 1e3:.1f} ms"
+        f"N m, wing bending {m['wing_bending']:+.3f} N m; released right {rt['right']}, left "
+        f"{rt['left']} (configured schedule T_SR {d.T_SR:g} s, T_SL {d.T_SL:g} s); locked right "
+        f"{lt['right']}, left {lt['left']}; {result.wall_time * 1e3:.1f} ms"
     )
     return line
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    cfg = with_design(_load(args), args.F, args.T_SR)
-    if args.mcap and not Path(args.mcap).resolve().parent.is_dir():
-        raise ConfigError(f"--mcap: directory '{Path(args.mcap).parent}' does not exist")
+    if args.out:
+        check_output_dir(args.out, "--out")
+    if args.mcap:
+        check_output_file(args.mcap, "--mcap")
+    cfg, scenario = _load(args)
+    cfg = with_design(cfg, args.F, args.T_SR)
+    _check_sequencer(cfg)
     result = simulate(cfg, record_sensors=bool(args.mcap))
     if args.mcap:
         from .interface.ros2msg import DefinitionNotFoundError
@@ -238,21 +284,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             print(
                 f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'timeseries.csv'}"
             )
-    if getattr(args, "scenario", None):  # the scenario's expected verdict: exit 1 when not met
-        from .scenario import load_scenario
-
-        sc = load_scenario(args.scenario)
-        bad = sc.expect.check(result.evaluation.to_dict())
+    if scenario is not None:  # the scenario's expected verdict: exit 1 when not met
+        bad = scenario.expect.check(result.evaluation.to_dict())
         print(
-            f"scenario {sc.name}: " + (f"NOT MET: {bad}" if bad else "expectation met"),
+            f"scenario {scenario.name}: " + (f"NOT MET: {bad}" if bad else "expectation met"),
             file=sys.stderr,
         )
-        return EXIT_INTERNAL if bad else EXIT_OK
+        return EXIT_NOT_MET if bad else EXIT_OK
     return EXIT_OK
 
 
 def cmd_trim(args: argparse.Namespace) -> int:
-    cfg = _load(args)
+    cfg, _ = _load(args)
     tr = trim(cfg)
     if args.json:
         print(json.dumps(tr.to_dict(), indent=2))
@@ -264,9 +307,28 @@ def cmd_trim(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _check_workers(args: argparse.Namespace) -> None:
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+def _prepare_run(args: argparse.Namespace, cfg: Config):
+    """What grid and montecarlo check before the store is touched: --workers, --out, the
+    sequencer (loaded once), --scheduler (its address, then connected). Returns the connected
+    Dask client, or None for local processes."""
+    from .robustness.runner import check_scheduler, check_workers, connect_scheduler
+
+    check_workers(args.workers)
+    check_output_dir(args.out, "--out")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
+    _check_sequencer(cfg)
+    return connect_scheduler(args.scheduler) if args.scheduler is not None else None
+
+
+def _design_values(cfg: Config, values: list[float], key: str, option: str) -> None:
+    """Each value of a grid axis within the bounds of its config key (the bounds are an
+    interval, so its least and greatest value tell): a ConfigError naming the option."""
+    try:
+        for v in (min(values), max(values)):
+            cfg.replace(**{key: v})
+    except ConfigError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
 
 
 def _rescored_dir(store_dir: Path, overrides: dict[str, Any]) -> Path:
@@ -277,7 +339,14 @@ def _rescored_dir(store_dir: Path, overrides: dict[str, Any]) -> Path:
 def cmd_grid(args: argparse.Namespace) -> int:
     from .robustness.analysis import PAPER_CHOICE, analyse_grid, point_sigma
     from .robustness.report import write_report
-    from .robustness.runner import execute, grid_jobs, parse_range, sensitivity_jobs, unique
+    from .robustness.runner import (
+        check_grid_size,
+        execute,
+        grid_jobs,
+        parse_range,
+        sensitivity_jobs,
+        unique,
+    )
     from .robustness.store import Store
 
     out_dir = None
@@ -310,20 +379,29 @@ def cmd_grid(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"unexpected argument '{args.dir}' (did you mean 'grid report {args.dir}'?)"
             )
-        _check_workers(args)
-        cfg = _load(args)
+        cfg, _ = _load(args)
         Fs = parse_range(args.F_range, "--F").tolist()
         Ts = parse_range(args.T_SR_range, "--t-sr").tolist()
+        check_grid_size(len(Fs), len(Ts))
+        _design_values(cfg, Fs, "deployment.F", "--F")
+        _design_values(cfg, Ts, "deployment.T_SR", "--t-sr")
+        client = _prepare_run(args, cfg)
         store = Store(args.out, cfg)
         with store.db:
             store.set_meta("grid", json.dumps({"F": Fs, "T_SR": Ts}))
         jobs = grid_jobs(cfg, Fs, Ts) + sensitivity_jobs(cfg, *PAPER_CHOICE)  # the paper's point
-        execute(cfg, unique(jobs), store, args.workers, args.scheduler, label="grid")
+        execute(cfg, unique(jobs), store, args.workers, client, label="grid")
         if args.no_report:
             print(f"results in {store.path}")
             return EXIT_OK
     records = store.records("sens")
-    result = analyse_grid(cfg, records, Fs, Ts)
+    try:
+        result = analyse_grid(cfg, records, Fs, Ts)
+    except KeyError as exc:  # an interrupted grid: a run of it is not in the store yet
+        raise ConfigError(
+            f"store '{store.path}' lacks runs of its grid (first missing: {exc.args[0]}); run "
+            "the same grid again to complete it"
+        ) from None
     try:
         paper = point_sigma(cfg, *PAPER_CHOICE, {r.run_key: r for r in records})
     except KeyError:
@@ -369,18 +447,24 @@ def _paper_check(result, paper, out_dir: Path, as_json: bool) -> int:
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
-    from .robustness.analysis import mc_jobs, mc_summary, point_sigma
+    from .robustness.analysis import MAX_SAMPLES, mc_jobs, mc_summary, point_sigma
     from .robustness.runner import execute, sensitivity_jobs
     from .robustness.store import Store
 
-    _check_workers(args)
-    if args.samples < 1:
-        raise ConfigError(f"--samples must be >= 1, got {args.samples}")
-    cfg = with_design(_load(args), args.F, args.T_SR)
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise ConfigError(
+            f"--samples must lie in [1, {MAX_SAMPLES}] (the 95 % interval of P(success) is "
+            f"+-0.0044 at {MAX_SAMPLES}; every sample is held in memory), got {args.samples}"
+        )
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
+    cfg, _ = _load(args)
+    cfg = with_design(cfg, args.F, args.T_SR)
+    client = _prepare_run(args, cfg)
     store = Store(args.out, cfg)
     sens = sensitivity_jobs(cfg, args.F, args.T_SR)
     mc = mc_jobs(cfg, args.F, args.T_SR, args.samples, args.joint, args.seed)
-    execute(cfg, sens + mc, store, args.workers, args.scheduler, label="montecarlo")
+    execute(cfg, sens + mc, store, args.workers, client, label="montecarlo")
     by_key = {r.run_key: r for r in store.records()}
     ps = point_sigma(cfg, args.F, args.T_SR, by_key)
     recs = [by_key[j.run_key] for j in mc]
@@ -427,20 +511,51 @@ COMMANDS = {
 }
 
 
+@contextlib.contextmanager
+def _stop_signals_interrupt() -> Iterator[None]:
+    """While a core command runs, SIGTERM and SIGHUP raise :class:`Interrupted` as Ctrl-C raises
+    KeyboardInterrupt (only in the main thread, where Python handles signals); the previous
+    handlers come back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, _frame) -> None:
+        raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, interrupt) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+CORE_COMMANDS = ("simulate", "trim", "grid", "montecarlo")
+
+
 def main(argv: list[str] | None = None) -> int:
+    from .robustness.runner import FlightSoftwareError
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+    core = args.command in CORE_COMMANDS
     try:
-        return COMMANDS[args.command](args)
+        with _stop_signals_interrupt() if core else contextlib.nullcontext():
+            return COMMANDS[args.command](args)
     except ConfigError as exc:
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("mars-deploy: interrupted", file=sys.stderr)
-        return 130
+    except (SequencerError, FlightSoftwareError, TrimError) as exc:  # the run, not the input
+        print(f"mars-deploy: error: {exc}", file=sys.stderr)
+        return EXIT_NOT_MET
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"mars-deploy: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + int(signum)
     except Exception as exc:  # an internal error: say so, exit 1
         print(f"mars-deploy: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_INTERNAL

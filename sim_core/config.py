@@ -53,6 +53,24 @@ SEQUENCER_NAMES = ("fixed", "closed_loop")
 SEQUENCER_PATTERN = r"^[\w.]+:\w+$"  # module:Class of a user's own sequencer
 
 
+# A run lasts seconds: the aircraft is dropped at 8 km and falls at about 65 m/s, and both wings are
+# out within seconds of their releases, so tens of seconds of flight is the most that means anything.
+# The times below are bounded so that no single run lasts absurdly long (a larger value is a slip,
+# milliseconds given as seconds or a missing decimal point, and is refused before anything runs).
+MAX_DELAY_S = 30.0  # a release delay, an actuator delay, a sequencer's wait, the time after release
+MAX_RUN_S = 60.0  # the longest a run goes on for a command it has not had
+RUN_SECONDS = (
+    "a run lasts seconds (dropped at 8 km, the aircraft falls at about 65 m/s and deploys within "
+    "seconds): tens of seconds of flight is the most that means anything"
+)
+# A sensor loop faster than the IMU's own output data rate samples nothing new (BMI088: gyroscope
+# 2 kHz, accelerometer 1.6 kHz), and each sample costs a step of the flight loop.
+MAX_SENSOR_RATE_HZ = 2000.0
+# A written time series finer than this samples nothing the integrator resolves (its steps are at
+# most integrator.h_max_s, 4 ms by default) and makes a file of millions of rows per second.
+MIN_OUTPUT_DT_S = 1.0e-4
+
+
 def _num(x: float) -> str:
     return f"{x:g}"
 
@@ -392,8 +410,15 @@ class DeploymentConfig:
     F: float = spec(
         "-", "Eq. (1) deployment torque scale, T_deploy = F T_aero; the paper's design point", ge=0
     )
-    T_SR: float = spec("s", "right-wing deployment delay; the paper's design point", ge=0)
-    T_SL: float = spec("s", "left-wing delay (Table 4)", ge=0)
+    T_SR: float = spec(
+        "s",
+        f"right-wing deployment delay; the paper's design point; at most 30 s: {RUN_SECONDS}",
+        ge=0,
+        le=MAX_DELAY_S,
+    )
+    T_SL: float = spec(
+        "s", f"left-wing delay (Table 4); at most 30 s: {RUN_SECONDS}", ge=0, le=MAX_DELAY_S
+    )
     design_height_m: float = spec(
         "m", "assumption: T_aero of Eq. (1) at the nominal condition, held fixed (hardware)", gt=0
     )
@@ -430,7 +455,12 @@ class EvaluationConfig:
 class SimulationConfig:
     """When a run ends and what ends it early."""
 
-    duration_after_last_release_s: float = spec("s", "Sec. 5.3: the run ends at T_SR + 2 s", gt=0)
+    duration_after_last_release_s: float = spec(
+        "s",
+        f"Sec. 5.3: the run ends at T_SR + 2 s; at most 30 s: {RUN_SECONDS}",
+        gt=0,
+        le=MAX_DELAY_S,
+    )
     contact_enabled: bool = spec("-", "right-wing-tip / left-wing contact ends the run (failure)")
 
 
@@ -576,8 +606,11 @@ class SensorsConfig:
 
     rate_hz: float = spec(
         "Hz",
-        "sample rate of every sensor (and the graph's sensor topics); issue #11: >= 200 Hz",
+        "sample rate of every sensor (and the graph's sensor topics); issue #11: >= 200 Hz; at "
+        "most 2000 Hz, the BMI088's highest output data rate (a faster loop samples nothing new "
+        "and costs a flight-loop step per sample)",
         gt=0,
+        le=MAX_SENSOR_RATE_HZ,
     )
     seed: int = spec(
         "-", "seeds the sensor noise and the actuator jitter (independent streams)", ge=0
@@ -593,10 +626,18 @@ class ActuatorsConfig:
     """The release actuators (pin pullers): the delay from a command to the hinge's release."""
 
     latency_s: float = spec(
-        "s", "assumption: 0, the paper's instantaneous release at T_SL / T_SR", ge=0
+        "s",
+        f"assumption: 0, the paper's instantaneous release at T_SL / T_SR; at most 30 s: "
+        f"{RUN_SECONDS}",
+        ge=0,
+        le=MAX_DELAY_S,
     )
     jitter_s: float = spec(
-        "s", "assumption: 0; each release is late by a further uniform draw in [0, jitter_s]", ge=0
+        "s",
+        f"assumption: 0; each release is late by a further uniform draw in [0, jitter_s]; at "
+        f"most 30 s: {RUN_SECONDS}",
+        ge=0,
+        le=MAX_DELAY_S,
     )
 
 
@@ -606,7 +647,12 @@ class ReleaseFaultConfig:
     deployment torque is spring_fraction of T_deploy)."""
 
     kind: str = spec("-", "none, late, stuck or weak_spring", options=RELEASE_FAULTS)
-    late_s: float = spec("s", "kind late: the extra delay of the release", ge=0)
+    late_s: float = spec(
+        "s",
+        f"kind late: the extra delay of the release; at most 30 s: {RUN_SECONDS}",
+        ge=0,
+        le=MAX_DELAY_S,
+    )
     spring_fraction: float = spec(
         "-", "kind weak_spring: the fraction of T_deploy the spring gives", gt=0, le=1
     )
@@ -651,9 +697,18 @@ class ClosedLoopConfig:
         gt=0,
         le=180,
     )
-    margin_s: float = spec("s", "assumption: a short wait after the trigger", ge=0)
+    margin_s: float = spec(
+        "s",
+        f"assumption: a short wait after the trigger; at most 30 s: {RUN_SECONDS}",
+        ge=0,
+        le=MAX_DELAY_S,
+    )
     timeout_s: float = spec(
-        "s", "fallback: the right wing at T_SL + timeout_s (1.0: the paper's T_SR)", gt=0
+        "s",
+        f"fallback: the right wing at T_SL + timeout_s (1.0: the paper's T_SR); at most 30 s: "
+        f"{RUN_SECONDS}",
+        gt=0,
+        le=MAX_DELAY_S,
     )
     debounce_samples: int = spec(
         "samples", "the trigger must hold on this many consecutive samples", ge=1
@@ -673,8 +728,9 @@ class FlightSoftwareConfig:
     max_time_s: float = spec(
         "s",
         "a run whose sequencer has not commanded both wings ends here (after the last command "
-        "it ends simulation.duration_after_last_release_s later)",
+        f"it ends simulation.duration_after_last_release_s later); at most 60 s: {RUN_SECONDS}",
         gt=0,
+        le=MAX_RUN_S,
     )
 
 
@@ -757,6 +813,56 @@ def default_yaml_text() -> str:
     return (resources.files("sim_core") / "data" / "defaults.yaml").read_text()
 
 
+# ---- YAML: the one loader of config files, --set values, scenario and suite files ---------------
+class YamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a number with an exponent and no decimal point (``1e9``,
+    ``-2E-8``) or an unsigned exponent (``1.0e6``) is a float, as in YAML 1.2 (PyYAML's YAML 1.1
+    resolver leaves both strings, and a config key would then refuse them as text)."""
+
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+YamlLoader.yaml_implicit_resolvers = {
+    first: [r for r in resolvers if r[0] != _FLOAT_TAG]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+YamlLoader.add_implicit_resolver(
+    _FLOAT_TAG,
+    re.compile(
+        r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+        |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def load_yaml(text: str) -> Any:
+    """A YAML document read with :class:`YamlLoader` (``1e9`` is a float)."""
+    return yaml.load(text, Loader=YamlLoader)  # a SafeLoader: builds no objects
+
+
+def read_yaml_file(path: str | Path, what: str) -> Any:
+    """The YAML document of the file at ``path`` (:func:`load_yaml`). A file that cannot be read,
+    is not UTF-8 text or is not valid YAML is a ConfigError naming ``what``, the input the file
+    was given as (``--config``, ``--scenario``, ``suite file``), and the file."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read '{path}': {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{what}: '{path}' is not UTF-8 text (byte {exc.start}: {exc.reason})"
+        ) from None
+    try:
+        return load_yaml(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{what}: '{path}' is not valid YAML: {exc}") from None
+
+
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
     node: Any = data
@@ -778,14 +884,9 @@ def parse_set(items: list[str]) -> dict[str, Any]:
         key, text = item.split("=", 1)
         key = key.strip()
         try:
-            value = yaml.safe_load(text) if text.strip() else text
+            value = load_yaml(text) if text.strip() else text
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot parse value '{text}': {exc}") from None
-        if isinstance(value, str):
-            try:  # YAML 1.1 reads "1e-8" (no dot) as a string; a number is meant
-                value = float(value)
-            except ValueError:
-                pass
         out[key] = value
     return out
 
@@ -974,6 +1075,18 @@ def sensor_fault_is_meaningful(cfg: Config) -> None:
     )
 
 
+def output_interval_is_meaningful(cfg: Config) -> None:
+    """`output.dt_s` is 0 (every step) or at least 1e-4 s: a finer series samples nothing the
+    integrator resolves and writes millions of rows per second of flight."""
+    dt = cfg.output.dt_s
+    _need(
+        dt == 0 or dt >= MIN_OUTPUT_DT_S,
+        "output.dt_s",
+        dt,
+        f"must be 0 (every step) or >= {MIN_OUTPUT_DT_S:g} s",
+    )
+
+
 RULES: tuple[Callable[[Config], None], ...] = (
     inertia_is_physical,
     limits_are_ordered,
@@ -982,6 +1095,7 @@ RULES: tuple[Callable[[Config], None], ...] = (
     table_file_exists,
     sequencer_is_named,
     sensor_fault_is_meaningful,
+    output_interval_is_meaningful,
 )
 
 
@@ -996,18 +1110,11 @@ def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:
 
 def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
     """Defaults, then the YAML file at ``path`` (a partial tree), then dotted ``overrides``."""
-    data = yaml.safe_load(default_yaml_text())
+    data = load_yaml(default_yaml_text())
     source_dir = ""
     if path is not None:
         p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise ConfigError(f"--config: cannot read '{path}': {exc.strerror}") from None
-        try:
-            user = yaml.safe_load(text) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"--config: '{path}' is not valid YAML: {exc}") from None
+        user = read_yaml_file(p, "--config") or {}
         if not isinstance(user, dict):
             raise ConfigError(f"--config: '{path}' must hold a mapping at top level")
         data = _merge(data, user)
@@ -1059,7 +1166,7 @@ def _cell(text: str) -> str:
 def reference_markdown() -> str:
     """Every config key (default from data/defaults.yaml, unit, bounds or options, reason) by
     section, then the cross-field rules: the body of docs/configuration.md's generated block."""
-    defaults = yaml.safe_load(default_yaml_text())
+    defaults = load_yaml(default_yaml_text())
     out = []
     for name, cls in _sections(Config):
         if "." in name:

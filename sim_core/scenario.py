@@ -12,8 +12,9 @@ A scenario is a mapping::
     expect: {status: success}          # status success|danger|failure, failure_contains: "..."
 
 A suite is ``scenarios: [ ... ]`` with an optional ``defaults:`` mapping merged into each
-(its ``config``, ``dispersions`` and ``expect`` key by key). Bad input raises ConfigError naming
-the key; the CLI exits 2.
+(its ``config``, ``dispersions`` and ``expect`` key by key). ``--scenario`` takes a scenario file,
+or one scenario of a suite as ``SUITE.yaml::NAME`` (:func:`load_scenario_ref`). Bad input raises
+ConfigError naming the key; the CLI exits 2.
 """
 
 from __future__ import annotations
@@ -24,9 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from .config import Config, ConfigError, _set_dotted, from_dict
+from .config import Config, ConfigError, _set_dotted, from_dict, read_yaml_file
 from .interface.names import STATUSES
 
 SCENARIO_KEYS = ("name", "description", "config", "dispersions", "seed", "sequencer", "expect")
@@ -176,20 +175,37 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
 SUITE_KEYS = ("scenarios", "defaults", "description")  # a suite file's top-level keys
 
 
-def _read_yaml(path: str | Path) -> Any:
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"--scenario: cannot read '{path}': {exc.strerror}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--scenario: '{path}' is not valid YAML: {exc}") from None
+SUITE_SEPARATOR = "::"  # SUITE.yaml::NAME, one scenario of a suite (as pytest names a test)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """The scenario of a YAML file (one scenario mapping at top level)."""
-    return scenario_from_dict(_read_yaml(path), f"scenario file '{path}'")
+def load_scenario_ref(ref: str | Path, what: str = "--scenario") -> Scenario:
+    """The scenario ``ref`` names: a scenario file (one scenario mapping at top level), or
+    ``SUITE.yaml::NAME``, the scenario NAME of a suite file with its ``defaults:`` merged (as
+    :func:`load_suite`). A suite file without ``::NAME``, or a NAME the suite does not hold, is a
+    ConfigError listing the suite's scenarios; ``what`` names the input in every message."""
+    text = str(ref)
+    path, sep, name = text.rpartition(SUITE_SEPARATOR)
+    if sep:
+        scenarios = {sc.name: sc for sc in load_suite(path, what)}
+        if name not in scenarios:
+            raise ConfigError(
+                f"{what}: suite '{path}' has no scenario {name!r} (its scenarios: "
+                f"{', '.join(scenarios)})"
+            )
+        return scenarios[name]
+    data = read_yaml_file(text, what)
+    if isinstance(data, dict) and "scenarios" in data:
+        names = [sc.name for sc in _suite_from_data(data, text)]
+        raise ConfigError(
+            f"{what}: '{text}' is a suite of {len(names)} scenarios; name one as "
+            f"'{text}{SUITE_SEPARATOR}NAME' (its scenarios: {', '.join(names)})"
+        )
+    return scenario_from_dict(data, f"scenario file '{text}'")
+
+
+def load_scenario(path: str | Path, what: str = "--scenario") -> Scenario:
+    """The scenario of a scenario file, or of ``SUITE.yaml::NAME`` (:func:`load_scenario_ref`)."""
+    return load_scenario_ref(path, what)
 
 
 def _merge_defaults(defaults: dict, d: dict) -> dict:
@@ -205,9 +221,14 @@ def _merge_defaults(defaults: dict, d: dict) -> dict:
     return out
 
 
-def load_suite(path: str | Path) -> list[Scenario]:
-    """The scenarios of a suite file: ``scenarios:`` (a list), ``defaults:`` merged into each."""
-    data = _read_yaml(path)
+def load_suite(path: str | Path, what: str = "suite file") -> list[Scenario]:
+    """The scenarios of a suite file: ``scenarios:`` (a list), ``defaults:`` merged into each.
+    ``what`` names the input the file was given as in the messages of a file that cannot be read
+    (``mars-deploy fsil SUITE.yaml``: the suite file; ``--scenario SUITE.yaml::NAME``)."""
+    return _suite_from_data(read_yaml_file(path, what), path)
+
+
+def _suite_from_data(data: Any, path: str | Path) -> list[Scenario]:
     if not isinstance(data, dict) or "scenarios" not in data:
         raise ConfigError(f"suite '{path}' must hold a mapping with a 'scenarios' list")
     for key in data:

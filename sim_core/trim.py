@@ -24,6 +24,11 @@ PAPER_TRIM_ALPHA_DEG = 8.8
 PAPER_TRIM_AIRSPEED = 65.0
 
 
+class TrimError(RuntimeError):
+    """The configuration has no steady deployed glide the solver can find (the command exits 1
+    with this message: the input is valid, the result does not exist)."""
+
+
 @dataclass(frozen=True)
 class Trim:
     alpha_deg: float  # angle of attack, deg
@@ -62,12 +67,19 @@ def _residual(model: Model, x: np.ndarray) -> np.ndarray:
 
 
 def trim(config: Config) -> Trim:
-    """Solve the deployed glide at the config's initial height with no wind."""
+    """Solve the deployed glide at the config's initial height with no wind; TrimError when the
+    solver finds none (e.g. with ``aero.enabled`` false nothing holds the aircraft up)."""
     model = build_model(config.replace(**{"gust.speed_mps": 0.0}))
     guess = np.array([PAPER_TRIM_AIRSPEED, math.radians(PAPER_TRIM_ALPHA_DEG), math.radians(-8)])
     sol = root(lambda x: _residual(model, x), guess, method="hybr", options={"xtol": 1e-12})
-    if not sol.success:
-        raise RuntimeError(f"trim did not converge: {sol.message}")
+    if not sol.success or not np.all(np.isfinite(sol.x)):
+        raise TrimError(
+            f"trim: no steady deployed glide found at {config.initial.height_m:g} m (solved from "
+            f"alpha {PAPER_TRIM_ALPHA_DEG:g} deg, {PAPER_TRIM_AIRSPEED:g} m/s; the solver: "
+            f"{' '.join(str(sol.message).split())}); the configuration may have none (aero.enabled "
+            f"{str(config.aero.enabled).lower()}, tail.horizontal.area_m2 "
+            f"{config.tail.horizontal.area_m2:g})"
+        )
     V, a, g = sol.x
     return Trim(math.degrees(a), float(V), math.degrees(g), config.initial.height_m)
 

@@ -95,7 +95,7 @@ def test_trim_json(capsys):
         ),
         (["--set", "bodies.C.inertia_kgm2.zz=0.5"], "'bodies.C.inertia_kgm2' violates"),
         (["--F", "-0.1"], "'deployment.F' must be >= 0"),
-        (["--t-sr", "-1"], "'deployment.T_SR' must be >= 0"),
+        (["--t-sr", "-1"], "'deployment.T_SR' must lie in [0, 30]"),
         (["--set", "deployment.F=-1"], "'deployment.F' must be >= 0"),
         (["--F", "nan"], "'deployment.F' must be finite"),
         (["--set", "noequals"], "section.key=value"),

@@ -116,7 +116,7 @@ def test_every_declared_bound_is_enforced_naming_the_key_and_the_bound(key, valu
         ("initial.pitch_deg", -90, "must lie in (-90, 90), got -90.0"),
         ("hinges.left_y_m", 0.0, "must be < 0, got 0.0"),
         ("output.dt_s", -0.001, "must be >= 0, got -0.001"),
-        ("deployment.T_SR", -1, "must be >= 0, got -1.0"),
+        ("deployment.T_SR", -1, "must lie in [0, 30], got -1.0"),
         ("bodies.A.cg_m", [0.2, 0.0], "must have 3 components, got [0.2, 0.0]"),
     ],
 )

@@ -393,6 +393,69 @@ def test_ctrl_c_keeps_finished_runs(tmp_path):
     assert len(_rows(d)) >= 5
 
 
+def _tree(pid: int) -> list[int]:
+    """The pids of every descendant of ``pid`` (from /proc: each process's parent pid)."""
+    parents = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    parents[int(d)] = int(fh.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                pass
+    out, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        kids = [p for p, pp in parents.items() if pp == parent]
+        out += kids
+        todo += kids
+    return out
+
+
+def _alive(pid: int) -> bool:
+    """The process exists and has not exited (a zombie, dead but not yet reaped, is not alive)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP", "SIGKILL"])
+def test_a_signal_stops_the_workers_and_keeps_the_finished_runs(sig, tmp_path):
+    d = tmp_path / "sig"
+    signum = getattr(signal, sig)
+    proc = subprocess.Popen(
+        _grid_cmd(d, workers=2), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True
+    )
+    _wait_for_rows(d / "results.sqlite", 5, proc)
+    workers = _tree(proc.pid)
+    assert len(workers) >= 2, "the pool's two workers run"
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    if sig == "SIGKILL":
+        assert proc.returncode == -signum
+    else:  # handled like Ctrl-C
+        assert proc.returncode == 128 + signum, err
+        assert f"mars-deploy: interrupted ({sig})" in err
+        assert "run the same command again to resume" in err
+    deadline = time.time() + 5
+    while time.time() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.05)
+    assert [p for p in workers if _alive(p)] == []
+    stored = len(_rows(d))
+    total = 3 * 10 * 5
+    assert 5 <= stored < total, "the run finished before the signal"
+    again = subprocess.Popen(
+        _grid_cmd(d, workers=2), stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True
+    )
+    line = again.stderr.readline()
+    again.send_signal(signal.SIGTERM)  # resumed as it should: no need to finish it
+    again.communicate(timeout=60)
+    assert f"computing {total - stored} of {total} runs ({stored} already in" in line
+
+
 def test_dask_gives_the_same_store_as_local(tmp_path, small_grid):
     distributed = require("dask.distributed")
     cluster = distributed.LocalCluster(

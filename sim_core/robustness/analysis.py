@@ -82,6 +82,12 @@ def analyse_grid(cfg: Config, records: list[RunRecord], Fs, T_SRs) -> GridResult
 
 
 # ---- Monte Carlo -------------------------------------------------------------------------------
+# Samples per dispersion (or jointly): at 50 000 the 95 % interval of P(success) is +-0.0044 at
+# its widest (p = 0.5), finer than any comparison with a sigma level needs, and every sample's job
+# (about 0.5 kB) and record are held in memory.
+MAX_SAMPLES = 50_000
+
+
 def mc_jobs(cfg: Config, F: float, T_SR: float, samples: int, joint: bool, seed: int) -> list[Job]:
     """Samples of the dispersions, normal with their mean and sigma; jointly or one at a time.
 

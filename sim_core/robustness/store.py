@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import sqlite3
 import time
 from dataclasses import dataclass
@@ -136,6 +137,8 @@ class RunRecord:
 
     @classmethod
     def from_row(cls, r: sqlite3.Row) -> RunRecord:
+        """The record of a row. A margin is NaN when the run has none (a failure): SQLite stores
+        a NaN as NULL, read back here as NaN, never as None."""
         return cls(
             run_key=r["run_key"],
             kind=r["kind"],
@@ -148,14 +151,18 @@ class RunRecord:
             status=r["status"],
             failure_reason=r["failure_reason"],
             margins={
-                "load_factor": r["m_load_factor"],
-                "hinge_moment": r["m_hinge_moment"],
-                "wing_bending": r["m_wing_bending"],
+                "load_factor": _margin(r["m_load_factor"]),
+                "hinge_moment": _margin(r["m_hinge_moment"]),
+                "wing_bending": _margin(r["m_wing_bending"]),
             },
             lock_time={"right": r["lock_right"], "left": r["lock_left"]},
             extrema=json.loads(r["extrema"] or "{}"),
             wall_time=r["wall_time"],
         )
+
+
+def _margin(value: float | None) -> float:
+    return math.nan if value is None else float(value)
 
 
 def config_fingerprint(cfg: Config) -> tuple[str, dict[str, Any]]:
@@ -200,10 +207,17 @@ class Store:
         self.hash, tree = config_fingerprint(cfg)
         self.db = sqlite3.connect(self.path, timeout=30)
         self.db.row_factory = sqlite3.Row
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        self.db.executescript(_SCHEMA)
-        meta = self.meta()
+        try:
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=NORMAL")
+            self.db.executescript(_SCHEMA)
+            meta = self.meta()
+        except sqlite3.DatabaseError as exc:
+            self.db.close()
+            raise StoreError(
+                f"--out: '{self.path}' is not a results store ({exc}); give another --out "
+                "directory or remove the file"
+            ) from None
         if "config_hash" not in meta:
             with self.db:
                 self.set_meta("schema_version", SCHEMA_VERSION)
