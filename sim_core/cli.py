@@ -33,7 +33,7 @@ import numpy as np
 
 from .config import Config, ConfigError, load_config, parse_set
 from .fileio import check_output_dir, check_output_file, write_files_atomically
-from .interface.names import BODY_NAMES, RELEASE, WING_NAMES
+from .interface.names import BODY_NAMES, WING_NAMES
 from .scenario import Scenario, load_scenario_ref
 from .sequencers import SequencerError, load_sequencer
 from .simulation import SimulationResult, simulate, with_design
@@ -223,21 +223,12 @@ def full_summary(result: SimulationResult) -> dict[str, Any]:
     return d
 
 
-def release_times(result: SimulationResult) -> dict[str, float | None]:
-    """When each wing's hinge was released in the run (s; None: never), whatever the schedule."""
-    out: dict[str, float | None] = dict.fromkeys(WING_NAMES)
-    for ev in result.events:
-        if ev.kind == RELEASE and ev.wing in out and out[ev.wing] is None:
-            out[ev.wing] = ev.t
-    return out
-
-
 def _verdict_line(result: SimulationResult) -> str:
     e = result.evaluation
     m = e.margins
     d = result.config.deployment
     lt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in e.lock_time.items()}
-    rt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in release_times(result).items()}
+    rt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in result.release_times().items()}
     line = f"F={d.F:g}: {e.status.upper()}"
     if e.failure_reason:
         line += f" ({e.failure_reason})"

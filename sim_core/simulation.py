@@ -20,7 +20,7 @@ from .evaluation import (
     hinge_moment_series,
 )
 from .flight import FlightLog, fsil_active, run_flight
-from .interface.names import BODY_NAMES
+from .interface.names import BODY_NAMES, RELEASE, WING_NAMES
 from .model import Model, build_model
 from .sequencers import Sequencer
 
@@ -87,6 +87,15 @@ class SimulationResult:
                 **self.flight.to_dict(),
             }
         return d
+
+    def release_times(self) -> dict[str, float | None]:
+        """When each wing's hinge was released in the run (s; None: never), whatever the
+        configured schedule said: the sequencer's command after the actuator and any fault."""
+        out: dict[str, float | None] = dict.fromkeys(WING_NAMES)
+        for ev in self.events:
+            if ev.kind == RELEASE and ev.wing in out and out[ev.wing] is None:
+                out[ev.wing] = ev.t
+        return out
 
     def resample(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, y, aux) at a fixed interval dt (s); dt = 0 returns the samples themselves.

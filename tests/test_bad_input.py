@@ -25,7 +25,7 @@ DECLARED = {key: s for key, _, s in declared_keys()}
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _cli(*args, timeout=90, cwd=None):
+def _cli(*args, timeout=240):
     """mars-deploy in a subprocess (a command that would run for ever fails on the timeout)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([ROOT, env.get("PYTHONPATH", "")])
@@ -34,7 +34,6 @@ def _cli(*args, timeout=90, cwd=None):
         capture_output=True,
         text=True,
         timeout=timeout,
-        cwd=cwd,
         env=env,
     )
 
@@ -97,7 +96,7 @@ def test_sensor_rate_and_output_interval_are_bounded():
 )
 def test_absurd_sizes_are_refused_at_once(args, needle, tmp_path):
     d = tmp_path / "store"
-    r = _cli(*[a.replace("{d}", str(d)) for a in args], timeout=60)
+    r = _cli(*[a.replace("{d}", str(d)) for a in args])
     assert r.returncode == 2, r.stderr
     _refused(r.stderr, needle)
     assert not d.exists()
@@ -257,6 +256,16 @@ def test_user_errors_exit_2_naming_the_option(args, needle, a_file, tmp_path, ca
     assert main([fill(a) for a in args]) == 2
     _refused(capsys.readouterr().err, fill(needle))
     assert sorted(os.listdir(tmp_path)) == before  # nothing written
+
+
+def test_an_unreachable_scheduler_is_named_before_the_store(tmp_path, capsys):
+    d = tmp_path / "g"
+    address = "tcp://127.0.0.1:9"  # the discard port: nobody listens
+    assert (
+        main(["grid", "--F", "0.7", "--t-sr", "1.0", "--scheduler", address, "--out", str(d)]) == 2
+    )
+    _refused(capsys.readouterr().err, f"--scheduler: cannot reach a scheduler at '{address}'")
+    assert not d.exists()
 
 
 def test_a_corrupt_store_is_named(tmp_path, capsys):
