@@ -18,14 +18,11 @@ Exit codes, one rule for every command of this module:
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import io
 import json
 import signal
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +31,7 @@ import numpy as np
 from .config import Config, ConfigError, load_config, parse_set
 from .fileio import check_output_dir, check_output_file, write_files_atomically
 from .interface.names import BODY_NAMES, WING_NAMES
+from .interrupts import exit_code_of, interrupt_on_signals
 from .scenario import Scenario, load_scenario_ref
 from .sequencers import SequencerError, load_sequencer
 from .simulation import SimulationResult, simulate, with_design
@@ -41,15 +39,6 @@ from .trim import TrimError, trim
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 EXIT_NOT_MET = 1  # the command ran; its expectation, flight software or solution failed
-STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n))
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGTERM or SIGHUP, handled as Ctrl-C is: what has finished is kept, exit 128 + signal."""
-
-    def __init__(self, signum: int):
-        super().__init__(signum)
-        self.signum = signum
 
 
 class _Parser(argparse.ArgumentParser):
@@ -502,29 +491,6 @@ COMMANDS = {
 }
 
 
-@contextlib.contextmanager
-def _stop_signals_interrupt() -> Iterator[None]:
-    """While a core command runs, SIGTERM and SIGHUP raise :class:`Interrupted` as Ctrl-C raises
-    KeyboardInterrupt (only in the main thread, where Python handles signals); the previous
-    handlers come back after."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, _frame) -> None:
-        raise Interrupted(signum)
-
-    previous = {s: signal.signal(s, interrupt) for s in STOP_SIGNALS}
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-
-
-CORE_COMMANDS = ("simulate", "trim", "grid", "montecarlo")
-
-
 def main(argv: list[str] | None = None) -> int:
     from .robustness.runner import FlightSoftwareError
 
@@ -533,9 +499,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    core = args.command in CORE_COMMANDS
     try:
-        with _stop_signals_interrupt() if core else contextlib.nullcontext():
+        with interrupt_on_signals():
             return COMMANDS[args.command](args)
     except ConfigError as exc:
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
@@ -544,9 +509,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
         return EXIT_NOT_MET
     except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signum", signal.SIGINT)
-        print(f"mars-deploy: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
-        return 128 + int(signum)
+        name = signal.Signals(getattr(exc, "signum", signal.SIGINT)).name
+        print(f"mars-deploy: interrupted ({name})", file=sys.stderr)
+        return exit_code_of(exc)
     except Exception as exc:  # an internal error: say so, exit 1
         print(f"mars-deploy: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_INTERNAL

@@ -10,6 +10,7 @@ A scenario is a mapping::
     seed: 3                            # sensors.seed (sensor noise and actuator jitter)
     sequencer: closed_loop             # flight_software.sequencer
     expect: {status: success}          # status success|danger|failure, failure_contains: "..."
+    timeout: 60                        # s of wall time through the graph (fsil, graph)
 
 A suite is ``scenarios: [ ... ]`` with an optional ``defaults:`` mapping merged into each
 (its ``config``, ``dispersions`` and ``expect`` key by key). ``--scenario`` takes a scenario file,
@@ -28,7 +29,19 @@ from typing import Any
 from .config import Config, ConfigError, _set_dotted, from_dict, read_yaml_file
 from .interface.names import STATUSES
 
-SCENARIO_KEYS = ("name", "description", "config", "dispersions", "seed", "sequencer", "expect")
+SCENARIO_KEYS = (
+    "name",
+    "description",
+    "config",
+    "dispersions",
+    "seed",
+    "sequencer",
+    "expect",
+    "timeout",
+)
+# s of wall time a scenario may take through the graph (start-up included), at most: a day (the
+# graph commands' own --timeout bound); a few seconds of flight never need more
+TIMEOUT_MAX_S = 86400.0
 EXPECT_KEYS = ("status", "failure_contains")
 
 
@@ -88,6 +101,7 @@ class Scenario:
     seed: int | None = None
     sequencer: str | None = None
     expect: Expectation = field(default_factory=Expectation)
+    timeout: float | None = None  # s of wall time through the graph (None: the command's)
 
     def config(self, base: Config) -> Config:
         """``base`` with this scenario applied: overrides, then the dispersions (key and mean
@@ -161,6 +175,17 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     contains = exp.get("failure_contains")
     if contains is not None and not isinstance(contains, str):
         raise ConfigError(f"{where}: scenario key 'expect.failure_contains' must be a string")
+    timeout = d.get("timeout")
+    if timeout is not None and not (
+        isinstance(timeout, (int, float))
+        and not isinstance(timeout, bool)
+        and math.isfinite(timeout)
+        and 0 < timeout <= TIMEOUT_MAX_S
+    ):
+        raise ConfigError(
+            f"{where}: scenario key 'timeout' must be a number of seconds in "
+            f"(0, {TIMEOUT_MAX_S:g}], got {timeout!r}"
+        )
     return Scenario(
         name,
         desc,
@@ -169,6 +194,7 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
         seed,
         seq,
         Expectation(status, contains),
+        None if timeout is None else float(timeout),
     )
 
 

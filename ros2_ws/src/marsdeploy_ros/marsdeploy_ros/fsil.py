@@ -342,7 +342,7 @@ def run_suite(
                 "record": str(rec / f"{i:03d}-{_safe(sc.name)}.mcap") if rec else "",
                 "verdict_file": str(d / "verdict.json"),
                 "outcome_file": str(d / "outcome.json"),
-                "timeout": float(getattr(sc, "timeout", None) or timeout),
+                "timeout": float(sc.timeout or timeout),
             }
         )
     n_jobs = max(1, min(jobs, len(entries)))
@@ -535,11 +535,9 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     from sim_core.fileio import check_output_dir, check_output_file
 
     from .processes import (
-        RaiseOnSignals,
         check_command,
         check_dds_profile,
         check_run_options,
-        exit_code_of,
         resolve_config,
     )
 
@@ -585,20 +583,22 @@ def cmd_fsil(args: argparse.Namespace) -> int:
                 f"the sequencer of {', '.join(own)} is not used",
                 file=sys.stderr,
             )
-    with RaiseOnSignals():
-        report = run_suite(
-            scenarios,
-            base,
-            record_dir=args.record,
-            jobs=args.jobs,
-            rtf=args.rtf,
-            sequencer_cmd=cmd,
-            domain_id=args.domain_id,
-            timeout=args.timeout,
-            log_dir=args.logs,
-            share_domain=args.share_domain,
-            dds_profile=profile,
-        )
+    from sim_core.interrupts import exit_code_of
+
+    # a signal (mars-deploy's main raises sim_core.interrupts.Interrupted) ends it early, reported
+    report = run_suite(
+        scenarios,
+        base,
+        record_dir=args.record,
+        jobs=args.jobs,
+        rtf=args.rtf,
+        sequencer_cmd=cmd,
+        domain_id=args.domain_id,
+        timeout=args.timeout,
+        log_dir=args.logs,
+        share_domain=args.share_domain,
+        dds_profile=profile,
+    )
     results = report.results
     if args.junit:
         from sim_core.fileio import atomic_write_text

@@ -271,9 +271,9 @@ def cmd_graph(args: argparse.Namespace) -> int:
     cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:
-        from sim_core.scenario import load_scenario  # MERGE: the ::NAME reader
+        from sim_core.scenario import load_scenario_ref
 
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario_ref(args.scenario)
         cfg = scenario.config(cfg)
     with_fault(cfg, args.fault)
     from sim_core.sequencers import SequencerError, load_sequencer
@@ -288,24 +288,18 @@ def cmd_graph(args: argparse.Namespace) -> int:
         check_output_file(args.record, "--record")
     if args.logs:
         check_output_dir(args.logs, "--logs")
-    from .processes import Interrupted, RaiseOnSignals, exit_code_of
-
-    try:
-        with RaiseOnSignals():
-            v = run_graph(
-                cfg=cfg,
-                record=args.record,
-                rtf=args.rtf,
-                fault=args.fault,
-                domain_id=args.domain_id,
-                timeout=args.timeout,
-                log_dir=args.logs,
-                share_domain=args.share_domain,
-                dds_profile=profile,
-            )
-    except Interrupted as exc:  # every node was stopped on the way out (run_graph's finally)
-        print(f"mars-deploy graph: interrupted ({exc}); every node stopped", file=sys.stderr)
-        return exit_code_of(exc)
+    try:  # a signal: run_graph stops every node on the way out, mars-deploy's main says so
+        v = run_graph(
+            cfg=cfg,
+            record=args.record,
+            rtf=args.rtf,
+            fault=args.fault,
+            domain_id=args.domain_id,
+            timeout=(scenario.timeout if scenario else None) or args.timeout,
+            log_dir=args.logs,
+            share_domain=args.share_domain,
+            dds_profile=profile,
+        )
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         tb = (exc.error or {}).get("traceback")

@@ -308,7 +308,6 @@ def config_disagreement(verdict: dict, expected_hash: str) -> str | None:
     return None
 
 
-TIMEOUT_MAX_S = 86400.0  # s: a day; a scenario of a few seconds of flight never needs more
 RTF_MAX = 1000.0  # the simulator node's real_time_factor bound
 
 
@@ -320,6 +319,7 @@ def check_run_options(rtf: float, domain_id: int | None, timeout: float | None =
 
     from sim_core.config import ConfigError
     from sim_core.interface.dds import check_domain_id
+    from sim_core.scenario import TIMEOUT_MAX_S
 
     if not (math.isfinite(rtf) and 0 <= rtf <= RTF_MAX):
         raise ConfigError(
@@ -383,52 +383,12 @@ def check_dds_profile(path: str | None) -> str | None:
         raise ConfigError(str(exc)) from None
 
 
-class Interrupted(KeyboardInterrupt):
-    """SIGINT, SIGTERM or SIGHUP reached the command: ``signum`` says which."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class RaiseOnSignals:
-    """While active, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread, so
-    a command stops every process it started and writes what it has (the handlers before are
-    put back after)."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-    def __enter__(self):
-        self.old = {s: signal.getsignal(s) for s in self.SIGNALS}
-        self.fired = False
-        for s in self.SIGNALS:
-            signal.signal(s, self._raise)
-        return self
-
-    def _raise(self, signum, _frame):
-        if self.fired:  # the first one is being handled: let the stopping finish
-            return
-        self.fired = True
-        raise Interrupted(signum)
-
-    def __exit__(self, *exc) -> None:
-        for s, h in self.old.items():
-            signal.signal(s, h)
-
-
-def exit_code_of(exc: BaseException) -> int:
-    """128 + the signal number of an interruption (130 for a plain KeyboardInterrupt)."""
-    return 128 + getattr(exc, "signum", signal.SIGINT)
-
-
 __all__ = [
     "MODULES",
     "NODES",
     "DomainLease",
     "Graph",
     "GraphError",
-    "Interrupted",
-    "RaiseOnSignals",
     "RunDirectory",
     "add_dds_options",
     "check_command",
@@ -437,7 +397,6 @@ __all__ = [
     "config_disagreement",
     "data_file",
     "dds_environment",
-    "exit_code_of",
     "new_run_id",
     "python_traceback",
     "resolve_config",
