@@ -121,11 +121,13 @@ class ReleaseSequencer(Node):
         # the sensor subscriptions come before the clock's: the executor then hands this /clock's
         # samples to on_sensor before on_clock sees the clock
         self.create_subscription(Clock, C.CLOCK, self.on_clock, Q.STREAM)
+        self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
+        self.unannounced: tuple | None = None  # (cfg, scenario) whose ready waits (below)
+        self.create_timer(0.02, self.announce_when_matched)
         if self.suite:
-            self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
             self.create_subscription(String, C.SCENARIO, self.on_scenario, Q.LATCHED)
-        else:
-            self.pub_config = announce_config(self, self.cfg)
+        elif not self.failed:
+            self.announce(self.cfg, None)
 
     # ---- the flight-software logic -------------------------------------------------------------
     def reset(self, cfg) -> None:
@@ -207,7 +209,23 @@ class ReleaseSequencer(Node):
         self.scenario, self.scenario_index = sc["id"], int(sc["index"])
         self.reset(cfg)
         if not self.failed:
-            announce_config(self, cfg, self.scenario, self.pub_config)
+            self.announce(cfg, self.scenario)
+
+    def announce(self, cfg, scenario: str | None) -> None:
+        """This node's ready (its configuration report): at once, or, when it reads sensors,
+        once each sensor subscription has matched the simulator's publisher (so no sample of the
+        run can be missed)."""
+        self.unannounced = (cfg, scenario)
+        self.announce_when_matched()
+
+    def announce_when_matched(self) -> None:
+        if self.unannounced is None:
+            return
+        if any(sub.get_publisher_count() < 1 for sub in self.sensor_subs):
+            return  # the timer tries again
+        cfg, scenario = self.unannounced
+        self.unannounced = None
+        announce_config(self, cfg, scenario, self.pub_config)
 
     def on_clock(self, msg: Clock) -> None:
         t = seconds(msg.clock)

@@ -172,13 +172,14 @@ class Simulator(Node):
         if self.suite_file:
             self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
             self.pub_scenario = self.create_publisher(String, C.SCENARIO, Q.LATCHED)
-            self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
             self.create_subscription(String, C.VERDICT, self.on_verdict, Q.LATCHED)
             self.create_subscription(
                 String, C.RECORDER_STATUS, self.on_recorder_status, Q.EVENT_LOG
             )
         else:
             self.pub_config = announce_config(self, self.cfg)
+        # every node's "ready": its configuration report (a suite's, per scenario)
+        self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
         self._stop = threading.Event()
         self._spinner: threading.Thread | None = None
         for w in C.WINGS:
@@ -282,10 +283,9 @@ class Simulator(Node):
         d = json.loads(msg.data)
         if not of_this_run(self, d, C.NODE_CONFIG):
             return
-        if d.get("scenario") is not None:
-            with self.proto:
-                self.ready.setdefault(d["scenario"], set()).add(d.get("node", "?"))
-                self.proto.notify_all()
+        with self.proto:  # a single run's reports are filed under None
+            self.ready.setdefault(d.get("scenario"), set()).add(d.get("node", "?"))
+            self.proto.notify_all()
 
     def on_verdict(self, msg: String) -> None:
         d = json.loads(msg.data)
@@ -467,12 +467,11 @@ class Simulator(Node):
             self._pub(self.pub_sensors[topic], topic, fill(self.m_sensors[topic], d))
 
     # ---- main loop -------------------------------------------------------------------------------
-    def wait_for_graph(self, reads_sensors_: bool) -> None:
+    def wait_for_graph(self) -> None:
         """Block until every expected node's subscriptions have matched our publishers (within
-        ``startup_timeout``; then it starts anyway and the scenario's readiness decides).
-        ``reads_sensors_``: the shipped sequencer of this run reads the sensors, so its sensor
-        subscriptions are waited for too (a sequencer in its own process subscribes to what it
-        likes; under ``publish_sensors`` every sensor is published whoever subscribes)."""
+        ``startup_timeout``; then it starts anyway and the nodes' readiness decides). A sequencer
+        that reads the sensors says it is ready only once its sensor subscriptions have matched
+        (its configuration report); one in its own process subscribes to what it likes."""
         need: dict[str, int] = {}
         for node in self.wait_for:
             for topic in C.SUBSCRIBES.get(node, []):
@@ -488,9 +487,6 @@ class Simulator(Node):
             **{C.RELEASE_APPLIED[w]: self.pub_applied[w] for w in C.WINGS},
             **self.pub_sensors,
         }
-        if "release_sequencer" in self.wait_for and reads_sensors_ and not self.sensors_always:
-            for topic in C.SENSOR_TOPICS:  # a sensor-driven sequencer reads them from t = 0
-                need[topic] = need.get(topic, 0) + 1
         deadline = time.monotonic() + min(self.startup_timeout, max(0.0, self.remaining()))
         while True:
             missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
@@ -533,17 +529,16 @@ class Simulator(Node):
                 self.scenario_timeout,
                 self.t_started + self.scenario_timeout,
             )
-            self.wait_for_graph(self.fsw_needs_sensors)
-            self.attempt(None, self.run_scenario, self.outcome_file)
+            self.wait_for_graph()
+            self.attempt(None, self.run_single, self.outcome_file)
             return
         with open(self.suite_file) as fh:
             scenarios = json.load(fh)["scenarios"]
         configs = {sc["id"]: reload_config(self, sc["config_file"]) for sc in scenarios}
-        reads = any(reads_sensors(c.flight_software.sequencer) for c in configs.values())
         first = scenarios[0] if scenarios else {}
         self.timeout = float(first.get("timeout") or self.scenario_timeout)
         self.deadline = self.t_started + self.timeout  # the first one's time includes start-up
-        self.wait_for_graph(reads)
+        self.wait_for_graph()
         for i, sc in enumerate(scenarios):
             if i:
                 self.timeout = float(sc.get("timeout") or self.scenario_timeout)
@@ -581,6 +576,16 @@ class Simulator(Node):
             }
             atomic_write_text(outcome_file, json.dumps(out) + "\n")
         return error is None
+
+    def run_single(self) -> None:
+        """A single run: from t = 0 once the release sequencer has reported ready (its
+        configuration, after its sensor subscriptions matched), within the run's time."""
+        if "release_sequencer" in self.wait_for:
+            self.wait_for_reply(
+                lambda: "release_sequencer" in self.ready.get(None, set()),
+                "ready from release_sequencer",
+            )
+        self.run_scenario()
 
     def check_isolation(self) -> None:
         """ScenarioError when a stream this node reads or writes has more publishers than this
