@@ -161,7 +161,7 @@ def run_job(
     the graph and start a new one for the scenarios after it. Fills ``job.reports`` for the
     scenarios that ended as an error; the others have their verdict and outcome files. Returns
     when every scenario is done or ``stop`` is set."""
-    from .processes import Graph, data_file, dds_environment
+    from .processes import SCENARIO_ERROR_EXIT, Graph, data_file, dds_environment
 
     job.work.mkdir(parents=True, exist_ok=True)
     env = dds_environment(job.domain, profile=dds_profile)
@@ -215,7 +215,11 @@ def run_job(
         error = outcome.get("error")
         t_start = _scenario_start(graph, remaining, current)
         if error is None:
-            dead = [n for n, c in graph.failed().items() if not (n == "simulator" and c == 3)]
+            dead = [
+                n
+                for n, c in graph.failed().items()
+                if not (n == "simulator" and c == SCENARIO_ERROR_EXIT)
+            ]
             if dead:
                 error = graph.death(dead[0])
             elif watchdog is not None:

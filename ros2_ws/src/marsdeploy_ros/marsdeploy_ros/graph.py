@@ -27,6 +27,7 @@ from pathlib import Path
 from .processes import (  # noqa: F401  (re-exported: the graph's API)
     MODULES,
     NODES,
+    SCENARIO_ERROR_EXIT,
     Graph,
     GraphError,
     RunDirectory,
@@ -195,7 +196,7 @@ def _run_error(graph, outcome_file: Path, verdict_file: Path, failed: dict, time
     outcome = json.loads(outcome_file.read_text()) if outcome_file.exists() else {}
     if outcome.get("error"):
         return outcome["error"]
-    dead = [n for n in failed if n != "simulator" or failed[n] != 3]
+    dead = [n for n in failed if n != "simulator" or failed[n] != SCENARIO_ERROR_EXIT]
     if dead:
         return graph.death(dead[0])
     if not verdict_file.exists():

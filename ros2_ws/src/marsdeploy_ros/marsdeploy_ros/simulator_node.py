@@ -55,8 +55,7 @@ from .common import (
     stamp,
     tag,
 )
-
-EXIT_SCENARIO_ERROR = 3  # the scenario ended as an error (its outcome file says why)
+from .processes import SCENARIO_ERROR_EXIT  # the scenario ended as an error (outcome file: why)
 
 
 class ScenarioError(Exception):
@@ -562,7 +561,7 @@ class Simulator(Node):
         except ScenarioError as exc:
             error = exc.error
             self.get_logger().error(f"scenario {scenario}: {error.get('text')}")
-            self.exit_code = EXIT_SCENARIO_ERROR
+            self.exit_code = SCENARIO_ERROR_EXIT
             if hasattr(self, "dep"):
                 self.publish_event_finished(0.0, error)
         if outcome_file:
