@@ -103,12 +103,7 @@ class ReleaseSequencer(Node):
                     reload_config(self, sc["config_file"]) for sc in json.load(fh)["scenarios"]
                 ]
         for cfg in configs:
-            spec = cfg.flight_software.sequencer
-            if spec not in self.loaded:
-                try:
-                    self.loaded[spec] = warm_up(spec, cfg)
-                except SequencerError as exc:
-                    self.loaded[spec] = exc
+            self.load(cfg)
         # the sensor subscriptions are made now, before the simulator publishes anything: one
         # made later would first receive the whole kept history of every earlier scenario
         reads = any(getattr(s, "needs_sensors", False) for s in self.loaded.values())
@@ -139,13 +134,7 @@ class ReleaseSequencer(Node):
         self.last_clock = -1.0
         self.last_beat: tuple[float, str] | None = None
         self.started = not self.suite  # in a suite: from the scenario's first /clock (t = 0)
-        spec = cfg.flight_software.sequencer
-        if spec not in self.loaded:
-            try:
-                self.loaded[spec] = warm_up(spec, cfg)
-            except SequencerError as exc:
-                self.loaded[spec] = exc
-        seq = self.loaded[spec]
+        seq = self.load(cfg)
         try:
             if isinstance(seq, SequencerError):
                 raise seq
@@ -156,6 +145,16 @@ class ReleaseSequencer(Node):
             if self.suite and self.scenario is None:
                 return  # a suite's start: reported when a scenario that uses it comes
             self.report(exc.to_dict())
+
+    def load(self, cfg) -> GuardedSequencer | SequencerError:
+        """The sequencer ``cfg`` names, loaded and warmed up once per run (or why it cannot be)."""
+        spec = cfg.flight_software.sequencer
+        if spec not in self.loaded:
+            try:
+                self.loaded[spec] = warm_up(spec, cfg)
+            except SequencerError as exc:
+                self.loaded[spec] = exc
+        return self.loaded[spec]
 
     def report(self, error: dict) -> None:
         """The run cannot go on: say why on /deployment/node_error; act no more."""
