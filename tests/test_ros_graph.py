@@ -291,7 +291,8 @@ def test_monitor_flags_a_stalled_simulator(tmp_path):
         env,
         tmp_path / "monitor.log",
     )
-    seq = _launch("marsdeploy_ros.sequencer_node", ["T_SR:=100.0"], env, tmp_path / "seq.log")
+    # the right wing far after the data stops (the bound of deployment.T_SR: 30 s)
+    seq = _launch("marsdeploy_ros.sequencer_node", ["T_SR:=25.0"], env, tmp_path / "seq.log")
     sim = _launch(
         "marsdeploy_ros.simulator_node",
         ["real_time_factor:=1.0", "wait_for:=['monitor','release_sequencer']"],

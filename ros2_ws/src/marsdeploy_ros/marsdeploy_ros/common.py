@@ -119,8 +119,10 @@ def tag(node: Node, d: dict) -> String:
 
 def of_this_run(node: Node, d: dict, topic: str) -> bool:
     """Whether a received JSON message belongs to this node's run; one of another run is logged
-    once per topic and counted in ``node.foreign`` (topic -> count)."""
-    if d.get(C.RUN_KEY, "") == getattr(node, "run_id", ""):
+    once per topic and counted in ``node.foreign`` (topic -> count). A node without a run id
+    (started by hand, e.g. a monitor fed by ``mcap replay``) takes every run's."""
+    mine = getattr(node, "run_id", "")
+    if not mine or d.get(C.RUN_KEY, "") == mine:
         return True
     foreign = node.__dict__.setdefault("foreign", {})
     if topic not in foreign:
