@@ -247,3 +247,15 @@ def test_graph_runs_one_scenario_file(tmp_path, capsys):
         "expect": {"status": "danger", "failure_contains": "hinge_moment"},
         "met": True,
     }
+
+
+def test_graph_exits_1_when_the_scenario_is_not_met(tmp_path, capsys):
+    """One rule for `simulate --scenario`, `graph --scenario` and `fsil`: a verdict that misses
+    the scenario's expectation exits 1 (the verdict is still printed)."""
+    f = tmp_path / "wrong.yaml"
+    f.write_text("name: wrong\nexpect: {status: failure}\n")  # the nominal run succeeds
+    argv = ["graph", "--scenario", str(f), "--domain-id", str(domain())]
+    assert main([*argv, "--logs", str(tmp_path / "logs")]) == 1
+    out = capsys.readouterr()
+    assert "NOT met" in out.out and "monitor verdict: SUCCESS" in out.out
+    assert main(["simulate", "--scenario", str(f)]) == 1
