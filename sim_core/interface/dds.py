@@ -79,9 +79,16 @@ def bound_udp_ports() -> set[int]:
     return ports
 
 
-def domain_users(domain: int) -> list[int]:
-    """The ports of ``domain`` that a socket on this machine holds (empty: no participant)."""
-    return sorted(domain_ports(domain) & bound_udp_ports())
+def domain_users(domain: int, bound: set[int] | None = None) -> list[int]:
+    """The ports of ``domain``'s participants that sockets on this machine hold (empty: no
+    participant). A participant binds a pair of consecutive ports (its discovery and its user
+    traffic, or the domain's multicast pair), so a port counts only with its pair: a lone one is
+    another program's socket that happens to lie there (above domain 101 the ports lie in Linux's
+    ephemeral range, where any outgoing socket may take one)."""
+    bound = bound_udp_ports() if bound is None else bound
+    pb = port_base(domain)
+    firsts = [pb] + [pb + UNICAST_OFFSET + PARTICIPANT_GAIN * p for p in range(PARTICIPANTS)]
+    return sorted(q for u in firsts if u in bound and u + 1 in bound for q in (u, u + 1))
 
 
 def check_domain_id(domain: int, what: str = "--domain-id") -> None:
@@ -155,7 +162,7 @@ def lease_domain(
     rng.shuffle(candidates)
     bound = bound_udp_ports()
     for d in candidates:
-        if domain_ports(d) & bound:
+        if domain_users(d, bound):
             continue
         sock = _hold(d)
         if sock is not None:
