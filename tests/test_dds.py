@@ -100,7 +100,7 @@ def test_a_lease_ends_with_its_process():
 
 @pytest.mark.parametrize("bad", [-1, 232, 1.5, True])
 def test_domains_fast_dds_refuses_are_refused(bad):
-    with pytest.raises(ValueError, match="0..231"):
+    with pytest.raises(ValueError, match=r"0\.\.231"):
         dds.check_domain_id(bad)
 
 
