@@ -1,14 +1,19 @@
-"""The calibration of docs/calibration_plan.md, exactly as written there.
+"""The calibrations of docs/calibration_plan.md (study 1) and docs/calibration_plan_2.md
+(study 2), exactly as written there.
 
-128 scrambled Sobol candidates over six parameters; each is scored on the two fitted statements
-only (S01: the design point's n_min_total above 5; S08: the smallest F deploying under the pitch
-dispersion in 0.35-0.65), from the design point's sensitivity runs and, at every grid point, the
-nominal and the pitch-perturbed run. Lexicographic score: statements held, then n_min_total
-capped at 10, then -|F_min - 0.5|; ties to the earlier candidate. 30 minutes of wall time at
-most. Each candidate's runs go to its own resumable store; the scores to
-docs/results/calibration.json (written after every candidate, so an interrupted search resumes).
+Scrambled Sobol candidates over the plan's parameters; study 2 first drops every candidate that
+is not physically admissible (the absorber's creep time at F = 0.5, the deployment in vacuum, the
+latch's give). Each candidate is scored on the two fitted statements only (S01: the design point's
+n_min_total above 5; S08: the smallest F deploying under the pitch dispersion in 0.35-0.65), from
+the design point's sensitivity runs and, at every grid point, the nominal and the pitch-perturbed
+run. Lexicographic score: statements held, then n_min_total capped at 10, then -|F_min - 0.5|;
+ties to the earlier candidate. Study 2 then tries the cliff guard (joint Monte Carlo at the
+design point, the neighbours' lock slack, the grid rerun with a later end) on the ranked
+candidates in rank order until one passes. Each candidate's runs go to its own resumable store;
+the scores to the study's results file, written after every candidate, so an interrupted search
+resumes.
 
-    python tools/calibrate.py [--workers N] [--out runs/calibration] [--budget-min 30]
+    python tools/calibrate.py [--study 1|2] [--workers N] [--out DIR] [--budget-min M]
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from results_io import write_results  # noqa: E402
 RESULTS = "docs/results/calibration.json"
 SEED = 20261213
 N_CANDIDATES = 128
-A_PRIORI = {  # fixed, not searched (docs/calibration_plan.md)
+A_PRIORI = {  # study 1: fixed, not searched (docs/calibration_plan.md)
     "gust.model": "one_minus_cos",
     "gust.axis": "inertial",
     "aero.table_file": "flat_plate_360_gentle.csv",
@@ -50,15 +55,45 @@ PARAMETERS = [  # (key, low, high, log-uniform)
 ]
 DESIGN = (0.7, 1.0)
 
+# ---- study 2 (docs/calibration_plan_2.md) -----------------------------------------------------
+RESULTS_2 = "docs/results/calibration_2.json"
+SEED_2 = 20261217
+A_PRIORI_2 = {  # section 1 of the plan: from the paper's text, not searched
+    "gust.model": "steady",
+    "gust.axis": "inertial",
+    "evaluation.load_factor": "aero_normal",
+    "robustness.difference": "forward",
+    "robustness.step_sigma": 0.674,
+    "aero.table_file": "flat_plate_360_gentle.csv",
+    "aero.sideslip": "crossflow",
+    "hinges.lock.model": "latch",
+    "hinges.absorber.law": "progressive_damper",
+    "hinges.latch.damping_ratio": 0.1,
+}
+PARAMETERS_2 = [  # section 2
+    ("hinges.absorber.stroke_deg", 30.0, 60.0, False),
+    ("hinges.absorber.c_max_Nms_per_rad", 0.2, 3.0, True),
+    ("hinges.absorber.exponent", 0.0, 2.0, False),
+    ("hinges.latch.stiffness_Nm_per_rad", 1031.0, 5000.0, True),
+]
+CREEP_F, CREEP_MAX_S = 0.5, 0.5  # admissibility 1: creep time at F = 0.5 at most 0.5 s
+VACUUM_LOCK_MAX_S = 1.0  # admissibility 2: each wing locks within 1 s of its release in vacuum
+LATCH_MIN_NM_PER_RAD = 18.0 / math.radians(1.0)  # admissibility 3: <= 1 deg under 18 N m
+GUARD_MC_SAMPLES, GUARD_MC_SEED, GUARD_P_LOW = 400, 1, 0.95  # guard 1
+GUARD_SLACK_S = 0.5  # guard 2: every wing locked this long before the end
+GUARD_LATE_END_S, GUARD_STATUS_SHARE = 4.0, 0.05  # guard 3: the end at T_SR + 4 s, < 5 % changed
+GUARD_TRIES, GUARD_BUDGET_MIN = 24, 90.0
+NEIGHBOURS = [(f, t) for f in (0.675, 0.7, 0.75) for t in (0.9, 1.0, 1.1)]  # with the centre
 
-def candidates() -> list[dict]:
+
+def candidates(parameters=PARAMETERS, seed: int = SEED, n: int = N_CANDIDATES) -> list[dict]:
     from scipy.stats import qmc
 
-    u = qmc.Sobol(d=len(PARAMETERS), scramble=True, seed=SEED).random(N_CANDIDATES)
+    u = qmc.Sobol(d=len(parameters), scramble=True, seed=seed).random(n)
     out = []
     for row in u:
         c = {}
-        for x, (key, lo, hi, log) in zip(row, PARAMETERS, strict=True):
+        for x, (key, lo, hi, log) in zip(row, parameters, strict=True):
             c[key] = float(
                 math.exp(math.log(lo) + x * math.log(hi / lo)) if log else lo + x * (hi - lo)
             )
@@ -109,35 +144,136 @@ def jobs_for(cfg) -> list:
     return unique(sensitivity_jobs(cfg, *DESIGN) + grid)
 
 
+def admissibility(cfg) -> dict:
+    """Study 2, section 3: the three physical conditions, before any score (each with its
+    number); ``admissible`` when all hold."""
+    from sim_core import build_model, simulate
+
+    a = cfg.hinges.absorber
+    T = CREEP_F * build_model(cfg).T_aero  # N m, the spring at F = 0.5
+    creep = a.c_max_Nms_per_rad * math.radians(a.stroke_deg) / ((a.exponent + 1.0) * T)
+    vac = simulate(
+        cfg.replace(**{"aero.enabled": False, "gravity.enabled": False}), F=CREEP_F, T_SR=1.0
+    ).evaluation
+    release = {"left": cfg.deployment.T_SL, "right": 1.0}
+    after = {w: (None if t is None else t - release[w]) for w, t in vac.lock_time.items()}
+    vacuum_ok = all(v is not None and v <= VACUUM_LOCK_MAX_S for v in after.values())
+    latch = cfg.hinges.latch.stiffness_Nm_per_rad
+    return {
+        "creep_time_s": creep,
+        "creep_ok": creep <= CREEP_MAX_S and a.stroke_deg <= 60.0,
+        "vacuum_lock_after_release_s": after,
+        "vacuum_ok": vacuum_ok,
+        "latch_deg_at_18Nm": math.degrees(18.0 / latch),
+        "latch_ok": latch >= LATCH_MIN_NM_PER_RAD,
+        "admissible": creep <= CREEP_MAX_S
+        and a.stroke_deg <= 60.0
+        and vacuum_ok
+        and latch >= LATCH_MIN_NM_PER_RAD,
+    }
+
+
+def guard(cfg, out: Path, workers: int) -> dict:
+    """Study 2, section 5: the cliff guard's three parts with their numbers; ``passes`` when
+    all three hold."""
+    from sim_core import simulate
+    from sim_core.robustness.analysis import PAPER_CHOICE, mc_jobs, mc_summary
+    from sim_core.robustness.runner import execute, grid_jobs, parse_range, sensitivity_jobs, unique
+    from sim_core.robustness.store import Store
+
+    Fs, Ts = parse_range("0:1.5:21", "--F").tolist(), parse_range("0:2:21", "--t-sr").tolist()
+    # 1: joint Monte Carlo at the design point
+    mc_store = Store(out / "guard_mc", cfg)
+    mc = mc_jobs(cfg, *DESIGN, GUARD_MC_SAMPLES, True, GUARD_MC_SEED)
+    execute(cfg, mc, mc_store, workers, None, label="guard: Monte Carlo")
+    by_key = {r.run_key: r for r in mc_store.records()}
+    s = mc_summary([by_key[j.run_key] for j in mc], math.nan, cfg)
+    mc_store.db.close()
+    mc_ok = s["ci_low"] >= GUARD_P_LOW
+    # 2: the design point and its eight neighbours, nominal: no failure, every lock 0.5 s early
+    near = []
+    for f, t in NEIGHBOURS:
+        r = simulate(cfg, F=f, T_SR=t)
+        e = r.evaluation
+        slack = [r.t_end - lt if lt is not None else None for lt in e.lock_time.values()]
+        ok = e.status != "failure" and all(x is not None and x >= GUARD_SLACK_S for x in slack)
+        near.append({"F": f, "T_SR": t, "status": e.status, "slack_s": slack, "ok": ok})
+    near_ok = all(n["ok"] for n in near)
+    # 3: the full grid at the paper's end and with the end at T_SR + 4 s, run by run
+    statuses = []
+    for label, c in (
+        ("grid", cfg),
+        ("late_end", cfg.replace(**{"simulation.duration_after_last_release_s": GUARD_LATE_END_S})),
+    ):
+        st = Store(out / f"guard_{label}", c)
+        jobs = unique(grid_jobs(c, Fs, Ts) + sensitivity_jobs(c, *PAPER_CHOICE))
+        execute(c, jobs, st, workers, None, label=f"guard: {label}")
+        recs = {r.run_key: r for r in st.records()}
+        statuses.append(
+            {
+                (j.F, j.T_SR, j.dispersion, j.side): recs[j.run_key].status
+                for j in grid_jobs(c, Fs, Ts)
+            }
+        )
+        st.db.close()
+    changed = sum(1 for k, v in statuses[0].items() if statuses[1][k] != v)
+    share = changed / len(statuses[0])
+    late_ok = share < GUARD_STATUS_SHARE
+    return {
+        "mc": {k: s[k] for k in ("samples", "p_success", "ci_low", "ci_high")},
+        "mc_ok": mc_ok,
+        "neighbours": near,
+        "neighbours_ok": near_ok,
+        "late_end_changed": changed,
+        "late_end_runs": len(statuses[0]),
+        "late_end_share": share,
+        "late_end_ok": late_ok,
+        "parts_passed": int(mc_ok) + int(near_ok) + int(late_ok),
+        "passes": mc_ok and near_ok and late_ok,
+    }
+
+
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--study", type=int, choices=(1, 2), default=2)
+    ap.add_argument("--workers", type=int, default=os.cpu_count())
+    ap.add_argument("--out", default=None, help="stores (default runs/calibration[_2])")
+    ap.add_argument("--budget-min", type=float, default=None, help="scoring budget, min")
+    args = ap.parse_args()
+    if args.study == 1:
+        return study_1(args)
+    return study_2(args)
+
+
+def _score_candidates(cands, a_priori, out, workers, budget_min, done, pre=None):
+    """Run and score each candidate (skipping those already in ``done``; ``pre(cfg)`` a filter
+    applied before any run, its result kept), yielding the results so far after each one; stop
+    at the budget."""
     from sim_core import load_config
     from sim_core.robustness.runner import execute
     from sim_core.robustness.store import Store
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--workers", type=int, default=os.cpu_count())
-    ap.add_argument("--out", default=str(ROOT / "runs" / "calibration"))
-    ap.add_argument("--budget-min", type=float, default=30.0)
-    args = ap.parse_args()
-    path = ROOT / RESULTS
-    done: dict = {}
-    if path.exists():
-        prev = json.loads(path.read_text())
-        done = {c["index"]: c for c in prev.get("candidates", [])}
     t0 = time.monotonic()
-    cands = candidates()
     results = []
     for i, c in enumerate(cands):
-        if i in done:
+        if i in done and ("score" in done[i] or not done[i].get("admissible", True)):
             results.append(done[i])
             continue
-        if time.monotonic() - t0 > args.budget_min * 60:
-            print(f"budget of {args.budget_min:g} min reached after {i} candidates", flush=True)
+        cfg = load_config(overrides={**a_priori, **c})
+        r = {"index": i, "parameters": c}
+        if pre is not None:
+            r.update(pre(cfg))
+            if not r["admissible"]:
+                results.append(r)
+                print(f"candidate {i}: not admissible ({_why_not(r)})", flush=True)
+                yield results
+                continue
+        if time.monotonic() - t0 > budget_min * 60:
+            print(f"budget of {budget_min:g} min reached at candidate {i}", flush=True)
             break
-        cfg = load_config(overrides={**A_PRIORI, **c})
-        store = Store(Path(args.out) / f"cand_{i:03d}", cfg)
-        execute(cfg, jobs_for(cfg), store, args.workers, None, label=f"candidate {i}")
-        r = {"index": i, "parameters": c, **score(cfg, store)}
+        store = Store(Path(out) / f"cand_{i:03d}", cfg)
+        execute(cfg, jobs_for(cfg), store, workers, None, label=f"candidate {i}")
+        r.update(score(cfg, store))
         store.db.close()
         results.append(r)
         print(
@@ -145,11 +281,122 @@ def main() -> int:
             f"(F_min {r['F_min']}), {time.monotonic() - t0:.0f} s",
             flush=True,
         )
+        yield results
+    yield results
+
+
+def _why_not(r: dict) -> str:
+    out = []
+    if not r["creep_ok"]:
+        out.append(f"creep time {r['creep_time_s']:.2f} s")
+    if not r["vacuum_ok"]:
+        out.append(f"vacuum locks {r['vacuum_lock_after_release_s']}")
+    if not r["latch_ok"]:
+        out.append(f"latch {r['latch_deg_at_18Nm']:.2f} deg")
+    return ", ".join(out)
+
+
+def study_1(args) -> int:
+    path = ROOT / RESULTS
+    done = (
+        {c["index"]: c for c in json.loads(path.read_text()).get("candidates", [])}
+        if path.exists()
+        else {}
+    )
+    out = args.out or str(ROOT / "runs" / "calibration")
+    t0 = time.monotonic()
+    for results in _score_candidates(
+        candidates(), A_PRIORI, out, args.workers, args.budget_min or 30.0, done
+    ):
         _write(path, results, None, time.monotonic() - t0)
+    wall = time.monotonic() - t0
     best = max(results, key=lambda r: (*r["score"], -r["index"]))
-    _write(path, results, best, time.monotonic() - t0)
+    _write(path, results, best, wall)
     print(f"winner: candidate {best['index']}: {json.dumps(best['parameters'])}")
     return 0
+
+
+def study_2(args) -> int:
+    path = ROOT / RESULTS_2
+    prev = json.loads(path.read_text()) if path.exists() else {}
+    done = {c["index"]: c for c in prev.get("candidates", [])}
+    out = Path(args.out or ROOT / "runs" / "calibration_2")
+    cands = candidates(PARAMETERS_2, SEED_2, N_CANDIDATES)
+    state = {"candidates": [], "guard": prev.get("guard", {}), "winner": None}
+    t0 = time.monotonic()
+    for results in _score_candidates(
+        cands,
+        A_PRIORI_2,
+        out,
+        args.workers,
+        args.budget_min or 45.0,
+        done,
+        pre=admissibility,
+    ):
+        state["candidates"] = results
+        _write_2(path, state, time.monotonic() - t0)
+    ranked = sorted(
+        (r for r in state["candidates"] if "score" in r),
+        key=lambda r: (tuple(-x for x in r["score"]), r["index"]),
+    )
+    from sim_core import load_config
+
+    tg = time.monotonic()
+    winner, fallback = None, None
+    for rank, r in enumerate(ranked[:GUARD_TRIES]):
+        key = str(r["index"])
+        if key not in state["guard"]:
+            if time.monotonic() - tg > GUARD_BUDGET_MIN * 60:
+                print(f"guard budget of {GUARD_BUDGET_MIN:g} min reached at rank {rank}")
+                break
+            cfg = load_config(overrides={**A_PRIORI_2, **r["parameters"]})
+            state["guard"][key] = guard(cfg, out / f"cand_{r['index']:03d}", args.workers)
+            _write_2(path, state, time.monotonic() - t0)
+        g = state["guard"][key]
+        print(
+            f"guard, rank {rank} (candidate {key}): MC lower bound {g['mc']['ci_low']:.3f}, "
+            f"neighbours {g['neighbours_ok']}, late end {g['late_end_share']:.3f}: "
+            f"{'passes' if g['passes'] else 'fails'}",
+            flush=True,
+        )
+        cand = (g["parts_passed"], g["mc"]["ci_low"], -rank)
+        if fallback is None or cand > fallback[0]:
+            fallback = (cand, r)
+        if g["passes"]:
+            winner = r
+            break
+    chosen = winner or (fallback[1] if fallback else None)
+    state["winner"] = (
+        None
+        if chosen is None
+        else {
+            **chosen,
+            "guard_passed": winner is not None,
+            "rule": "first to pass the guard"
+            if winner is not None
+            else "no candidate passed: most guard parts, then MC bound",
+        }
+    )
+    _write_2(path, state, time.monotonic() - t0)
+    print(f"winner: {json.dumps(state['winner'], default=str)[:400]}")
+    return 0
+
+
+def _write_2(path: Path, state: dict, wall: float) -> None:
+    write_results(
+        RESULTS_2,
+        "tools/calibrate.py",
+        {
+            "plan": "docs/calibration_plan_2.md",
+            "seed": SEED_2,
+            "a_priori": A_PRIORI_2,
+            "parameters": [
+                {"key": k, "low": lo, "high": hi, "log": lg} for k, lo, hi, lg in PARAMETERS_2
+            ],
+            "wall_s": wall,
+            **state,
+        },
+    )
 
 
 def _write(path: Path, results: list, best: dict | None, wall: float) -> None:
