@@ -97,12 +97,31 @@ def build_parser() -> argparse.ArgumentParser:
         "'grid paper-check DIR' checks the paper's Sec. 6 statements (docs/paper_check.md).",
     )
     g.add_argument(
-        "action", nargs="?", choices=["run", "report", "rescore", "paper-check"], default="run"
+        "action",
+        nargs="?",
+        choices=["run", "report", "rescore", "paper-check", "mc-check"],
+        default="run",
+        help="run a grid (default); or, on a store DIR: report, rescore, paper-check, mc-check "
+        "(Monte Carlo at every design point against its sigma levels)",
     )
     g.add_argument("dir", nargs="?", help="with 'report': the store directory")
     _config_args(g)
     g.add_argument("--F", dest="F_range", default="0:1.5:21", help="start:stop:count or list")
     g.add_argument("--t-sr", dest="T_SR_range", default="0:2:21", help="start:stop:count or list")
+    g.add_argument(
+        "--samples",
+        type=int,
+        default=50,
+        help="mc-check: samples of each dispersion and joint samples at every design point",
+    )
+    g.add_argument(
+        "--joint-samples",
+        type=int,
+        default=None,
+        help="mc-check: joint samples of all dispersions at every point (default: --samples; "
+        "0: none)",
+    )
+    g.add_argument("--seed", type=int, default=1, help="mc-check: the samples' seed (>= 0)")
     _exec_args(g, "runs/grid")
     g.add_argument("--no-report", action="store_true", help="skip the report after the run")
     g.add_argument("--json", action="store_true", help="paper-check: print the statements as JSON")
@@ -330,6 +349,8 @@ def cmd_grid(args: argparse.Namespace) -> int:
     from .robustness.store import Store
 
     out_dir = None
+    if args.action == "mc-check":
+        return _mc_check(args)
     if args.action in ("report", "rescore", "paper-check"):
         if not args.dir:
             raise ConfigError(
@@ -408,6 +429,55 @@ def cmd_grid(args: argparse.Namespace) -> int:
         print(
             f"paper check: {sum(c['passed'] for c in checks)} of {len(checks)} statements hold "
             f"({out_dir / 'paper_check.json'})"
+        )
+    return EXIT_OK
+
+
+def _mc_check(args: argparse.Namespace) -> int:
+    """``grid mc-check DIR``: Monte Carlo at every point of a stored grid (its runs resumable in
+    the store), against the first-order levels (sim_core.robustness.mc_check)."""
+    from .robustness import mc_check
+    from .robustness.analysis import MAX_SAMPLES, analyse_grid
+    from .robustness.runner import execute
+    from .robustness.store import Store
+
+    if not args.dir:
+        raise ConfigError("grid mc-check needs the store directory: mars-deploy grid mc-check DIR")
+    if args.config or args.scenario or args.overrides:
+        raise ConfigError("grid mc-check runs the store's own configuration: no --config/--set")
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise ConfigError(f"--samples must lie in 1..{MAX_SAMPLES}, got {args.samples}")
+    joint = args.samples if args.joint_samples is None else args.joint_samples
+    if not 0 <= joint <= MAX_SAMPLES:
+        raise ConfigError(f"--joint-samples must lie in 0..{MAX_SAMPLES}, got {joint}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    store = Store.open_existing(args.dir)
+    cfg = store.cfg
+    grid = json.loads(store.meta().get("grid", "null") or "null")
+    if grid is None:
+        raise ConfigError(f"store '{store.path}' has no grid run")
+    Fs, Ts = grid["F"], grid["T_SR"]
+    try:
+        result = analyse_grid(cfg, store.records("sens"), Fs, Ts)
+    except KeyError as exc:
+        raise ConfigError(
+            f"store '{store.path}' lacks runs of its grid (first missing: {exc.args[0]}); run "
+            "the same grid again to complete it"
+        ) from None
+    client = _prepare_run(args, cfg)
+    jobs = mc_check.check_jobs(cfg, Fs, Ts, args.samples, joint, args.seed)
+    execute(cfg, jobs, store, args.workers, client, label="mc-check")
+    records = {r.run_key: r for r in store.records("mc")}
+    rows = mc_check.analyse(cfg, result, records, args.samples, joint, args.seed)
+    modes = mc_check.modes_of(result.dispersions, joint)
+    out = store.dir / mc_check.MC_CHECK_DIR
+    s = mc_check.write(out, rows, modes, Fs, Ts, args.samples, joint, args.seed)
+    print(f"mc-check: {out / 'mc_check.md'}, {out / 'mc_check.csv'} and {out / 'mc_check.png'}")
+    for m in modes:
+        print(
+            f"  {m}: the first-order level over-confident at {s['over_confident'][m]} of "
+            f"{s['points']} points"
         )
     return EXIT_OK
 
