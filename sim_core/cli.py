@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run a grid (default); or, on a store DIR: report, rescore, paper-check, mc-check "
         "(Monte Carlo at every design point against its sigma levels)",
     )
-    g.add_argument("dir", nargs="?", help="with 'report': the store directory")
+    g.add_argument("dir", nargs="?", help="with an action other than run: the store directory")
     _config_args(g)
     g.add_argument("--F", dest="F_range", default="0:1.5:21", help="start:stop:count or list")
     g.add_argument("--t-sr", dest="T_SR_range", default="0:2:21", help="start:stop:count or list")

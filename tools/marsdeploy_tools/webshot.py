@@ -242,6 +242,25 @@ class Served:
         self.stop()
 
 
+# s one picture may take: SwiftShader draws the viewer on the CPU, and on a loaded two-core
+# machine one frame once took longer than Playwright's default 30 s
+SHOT_TIMEOUT_S = 120.0
+
+
+def _shot(page, out: Path, budget_s: float, progress) -> bool:
+    """One screenshot of ``page`` into ``out`` within ``min(budget_s, SHOT_TIMEOUT_S)``; False
+    (and a progress line) when the browser did not give one in time."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    ms = 1000.0 * max(1.0, min(budget_s, SHOT_TIMEOUT_S))
+    try:
+        page.screenshot(path=str(out), timeout=ms)
+    except PlaywrightTimeout:
+        progress(f"  no picture within {ms / 1000:.0f} s (a loaded machine); trying again")
+        return False
+    return True
+
+
 def screenshot(
     url: str,
     out: str | Path,
@@ -269,7 +288,8 @@ def screenshot(
             a: dict = {}
             while time.monotonic() - t0 < timeout:
                 time.sleep(5)
-                page.screenshot(path=str(out))
+                if not _shot(page, out, t0 + timeout - time.monotonic(), progress):
+                    continue
                 a = analyse(out)
                 progress(f"  {time.monotonic() - t0:5.0f} s: aircraft {a['aircraft_share']:.2f}")
                 if rendered(a):
@@ -284,8 +304,8 @@ def screenshot(
                 page.keyboard.type(f"{at_s:g}s")
                 page.keyboard.press("Enter")
                 time.sleep(8)
-                page.screenshot(path=str(out))
-                a = analyse(out)
+                if _shot(page, out, SHOT_TIMEOUT_S, progress):
+                    a = analyse(out)
             return a
         finally:
             b.close()
