@@ -10,6 +10,7 @@ plane; the spanwise component adds laminar friction only.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +20,36 @@ from . import vec
 from .config import ConfigError
 from .layout import SIDESLIP_ISOTROPIC
 
+# Tables read so far: (resolved path, inode, modification time in ns, size in bytes) -> the table.
+# A file is parsed again when it changes; a model's table is a copy (the kernels only read it).
+_TABLES: dict[tuple[str, int, int, int], np.ndarray] = {}
+MAX_CACHED_TABLES = 16  # a handful of tables per process; more (files rewritten) are dropped
+
 
 def load_table(path: str | Path) -> np.ndarray:
     """Read a coefficient table ``alpha_deg, CL, CD, CM`` (CSV, ``#`` comments, one header row).
 
     Angles must be uniformly spaced and cover -180..180 deg. Returns shape (n, 4) with alpha in
-    radians in column 0.
+    radians in column 0. A file is read once while it stays the same (path, inode, modification
+    time and size); each call returns its own copy.
     """
+    try:
+        st = os.stat(path)
+        key = (str(Path(path).resolve()), st.st_ino, st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None  # _read_table names the error
+    table = _TABLES.get(key) if key is not None else None
+    if table is None:
+        table = _read_table(path)
+        if key is not None:
+            if len(_TABLES) >= MAX_CACHED_TABLES:
+                _TABLES.clear()
+            _TABLES[key] = table
+    return table.copy()
+
+
+def _read_table(path: str | Path) -> np.ndarray:
+    """Parse and check the coefficient table at ``path`` (:func:`load_table`, not cached)."""
     try:
         with open(path) as fh:
             rows = [ln.strip() for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]

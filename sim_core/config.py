@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import inspect
 import json
@@ -772,11 +773,16 @@ class Config:
         return d
 
     def replace(self, **overrides: Any) -> Config:
-        """A copy with dotted-key overrides, e.g. ``replace(**{"deployment.F": 0.5})``."""
-        data = self.to_dict()
-        for key, value in overrides.items():
-            _set_dotted(data, key, value)
-        return from_dict(data, self.source_dir)
+        """A copy with dotted-key overrides, e.g. ``replace(**{"deployment.F": 0.5})``: each
+        replaced value checked against its declaration, then the cross-field rules, as
+        :func:`from_dict` would check the whole tree (the same ConfigError naming the key).
+
+        A config that :func:`from_dict` validated keeps its other values as they are: only the
+        sections on the path to a replaced key are rebuilt (the rest is shared, immutable). A
+        config made otherwise, or a whole section replaced, is rebuilt from its tree."""
+        if not self.__dict__.get(_VALIDATED) or any(_is_section(k) for k in overrides):
+            return _rebuilt(self, overrides)
+        return _replaced(self, overrides) if overrides else self
 
     def table_path(self) -> Path:
         """Resolved path of the aerodynamic table file."""
@@ -785,7 +791,13 @@ class Config:
             return p
         if self.source_dir and (Path(self.source_dir) / p).exists():
             return Path(self.source_dir) / p
-        return Path(str(resources.files("sim_core") / "data" / p))
+        return _shipped_data() / p
+
+
+@functools.cache
+def _shipped_data() -> Path:
+    """The folder of the shipped data files (``sim_core/data``)."""
+    return Path(str(resources.files("sim_core") / "data"))
 
 
 def config_hash(cfg: Config) -> str:
@@ -803,7 +815,7 @@ def resolved_yaml(cfg: Config) -> str:
     """The whole configuration as a YAML file any node can load on its own: every key, and the
     aerodynamic table by absolute path unless it is the shipped one."""
     tree = cfg.to_dict()
-    shipped = Path(str(resources.files("sim_core") / "data" / cfg.aero.table_file))
+    shipped = _shipped_data() / cfg.aero.table_file
     if cfg.table_path() != shipped:
         tree["aero"]["table_file"] = str(cfg.table_path().resolve())
     return yaml.safe_dump(tree, sort_keys=False)
@@ -941,26 +953,130 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     raise TypeError(f"unsupported config type {tp!r} for {key}")
 
 
+class _Declared(typing.NamedTuple):
+    """One field of a section as declared: the field, its resolved type, whether it is a section
+    (a dataclass) itself."""
+
+    field: dataclasses.Field
+    type: Any
+    section: bool
+
+
+@functools.cache
+def _declared(cls: Any) -> dict[str, _Declared]:
+    """The fields of a section by name (``source_dir`` aside), their types resolved once: the
+    declarations do not change while the program runs."""
+    hints = typing.get_type_hints(cls)
+    return {
+        f.name: _Declared(f, hints[f.name], dataclasses.is_dataclass(hints[f.name]))
+        for f in dataclasses.fields(cls)
+        if f.name != "source_dir"
+    }
+
+
+def _checked(d: _Declared, value: Any, key: str) -> Any:
+    """``value`` converted to the declared type of the field ``d`` and checked against its
+    declaration (a section: built and checked key by key); ConfigError naming ``key``."""
+    value = _convert(d.type, value, key)
+    if not d.section:
+        what = _declaration(d.field, key).violation(value)
+        if what is not None:
+            raise ConfigError(f"config key '{key}' {what}, got {value!r}")
+    return value
+
+
 def _build(cls: Any, data: dict[str, Any], path: str = "") -> Any:
     """Convert and check every key of one section against its declaration."""
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source_dir"}
+    fields = _declared(cls)
     for key in data:
         if key not in fields:
             raise ConfigError(f"unknown config key '{path}{key}'")
     kwargs = {}
-    for name, f in fields.items():
+    for name, d in fields.items():
         if name not in data:
-            if f.default is not dataclasses.MISSING:
+            if d.field.default is not dataclasses.MISSING:
                 continue
             raise ConfigError(f"missing config key '{path}{name}'")
-        value = _convert(hints[name], data[name], path + name)
-        if not dataclasses.is_dataclass(hints[name]):
-            what = _declaration(f, path + name).violation(value)
-            if what is not None:
-                raise ConfigError(f"config key '{path}{name}' {what}, got {value!r}")
-        kwargs[name] = value
+        kwargs[name] = _checked(d, data[name], path + name)
     return cls(**kwargs)
+
+
+# ---- replacing keys of a validated config -------------------------------------------------------
+# from_dict marks the configs it validated (an instance attribute, not a field: equality, the
+# tree and the hash ignore it); Config.replace rebuilds only the path to each replaced key of a
+# marked one. A config made any other way (its constructor, dataclasses.replace) is not marked.
+_VALIDATED = "_validated"
+
+
+@functools.cache
+def _key_path(key: str) -> tuple[tuple[int, _Declared], ...]:
+    """The (index in its section, declaration) of each part of a dotted key, from Config down;
+    an unknown key is the ConfigError :func:`_set_dotted` raises for it (not cached)."""
+    parts = key.split(".")
+    cls: Any = Config
+    out = []
+    for i, part in enumerate(parts):
+        fields = _declared(cls) if cls is not None else {}
+        if part not in fields:
+            if i < len(parts) - 1:
+                raise ConfigError(
+                    f"unknown config key '{'.'.join(parts[: i + 1])}' (in --set {key})"
+                )
+            raise ConfigError(f"unknown config key '{key}'")
+        d = fields[part]
+        out.append((list(fields).index(part), d))
+        cls = d.type if d.section else None
+    return tuple(out)
+
+
+def _is_section(key: str) -> bool:
+    """Whether a known dotted key names a whole section (an unknown key: False)."""
+    try:
+        return _key_path(key)[-1][1].section
+    except ConfigError:
+        return False
+
+
+def _rebuilt(cfg: Config, overrides: dict[str, Any]) -> Config:
+    """``cfg`` with dotted-key overrides, rebuilt and validated from its whole tree."""
+    data = cfg.to_dict()
+    for key, value in overrides.items():
+        _set_dotted(data, key, value)
+    return from_dict(data, cfg.source_dir)
+
+
+def _replaced(cfg: Config, overrides: dict[str, Any]) -> Config:
+    """A validated ``cfg`` with dotted leaf keys replaced: the keys looked up in the order given,
+    each value checked in declaration order (the order in which from_dict meets them), the
+    sections on their paths rebuilt, then every cross-field rule."""
+    paths = {key: _key_path(key) for key in overrides}
+    changes: dict[tuple[str, ...], Any] = {}
+    for key in sorted(overrides, key=lambda k: [i for i, _ in paths[k]]):
+        changes[tuple(key.split("."))] = _checked(paths[key][-1][1], overrides[key], key)
+    new = _with_changes(cfg, changes)
+    for rule in RULES:
+        rule(new)
+    object.__setattr__(new, _VALIDATED, True)
+    return new
+
+
+def _with_changes(node: Any, changes: dict[tuple[str, ...], Any]) -> Any:
+    """A copy of the section ``node`` with the values at the given paths (relative to it)
+    replaced; the sections off those paths are shared."""
+    below: dict[str, dict[tuple[str, ...], Any]] = {}
+    direct = {}
+    for path, value in changes.items():
+        if len(path) == 1:
+            direct[path[0]] = value
+        else:
+            below.setdefault(path[0], {})[path[1:]] = value
+    for name, sub in below.items():
+        direct[name] = _with_changes(getattr(node, name), sub)
+    new = object.__new__(type(node))  # a frozen dataclass: its fields are its __dict__
+    new.__dict__.update(node.__dict__)
+    new.__dict__.update(direct)
+    new.__dict__.pop(_VALIDATED, None)
+    return new
 
 
 def _declaration(f: dataclasses.Field, key: str) -> Spec:
@@ -980,21 +1096,26 @@ def inertia_is_physical(cfg: Config) -> None:
     triangle inequality."""
     for name in ("A", "B", "C"):
         inertia = getattr(cfg.bodies, name).inertia_kgm2
-        key = f"bodies.{name}.inertia_kgm2"
-        eig = np.linalg.eigvalsh(inertia.matrix())
-        _need(
-            bool(eig.min() > 0),
-            key,
-            dataclasses.asdict(inertia),
-            f"must be positive definite (eigenvalues {np.round(eig, 6).tolist()})",
-        )
-        e = np.sort(eig)
-        _need(
-            bool(e[0] + e[1] >= e[2] * (1 - 1e-9)),
-            key,
-            dataclasses.asdict(inertia),
-            "violates the triangle inequality of principal moments",
-        )
+        what = _inertia_violation(tuple(float.hex(getattr(inertia, k)) for k in _INERTIA_KEYS))
+        if what is not None:
+            _need(False, f"bodies.{name}.inertia_kgm2", dataclasses.asdict(inertia), what)
+
+
+_INERTIA_KEYS = tuple(f.name for f in dataclasses.fields(InertiaConfig))
+
+
+@functools.lru_cache(maxsize=64)
+def _inertia_violation(elements: tuple[str, ...]) -> str | None:
+    """What an inertia tensor (InertiaConfig's elements, as float.hex text: the very numbers)
+    breaks, or None; remembered, since a replaced key seldom changes the bodies."""
+    inertia = InertiaConfig(**dict(zip(_INERTIA_KEYS, map(float.fromhex, elements), strict=True)))
+    eig = np.linalg.eigvalsh(inertia.matrix())
+    if not eig.min() > 0:
+        return f"must be positive definite (eigenvalues {np.round(eig, 6).tolist()})"
+    e = np.sort(eig)
+    if not e[0] + e[1] >= e[2] * (1 - 1e-9):
+        return "violates the triangle inequality of principal moments"
+    return None
 
 
 def limits_are_ordered(cfg: Config) -> None:
@@ -1031,12 +1152,11 @@ def steps_are_ordered(cfg: Config) -> None:
 def dispersions_set_numeric_keys(cfg: Config) -> None:
     """Each `dispersions.*.key` names a numeric config key outside `dispersions` and
     `robustness`."""
-    flat = cfg.to_dict()
     for name, disp in cfg.dispersions.items():
-        target: Any = flat
-        for part in disp.key.split("."):
-            target = target.get(part) if isinstance(target, dict) else None
-        numeric = isinstance(target, float)
+        try:  # a built config holds each key's declared type: a numeric key is a float one
+            numeric = _key_path(disp.key)[-1][1].type is float
+        except ConfigError:  # no such key
+            numeric = False
         _need(
             numeric and not disp.key.startswith(("dispersions", "robustness")),
             f"dispersions.{name}.key",
@@ -1105,6 +1225,7 @@ def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:
     cfg = dataclasses.replace(_build(Config, data), source_dir=source_dir)
     for rule in RULES:
         rule(cfg)
+    object.__setattr__(cfg, _VALIDATED, True)
     return cfg
 
 

@@ -136,6 +136,9 @@ class DeploymentRun:
         n = r.n
         t = r.t[:n]
         keep = t <= self.t + 1e-12
+        k = int(np.count_nonzero(keep))
+        if keep[:k].all():  # the usual case, times in order: the first k rows, copied as a block
+            return r.t[:k].copy(), r.y[:k].copy(), r.aux[:k].copy(), r.mode[:k].copy()
         return (
             t[keep].copy(),
             r.y[:n][keep].copy(),

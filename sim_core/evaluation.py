@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from . import layout as L
 from .config import LimitsConfig
@@ -80,28 +81,45 @@ def refined(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> np.ndarray:
     |v''| h^2 / 8 for samples h apart. Each element depends on that sample and its neighbours
     only, so a series cut into overlapping blocks gives the same elements (the peak hold).
     """
-    v = sign * np.asarray(values, float)
-    t = np.asarray(t, float)
-    r = v.copy()
-    if len(v) >= 3:
-        t0, t1, t2 = t[:-2], t[1:-1], t[2:]
-        v0, v1, v2 = v[:-2], v[1:-1], v[2:]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # divided differences of the interpolating parabola
-            d1 = (v1 - v0) / (t1 - t0)
-            d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
-            tv = 0.5 * (t0 + t1) - d1 / (2 * d2)
-            top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
-        local = (t0 < t1) & (t1 < t2) & (v1 >= v0) & (v1 >= v2) & (d2 < 0)
-        inside = local & (t0 <= tv) & (tv <= t2)
-        r[1:-1] = np.where(inside, np.maximum(v1, top), v1)
-    return sign * r
+    return sign * _raised(t, values, sign)
+
+
+def _raised(t: np.ndarray, values: np.ndarray, sign: float) -> np.ndarray:
+    """The series ``sign * values`` with its interior local maxima raised (:func:`refined` is
+    ``sign`` times this)."""
+    v = np.ascontiguousarray(sign * np.asarray(values, float))
+    t = np.ascontiguousarray(t, float)
+    if t.shape != v.shape:
+        raise ValueError(f"times {t.shape} and values {v.shape} differ in shape")
+    r = np.empty_like(v)
+    _raise_local_maxima(t, v, r)
+    return r
+
+
+@njit(cache=True, error_model="numpy")  # IEEE division: a repeated time gives inf, not an error
+def _raise_local_maxima(t, v, r):
+    """r = v, each interior local maximum with increasing times around it raised to the vertex of
+    the parabola through it and its neighbours (:func:`refined`, one sample at a time)."""
+    n = v.shape[0]
+    for i in range(n):
+        r[i] = v[i]
+    for i in range(1, n - 1):
+        t0, t1, t2 = t[i - 1], t[i], t[i + 1]
+        v0, v1, v2 = v[i - 1], v[i], v[i + 1]
+        # divided differences of the interpolating parabola, and its vertex
+        d1 = (v1 - v0) / (t1 - t0)
+        d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
+        tv = 0.5 * (t0 + t1) - d1 / (2.0 * d2)
+        top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
+        local = t0 < t1 and t1 < t2 and v1 >= v0 and v1 >= v2 and d2 < 0.0
+        if local and t0 <= tv and tv <= t2 and not v1 >= top:
+            r[i] = top  # the larger of the sample and the vertex (a NaN vertex propagates)
 
 
 def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
     """Maximum (sign = 1) or minimum (sign = -1) of a sampled series, peak-refined
     (:func:`refined`)."""
-    return sign * float(np.max(sign * refined(t, values, sign)))
+    return sign * float(_raised(t, values, sign).max())
 
 
 def eq13(lowest: float, highest: float, low: float | None, high: float | None) -> float:

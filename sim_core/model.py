@@ -14,7 +14,17 @@ import numpy as np
 
 from . import layout as L
 from .aero import load_table
-from .config import GUST_AXES, GUST_MODELS, LOCK_MODELS, SIDESLIP_RULES, Config
+from .config import (
+    GUST_AXES,
+    GUST_MODELS,
+    LOCK_MODELS,
+    SIDESLIP_RULES,
+    BodiesConfig,
+    Config,
+    GeometryConfig,
+    HingesConfig,
+    TailConfig,
+)
 from .environment import atmosphere, wind_vector
 from .interface.names import WING_NAMES
 
@@ -95,8 +105,14 @@ def spring_fraction(cfg: Config, wing: str) -> float:
 
 
 def build_model(cfg: Config) -> Model:
-    """Pack a validated Config into the arrays the kernels use."""
-    P = np.zeros(L.N_P)
+    """Pack a validated Config into the arrays the kernels use.
+
+    The part that the bodies, the geometry, the hinges and the tail alone determine (the mass
+    properties, the hinge axes and laws, the plates) is built once for those sections
+    (:func:`_frame`) and copied: a config that ``Config.replace`` derived in other keys shares
+    them, so the runs of a grid pack only what they change."""
+    frame = _frame(cfg.bodies, cfg.geometry, cfg.hinges, cfg.tail)
+    P = frame.P.copy()
     P[L.P_AERO_ON] = 1.0 if cfg.aero.enabled else 0.0
     P[L.P_GRAV_ON] = 1.0 if cfg.gravity.enabled else 0.0
     P[L.P_G0] = cfg.gravity.g0_mps2
@@ -116,7 +132,63 @@ def build_model(cfg: Config) -> Model:
     P[L.P_CLEARANCE] = g.plate_thickness_m
     P[L.P_CONTACT_ON] = 1.0 if cfg.simulation.contact_enabled else 0.0
 
-    bodies = [cfg.bodies.A, cfg.bodies.B, cfg.bodies.C]
+    # Each hinge's deployment torque (Eq. 1), its spring's share under a weak_spring fault.
+    Ta = T_aero(cfg)
+    Td = cfg.deployment.F * Ta
+    for j in range(2):
+        o = L.P_HINGE + L.HINGE_STRIDE * j
+        P[o + L.H_T_DEPLOY] = Td * spring_fraction(cfg, WING_NAMES[j])
+
+    table = load_table(cfg.table_path())
+    P[L.P_TABLE_A0] = table[0, 0]
+    P[L.P_TABLE_DA] = table[1, 0] - table[0, 0]
+    return Model(
+        config=cfg,
+        P=P,
+        plates=frame.plates.copy(),
+        plate_names=frame.plate_names,
+        table=table,
+        T_aero=Ta,
+        T_deploy=Td,
+        I_hinge=frame.I_hinge,
+    )
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """What the bodies, the geometry, the hinges and the tail give a model: P with the bodies'
+    mass properties and the hinges' axes, stops, seats, absorbers and latches set (every other
+    entry 0), the plates and each wing's inertia about its hinge axis (kg m^2)."""
+
+    P: np.ndarray
+    plates: np.ndarray
+    plate_names: tuple[str, ...]
+    I_hinge: tuple[float, float]
+
+
+# The frames built last, with the very section objects they were built from (kept alive, so an
+# object's identity names its values: config sections are frozen).
+_FRAMES: list[tuple[tuple, _Frame]] = []
+MAX_FRAMES = 8  # a few base configurations per process (a grid has one)
+
+
+def _frame(bodies: BodiesConfig, geometry: GeometryConfig, hinges: HingesConfig, tail: TailConfig):
+    """The frame of these sections: built once, then shared (:func:`build_model` copies it)."""
+    key = (bodies, geometry, hinges, tail)
+    for sections, frame in _FRAMES:
+        if all(a is b for a, b in zip(sections, key, strict=True)):
+            return frame
+    frame = _build_frame(*key)
+    _FRAMES.append((key, frame))
+    del _FRAMES[:-MAX_FRAMES]
+    return frame
+
+
+def _build_frame(
+    bodies_cfg: BodiesConfig, g: GeometryConfig, hz: HingesConfig, tail: TailConfig
+) -> _Frame:
+    P = np.zeros(L.N_P)
+    bodies = [bodies_cfg.A, bodies_cfg.B, bodies_cfg.C]
     cgs = [np.array(b.cg_m, float) for b in bodies]
     for i, b in enumerate(bodies):
         o = L.P_BODY + L.BODY_STRIDE * i
@@ -124,18 +196,13 @@ def build_model(cfg: Config) -> Model:
         P[o + 1 : o + 10] = b.inertia_kgm2.matrix().ravel()
 
     # Hinges: axis along body X through (y, z); B deploys by rotating about -X_A, C about +X_A.
-    Ta = T_aero(cfg)
-    Td = cfg.deployment.F * Ta
-    hinge_yz = [
-        (cfg.hinges.right_y_m, cfg.hinges.right_z_m),
-        (cfg.hinges.left_y_m, cfg.hinges.left_z_m),
-    ]
+    hinge_yz = [(hz.right_y_m, hz.right_z_m), (hz.left_y_m, hz.left_z_m)]
     axes = [np.array([-1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])]
     tip_y = [g.span_outer_m, -g.span_outer_m]  # design-frame y of each wing tip, from its hinge
     I_hinge = []
-    for j, ((hy, hz), u) in enumerate(zip(hinge_yz, axes, strict=True)):
+    for j, ((hy, hzj), u) in enumerate(zip(hinge_yz, axes, strict=True)):
         wing = 1 + j
-        H_D = np.array([cgs[0][0], hy, hz])
+        H_D = np.array([cgs[0][0], hy, hzj])
         point_A = to_body(H_D, cgs[0])
         point_W = to_body(H_D, cgs[wing])
         tip_W = to_body(np.array([cgs[wing][0], hy + tip_y[j], 0.0]), cgs[wing])
@@ -144,21 +211,19 @@ def build_model(cfg: Config) -> Model:
         r_perp2 = point_W[1] ** 2 + point_W[2] ** 2
         Ih = float(u @ Iw @ u + m * r_perp2)
         I_hinge.append(Ih)
-        k = cfg.hinges.stop.stiffness_Nm_per_rad
-        c = 2.0 * cfg.hinges.stop.damping_ratio * math.sqrt(k * Ih)
-        hz = cfg.hinges
+        k = hz.stop.stiffness_Nm_per_rad
+        c = 2.0 * hz.stop.damping_ratio * math.sqrt(k * Ih)
         o = L.P_HINGE + L.HINGE_STRIDE * j
         P[o + L.H_POINT_A : o + L.H_POINT_A + 3] = point_A
         P[o + L.H_AXIS : o + L.H_AXIS + 3] = u
         P[o + L.H_POINT_W : o + L.H_POINT_W + 3] = point_W
-        P[o + L.H_T_DEPLOY] = Td * spring_fraction(cfg, WING_NAMES[j])
         P[o + L.H_K_STOP] = k
         P[o + L.H_C_STOP] = c
         P[o + L.H_TIP_W : o + L.H_TIP_W + 3] = tip_W
-        P[o + L.H_RAMP] = math.radians(cfg.hinges.stop.damping_ramp_deg)
-        ks = cfg.hinges.seat.stiffness_Nm_per_rad
+        P[o + L.H_RAMP] = math.radians(hz.stop.damping_ramp_deg)
+        ks = hz.seat.stiffness_Nm_per_rad
         P[o + L.H_K_SEAT] = ks
-        P[o + L.H_C_SEAT] = 2.0 * cfg.hinges.seat.damping_ratio * math.sqrt(ks * Ih)
+        P[o + L.H_C_SEAT] = 2.0 * hz.seat.damping_ratio * math.sqrt(ks * Ih)
         P[o + L.H_LOCK_MODEL] = LOCK_MODELS.index(hz.lock.model)
         ab = hz.absorber
         on = ab.law == "progressive_damper" and hz.lock.model != "linear_stop"
@@ -185,7 +250,7 @@ def build_model(cfg: Config) -> Model:
         ref = to_body([c / 2, y_mid, 0.0], cgs[wing])
         rows.append(_plate_row(wing, ref, X, Y, Z, c * g.span_outer_m, c))
         names.append(("right_wing", "left_wing")[j])
-    ht = cfg.tail.horizontal
+    ht = tail.horizontal
     if ht.area_m2 > 0:
         i_t = math.radians(ht.incidence_deg)  # leading edge down positive (Sec. 3)
         xp = np.array([math.cos(i_t), 0.0, math.sin(i_t)])
@@ -194,26 +259,13 @@ def build_model(cfg: Config) -> Model:
             _plate_row(0, to_body([ht.x_m, 0.0, ht.z_m], cgs[0]), xp, Y, zp, ht.area_m2, ht.chord_m)
         )
         names.append("horizontal_tail")
-    vt = cfg.tail.vertical
+    vt = tail.vertical
     if vt.area_m2 > 0:
         rows.append(
             _plate_row(0, to_body([vt.x_m, 0.0, vt.z_m], cgs[0]), X, -Z, Y, vt.area_m2, vt.chord_m)
         )
         names.append("vertical_tail")
-
-    table = load_table(cfg.table_path())
-    P[L.P_TABLE_A0] = table[0, 0]
-    P[L.P_TABLE_DA] = table[1, 0] - table[0, 0]
-    return Model(
-        config=cfg,
-        P=P,
-        plates=np.ascontiguousarray(np.array(rows)),
-        plate_names=tuple(names),
-        table=table,
-        T_aero=Ta,
-        T_deploy=Td,
-        I_hinge=(I_hinge[0], I_hinge[1]),
-    )
+    return _Frame(P, np.ascontiguousarray(np.array(rows)), tuple(names), (I_hinge[0], I_hinge[1]))
 
 
 def initial_state(model: Model) -> np.ndarray:
