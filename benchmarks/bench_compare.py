@@ -1,16 +1,20 @@
 """Benchmark: this tree against an earlier revision, in one run (ratios, not absolute times).
 
-The nominal deployment (median of 40 calls in a warm process) and the full paper grid (2205 + 5
-runs, 2 processes, a fresh store, whole command), each measured alternately for the two trees
-(A B A B ...) so that the machine's drift hits both; the ratio new / old is the median of the
-pairwise ratios. The earlier revision is checked out with ``git worktree`` into a temporary
-directory and imported from there.
+The nominal deployment ``simulate(cfg)`` and the same with a design change
+``simulate(cfg, F=0.7, T_SR=1.0)`` (each the median of 40 calls in a warm process), and the full
+paper grid (2205 + 5 runs, 2 processes, a fresh store, whole command), each measured alternately
+for the two trees (A B A B ...) so that the machine's drift hits both; the ratio new / old is the
+median of the pairwise ratios. The earlier revision is checked out with ``git worktree`` into a
+temporary directory and imported from there. The two trees' grid stores are compared run by run
+(status, failure reason, margins, lock times, extrema): the runs whose results differ are counted.
 
     python benchmarks/bench_compare.py [--base f69420b] [--repeat 5] [--out FILE]
 
 Writes benchmarks/results_compare.json (against f69420b, the model before the end of stroke was
 split in two) or ``--out`` (benchmarks/results_compare_structure.json: against 9100484, the code
-before the restructuring into the vocabulary package, the named-step kernel and one event loop).
+before the restructuring into the vocabulary package, the named-step kernel and one event loop;
+benchmarks/results_compare_overhead.json: against e985344, the code before the per-run overhead
+was taken out of the way).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sqlite3
 import statistics
 import subprocess
 import sys
@@ -27,30 +32,56 @@ from pathlib import Path
 
 from results_io import ROOT, write_results
 
-NOMINAL = """
+TREES = ("new", "old")
+
+# The calls timed in a warm process: (name, the arguments of simulate after the config).
+CALLS = {"nominal": "", "design": "F=0.7, T_SR=1.0"}
+WARM_CALLS = """
 import statistics, sys, time
 from sim_core import load_config, simulate
-cfg = load_config(); simulate(cfg)
+cfg = load_config(); simulate(cfg{args})
 ts = []
 for _ in range(40):
-    t0 = time.perf_counter(); r = simulate(cfg); ts.append(time.perf_counter() - t0)
+    t0 = time.perf_counter(); r = simulate(cfg{args}); ts.append(time.perf_counter() - t0)
 print(statistics.median(ts), len(r.t))
 """
+# What a stored run holds besides its key and its wall time: the results two trees must agree on.
+RESULT_COLUMNS = (
+    "status, failure_reason, m_load_factor, m_hinge_moment, m_wing_bending, lock_right, "
+    "lock_left, extrema"
+)
 
 
 def _env(tree: Path) -> dict:
     return dict(os.environ, PYTHONPATH=str(tree))  # the tree's sim_core first on the path
 
 
-def nominal(tree: Path) -> tuple[float, int]:
+def warm_call(tree: Path, call: str) -> tuple[float, int]:
+    """(median wall time in s, steps) of one of CALLS in a warm process of the tree."""
+    args = f", {CALLS[call]}" if CALLS[call] else ""
     out = subprocess.run(
-        [sys.executable, "-c", NOMINAL], env=_env(tree), capture_output=True, text=True, check=True
+        [sys.executable, "-c", WARM_CALLS.format(args=args)],
+        env=_env(tree),
+        capture_output=True,
+        text=True,
+        check=True,
     )
     wall, steps = out.stdout.split()
     return float(wall), int(steps)
 
 
-def grid(tree: Path) -> float:
+def stored_results(store_dir: str) -> dict[str, tuple]:
+    """Each run's stored results by run key (RESULT_COLUMNS)."""
+    db = sqlite3.connect(f"file:{Path(store_dir) / 'results.sqlite'}?mode=ro", uri=True)
+    try:
+        rows = db.execute(f"SELECT run_key, {RESULT_COLUMNS} FROM runs").fetchall()
+    finally:
+        db.close()
+    return {r[0]: r[1:] for r in rows}
+
+
+def grid(tree: Path) -> tuple[float, dict[str, tuple]]:
+    """(wall time in s of the whole command, the stored results) of the paper grid."""
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         subprocess.run(
@@ -69,7 +100,7 @@ def grid(tree: Path) -> float:
             capture_output=True,
             check=True,
         )
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, stored_results(d)
 
 
 def main() -> int:
@@ -87,31 +118,34 @@ def main() -> int:
             capture_output=True,
         )
         try:
-            rows: dict[str, list] = {
-                "nominal_new": [],
-                "nominal_old": [],
-                "grid_new": [],
-                "grid_old": [],
-            }
-            nominal(ROOT), nominal(old)  # compile both trees' kernels first
+            rows: dict[str, list] = {f"{k}_{name}": [] for k in (*CALLS, "grid") for name in TREES}
+            for call in CALLS:  # compile (or load) both trees' kernels first
+                warm_call(ROOT, call), warm_call(old, call)
             steps = {}
             for _ in range(args.repeat):
-                for name, tree in (("new", ROOT), ("old", old)):
-                    w, steps[name] = nominal(tree)
-                    rows[f"nominal_{name}"].append(w)
+                for call in CALLS:
+                    for name, tree in (("new", ROOT), ("old", old)):
+                        w, n = warm_call(tree, call)
+                        rows[f"{call}_{name}"].append(w)
+                        steps.setdefault(name, n)  # the nominal run's (the design is the same)
+            results = {}
             for _ in range(max(2, args.repeat // 2)):
                 for name, tree in (("new", ROOT), ("old", old)):
-                    rows[f"grid_{name}"].append(grid(tree))
+                    wall, results[name] = grid(tree)
+                    rows[f"grid_{name}"].append(wall)
         finally:
             subprocess.run(
                 ["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True
             )
     res = {"base": args.base, "repeat": args.repeat, "steps": steps}
-    for k in ("nominal", "grid"):
+    for k in (*CALLS, "grid"):
         new, oldv = rows[f"{k}_new"], rows[f"{k}_old"]
         res[f"{k}_new_s"] = statistics.median(new)
         res[f"{k}_old_s"] = statistics.median(oldv)
         res[f"{k}_ratio"] = statistics.median([a / b for a, b in zip(new, oldv, strict=True)])
+    keys = set(results["new"]) | set(results["old"])
+    res["grid_runs"] = len(keys)
+    res["grid_runs_differing"] = sum(results["new"].get(k) != results["old"].get(k) for k in keys)
     write_results(args.out, "benchmarks/bench_compare.py", res)
     print(json.dumps(res, indent=2))
     return 0

@@ -20,9 +20,10 @@ from . import vec
 from .config import ConfigError
 from .layout import SIDESLIP_ISOTROPIC
 
-# Tables read so far: (resolved path, inode, modification time in ns, size in bytes) -> the table.
-# A file is parsed again when it changes; a model's table is a copy (the kernels only read it).
-_TABLES: dict[tuple[str, int, int, int], np.ndarray] = {}
+# Tables read so far, by the file read (its device and inode: the file itself, whatever link or
+# relative path led there), its modification time (ns) and its size (bytes). A file is parsed
+# again when it changes; a model's table is a copy (the kernels only read it).
+_TABLES: dict[tuple[int, int, int, int], np.ndarray] = {}
 MAX_CACHED_TABLES = 16  # a handful of tables per process; more (files rewritten) are dropped
 
 
@@ -30,12 +31,12 @@ def load_table(path: str | Path) -> np.ndarray:
     """Read a coefficient table ``alpha_deg, CL, CD, CM`` (CSV, ``#`` comments, one header row).
 
     Angles must be uniformly spaced and cover -180..180 deg. Returns shape (n, 4) with alpha in
-    radians in column 0. A file is read once while it stays the same (path, inode, modification
+    radians in column 0. A file is read once while it stays the same (the same file, modification
     time and size); each call returns its own copy.
     """
     try:
         st = os.stat(path)
-        key = (str(Path(path).resolve()), st.st_ino, st.st_mtime_ns, st.st_size)
+        key = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
     except OSError:
         key = None  # _read_table names the error
     table = _TABLES.get(key) if key is not None else None

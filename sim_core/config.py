@@ -1096,19 +1096,24 @@ def inertia_is_physical(cfg: Config) -> None:
     triangle inequality."""
     for name in ("A", "B", "C"):
         inertia = getattr(cfg.bodies, name).inertia_kgm2
-        what = _inertia_violation(tuple(float.hex(getattr(inertia, k)) for k in _INERTIA_KEYS))
+        if _PHYSICAL_INERTIA.get(id(inertia)) is inertia:
+            continue  # this very tensor was checked (a frozen section of floats)
+        what = _inertia_violation(inertia)
         if what is not None:
             _need(False, f"bodies.{name}.inertia_kgm2", dataclasses.asdict(inertia), what)
+        if len(_PHYSICAL_INERTIA) >= MAX_REMEMBERED_INERTIA:
+            _PHYSICAL_INERTIA.clear()
+        _PHYSICAL_INERTIA[id(inertia)] = inertia  # kept alive: its id names it
 
 
-_INERTIA_KEYS = tuple(f.name for f in dataclasses.fields(InertiaConfig))
+# The inertia tensors found physical, by id (a config derived by Config.replace shares its bodies,
+# so its check is a lookup); a few base configurations per process.
+_PHYSICAL_INERTIA: dict[int, InertiaConfig] = {}
+MAX_REMEMBERED_INERTIA = 64
 
 
-@functools.lru_cache(maxsize=64)
-def _inertia_violation(elements: tuple[str, ...]) -> str | None:
-    """What an inertia tensor (InertiaConfig's elements, as float.hex text: the very numbers)
-    breaks, or None; remembered, since a replaced key seldom changes the bodies."""
-    inertia = InertiaConfig(**dict(zip(_INERTIA_KEYS, map(float.fromhex, elements), strict=True)))
+def _inertia_violation(inertia: InertiaConfig) -> str | None:
+    """What an inertia tensor breaks (positive definiteness, the triangle inequality), or None."""
     eig = np.linalg.eigvalsh(inertia.matrix())
     if not eig.min() > 0:
         return f"must be positive definite (eigenvalues {np.round(eig, 6).tolist()})"

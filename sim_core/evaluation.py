@@ -96,30 +96,68 @@ def _raised(t: np.ndarray, values: np.ndarray, sign: float) -> np.ndarray:
     return r
 
 
-@njit(cache=True, error_model="numpy")  # IEEE division: a repeated time gives inf, not an error
+# The compiled refinement divides as IEEE 754 does (error_model="numpy"): a repeated time gives an
+# infinite or NaN difference, which no comparison below admits, not a ZeroDivisionError.
+@njit(cache=True, error_model="numpy", inline="always")
+def _raised_at(t0, t1, t2, v0, v1, v2):
+    """The sample v1 at t1 of a series, raised to the vertex of the parabola through it and its
+    neighbours (t0, v0), (t2, v2) when it is a local maximum with increasing times around it and
+    the vertex lies between them (:func:`refined`)."""
+    if not (t0 < t1 and t1 < t2 and v1 >= v0 and v1 >= v2):
+        return v1  # not a local maximum with increasing times around it
+    # divided differences of the interpolating parabola
+    d1 = (v1 - v0) / (t1 - t0)
+    d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
+    if not d2 < 0.0:
+        return v1  # no maximum of the parabola
+    # its vertex
+    tv = 0.5 * (t0 + t1) - d1 / (2.0 * d2)
+    top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
+    if t0 <= tv and tv <= t2 and not v1 >= top:
+        return top  # the larger of the sample and the vertex (a NaN vertex propagates)
+    return v1
+
+
+@njit(cache=True, error_model="numpy")
 def _raise_local_maxima(t, v, r):
-    """r = v, each interior local maximum with increasing times around it raised to the vertex of
-    the parabola through it and its neighbours (:func:`refined`, one sample at a time)."""
+    """r = v with each interior local maximum raised (:func:`_raised_at`)."""
     n = v.shape[0]
     for i in range(n):
         r[i] = v[i]
     for i in range(1, n - 1):
+        r[i] = _raised_at(t[i - 1], t[i], t[i + 1], v[i - 1], v[i], v[i + 1])
+
+
+@njit(cache=True, error_model="numpy")
+def _raise_local_extrema(t, v, up, down):
+    """up = v with each interior local maximum raised, down = -v with each interior local
+    maximum of -v (a minimum of v) raised (:func:`_raised_at`): both signs of :func:`refined`
+    in one pass."""
+    n = v.shape[0]
+    for i in range(n):
+        up[i] = v[i]
+        down[i] = -1.0 * v[i]
+    for i in range(1, n - 1):
         t0, t1, t2 = t[i - 1], t[i], t[i + 1]
-        v0, v1, v2 = v[i - 1], v[i], v[i + 1]
-        # divided differences of the interpolating parabola, and its vertex
-        d1 = (v1 - v0) / (t1 - t0)
-        d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
-        tv = 0.5 * (t0 + t1) - d1 / (2.0 * d2)
-        top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
-        local = t0 < t1 and t1 < t2 and v1 >= v0 and v1 >= v2 and d2 < 0.0
-        if local and t0 <= tv and tv <= t2 and not v1 >= top:
-            r[i] = top  # the larger of the sample and the vertex (a NaN vertex propagates)
+        up[i] = _raised_at(t0, t1, t2, v[i - 1], v[i], v[i + 1])
+        down[i] = _raised_at(t0, t1, t2, -1.0 * v[i - 1], -1.0 * v[i], -1.0 * v[i + 1])
 
 
 def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
     """Maximum (sign = 1) or minimum (sign = -1) of a sampled series, peak-refined
     (:func:`refined`)."""
     return sign * float(_raised(t, values, sign).max())
+
+
+def peaks(t: np.ndarray, values: np.ndarray) -> dict[str, float]:
+    """{"min": peak(t, values, -1), "max": peak(t, values, 1)}, in one pass over the series."""
+    v = np.ascontiguousarray(values, float)
+    t = np.ascontiguousarray(t, float)
+    if t.shape != v.shape:
+        raise ValueError(f"times {t.shape} and values {v.shape} differ in shape")
+    up, down = np.empty_like(v), np.empty_like(v)
+    _raise_local_extrema(t, v, up, down)
+    return {"min": -1.0 * float(down.max()), "max": 1.0 * float(up.max())}
 
 
 def eq13(lowest: float, highest: float, low: float | None, high: float | None) -> float:
@@ -237,7 +275,7 @@ def extrema_of(
     is finished, so no hold has it), not from its samples in between (interpolated points, not
     steps); the evaluated load factor's own series (``load_factor``'s, e.g. load_factor_aero)
     gets the held extremes of "load_factor"."""
-    ex = {k: {"min": peak(t, v, -1.0), "max": peak(t, v, 1.0)} for k, v in series.items()}
+    ex = {k: peaks(t, v) for k, v in series.items()}
     for k in PEAK_HOLD:
         lo, hi = series.get(f"{k}_min"), series.get(f"{k}_max")
         if k not in ex or lo is None or hi is None or not np.isfinite(hi).any():

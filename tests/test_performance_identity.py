@@ -23,7 +23,7 @@ from sim_core import config as C
 from sim_core import layout as L
 from sim_core import model as M
 from sim_core.config import ConfigError, config_hash, declared_keys, from_dict, load_config
-from sim_core.evaluation import AUX_SERIES, peak, refined
+from sim_core.evaluation import AUX_SERIES, peak, peaks, refined
 from sim_core.robustness import runner
 from sim_core.simulation import simulate
 
@@ -350,9 +350,9 @@ def test_the_compiled_refinement_is_the_array_formula_bit_for_bit(cfg):
             got, want = refined(t, v, sign), _refined_reference(t, v, sign)
             assert got.tobytes() == want.tobytes()
             if len(v):
-                assert _bits(peak(t, v, sign)) == _bits(
-                    sign * float(np.max(sign * _refined_reference(t, v, sign)))
-                )
+                want = sign * float(np.max(sign * _refined_reference(t, v, sign)))
+                assert _bits(peak(t, v, sign)) == _bits(want)
+                assert _bits(peaks(t, v)["max" if sign > 0 else "min"]) == _bits(want)
 
 
 # ---- a grid worker's job loop ------------------------------------------------------------------

@@ -446,16 +446,33 @@ def bench_compare(path: str = "benchmarks/results_compare.json") -> str:
             f"{d['nominal_old_s'] * 1e3:.1f} ms",
             f"{d['nominal_ratio']:.2f}",
         ],
+    ]
+    if "design_new_s" in d:  # measured since the design change was timed too
+        rows.append(
+            [
+                "the same with a design change, `simulate(cfg, F=0.7, T_SR=1.0)`",
+                f"{d['design_new_s'] * 1e3:.1f} ms",
+                f"{d['design_old_s'] * 1e3:.1f} ms",
+                f"{d['design_ratio']:.2f}",
+            ]
+        )
+    rows.append(
         [
             "full paper grid, 2 processes, whole command",
             f"{d['grid_new_s']:.1f} s",
             f"{d['grid_old_s']:.1f} s",
             f"{d['grid_ratio']:.2f}",
-        ],
-    ]
-    return _table(
+        ]
+    )
+    table = _table(
         ["quantity", "this tree", f"revision {d['base']}", "ratio (median of pairs)"], rows
-    ) + _source(d)
+    )
+    if "grid_runs_differing" in d:  # the two trees' grid stores compared run by run
+        table += (
+            f"\nStored results (status, failure reason, margins, lock times, extrema) that differ "
+            f"between the two trees' grids: {d['grid_runs_differing']} of {d['grid_runs']} runs.\n"
+        )
+    return table + _source(d)
 
 
 def fsil_montecarlo() -> str:
@@ -541,6 +558,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-grid": bench_grid,
     "bench-compare": bench_compare,
     "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
+    "bench-compare-overhead": lambda: bench_compare("benchmarks/results_compare_overhead.json"),
     "config": config,
     "fsil-montecarlo": fsil_montecarlo,
     "commands": docs_commands.command_index,

@@ -1,8 +1,11 @@
 """Jobs (one simulation each), their execution on local processes or a Dask cluster, progress.
 
 A job is a run key plus the config overrides of that run. Jobs go to workers in batches, so the
-per-task overhead stays small next to a ~10 ms simulation; each batch comes back as finished
-:class:`~sim_core.robustness.store.RunRecord` rows that the caller commits at once.
+per-task overhead stays small next to a simulation of a few milliseconds; each batch comes back as
+finished :class:`~sim_core.robustness.store.RunRecord` rows that the caller commits at once. A
+worker builds the base configuration once; each run's configuration is derived from it
+(``Config.replace`` rebuilds only the sections the run's keys are in) and its model shares the
+base's bodies, geometry, hinges and tail (``build_model``), so a run packs only what it changes.
 
 Every ending of an execution commits what has finished and stops the local worker processes: the
 normal end, Ctrl-C (and SIGTERM or SIGHUP, which the command line turns into the same
@@ -246,7 +249,8 @@ def run_job(cfg: Config, job: Job) -> RunRecord:
 
 
 def run_batch(cfg_tree: dict, source_dir: str, jobs: list[Job]) -> list[RunRecord]:
-    """Worker entry point (processes and Dask): build the config once, run the batch."""
+    """Worker entry point (processes and Dask): build the config once (per worker: the same
+    tree is not built again), run the batch."""
     cfg = _worker_config(cfg_tree, source_dir)
     return [run_job(cfg, j) for j in jobs]
 
