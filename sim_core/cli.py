@@ -220,14 +220,36 @@ def _verdict_line(result: SimulationResult) -> str:
     rt = {k: ("-" if v is None else f"{v:.3f} s") for k, v in result.release_times().items()}
     line = f"F={d.F:g}: {e.status.upper()}"
     if e.failure_reason:
-        line += f" ({e.failure_reason})"
+        line += f" ({e.failure_reason}; cause: {_cause_text(e)})"
+    slack = "-" if e.lock_slack_s is None else f"{e.lock_slack_s:.3f} s"
     line += (
         f"; margins load factor {m['load_factor']:+.3f}, hinge moment {m['hinge_moment']:+.3f} "
         f"N m, wing bending {m['wing_bending']:+.3f} N m; released right {rt['right']}, left "
         f"{rt['left']} (configured schedule T_SR {d.T_SR:g} s, T_SL {d.T_SL:g} s); locked right "
-        f"{lt['right']}, left {lt['left']}; {result.wall_time * 1e3:.1f} ms"
+        f"{lt['right']}, left {lt['left']}; lock slack {slack}; {result.wall_time * 1e3:.1f} ms"
     )
     return line
+
+
+def _cause_text(e) -> str:
+    """The failure cause, with the state at the end of each wing that decided it."""
+    from .interface.names import NOT_RELEASED
+
+    wings = []
+    for w, end in e.wing_end.items():
+        cause = end.get("cause")
+        if cause is None:
+            continue
+        own = "" if cause == e.failure_cause else f" {cause}"
+        if cause == NOT_RELEASED:
+            wings.append(f"{w} wing never released")
+            continue
+        ttl = end["time_to_lock_s"]
+        lock = "not moving towards the lock" if ttl is None else f"{ttl:.2f} s from the lock"
+        wings.append(
+            f"{w} wing{own} at {end['theta_deg']:.1f} deg, {end['rate_deg_s']:.1f} deg/s, {lock}"
+        )
+    return e.failure_cause + (f": {'; '.join(wings)}" if wings else "")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -347,6 +369,12 @@ def cmd_grid(args: argparse.Namespace) -> int:
                 "--set ...' for another evaluation choice"
             )
         store = Store.open_existing(args.dir, overrides)
+        if store.model_differs:
+            print(
+                f"note: '{store.path}' was made by another version of the model's code or "
+                "table; its runs are read as stored",
+                file=sys.stderr,
+            )
         cfg = store.cfg
         grid = json.loads(store.meta().get("grid", "null") or "null")
         if grid is None:
@@ -474,9 +502,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             + (f" (worst: {out['dispersion']})" if not args.joint else "")
             + f": P(success) = {out['p_success']:.4f} [{out['ci_low']:.4f}, {out['ci_high']:.4f}] "
             f"from {out['samples']} samples; sigma level {out['n_sigma']:.2f} implies "
-            f"{out['p_sigma']:.4f}"
+            f"{out['p_sigma']:.4f}; failures: {_cause_counts_text(out['failure_causes'])}"
         )
     return EXIT_OK
+
+
+def _cause_counts_text(counts: dict[str, int]) -> str:
+    """'3 still moving at the end, 1 held by the air' (the causes with failures), or 'none'."""
+    return ", ".join(f"{n} {c}" for c, n in counts.items() if n) or "none"
 
 
 def _json_default(x: Any) -> Any:

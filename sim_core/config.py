@@ -439,6 +439,29 @@ class LimitsConfig:
 
 
 @dataclass(frozen=True)
+class FailureCauseConfig:
+    """Why a run failed (``sim_core.evaluation.failure_cause``): each wing not locked at the end
+    is still moving when its end rate is at least ``min_rate_deg_s`` and its remaining angle at
+    that rate, (180 deg - theta) / rate, takes at most ``lock_horizon_s``; else held by the air."""
+
+    lock_horizon_s: float = spec(
+        "s",
+        "assumption: 'would lock soon' is within one more of the paper's 2 s windows (Sec. 5.3) at "
+        "the wing's end rate: a run twice the paper's would have seen it lock, so the end decided; "
+        "slower, the air holding it decides",
+        gt=0,
+        le=MAX_DELAY_S,
+    )
+    min_rate_deg_s: float = spec(
+        "deg/s",
+        "assumption: a slower wing counts as stopped, not deploying: above the swing of a wing "
+        "pinned by the air as the body moves (up to 4.8 deg/s, folded wings at F = 0.15), below "
+        "the absorber's creep T_deploy / c_max at the lowest F that deploys (7.7 deg/s, F = 0.225)",
+        gt=0,
+    )
+
+
+@dataclass(frozen=True)
 class EvaluationConfig:
     """Evaluation-only choices: a store is re-scored with other values without re-running."""
 
@@ -449,6 +472,7 @@ class EvaluationConfig:
         "(normal to A's airflow) or accelerometer (specific force at A's CG along -Z_A over g)",
         options=LOAD_FACTORS,
     )
+    failure_cause: FailureCauseConfig
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,18 @@ margins follow from the series' extrema alone, so a stored run is re-scored unde
 another load-factor definition without simulating it again (:func:`margins_from_extrema`).
 Status: failure if a wing is not locked at the end time, the right wing tip touched the left wing
 or the integration diverged; danger if any margin is negative; success otherwise.
+
+Failure cause (:func:`failure_cause`, names in :mod:`sim_core.interface.names`), from the run
+itself: ``tips in contact`` or ``numerical`` when that event ended the run; else, for each wing not
+locked at the end, from its state then (:func:`wing_end_state`): ``not released`` if its hinge was
+never released, ``still moving at the end`` if its rate is at least
+``evaluation.failure_cause.min_rate_deg_s`` and its remaining angle at that rate,
+(180 deg - theta) / rate (:func:`time_to_lock`), takes at most
+``evaluation.failure_cause.lock_horizon_s``, ``held by the air`` otherwise (stopped, swinging back
+or too slow); the run's cause is the first of not released, held by the air, still moving at the
+end that one of its wings has: it is "still moving" only when a longer run could have saved every
+unlocked wing. Lock slack (:func:`lock_slack`), for every run: the end time minus the last lock
+time, s; None when a wing never locked.
 """
 
 from __future__ import annotations
@@ -36,8 +48,21 @@ from typing import NamedTuple
 import numpy as np
 
 from . import layout as L
-from .config import LimitsConfig
-from .interface.names import DANGER, FAILURE, SUCCESS, WING_NAMES
+from .config import FailureCauseConfig, LimitsConfig
+from .interface.names import (
+    CONTACT_FAILURE,
+    DANGER,
+    DIVERGED_FAILURE,
+    FAILURE,
+    HELD_BY_AIR,
+    NOT_RELEASED,
+    NUMERICAL,
+    STILL_MOVING,
+    SUCCESS,
+    TIPS_IN_CONTACT,
+    UNKNOWN_CAUSE,
+    WING_NAMES,
+)
 
 # evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
 LOAD_FACTOR_SERIES = {
@@ -135,7 +160,9 @@ def hinge_requirement(n_limit: float, m_total: float, g: float, b_out: float, b:
 
 @dataclass
 class Evaluation:
-    """Margins, extrema and status of one run."""
+    """Margins, extrema and status of one run; for a failure its cause (FAILURE_CAUSES); the lock
+    slack (s, None when a wing never locked); each wing's end state (:func:`wing_end_state`, with
+    ``time_to_lock_s`` and its own ``cause`` when not locked; empty when the run gave none)."""
 
     status: str
     failure_reason: str | None
@@ -143,14 +170,20 @@ class Evaluation:
     extrema: dict[str, dict[str, float]]
     lock_time: dict[str, float | None]
     danger_reasons: list[str] = field(default_factory=list)
+    failure_cause: str | None = None
+    lock_slack_s: float | None = None
+    wing_end: dict[str, dict] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {
             "status": self.status,
             "failure_reason": self.failure_reason,
+            "failure_cause": self.failure_cause,
             "margins": self.margins,
             "extrema": self.extrema,
             "lock_time": self.lock_time,
+            "lock_slack_s": self.lock_slack_s,
+            "wing_end": self.wing_end,
             "danger_reasons": self.danger_reasons,
         }
 
@@ -163,10 +196,25 @@ def evaluate(
     t_end: float,
     failure: str | None = None,
     load_factor: str = "aero_normal",
+    *,
+    wing_end: dict[str, dict] | None = None,
+    cause_rule: FailureCauseConfig | None = None,
 ) -> Evaluation:
     """Evaluate a run from its sample times ``t`` (s) and loads ``aux`` (n, layout.N_AUX);
-    ``load_factor`` is the evaluated definition (evaluation.load_factor)."""
-    return evaluate_series(t, aux_series(aux), limits, lock_time, t_end, failure, load_factor)
+    ``load_factor`` is the evaluated definition (evaluation.load_factor); ``wing_end`` the wings'
+    end state (:func:`wing_end_state`) classified by ``cause_rule``
+    (evaluation.failure_cause)."""
+    return evaluate_series(
+        t,
+        aux_series(aux),
+        limits,
+        lock_time,
+        t_end,
+        failure,
+        load_factor,
+        wing_end=wing_end,
+        cause_rule=cause_rule,
+    )
 
 
 def aux_series(aux: np.ndarray) -> dict[str, np.ndarray]:
@@ -296,16 +344,33 @@ def evaluate_series(
     t_end: float,
     failure: str | None = None,
     load_factor: str = "aero_normal",
+    *,
+    wing_end: dict[str, dict] | None = None,
+    cause_rule: FailureCauseConfig | None = None,
 ) -> Evaluation:
     """Evaluate named time series: ``M_hinge_B``, ``M_hinge_C``, ``M_bending`` and the evaluated
     load factor (its own name, e.g. ``load_factor_aero``, or ``load_factor``) are required; any
-    others present get their extrema reported."""
+    others present get their extrema reported. Without ``wing_end`` (the wings' end state,
+    classified by ``cause_rule``) a failure by a wing not locked has the cause "unknown"."""
+    if wing_end is not None and cause_rule is None:
+        raise ValueError("the wings' end state is classified by a cause_rule; none given")
     t = np.asarray(t, float)
     s = _with_evaluated(series, load_factor)
     extrema = extrema_of(t, s, load_factor)
     margins = margins_from_extrema(extrema, limits, load_factor)
     status, reason, danger = status_of(margins, lock_time, t_end, failure)
-    return Evaluation(status, reason, margins, extrema, dict(lock_time), danger)
+    ends = {} if wing_end is None else classified_wing_end(wing_end, lock_time, cause_rule, failure)
+    return Evaluation(
+        status,
+        reason,
+        margins,
+        extrema,
+        dict(lock_time),
+        danger,
+        failure_cause=failure_cause(status, failure, lock_time, ends, cause_rule),
+        lock_slack_s=lock_slack(lock_time, t_end),
+        wing_end=ends,
+    )
 
 
 def status_of(
@@ -325,3 +390,107 @@ def status_of(
     if reason is not None:
         return FAILURE, reason, danger
     return (DANGER if danger else SUCCESS), None, danger
+
+
+# ---- failure causes and lock slack ---------------------------------------------------------------
+# A wing's own cause when it is not locked, in the order that decides the run's cause: a wing that
+# no longer run could save (never released, or held by the air) outweighs one still moving.
+WING_CAUSES = (NOT_RELEASED, HELD_BY_AIR, STILL_MOVING)
+
+
+def wing_end_state(y_end: np.ndarray, release_time: dict[str, float | None]) -> dict[str, dict]:
+    """Each wing's state at the run's end from its last state vector (layout.Y_*): deployment
+    angle ``theta_deg`` (deg, 0 folded, 180 aligned), its rate ``rate_deg_s`` (deg/s) and whether
+    its hinge was ``released`` (a release time in ``release_time``)."""
+    return {
+        w: {
+            "theta_deg": math.degrees(float(y_end[L.Y_THETA_B + j])),
+            "rate_deg_s": math.degrees(float(y_end[L.Y_THETADOT_B + j])),
+            "released": release_time.get(w) is not None,
+        }
+        for j, w in enumerate(WING_NAMES)
+    }
+
+
+def time_to_lock(theta_deg: float, rate_deg_s: float) -> float:
+    """The time a wing at ``theta_deg`` (deg) moving at ``rate_deg_s`` (deg/s) takes to reach
+    180 deg at that rate, s: (180 - theta) / rate; inf when it is not moving towards it."""
+    if rate_deg_s <= 0.0:
+        return math.inf
+    return max(180.0 - theta_deg, 0.0) / rate_deg_s
+
+
+def wing_cause(end: dict, rule: FailureCauseConfig) -> str:
+    """Why one wing is not locked at the end (WING_CAUSES), from its end state
+    (:func:`wing_end_state`) under ``rule`` (evaluation.failure_cause)."""
+    if not end["released"]:
+        return NOT_RELEASED
+    rate = end["rate_deg_s"]
+    moving = rate >= rule.min_rate_deg_s
+    if moving and time_to_lock(end["theta_deg"], rate) <= rule.lock_horizon_s:
+        return STILL_MOVING
+    return HELD_BY_AIR
+
+
+def classified_wing_end(
+    wing_end: dict[str, dict],
+    lock_time: dict[str, float | None],
+    rule: FailureCauseConfig,
+    failure: str | None = None,
+) -> dict[str, dict]:
+    """The wings' end states with, for a wing not locked, ``time_to_lock_s`` (s,
+    :func:`time_to_lock`; None when not moving towards the lock) and its ``cause``
+    (:func:`wing_cause`); both None for a locked wing, the cause None too when an event
+    (``failure``: contact, divergence) ended the run."""
+    out = {}
+    for w, end in wing_end.items():
+        unlocked = lock_time.get(w) is None
+        ttl = time_to_lock(end["theta_deg"], end["rate_deg_s"]) if unlocked else math.inf
+        out[w] = {
+            "theta_deg": end["theta_deg"],
+            "rate_deg_s": end["rate_deg_s"],
+            "released": end["released"],
+            "time_to_lock_s": ttl if math.isfinite(ttl) else None,
+            "cause": wing_cause(end, rule) if unlocked and failure is None else None,
+        }
+    return out
+
+
+def run_ending_cause(failure: str) -> str:
+    """The cause of a run ended by an event (its failure text, interface.names): tips in contact,
+    numerical (divergence); unknown for any other text."""
+    if failure == CONTACT_FAILURE:
+        return TIPS_IN_CONTACT
+    if failure.startswith(DIVERGED_FAILURE):
+        return NUMERICAL
+    return UNKNOWN_CAUSE
+
+
+def failure_cause(
+    status: str,
+    failure: str | None,
+    lock_time: dict[str, float | None],
+    wing_end: dict[str, dict],
+    rule: FailureCauseConfig | None,
+) -> str | None:
+    """The cause of a failed run (None for any other status): the run-ending event's
+    (:func:`run_ending_cause`), else the first of WING_CAUSES among its unlocked wings (each by
+    :func:`wing_cause` under ``rule``); unknown when an unlocked wing has no end state."""
+    if status != FAILURE:
+        return None
+    if failure is not None:
+        return run_ending_cause(failure)
+    unlocked = [w for w in WING_NAMES if lock_time.get(w) is None]
+    if not unlocked or rule is None or any(w not in wing_end for w in unlocked):
+        return UNKNOWN_CAUSE
+    causes = {wing_cause(wing_end[w], rule) for w in unlocked}
+    return next(c for c in WING_CAUSES if c in causes)
+
+
+def lock_slack(lock_time: dict[str, float | None], t_end: float) -> float | None:
+    """The end time ``t_end`` minus the last lock time (s): how close to the end the run locked;
+    None when a wing never locked."""
+    times = [lock_time.get(w) for w in WING_NAMES]
+    if any(v is None for v in times):
+        return None
+    return float(t_end - max(times))

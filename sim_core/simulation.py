@@ -18,6 +18,7 @@ from .evaluation import (
     Evaluation,
     evaluate,
     hinge_moment_series,
+    wing_end_state,
 )
 from .flight import FlightLog, fsil_active, run_flight
 from .interface.names import BODY_NAMES, RELEASE, WING_NAMES
@@ -226,6 +227,10 @@ def simulate_model(
     dep, log = run_flight(model, sequencer, record_sensors)
     t, y, aux, mode = dep.samples()
     t_end = log.t_end
-    ev = evaluate(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure, cfg.evaluation.load_factor)
+    ev = evaluate(
+        *(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure, cfg.evaluation.load_factor),
+        wing_end=wing_end_state(y[-1], dep.release_time),
+        cause_rule=cfg.evaluation.failure_cause,
+    )
     wall = time.perf_counter() - wall0
     return SimulationResult(model, t, y, aux, mode, dep.events, ev, t_end, wall, flight=log)

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 
 import pytest
 
@@ -47,6 +48,29 @@ def test_simulate_json(capsys):
     assert set(d["margins"]) == {"load_factor", "hinge_moment", "wing_bending"}
     assert set(d["lock_time"]) == {"right", "left"}
     assert d["sim_time"] == pytest.approx(3.0)
+    # a success has no failure cause; its lock slack is the end minus the last lock
+    assert d["failure_cause"] is None
+    assert d["lock_slack_s"] == pytest.approx(d["t_end"] - max(d["lock_time"].values()))
+    assert set(d["wing_end"]) == {"right", "left"}
+
+
+def test_simulate_says_why_a_run_failed(capsys):
+    args = ["simulate", "--set", "simulation.duration_after_last_release_s=0.3"]
+    assert main([*args, "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["status"] == "failure" and d["failure_cause"] == "still moving at the end"
+    assert d["lock_slack_s"] is None
+    right = d["wing_end"]["right"]
+    assert right["cause"] == "still moving at the end" and 0 < right["time_to_lock_s"] <= 2.0
+    assert main(args) == 0
+    line = capsys.readouterr().out
+    assert "(right and left wing not locked at t = 1.3 s; cause: still moving at the end: " in line
+    assert f"right wing at {right['theta_deg']:.1f} deg, {right['rate_deg_s']:.1f} deg/s" in line
+    assert "lock slack -;" in line
+    assert main(["simulate", "--t-sr", "0"]) == 0
+    assert "cause: tips in contact)" in capsys.readouterr().out
+    assert main(["simulate"]) == 0
+    assert re.search(r"; lock slack 0\.\d{3} s; ", capsys.readouterr().out)
 
 
 def test_simulate_out_dir(tmp_path, capsys):

@@ -10,9 +10,23 @@ from sim_core.evaluation import (
     SUCCESS,
     bending_moment,
     evaluate,
+    failure_cause,
     hinge_requirement,
+    lock_slack,
     margin,
     peak,
+    time_to_lock,
+    wing_cause,
+)
+from sim_core.interface.names import (
+    CONTACT_FAILURE,
+    DIVERGED_FAILURE,
+    HELD_BY_AIR,
+    NOT_RELEASED,
+    NUMERICAL,
+    STILL_MOVING,
+    TIPS_IN_CONTACT,
+    UNKNOWN_CAUSE,
 )
 
 
@@ -63,3 +77,129 @@ def test_status_rules(cfg):
     assert ev.status == DANGER and ev.danger_reasons == ["hinge_moment"]
     ev = evaluate(t, aux, lim, {"right": None, "left": 0.5}, 3.0)
     assert ev.status == FAILURE and "right wing not locked" in ev.failure_reason
+
+
+# ---- failure causes and lock slack ----------------------------------------------------------
+def _end(theta_deg, rate_deg_s, released=True):
+    return {"theta_deg": theta_deg, "rate_deg_s": rate_deg_s, "released": released}
+
+
+def test_wing_cause_rule_by_hand(cfg):
+    """Default rule: still moving when rate >= 5 deg/s and (180 - theta) / rate <= 2 s."""
+    rule = cfg.evaluation.failure_cause
+    assert (rule.lock_horizon_s, rule.min_rate_deg_s) == (2.0, 5.0)
+    assert time_to_lock(170.0, 50.0) == pytest.approx(0.2)
+    assert time_to_lock(170.0, 0.0) == time_to_lock(170.0, -3.0) == float("inf")
+    assert wing_cause(_end(170.0, 50.0), rule) == STILL_MOVING  # 0.2 s from the lock
+    assert wing_cause(_end(80.0, 50.0), rule) == STILL_MOVING  # 2 s: the horizon itself
+    assert wing_cause(_end(79.0, 50.0), rule) == HELD_BY_AIR  # 2.02 s: too slow
+    assert wing_cause(_end(179.0, 5.0), rule) == STILL_MOVING  # the least rate itself
+    assert wing_cause(_end(179.5, 4.9), rule) == HELD_BY_AIR  # stopped though nearly there
+    assert wing_cause(_end(158.0, -14.0), rule) == HELD_BY_AIR  # swinging back
+    assert wing_cause(_end(0.0, 0.0, released=False), rule) == NOT_RELEASED
+    # the thresholds are the configured ones
+    wide = cfg.replace(**{"evaluation.failure_cause.lock_horizon_s": 3.0}).evaluation.failure_cause
+    assert wing_cause(_end(79.0, 50.0), wide) == STILL_MOVING
+    slow = cfg.replace(**{"evaluation.failure_cause.min_rate_deg_s": 60.0})
+    assert wing_cause(_end(170.0, 50.0), slow.evaluation.failure_cause) == HELD_BY_AIR
+
+
+def test_run_cause_precedence_and_events(cfg):
+    rule = cfg.evaluation.failure_cause
+    unlocked = {"right": None, "left": None}
+    moving, held = _end(170.0, 50.0), _end(150.0, 2.0)
+    # a wing no longer run could save decides: not released, then held, then still moving
+    assert failure_cause(FAILURE, None, unlocked, {"right": moving, "left": moving}, rule) == (
+        STILL_MOVING
+    )
+    assert failure_cause(FAILURE, None, unlocked, {"right": moving, "left": held}, rule) == (
+        HELD_BY_AIR
+    )
+    stuck = _end(0.0, 0.0, released=False)
+    assert failure_cause(FAILURE, None, unlocked, {"right": stuck, "left": held}, rule) == (
+        NOT_RELEASED
+    )
+    # a locked wing's state does not count
+    one = {"right": None, "left": 2.0}
+    assert failure_cause(FAILURE, None, one, {"right": moving, "left": held}, rule) == STILL_MOVING
+    # a run-ending event decides whatever the wings were doing
+    ends = {"right": held, "left": held}
+    assert failure_cause(FAILURE, CONTACT_FAILURE, unlocked, ends, rule) == TIPS_IN_CONTACT
+    diverged = f"{DIVERGED_FAILURE} (step size below h_min)"
+    assert failure_cause(FAILURE, diverged, unlocked, ends, rule) == NUMERICAL
+    # no end state, or another status
+    assert failure_cause(FAILURE, None, unlocked, {}, rule) == UNKNOWN_CAUSE
+    assert failure_cause(SUCCESS, None, {"right": 1.0, "left": 2.0}, ends, rule) is None
+
+
+def test_lock_slack():
+    assert lock_slack({"right": 2.7, "left": 2.4}, 3.0) == pytest.approx(0.3)
+    assert lock_slack({"right": 2.998, "left": 1.0}, 3.0) == pytest.approx(0.002)
+    assert lock_slack({"right": None, "left": 2.4}, 3.0) is None
+
+
+def test_evaluation_carries_cause_and_slack(cfg):
+    lim, rule = cfg.limits, cfg.evaluation.failure_cause
+    t = np.arange(3.0)
+    aux = np.zeros((3, L.N_AUX))
+    ends = {"right": _end(170.0, 50.0), "left": _end(180.0, 0.0)}
+    ev = evaluate(t, aux, lim, {"right": None, "left": 1.5}, 3.0, wing_end=ends, cause_rule=rule)
+    d = ev.to_dict()
+    assert d["failure_cause"] == STILL_MOVING and d["lock_slack_s"] is None
+    assert d["wing_end"]["right"]["cause"] == STILL_MOVING
+    assert d["wing_end"]["right"]["time_to_lock_s"] == pytest.approx(0.2)
+    assert d["wing_end"]["left"]["cause"] is None  # locked
+    ok = evaluate(t, aux, lim, {"right": 2.5, "left": 1.5}, 3.0, wing_end=ends, cause_rule=rule)
+    assert ok.status == SUCCESS and ok.failure_cause is None
+    assert ok.lock_slack_s == pytest.approx(0.5)
+    # without the wings' end state a wing not locked has no known cause
+    assert evaluate(t, aux, lim, {"right": None, "left": 1.5}, 3.0).failure_cause == UNKNOWN_CAUSE
+    with pytest.raises(ValueError, match="cause_rule"):
+        evaluate(t, aux, lim, {"right": None, "left": 1.5}, 3.0, wing_end=ends)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "cause"),
+    [
+        # the run ends 0.3 s after the right release: both wings are mid-stroke
+        ({"simulation.duration_after_last_release_s": 0.3}, STILL_MOVING),
+        ({"deployment.F": 0.3}, STILL_MOVING),  # the right wing 0.17 s from its lock at 3 s
+        # a weak spring: both wings pinned folded by the air to the end
+        ({"deployment.F": 0.15, "deployment.T_SR": 2.0}, HELD_BY_AIR),
+        ({"faults.release_right.kind": "stuck"}, NOT_RELEASED),
+        ({"deployment.T_SR": 0.0}, TIPS_IN_CONTACT),  # both at once: the tips meet
+        (
+            {
+                "integrator.rtol": 1e-13,
+                "integrator.atol": 1e-13,
+                "integrator.h_min_s": 1e-3,
+                "integrator.h_init_s": 1e-3,
+            },
+            NUMERICAL,
+        ),
+    ],
+)
+def test_causes_of_simulated_failures(cfg, overrides, cause):
+    from sim_core import simulate
+
+    r = simulate(cfg.replace(**overrides))
+    ev = r.evaluation
+    assert ev.status == FAILURE and ev.failure_cause == cause, ev.failure_reason
+    for w, end in ev.wing_end.items():  # the end state is the run's last state
+        j = 0 if w == "right" else 1
+        assert end["theta_deg"] == pytest.approx(np.degrees(r.y[-1, L.Y_THETA_B + j]))
+        assert end["rate_deg_s"] == pytest.approx(np.degrees(r.y[-1, L.Y_THETADOT_B + j]))
+    if cause == STILL_MOVING:
+        unlocked = [e for w, e in ev.wing_end.items() if ev.lock_time[w] is None]
+        horizon = cfg.evaluation.failure_cause.lock_horizon_s
+        assert all(0 < e["time_to_lock_s"] <= horizon for e in unlocked)
+
+
+def test_lock_slack_of_the_nominal_run(cfg):
+    from sim_core import simulate
+
+    r = simulate(cfg)
+    ev = r.evaluation
+    assert ev.status == SUCCESS and ev.failure_cause is None
+    assert ev.lock_slack_s == pytest.approx(r.t_end - max(ev.lock_time.values()))
+    assert 0 < ev.lock_slack_s < 2.0

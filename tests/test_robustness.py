@@ -673,3 +673,267 @@ def test_paper_check_statements_on_a_hand_made_grid():
         p.E_star["gust"] = "load_factor"
     st = {s.id: s for s in paper_check(grid, design)}
     assert not st["S04"].passed and not st["S05"].passed and st["S03"].passed
+
+
+# ---- failure causes and lock slack ----------------------------------------------------------------
+CAUSE_GRID = ["--F", "0.15,0.3,0.7", "--t-sr", "0,1,2"]
+SCHEMA_1_COLUMNS = (  # the runs table before the causes were recorded
+    "run_key, kind, F, T_SR, dispersion, side, seed, inputs, status, failure_reason, "
+    "m_load_factor, m_hinge_moment, m_wing_bending, lock_right, lock_left, extrema, wall_time, "
+    "finished_at"
+)
+
+
+@pytest.fixture(scope="module")
+def cause_grid(tmp_path_factory):
+    """A grid whose nominal runs succeed, fail still moving (F 0.3, T_SR 1 s: the right wing
+    0.17 s from its lock at the end), held by the air (F 0.15, T_SR 2 s) and by contact."""
+    d = tmp_path_factory.mktemp("causes")
+    assert main(["grid", *CAUSE_GRID, "--workers", "2", "--out", str(d)]) == 0
+    return d
+
+
+def _stored(d, where="1"):
+    db = sqlite3.connect(os.path.join(d, "results.sqlite"))
+    db.row_factory = sqlite3.Row
+    rows = {r["run_key"]: dict(r) for r in db.execute(f"SELECT * FROM runs WHERE {where}")}
+    db.close()
+    return rows
+
+
+def _nominal_key(F, T_SR):
+    from sim_core.robustness.runner import fmt
+
+    return f"sens|F={fmt(F)}|T_SR={fmt(T_SR)}|nominal|0"
+
+
+def test_store_round_trip_of_cause_and_slack(tmp_path, cfg):
+    from sim_core.robustness.runner import sensitivity_jobs
+    from sim_core.robustness.store import RunRecord
+
+    j = sensitivity_jobs(cfg, 0.3, 1.0)[0]
+    ends = {"right": {"theta_deg": 170.6, "rate_deg_s": 54.6, "released": True}}
+    recs = [
+        RunRecord(
+            *(j.run_key, j.kind, j.F, j.T_SR, j.dispersion, j.side, j.seed, j.inputs),
+            *("failure", "right wing not locked at t = 3 s"),
+            {"load_factor": 1.6, "hinge_moment": 12.1, "wing_bending": 14.3},
+            {"right": None, "left": 2.87},
+            {},
+            0.02,
+            failure_cause="still moving at the end",
+            lock_slack_s=None,
+            wing_end=ends,
+        ),
+        RunRecord(
+            *("k2", "sens", 0.7, 1.0, "nominal", 0, None, {}, "success", None),
+            {"load_factor": 1.6, "hinge_moment": 11.5, "wing_bending": 12.9},
+            {"right": 2.793, "left": 2.405},
+            {},
+            0.02,
+            lock_slack_s=0.207,
+        ),
+    ]
+    s = Store(tmp_path, cfg)
+    s.add(recs)
+    back = {r.run_key: r for r in s.records()}
+    s.close()
+    assert back[j.run_key] == recs[0] and back["k2"] == recs[1]
+    assert back["k2"].failure_cause is None and back["k2"].wing_end == {}
+
+
+def test_grid_records_causes_and_slack(cause_grid, cfg):
+    from sim_core import simulate
+
+    nominal = _stored(cause_grid, "dispersion = 'nominal'")
+    causes = {(r["F"], r["T_SR"]): r["failure_cause"] for r in nominal.values()}
+    assert causes[(0.3, 1.0)] == "still moving at the end"
+    assert causes[(0.15, 2.0)] == "held by the air"
+    assert causes[(0.7, 0.0)] == "tips in contact"
+    assert causes[(0.7, 1.0)] is None
+    # the stored record is the simulation's
+    ev = simulate(cfg, 0.7, 1.0).evaluation
+    r = nominal[_nominal_key(0.7, 1.0)]
+    assert r["lock_slack_s"] == pytest.approx(ev.lock_slack_s) and r["status"] == "success"
+    assert json.loads(r["wing_end"]) == json.loads(json.dumps(ev.wing_end))
+    assert nominal[_nominal_key(0.3, 1.0)]["lock_slack_s"] is None
+
+
+def test_design_points_csv_has_the_causes_and_slack(cause_grid):
+    rows = list(csv.DictReader(open(cause_grid / "design_points.csv")))
+    stored = _stored(cause_grid)
+    assert len(rows) == 9
+    for row in rows:
+        F, T = float(row["F"]), float(row["T_SR"])
+        nom = stored[_nominal_key(F, T)]
+        assert row["failure_cause"] == (nom["failure_cause"] or "")
+        slack = nom["lock_slack_s"]
+        assert (
+            math.isnan(float(row["lock_slack_s"]))
+            if slack is None
+            else float(row["lock_slack_s"]) == pytest.approx(slack)
+        )
+        point = [r for r in stored.values() if (r["F"], r["T_SR"]) == (F, T)]
+        slacks = [r["lock_slack_s"] for r in point if r["lock_slack_s"] is not None]
+        if slacks:
+            assert float(row["lock_slack_min_s"]) == pytest.approx(min(slacks))
+        for d in ("drop_speed", "gust", "pitch", "height"):
+            (pert,) = [r for r in point if r["dispersion"] == d]
+            assert row[f"cause_{d}"] == (pert["failure_cause"] or "")
+    still = next(r for r in rows if (r["F"], r["T_SR"]) == ("0.3", "1.0"))
+    assert still["failure_cause"] == "still moving at the end"
+
+
+def test_report_counts_failures_per_cause(cause_grid):
+    text = (cause_grid / "report.md").read_text()
+    assert "## Failure causes" in text
+    table = dict(
+        (cells[0], (int(cells[1]), int(cells[2])))
+        for line in text.split("## Failure causes")[1].splitlines()
+        if line.startswith("| ") and not line.startswith("| cause")
+        for cells in [[c.strip() for c in line.strip("|").split("|")]]
+    )
+    stored = _stored(cause_grid, "status = 'failure' AND F IN (0.15, 0.3, 0.7)")
+    expected = {}
+    for r in stored.values():
+        col = 0 if r["dispersion"] == "nominal" else 1
+        counts = expected.setdefault(r["failure_cause"], [0, 0])
+        counts[col] += 1
+    assert {k: v for k, v in table.items() if k != "all failures"} == {
+        k: tuple(v) for k, v in expected.items()
+    }
+    assert table["all failures"] == tuple(np.sum(list(expected.values()), axis=0))
+    assert {"still moving at the end", "held by the air", "tips in contact"} <= set(table)
+
+
+def test_cause_and_slack_maps_show_the_store(cause_grid):
+    from sim_core.robustness.analysis import analyse_grid
+    from sim_core.robustness.figures import (
+        CAUSE_CATEGORIES,
+        SLACK_RANGE_S,
+        failure_cause_figure,
+        lock_slack_figure,
+    )
+
+    for png in ("failure_cause", "lock_slack"):
+        assert (cause_grid / f"{png}.png").stat().st_size > 10_000
+    store = Store.open_existing(cause_grid)
+    grid = analyse_grid(store.cfg, store.records("sens"), [0.15, 0.3, 0.7], [0.0, 1.0, 2.0])
+    store.close()
+    stored = _stored(cause_grid, "dispersion = 'nominal'")
+    Fs, Ts = [0.15, 0.3, 0.7], [0.0, 1.0, 2.0]
+    # the pcolormesh arrays are (T_SR, F) in row-major order
+    want_cause = [
+        CAUSE_CATEGORIES.index(stored[_nominal_key(f, t)]["failure_cause"] or "no failure")
+        for t in Ts
+        for f in Fs
+    ]
+    fig = failure_cause_figure(grid)
+    assert fig.axes[1].collections[0].get_array().ravel().tolist() == want_cause
+    want_status = [
+        ("success", "danger", "failure").index(stored[_nominal_key(f, t)]["status"])
+        for t in Ts
+        for f in Fs
+    ]
+    assert fig.axes[0].collections[0].get_array().ravel().tolist() == want_status
+    fig = lock_slack_figure(grid)
+    shown = fig.axes[0].collections[0].get_array()
+    for k, (t, f) in enumerate((t, f) for t in Ts for f in Fs):
+        slack = stored[_nominal_key(f, t)]["lock_slack_s"]
+        if slack is None:
+            assert shown.mask.ravel()[k]
+        else:
+            assert shown.ravel()[k] == pytest.approx(np.clip(slack, *SLACK_RANGE_S))
+    assert int((~shown.mask).sum()) == sum(
+        stored[_nominal_key(f, t)]["lock_slack_s"] is not None for f in Fs for t in Ts
+    )
+
+
+def test_rescore_classifies_the_causes_again(cause_grid, capsys):
+    """The cause rule is evaluation-only: another horizon re-classifies the stored end states."""
+    before = _rows(cause_grid)
+    over = "evaluation.failure_cause.lock_horizon_s=0.05"
+    assert main(["grid", "rescore", str(cause_grid), "--set", over]) == 0
+    capsys.readouterr()
+    assert _rows(cause_grid) == before
+    rows = {
+        (r["F"], r["T_SR"]): r
+        for r in csv.DictReader(open(cause_grid / "rescored" / over / "design_points.csv"))
+    }
+    assert rows[("0.3", "1.0")]["failure_cause"] == "held by the air"  # 0.17 s > 0.05 s
+    assert rows[("0.7", "0.0")]["failure_cause"] == "tips in contact"  # an event stays
+
+
+def _make_schema_1(d):
+    """Turn a store into one made before the causes were recorded: schema 1's runs table,
+    config_full without evaluation.failure_cause, another model's hash."""
+    db = sqlite3.connect(os.path.join(d, "results.sqlite"))
+    with db:
+        db.execute(f"CREATE TABLE old AS SELECT {SCHEMA_1_COLUMNS} FROM runs")
+        db.execute("DROP TABLE runs")
+        db.execute("ALTER TABLE old RENAME TO runs")
+        full = json.loads(
+            db.execute("SELECT value FROM meta WHERE key='config_full'").fetchone()[0]
+        )
+        del full["evaluation"]["failure_cause"]
+        for key, value in (
+            ("config_full", json.dumps(full)),
+            ("schema_version", "1"),
+            ("config_hash", "0123456789abcdef0123"),
+        ):
+            db.execute("UPDATE meta SET value = ? WHERE key = ?", (value, key))
+    db.close()
+
+
+def test_an_old_store_opens_and_reports_causes_as_unknown(cause_grid, tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "old"
+    shutil.copytree(cause_grid, d, ignore=shutil.ignore_patterns("*.png", "rescored"))
+    _make_schema_1(d)
+    before = _rows(d)
+    assert main(["grid", "report", str(d)]) == 0
+    assert "made by another version of the model's code" in capsys.readouterr().err
+    rows = list(csv.DictReader(open(d / "design_points.csv")))
+    failed = {
+        (r["F"], r["T_SR"])
+        for r in _stored(d, "dispersion = 'nominal' AND status = 'failure'").values()
+    }
+    assert len(failed) >= 3
+    for r in rows:
+        known = "unknown" if (float(r["F"]), float(r["T_SR"])) in failed else ""
+        assert r["failure_cause"] == known
+    assert all(math.isnan(float(r["lock_slack_s"])) for r in rows)
+    assert "| unknown |" in (d / "report.md").read_text()
+    assert (d / "failure_cause.png").exists() and (d / "lock_slack.png").exists()
+    # the columns were added, empty, and nothing else changed
+    assert _rows(d) == before
+    db = sqlite3.connect(d / "results.sqlite")
+    cols = {r[1] for r in db.execute("PRAGMA table_info(runs)")}
+    assert {"failure_cause", "lock_slack_s", "wing_end"} <= cols
+    assert (
+        db.execute("SELECT count(*) FROM runs WHERE failure_cause IS NOT NULL").fetchone()[0] == 0
+    )
+    assert db.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()[0] == "2"
+    db.close()
+    # adding runs to it is still refused: it holds another model's results
+    assert main(["grid", *CAUSE_GRID, "--workers", "1", "--out", str(d), "--no-report"]) == 2
+    assert "different configuration" in capsys.readouterr().err
+
+
+def test_montecarlo_counts_failures_per_cause(tmp_path, capsys):
+    args = ["montecarlo", "--F", "0.3", "--samples", "4", "--workers", "1", "--out", str(tmp_path)]
+    assert main([*args, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    stored = _stored(tmp_path, "kind = 'mc'")
+    for name, summary in out["per_dispersion"].items():
+        mine = [r for r in stored.values() if r["dispersion"] == name]
+        causes = summary["failure_causes"]
+        assert sum(causes.values()) == summary["status_counts"]["failure"]
+        for cause, n in causes.items():
+            assert n == sum(r["failure_cause"] == cause for r in mine), (name, cause)
+    assert sum(sum(s["failure_causes"].values()) for s in out["per_dispersion"].values()) > 0
+    assert main(args) == 0
+    line = capsys.readouterr().out
+    worst = out["per_dispersion"][out["dispersion"]]["failure_causes"]
+    assert "; failures: " + ", ".join(f"{n} {c}" for c, n in worst.items() if n) in line

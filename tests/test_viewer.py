@@ -150,6 +150,47 @@ def test_grid_maps_and_trajectories(tmp_path):
     assert "/grid/trajectories/F_0.700/T_SR_1.000/theta_B" in ents
 
 
+def _static_columns(path, entity):
+    """The columns of an entity's static chunk: {column name: list of values}."""
+    for ch in RrdReader(str(path)).store().stream():
+        if ch.entity_path == entity and ch.is_static:
+            batch = ch.to_record_batch()
+            return {n: batch.column(n).to_pylist() for n in batch.schema.names}
+    raise KeyError(entity)
+
+
+def test_grid_failure_cause_and_lock_slack_layers(tmp_path):
+    """The grid view's failure-cause and lock-slack maps are the store's nominal runs."""
+    import sqlite3
+
+    store = tmp_path / "grid"
+    grid = ["grid", "--F", "0.3,0.7", "--t-sr", "0,1.0", "--workers", "1", "--no-report"]
+    assert main([*grid, "--out", str(store)]) == 0
+    rrd = tmp_path / "g.rrd"
+    assert main(["view", "--grid", str(store), "--no-trajectories", "--save", str(rrd)]) == 0
+    ents, _ = read_rrd(rrd)
+    for name in ("nominal_status", "failure_cause", "lock_slack"):
+        assert ents[f"/grid/{name}"][1] == 1
+    db = sqlite3.connect(store / "results.sqlite")
+    nominal = db.execute(
+        "SELECT F, T_SR, status, failure_cause, lock_slack_s FROM runs "
+        "WHERE dispersion = 'nominal' ORDER BY F, T_SR"
+    ).fetchall()
+    db.close()
+    assert {c for *_, c, _ in nominal} >= {"still moving at the end", "tips in contact", None}
+
+    def labels(entity):
+        cols = _static_columns(rrd, entity)
+        (name,) = [n for n in cols if n.endswith(":labels")]
+        return [str(x) for x in cols[name][0]]
+
+    assert labels("/grid/failure_cause") == [c or "no failure" for *_, c, _ in nominal]
+    assert labels("/grid/nominal_status") == [st for _, _, st, _, _ in nominal]
+    assert labels("/grid/lock_slack") == [
+        "a wing never locked" if v is None else f"{v:.3f} s" for *_, v in nominal
+    ]
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

@@ -104,6 +104,8 @@ def main() -> int:
                 d / "n_min_total.png", ROOT / "docs" / "figures" / "n_min_total_default.png"
             )
             shutil.copyfile(d / "paper_check.png", ROOT / "docs" / "figures" / "paper_check.png")
+            for fig in ("failure_cause", "lock_slack"):
+                shutil.copyfile(d / f"{fig}.png", ROOT / "docs" / "figures" / f"{fig}_default.png")
     for name, (label, overrides) in RESCORED.items():
         if args.only and name not in args.only:
             continue

@@ -157,6 +157,11 @@ evaluation:
                                       # standard structural load factor, on which Table 2's limits
                                       # are built) | aero_lift (normal to A's airflow) |
                                       # accelerometer (specific force at A's CG along -Z_A over g)
+  failure_cause:                      # why a failed run failed (docs/robustness.md, "Failure causes")
+    lock_horizon_s: 2.0               # assumption: a wing not locked at the end whose remaining
+                                      # angle at its end rate takes at most 2 s (one more of the
+                                      # paper's windows) is "still moving at the end"; else held
+    min_rate_deg_s: 5.0               # assumption: a slower wing is stopped (held by the air)
 
 limits:                               # Table 2
   load_factor_min: -3.0

@@ -11,6 +11,26 @@ WING_NAMES = ("right", "left")  # hinge 0 carries B (right wing), hinge 1 carrie
 SUCCESS, DANGER, FAILURE = "success", "danger", "failure"
 STATUSES = (SUCCESS, DANGER, FAILURE)
 
+# why a run failed (evaluation.failure_cause; the rule is in sim_core.evaluation): a wing still
+# deploying when the run ended (the end decided), a wing held folded or stopped short by the air,
+# a wing whose hinge was never released, the right tip touching the left wing, the integration
+# diverging (or the model raising); "unknown" where the run does not say (a store made before the
+# causes were recorded, a verdict without the wings' end state)
+STILL_MOVING = "still moving at the end"
+HELD_BY_AIR = "held by the air"
+NOT_RELEASED = "not released"
+TIPS_IN_CONTACT = "tips in contact"
+NUMERICAL = "numerical"
+UNKNOWN_CAUSE = "unknown"
+FAILURE_CAUSES = (
+    STILL_MOVING,
+    HELD_BY_AIR,
+    NOT_RELEASED,
+    TIPS_IN_CONTACT,
+    NUMERICAL,
+    UNKNOWN_CAUSE,
+)
+
 # the three evaluated items (Eq. 13 margins): load factor, hinge reaction moment, centre-wing
 # bending (Eq. 15)
 MARGIN_NAMES = ("load_factor", "hinge_moment", "wing_bending")

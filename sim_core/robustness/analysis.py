@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..config import Config
-from ..evaluation import margins_from_extrema, status_of
+from ..evaluation import WING_CAUSES, failure_cause, margins_from_extrema, status_of
+from ..interface.names import FAILURE_CAUSES, UNKNOWN_CAUSE
 from .runner import Job, fmt, nominal_inputs, sensitivity_jobs
 from .sigma import (
     DANGER,
@@ -39,6 +40,62 @@ def outcome(rec: RunRecord, cfg: Config | None = None) -> Outcome:
     return Outcome(status_of(m, rec.lock_time, math.nan)[0], m)
 
 
+def cause_of(rec: RunRecord, cfg: Config | None = None) -> str | None:
+    """A stored run's failure cause (interface.names.FAILURE_CAUSES; None unless it failed). A
+    run that failed by a wing not locked is classified again under ``cfg``'s
+    evaluation.failure_cause from its stored end state (the rule is evaluation-only, as the
+    limits are); a run ended by an event keeps its cause; a run stored without one (a store made
+    before causes were recorded) reads "unknown"."""
+    if rec.status != FAILURE:
+        return None
+    stored = rec.failure_cause or UNKNOWN_CAUSE
+    if cfg is None or stored not in WING_CAUSES or not rec.wing_end:
+        return stored
+    return failure_cause(FAILURE, None, rec.lock_time, rec.wing_end, cfg.evaluation.failure_cause)
+
+
+def lock_slack_of(rec: RunRecord) -> float:
+    """A stored run's lock slack (end time minus last lock time, s); NaN when a wing never
+    locked or the store did not record it."""
+    return math.nan if rec.lock_slack_s is None else float(rec.lock_slack_s)
+
+
+@dataclass(frozen=True)
+class PointRuns:
+    """What the runs of one design point say beside their sigma levels: the nominal run's status,
+    failure cause (None: it did not fail) and lock slack (s, NaN: a wing never locked); each
+    dispersion's perturbed runs' causes in side order (+1, then -1 with central differences);
+    the least lock slack over all the point's runs (s, NaN when none locked both wings)."""
+
+    status: str
+    cause: str | None
+    lock_slack_s: float
+    perturbed_causes: dict[str, tuple[str | None, ...]]
+    lock_slack_min_s: float
+
+    def causes_text(self, dispersion: str) -> str:
+        """The failure causes of a dispersion's perturbed runs, '; '-joined ('' if none failed)."""
+        return "; ".join(c for c in self.perturbed_causes[dispersion] if c is not None)
+
+
+def point_runs(cfg: Config, F: float, T_SR: float, by_key: dict[str, RunRecord]) -> PointRuns:
+    """The causes and lock slacks of one design point's runs; KeyError if one is not stored."""
+    jobs = sensitivity_jobs(cfg, F, T_SR)
+    recs = [by_key[j.run_key] for j in jobs]
+    nominal = recs[0]
+    perturbed: dict[str, list[str | None]] = {}
+    for j, r in sorted(zip(jobs[1:], recs[1:], strict=True), key=lambda jr: -jr[0].side):
+        perturbed.setdefault(j.dispersion, []).append(cause_of(r, cfg))
+    slacks = [v for v in map(lock_slack_of, recs) if math.isfinite(v)]
+    return PointRuns(
+        outcome(nominal, cfg).status,
+        cause_of(nominal, cfg),
+        lock_slack_of(nominal),
+        {d: tuple(c) for d, c in perturbed.items()},
+        min(slacks) if slacks else math.nan,
+    )
+
+
 def point_sigma(cfg: Config, F: float, T_SR: float, by_key: dict[str, RunRecord]) -> PointSigma:
     """Sigma levels at one design point; KeyError if a run is missing from the store."""
     jobs = sensitivity_jobs(cfg, F, T_SR)
@@ -62,6 +119,9 @@ class GridResult:
     T_SR: np.ndarray
     points: dict[tuple[float, float], PointSigma]  # keyed by (F, T_SR)
     dispersions: list[str]
+    # causes and lock slacks of each point's runs, keyed as points (and the paper's design point
+    # PAPER_CHOICE when its runs are stored)
+    runs: dict[tuple[float, float], PointRuns] = field(default_factory=dict)
 
     def array(self, get) -> np.ndarray:
         """(len(F), len(T_SR)) array of get(PointSigma)."""
@@ -69,15 +129,46 @@ class GridResult:
             [[get(self.points[(f, t)]) for t in self.T_SR] for f in self.F], dtype=object
         )
 
+    def runs_array(self, get) -> np.ndarray:
+        """(len(F), len(T_SR)) array of get(PointRuns)."""
+        return np.array(
+            [[get(self.runs[(float(f), float(t))]) for t in self.T_SR] for f in self.F],
+            dtype=object,
+        )
+
+    def cause_counts(self) -> dict[str, dict[str, int]]:
+        """Failed runs per cause (every FAILURE_CAUSES entry) over the grid's points: the
+        ``nominal`` runs and the ``perturbed`` ones."""
+        nominal = dict.fromkeys(FAILURE_CAUSES, 0)
+        perturbed = dict.fromkeys(FAILURE_CAUSES, 0)
+        for f in self.F:
+            for t in self.T_SR:
+                r = self.runs[(float(f), float(t))]
+                if r.cause is not None:
+                    nominal[r.cause] += 1
+                for causes in r.perturbed_causes.values():
+                    for c in causes:
+                        if c is not None:
+                            perturbed[c] += 1
+        return {"nominal": nominal, "perturbed": perturbed}
+
 
 def analyse_grid(cfg: Config, records: list[RunRecord], Fs, T_SRs) -> GridResult:
     by_key = {r.run_key: r for r in records}
-    pts = {(float(f), float(t)): point_sigma(cfg, f, t, by_key) for f in Fs for t in T_SRs}
+    keys = [(float(f), float(t)) for f in Fs for t in T_SRs]
+    pts = {k: point_sigma(cfg, *k, by_key) for k in keys}
+    runs = {k: point_runs(cfg, *k, by_key) for k in keys}
+    if PAPER_CHOICE not in runs:
+        try:
+            runs[PAPER_CHOICE] = point_runs(cfg, *PAPER_CHOICE, by_key)
+        except KeyError:  # the paper's point was not run
+            pass
     return GridResult(
         np.asarray(Fs, float),
         np.asarray(T_SRs, float),
         pts,
         [n for n, _ in cfg.dispersions.items()],
+        runs,
     )
 
 
@@ -130,9 +221,15 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
 
 
 def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = None) -> dict:
-    """Empirical success probability with its 95 % interval, beside the sigma level's (runs
-    re-scored under ``cfg``'s evaluation-only choices)."""
+    """Empirical success probability with its 95 % interval, beside the sigma level's; the
+    failed runs per cause (``failure_causes``, every FAILURE_CAUSES entry); runs re-scored under
+    ``cfg``'s evaluation-only choices."""
     outs = [outcome(r, cfg) for r in records]
+    causes = dict.fromkeys(FAILURE_CAUSES, 0)
+    for r in records:
+        c = cause_of(r, cfg)
+        if c is not None:
+            causes[c] += 1
     n = len(records)
     k = sum(1 for o in outs if o.status == SUCCESS)
     lo, hi = wilson_interval(k, n)
@@ -149,6 +246,7 @@ def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = No
         "status_counts": {
             s: sum(1 for o in outs if o.status == s) for s in (SUCCESS, DANGER, FAILURE)
         },
+        "failure_causes": causes,
         "margin_mean": {e: float(np.nanmean(v)) if n else math.nan for e, v in margins.items()},
         "margin_std": {
             e: float(np.nanstd(v, ddof=1)) if n > 1 else math.nan for e, v in margins.items()

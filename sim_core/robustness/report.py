@@ -9,18 +9,33 @@ from pathlib import Path
 import numpy as np
 
 from ..fileio import atomic_write_text
-from .analysis import PAPER_CHOICE, GridResult
+from ..interface.names import FAILURE_CAUSES
+from .analysis import PAPER_CHOICE, GridResult, PointRuns
 from .figures import write_figures
 from .sigma import EVALUATIONS, FAILURE, PointSigma
 
 
-def _row(F: float, T_SR: float, p: PointSigma, dispersions: list[str], on_grid: bool) -> dict:
+def _row(
+    F: float,
+    T_SR: float,
+    p: PointSigma,
+    dispersions: list[str],
+    on_grid: bool,
+    runs: PointRuns | None = None,
+) -> dict:
+    """One row of design_points.csv; ``runs`` (the point's causes and lock slacks) fills
+    failure_cause (the nominal run's; empty when it did not fail), lock_slack_s (the nominal
+    run's, s; nan: a wing never locked), lock_slack_min_s (the least over the point's runs) and
+    cause_<d> (the failure causes of each dispersion's perturbed runs); all empty without it."""
     row = {
         "F": F,
         "T_SR": T_SR,
         "on_grid": on_grid,
         "status": p.overall_status,
         "danger_point": p.danger_point,
+        "failure_cause": "" if runs is None else (runs.cause or ""),
+        "lock_slack_s": "" if runs is None else runs.lock_slack_s,
+        "lock_slack_min_s": "" if runs is None else runs.lock_slack_min_s,
         "n_min_total": p.n_min_total,
         "V_contributing": p.V_contributing,
         "E_contributing": p.E_contributing,
@@ -31,6 +46,7 @@ def _row(F: float, T_SR: float, p: PointSigma, dispersions: list[str], on_grid: 
         row[f"n_min_{d}"] = p.n_min[d]
         row[f"E_star_{d}"] = p.E_star[d]
         row[f"status_{d}"] = p.status[d]
+        row[f"cause_{d}"] = "" if runs is None else runs.causes_text(d)
     for d in dispersions:
         for e in EVALUATIONS:
             row[f"n_{d}_{e}"] = p.n[d][e]
@@ -42,12 +58,21 @@ def design_point_rows(grid: GridResult, paper_point: PointSigma | None = None) -
     given and not itself a grid node, is added in its place with ``on_grid`` False (the default
     grid's F step of 0.075 does not hit F = 0.7)."""
     rows = [
-        _row(float(f), float(t), grid.points[(float(f), float(t))], grid.dispersions, True)
+        _row(
+            float(f),
+            float(t),
+            grid.points[(float(f), float(t))],
+            grid.dispersions,
+            True,
+            grid.runs.get((float(f), float(t))),
+        )
         for f in grid.F
         for t in grid.T_SR
     ]
     if paper_point is not None and PAPER_CHOICE not in grid.points:
-        rows.append(_row(*PAPER_CHOICE, paper_point, grid.dispersions, False))
+        rows.append(
+            _row(*PAPER_CHOICE, paper_point, grid.dispersions, False, grid.runs.get(PAPER_CHOICE))
+        )
         rows.sort(key=lambda r: (r["F"], r["T_SR"]))
     return rows
 
@@ -236,15 +261,52 @@ def report_markdown(
         f"points (a nominal margin negative) are hatched in the V/E maps: their contributing "
         f"dispersion is the one that moves the violated margin most (robustness/sigma.py).",
         "",
-        "Figures: "
-        + ", ".join(
-            f"`{d}`"
-            for d in [f"sigma_{d}.png" for d in grid.dispersions]
-            + ["n_min_total.png", "V_contributing.png", "E_contributing.png", "n_combined.png"]
-        )
-        + "; table: `design_points.csv`.",
+    ]
+    if grid.runs:
+        lines += ["", *failure_cause_table(grid)]
+    figures = [f"sigma_{d}.png" for d in grid.dispersions] + [
+        "n_min_total.png",
+        "V_contributing.png",
+        "E_contributing.png",
+        "n_combined.png",
+    ]
+    if grid.runs:
+        figures += ["failure_cause.png", "lock_slack.png"]
+    lines += [
+        "",
+        "Figures: " + ", ".join(f"`{f}`" for f in figures) + "; table: `design_points.csv`.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def failure_cause_table(grid: GridResult) -> list[str]:
+    """report.md's failures per cause (docs/robustness.md, "Failure causes"): the grid points'
+    nominal runs and their perturbed runs; the rows with no failure left out."""
+    counts = grid.cause_counts()
+    nom, per = counts["nominal"], counts["perturbed"]
+    n_points = len(grid.F) * len(grid.T_SR)
+    n_perturbed = sum(len(c) for r in _grid_runs(grid) for c in r.perturbed_causes.values())
+    lines = [
+        "## Failure causes",
+        "",
+        f"Failed runs per cause over the {n_points} design points: their nominal runs, and their "
+        f"{n_perturbed} perturbed runs. `still moving at the end`: a wing was still deploying "
+        "when the run ended (the end, not the physics, decided); `held by the air`: a wing "
+        "stopped short or held folded; `not released`: a hinge never released; `tips in "
+        "contact`; `numerical`: the integration diverged or the model raised; `unknown`: the "
+        "store did not record it (docs/robustness.md). Maps: `failure_cause.png` (beside the "
+        "nominal runs' status), `lock_slack.png` (end time minus the last lock time).",
+        "",
+        "| cause | nominal runs | perturbed runs |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {c} | {nom[c]} | {per[c]} |" for c in FAILURE_CAUSES if nom[c] or per[c]]
+    lines.append(f"| all failures | {sum(nom.values())} | {sum(per.values())} |")
+    return lines
+
+
+def _grid_runs(grid: GridResult) -> list[PointRuns]:
+    return [grid.runs[(float(f), float(t))] for f in grid.F for t in grid.T_SR]
 
 
 def write_report(

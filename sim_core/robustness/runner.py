@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Config, ConfigError, from_dict
-from ..interface.names import FAILURE, MARGIN_NAMES
+from ..interface.names import FAILURE, MARGIN_NAMES, NUMERICAL
 from ..sequencers import SequencerError
 from .store import RunRecord, Store
 
@@ -221,12 +221,14 @@ def run_job(cfg: Config, job: Job) -> RunRecord:
         ev = simulate(c).evaluation
         status, reason, margins = ev.status, ev.failure_reason, ev.margins
         lock, extrema = ev.lock_time, ev.extrema
+        cause, slack, wing_end = ev.failure_cause, ev.lock_slack_s, ev.wing_end
     except SequencerError as exc:
         raise FlightSoftwareError(f"{exc} (run {job.run_key})", exc.to_dict()) from None
     except Exception as exc:  # a crash is a failed run with its reason; the grid goes on
         status, reason = FAILURE, f"simulation error: {type(exc).__name__}: {exc}"
         margins = dict.fromkeys(MARGIN_NAMES, math.nan)
         lock, extrema = {"right": None, "left": None}, {}
+        cause, slack, wing_end = NUMERICAL, None, {}  # the computation failed, not the aircraft
     return RunRecord(
         job.run_key,
         job.kind,
@@ -242,6 +244,9 @@ def run_job(cfg: Config, job: Job) -> RunRecord:
         lock,
         extrema,
         time.perf_counter() - t0,
+        failure_cause=cause,
+        lock_slack_s=slack,
+        wing_end=wing_end,
     )
 
 

@@ -3,7 +3,12 @@
 Every finished simulation is committed as soon as its batch returns, so Ctrl-C or a killed process
 loses only runs still in flight, and running the same command again computes only what is missing.
 The store is bound to one configuration: its hash (config tree, aerodynamic table contents,
-the model's source code) is written on creation, and opening it with another configuration is refused.
+the model's source code) is written on creation, and adding runs to it under another configuration
+is refused. Reading it (reports, re-scoring, the viewer: :meth:`Store.open_existing`) takes the
+configuration it was made with; evaluation-only keys added since (``evaluation.*``, ``limits.*``)
+take their defaults, and a store of another version of the model's code is read as stored.
+A store made before a column existed gets it on opening, empty for its old rows (schema 1 had no
+``failure_cause``, ``lock_slack_s``, ``wing_end``: those runs' causes read "unknown").
 
 Schema (``results.sqlite``)::
 
@@ -18,6 +23,9 @@ Schema (``results.sqlite``)::
          seed INTEGER,                       -- mc: the seed; sens: NULL
          inputs TEXT,                        -- JSON {config key: value} applied to the run
          status TEXT, failure_reason TEXT,   -- success / danger / failure and why
+         failure_cause TEXT,                 -- a failure's cause (interface.names.FAILURE_CAUSES)
+         lock_slack_s REAL,                  -- s, end time - last lock time; NULL: a wing unlocked
+         wing_end TEXT,                      -- JSON: each wing's angle and rate at the end
          m_load_factor REAL, m_hinge_moment REAL, m_wing_bending REAL,  -- margins (Eq. 13)
          lock_right REAL, lock_left REAL,    -- s, NULL if not locked
          extrema TEXT,                       -- JSON of the evaluation's extrema
@@ -32,13 +40,13 @@ import json
 import math
 import sqlite3
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..config import Config, ConfigError, from_dict
+from ..config import Config, ConfigError, default_yaml_text, from_dict, load_yaml
 
-SCHEMA_VERSION = "1"
+SCHEMA_VERSION = "2"
 FILENAME = "results.sqlite"
 
 _SCHEMA = """
@@ -54,6 +62,9 @@ CREATE TABLE IF NOT EXISTS runs (
     inputs TEXT NOT NULL,
     status TEXT NOT NULL,
     failure_reason TEXT,
+    failure_cause TEXT,
+    lock_slack_s REAL,
+    wing_end TEXT,
     m_load_factor REAL,
     m_hinge_moment REAL,
     m_wing_bending REAL,
@@ -76,6 +87,9 @@ COLUMNS = (
     "inputs",
     "status",
     "failure_reason",
+    "failure_cause",
+    "lock_slack_s",
+    "wing_end",
     "m_load_factor",
     "m_hinge_moment",
     "m_wing_bending",
@@ -86,6 +100,9 @@ COLUMNS = (
     "finished_at",
 )
 
+
+# columns added after schema 1, with their SQLite types: an older store gets them on opening
+ADDED_COLUMNS = {"failure_cause": "TEXT", "lock_slack_s": "REAL", "wing_end": "TEXT"}
 
 EVALUATION_ONLY = ("evaluation.", "limits.", "robustness.sigma_target")  # not in the hash
 
@@ -112,6 +129,9 @@ class RunRecord:
     lock_time: dict[str, float | None]
     extrema: dict[str, Any]
     wall_time: float
+    failure_cause: str | None = None  # a failure's cause; None: no failure, or not recorded
+    lock_slack_s: float | None = None  # s; None: a wing never locked, or not recorded
+    wing_end: dict[str, dict] = field(default_factory=dict)  # Evaluation.wing_end
 
     def row(self) -> tuple:
         return (
@@ -125,6 +145,9 @@ class RunRecord:
             json.dumps(self.inputs, sort_keys=True),
             self.status,
             self.failure_reason,
+            self.failure_cause,
+            self.lock_slack_s,
+            json.dumps(self.wing_end, sort_keys=True),
             self.margins["load_factor"],
             self.margins["hinge_moment"],
             self.margins["wing_bending"],
@@ -158,6 +181,9 @@ class RunRecord:
             lock_time={"right": r["lock_right"], "left": r["lock_left"]},
             extrema=json.loads(r["extrema"] or "{}"),
             wall_time=r["wall_time"],
+            failure_cause=r["failure_cause"],
+            lock_slack_s=r["lock_slack_s"],
+            wing_end=json.loads(r["wing_end"] or "{}"),
         )
 
 
@@ -196,10 +222,32 @@ def _diff(a: Any, b: Any, path: str = "") -> list[str]:
     return [] if a == b else [path.rstrip(".")]
 
 
-class Store:
-    """A results store in directory ``out`` (created if needed)."""
+def _with_added_evaluation_keys(tree: dict[str, Any]) -> dict[str, Any]:
+    """A stored configuration tree with the evaluation-only keys (EVALUATION_ONLY) it lacks taken
+    from the shipped defaults: keys added since the store was made, which change no run."""
+    defaults = load_yaml(default_yaml_text())
+    for prefix in EVALUATION_ONLY:
+        *parents, last = prefix.rstrip(".").split(".")
+        src, dst = defaults, tree
+        for part in parents:
+            src, dst = src[part], dst.setdefault(part, {})
+        dst[last] = _filled(src[last], dst[last]) if last in dst else src[last]
+    return tree
 
-    def __init__(self, out: str | Path, cfg: Config):
+
+def _filled(default: Any, stored: Any) -> Any:
+    if not (isinstance(default, dict) and isinstance(stored, dict)):
+        return stored
+    return {**default, **{k: _filled(default.get(k), v) for k, v in stored.items()}}
+
+
+class Store:
+    """A results store in directory ``out`` (created if needed). Runs are added only under the
+    configuration it was made with (the hash); ``for_reading`` (:meth:`open_existing`) opens it
+    with its own configuration, whatever version of the model's code made it
+    (``model_differs`` says whether another did)."""
+
+    def __init__(self, out: str | Path, cfg: Config, *, for_reading: bool = False):
         self.dir = Path(out)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.path = self.dir / FILENAME
@@ -225,7 +273,7 @@ class Store:
                 self.set_meta("config", json.dumps(tree, sort_keys=True))
                 self.set_meta("config_full", json.dumps(cfg.to_dict(), sort_keys=True))
                 self.set_meta("source_dir", cfg.source_dir)
-        elif meta["config_hash"] != self.hash:
+        elif meta["config_hash"] != self.hash and not for_reading:
             differs = _diff(json.loads(meta["config"]), tree) or [
                 "the aerodynamic table or version"
             ]
@@ -234,11 +282,25 @@ class Store:
                 f"store '{self.path}' holds results of a different configuration (differs at: "
                 f"{', '.join(differs[:6])}); use another --out directory"
             )
+        self.model_differs = self.meta()["config_hash"] != self.hash
+        self._migrate()
+
+    def _migrate(self) -> None:
+        """Add the columns a store made before them lacks (ADDED_COLUMNS; NULL in its rows)."""
+        have = {r["name"] for r in self.db.execute("PRAGMA table_info(runs)")}
+        missing = [(c, t) for c, t in ADDED_COLUMNS.items() if c not in have]
+        if not missing and self.meta().get("schema_version") == SCHEMA_VERSION:
+            return
+        with self.db:
+            for column, sql_type in missing:
+                self.db.execute(f"ALTER TABLE runs ADD COLUMN {column} {sql_type}")
+            self.set_meta("schema_version", SCHEMA_VERSION)
 
     @classmethod
     def open_existing(cls, out: str | Path, overrides: dict[str, Any] | None = None) -> Store:
-        """Open an existing store with the configuration it was made with (for reports), changed
-        only in evaluation-only keys (``overrides``: evaluation.*, limits.*,
+        """Open an existing store for reading (reports, re-scoring, the viewer) with the
+        configuration it was made with (evaluation-only keys added since at their defaults),
+        changed only in evaluation-only keys (``overrides``: evaluation.*, limits.*,
         robustness.sigma_target), which re-score its runs without simulating them again."""
         bad = [k for k in (overrides or {}) if not k.startswith(EVALUATION_ONLY)]
         if bad:
@@ -254,12 +316,13 @@ class Store:
             db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30)
             meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
             db.close()
-            cfg = from_dict(json.loads(meta["config_full"]), meta.get("source_dir", ""))
+            tree = _with_added_evaluation_keys(json.loads(meta["config_full"]))
+            cfg = from_dict(tree, meta.get("source_dir", ""))
         except (sqlite3.DatabaseError, KeyError, ValueError) as exc:
             raise StoreError(f"'{path}' is not a results store of this version: {exc}") from None
         if overrides:
             cfg = cfg.replace(**overrides)
-        return cls(out, cfg)
+        return cls(out, cfg, for_reading=True)
 
     def meta(self) -> dict[str, str]:
         return {r["key"]: r["value"] for r in self.db.execute("SELECT key, value FROM meta")}

@@ -442,11 +442,21 @@ def blueprint(prefix: str = "", frame: str = "follow"):
 
 # ---- grid ----------------------------------------------------------------------------------------
 def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 4) -> int:
-    """The grid's n_min_total, V_contributing and E_contributing maps, and each design point's
-    nominal deployment angles (every ``stride``-th 5 ms sample). Returns the point count."""
+    """The grid's n_min_total, V_contributing and E_contributing maps; the nominal runs' status,
+    failure cause and lock slack maps (the report's failure_cause.png and lock_slack.png); and each
+    design point's nominal deployment angles (every ``stride``-th 5 ms sample). Returns the point
+    count."""
     import rerun as rr
 
     from sim_core.robustness.analysis import analyse_grid
+    from sim_core.robustness.figures import (
+        CAUSE_COLOURS,
+        SLACK_RANGE_S,
+        STATUS_COLOURS,
+        cause_map,
+        lock_slack_map,
+        nominal_status_map,
+    )
     from sim_core.robustness.store import Store
     from sim_core.simulation import simulate
 
@@ -483,6 +493,33 @@ def log_grid(store_dir: str, rec=None, trajectories: bool = True, stride: int = 
             static=True,
             recording=rec,
         )
+    for key, labels, colours in (
+        ("nominal_status", nominal_status_map(res).ravel(), STATUS_COLOURS),
+        ("failure_cause", cause_map(res).ravel(), CAUSE_COLOURS),
+    ):
+        rr.log(
+            f"grid/{key}",
+            rr.Points2D(xy, colors=[colours[x] for x in labels], radii=0.02, labels=list(labels)),
+            static=True,
+            recording=rec,
+        )
+    slack = lock_slack_map(res).ravel()
+    lo, hi = np.log10(SLACK_RANGE_S)  # the figure's log colour scale
+    shade = (np.log10(np.clip(np.nan_to_num(slack, nan=hi), *SLACK_RANGE_S)) - lo) / (hi - lo)
+    rr.log(
+        "grid/lock_slack",
+        rr.Points2D(
+            xy,
+            colors=[
+                (200, 200, 200) if math.isnan(v) else (int(255 * (1 - x)), int(255 * x), 80)
+                for v, x in zip(slack, shade, strict=True)
+            ],
+            radii=0.02,
+            labels=["a wing never locked" if math.isnan(v) else f"{v:.3f} s" for v in slack],
+        ),
+        static=True,
+        recording=rec,
+    )
     if trajectories:
         for f, t in pts:
             r = simulate(cfg, float(f), float(t))
