@@ -7,13 +7,14 @@ import csv
 import json
 import math
 import shutil
+from collections import Counter
 
 import pytest
 from conftest import require
 
 from sim_core import load_config
 from sim_core.cli import main
-from sim_core.interface.names import FAILURE, SUCCESS
+from sim_core.interface.names import FAILURE, HELD_BY_AIR, SUCCESS
 from sim_core.robustness import mc_check
 from sim_core.robustness.analysis import GridResult, mc_jobs, wilson_interval
 from sim_core.robustness.sigma import PointSigma
@@ -39,6 +40,7 @@ def _record(job, status: str) -> RunRecord:
         status, None if status == SUCCESS else "right wing not locked",
         {"load_factor": m, "hinge_moment": m, "wing_bending": m},
         {"right": 1.0, "left": 1.0}, {}, 0.0,
+        failure_cause=None if status == SUCCESS else HELD_BY_AIR,
     )  # fmt: skip
 
 
@@ -64,6 +66,13 @@ def test_a_level_above_the_interval_is_over_confident():
     lo, hi = wilson_interval(19, 20)
     assert (row["joint"]["ci_low"], row["joint"]["ci_high"]) == (lo, hi)
     assert row["joint"]["p_implied"] == mc_check.implied_probability(6.0)
+    # the failures per cause, and what the level missed at its over-confident points
+    assert row["pitch"]["failures"] == {HELD_BY_AIR: 10}
+    assert row["joint"]["failures"] == {HELD_BY_AIR: 1}
+    assert row["drop_speed"]["failures"] == {}
+    s = mc_check.summary([row], mc_check.modes_of(disp, 20))
+    assert s["causes_over_confident"]["pitch"][HELD_BY_AIR] == 10
+    assert s["causes_over_confident"]["drop_speed"][HELD_BY_AIR] == 0
 
 
 @pytest.fixture(scope="module")
@@ -101,6 +110,11 @@ def test_mc_check_of_a_real_grid(small_grid, tmp_path, capsys):
             assert float(r[f"{mode}_ci_high"]) == pytest.approx(hi)
             implied = float(r[f"{mode}_p_implied"])
             assert (r[f"{mode}_over_confident"] == "True") == (implied > hi)
+            counts = Counter(
+                recs[j.run_key].failure_cause for j in jobs if recs[j.run_key].status == FAILURE
+            )
+            want = "; ".join(f"{c}: {k}" for c, k in counts.items())
+            assert sorted(r[f"{mode}_causes"].split("; ")) == sorted(want.split("; ")), (F, mode)
     summary = json.loads((out / "mc_check.json").read_text())
     assert summary["samples"] == 6 and summary["joint_samples"] == 4
     assert (out / "mc_check.png").stat().st_size > 10_000

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..config import Config
 from ..fileio import write_files_atomically
+from ..interface.names import FAILURE_CAUSES
 from .analysis import MAX_SAMPLES, GridResult, mc_jobs, mc_summary
 from .runner import Job
 from .sigma import p_two_sided
@@ -74,7 +75,8 @@ def analyse(
     seed: int,
 ) -> list[dict]:
     """One row per design point: for each dispersion and jointly, the empirical P(success) with
-    its Wilson interval, the implied probability, and whether the level is over-confident."""
+    its Wilson interval, the implied probability, whether the level is over-confident, and the
+    failed samples per failure cause (``failures``, the causes that occurred)."""
     rows = []
     for f in grid.F:
         for t in grid.T_SR:
@@ -97,17 +99,25 @@ def analyse(
                     "ci_high": s["ci_high"],
                     "samples": s["samples"],
                     "over_confident": implied > s["ci_high"],
+                    "failures": {c: k for c, k in s["failure_causes"].items() if k},
                 }
             rows.append(row)
     return rows
 
 
 def summary(rows: list[dict], modes: list[str]) -> dict:
-    """Counts of over-confident points per mode, and where the largest gaps are."""
-    out = {"points": len(rows), "over_confident": {}, "worst": {}}
+    """Counts of over-confident points per mode, where the largest gaps are, and the failed
+    samples per cause at the over-confident points (``causes_over_confident``): what the
+    first-order level missed there."""
+    out = {"points": len(rows), "over_confident": {}, "worst": {}, "causes_over_confident": {}}
     for m in modes:
         over = [r for r in rows if r[m]["over_confident"]]
         out["over_confident"][m] = len(over)
+        causes = dict.fromkeys(FAILURE_CAUSES, 0)
+        for r in over:
+            for c, k in r[m]["failures"].items():
+                causes[c] += k
+        out["causes_over_confident"][m] = causes
         gap = max(rows, key=lambda r: r[m]["p_implied"] - r[m]["ci_high"])
         out["worst"][m] = {
             "F": gap["F"],
@@ -124,9 +134,13 @@ def _csv(rows: list[dict], modes: list[str]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     fields = ("n", "p_implied", "p_mc", "ci_low", "ci_high", "over_confident")
-    w.writerow(["F", "T_SR", "n_min_total", *[f"{m}_{k}" for m in modes for k in fields]])
+    head = [f"{m}_{k}" for m in modes for k in fields] + [f"{m}_causes" for m in modes]
+    w.writerow(["F", "T_SR", "n_min_total", *head])
     for r in rows:
-        w.writerow([r["F"], r["T_SR"], r["n_min_total"], *[r[m][k] for m in modes for k in fields]])
+        causes = ["; ".join(f"{c}: {k}" for c, k in r[m]["failures"].items()) for m in modes]
+        w.writerow(
+            [r["F"], r["T_SR"], r["n_min_total"], *[r[m][k] for m in modes for k in fields], *causes]
+        )
     return buf.getvalue()
 
 
@@ -151,6 +165,16 @@ def _markdown(
             f"{w['T_SR']:g} s: n {w['n']:.2f}, {w['p_implied']:.4f}, {w['p_mc']:.3f} "
             f"[{w['ci_high']:.3f}] |"
         )
+    lines += [
+        "",
+        "Failed samples per cause at the over-confident points (what the level missed there):",
+        "",
+        "| samples | " + " | ".join(FAILURE_CAUSES) + " |",
+        "|---|" + "---|" * len(FAILURE_CAUSES),
+    ]
+    for m in modes:
+        c = s["causes_over_confident"][m]
+        lines.append(f"| {m} | " + " | ".join(str(c[k]) for k in FAILURE_CAUSES) + " |")
     return "\n".join(lines) + "\n"
 
 
