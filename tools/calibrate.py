@@ -245,10 +245,10 @@ def main() -> int:
     return study_2(args)
 
 
-def _score_candidates(cands, a_priori, out, workers, budget_min, done, pre=None):
+def _score_candidates(cands, a_priori, out, workers, budget_min, done, pre=None, spent_s=0.0):
     """Run and score each candidate (skipping those already in ``done``; ``pre(cfg)`` a filter
     applied before any run, its result kept), yielding the results so far after each one; stop
-    at the budget."""
+    at the budget, of which earlier invocations spent ``spent_s`` (s)."""
     from sim_core import load_config
     from sim_core.robustness.runner import execute
     from sim_core.robustness.store import Store
@@ -268,7 +268,7 @@ def _score_candidates(cands, a_priori, out, workers, budget_min, done, pre=None)
                 print(f"candidate {i}: not admissible ({_why_not(r)})", flush=True)
                 yield results
                 continue
-        if time.monotonic() - t0 > budget_min * 60:
+        if spent_s + time.monotonic() - t0 > budget_min * 60:
             print(f"budget of {budget_min:g} min reached at candidate {i}", flush=True)
             break
         store = Store(Path(out) / f"cand_{i:03d}", cfg)
@@ -317,24 +317,40 @@ def study_1(args) -> int:
 
 
 def study_2(args) -> int:
+    """The second study; resumable, its two budgets (scoring, guard) counted over every
+    invocation: the time spent is kept in the results file, an interrupted invocation's too."""
     path = ROOT / RESULTS_2
     prev = json.loads(path.read_text()) if path.exists() else {}
     done = {c["index"]: c for c in prev.get("candidates", [])}
     out = Path(args.out or ROOT / "runs" / "calibration_2")
     cands = candidates(PARAMETERS_2, SEED_2, N_CANDIDATES)
-    state = {"candidates": [], "guard": prev.get("guard", {}), "winner": None}
+    state = {
+        "candidates": prev.get("candidates", []),
+        "guard": prev.get("guard", {}),
+        "winner": None,
+        "scoring_spent_s": prev.get("scoring_spent_s", 0.0),
+        "guard_spent_s": prev.get("guard_spent_s", 0.0),
+    }
+    wall0 = prev.get("wall_s", 0.0)
     t0 = time.monotonic()
-    for results in _score_candidates(
-        cands,
-        A_PRIORI_2,
-        out,
-        args.workers,
-        args.budget_min or 45.0,
-        done,
-        pre=admissibility,
-    ):
-        state["candidates"] = results
-        _write_2(path, state, time.monotonic() - t0)
+    spent0 = state["scoring_spent_s"]
+    try:
+        for results in _score_candidates(
+            cands,
+            A_PRIORI_2,
+            out,
+            args.workers,
+            args.budget_min or 45.0,
+            done,
+            pre=admissibility,
+            spent_s=spent0,
+        ):
+            state["candidates"] = results
+            state["scoring_spent_s"] = spent0 + time.monotonic() - t0
+            _write_2(path, state, wall0 + time.monotonic() - t0)
+    finally:
+        state["scoring_spent_s"] = spent0 + time.monotonic() - t0
+        _write_2(path, state, wall0 + time.monotonic() - t0)
     ranked = sorted(
         (r for r in state["candidates"] if "score" in r),
         key=lambda r: (tuple(-x for x in r["score"]), r["index"]),
@@ -342,29 +358,35 @@ def study_2(args) -> int:
     from sim_core import load_config
 
     tg = time.monotonic()
+    g0 = state["guard_spent_s"]
     winner, fallback = None, None
-    for rank, r in enumerate(ranked[:GUARD_TRIES]):
-        key = str(r["index"])
-        if key not in state["guard"]:
-            if time.monotonic() - tg > GUARD_BUDGET_MIN * 60:
-                print(f"guard budget of {GUARD_BUDGET_MIN:g} min reached at rank {rank}")
+    try:
+        for rank, r in enumerate(ranked[:GUARD_TRIES]):
+            key = str(r["index"])
+            if key not in state["guard"]:
+                if g0 + time.monotonic() - tg > GUARD_BUDGET_MIN * 60:
+                    print(f"guard budget of {GUARD_BUDGET_MIN:g} min reached at rank {rank}")
+                    break
+                cfg = load_config(overrides={**A_PRIORI_2, **r["parameters"]})
+                state["guard"][key] = guard(cfg, out / f"cand_{r['index']:03d}", args.workers)
+                state["guard_spent_s"] = g0 + time.monotonic() - tg
+                _write_2(path, state, wall0 + time.monotonic() - t0)
+            g = state["guard"][key]
+            print(
+                f"guard, rank {rank} (candidate {key}): MC lower bound {g['mc']['ci_low']:.3f}, "
+                f"neighbours {g['neighbours_ok']}, late end {g['late_end_share']:.3f}: "
+                f"{'passes' if g['passes'] else 'fails'}",
+                flush=True,
+            )
+            cand = (g["parts_passed"], g["mc"]["ci_low"], -rank)
+            if fallback is None or cand > fallback[0]:
+                fallback = (cand, r)
+            if g["passes"]:
+                winner = r
                 break
-            cfg = load_config(overrides={**A_PRIORI_2, **r["parameters"]})
-            state["guard"][key] = guard(cfg, out / f"cand_{r['index']:03d}", args.workers)
-            _write_2(path, state, time.monotonic() - t0)
-        g = state["guard"][key]
-        print(
-            f"guard, rank {rank} (candidate {key}): MC lower bound {g['mc']['ci_low']:.3f}, "
-            f"neighbours {g['neighbours_ok']}, late end {g['late_end_share']:.3f}: "
-            f"{'passes' if g['passes'] else 'fails'}",
-            flush=True,
-        )
-        cand = (g["parts_passed"], g["mc"]["ci_low"], -rank)
-        if fallback is None or cand > fallback[0]:
-            fallback = (cand, r)
-        if g["passes"]:
-            winner = r
-            break
+    finally:
+        state["guard_spent_s"] = g0 + time.monotonic() - tg
+        _write_2(path, state, wall0 + time.monotonic() - t0)
     chosen = winner or (fallback[1] if fallback else None)
     state["winner"] = (
         None
@@ -377,7 +399,7 @@ def study_2(args) -> int:
             else "no candidate passed: most guard parts, then MC bound",
         }
     )
-    _write_2(path, state, time.monotonic() - t0)
+    _write_2(path, state, wall0 + time.monotonic() - t0)
     print(f"winner: {json.dumps(state['winner'], default=str)[:400]}")
     return 0
 
