@@ -4,9 +4,11 @@
 
 A full default grid (21 x 21 points) is run once into a fresh store; then each repeat copies that
 store and times `grid mc-check STORE --samples N --joint-samples 0` as a whole command (441
-points x 4 dispersions x N samples, process start-up and the outputs included), and once more
-with N joint samples besides. Target: 441 x 4 x 50 on 2 cores in at most 10 minutes. Writes
-benchmarks/results_mc_check.json.
+points x 4 dispersions x N samples, process start-up and the outputs included), then the same
+store extended by N joint samples at every point (only those run). Target: 441 x 4 x 50 on 2
+cores in at most 10 minutes. Writes benchmarks/results_mc_check.json, with the check's summary
+on the shipped defaults (over-confident points per mode, the largest gaps, the failures per cause
+there).
 """
 
 from __future__ import annotations
@@ -50,10 +52,11 @@ def main() -> int:
             a = shutil.copytree(grid, Path(d) / f"a{k}")
             one.append(timed([*exe, "grid", "mc-check", str(a), "--samples", n,
                               "--joint-samples", "0", *w]))  # fmt: skip
-            b = shutil.copytree(grid, Path(d) / f"b{k}")
-            joint.append(timed([*exe, "grid", "mc-check", str(b), "--samples", n, *w]))
+            # the joint samples on top: only they run (the store has the others)
+            joint.append(timed([*exe, "grid", "mc-check", str(a), "--samples", n, *w]))
+        check = json.loads((a / "mc_check" / "mc_check.json").read_text())
     runs_one = 441 * 4 * args.samples
-    runs_joint = 441 * 5 * args.samples
+    runs_joint = 441 * args.samples
     t1, tj = statistics.median(one), statistics.median(joint)
     out = {
         "points": 441,
@@ -61,13 +64,15 @@ def main() -> int:
         "runs_one_at_a_time": runs_one,
         "wall_s_one_at_a_time": t1,
         "runs_per_s_one_at_a_time": runs_one / t1,
-        "runs_with_joint": runs_joint,
-        "wall_s_with_joint": tj,
-        "runs_per_s_with_joint": runs_joint / tj,
+        "runs_joint": runs_joint,
+        "wall_s_joint": tj,
+        "runs_per_s_joint": runs_joint / tj,
         "target_s": TARGET_S,
         "meets_target": t1 <= TARGET_S,
         "workers": args.workers,
         "repeat": args.repeat,
+        # what the check found on the shipped defaults (the last repeat's store)
+        "summary": check["summary"],
     }
     write_results("benchmarks/results_mc_check.json", "benchmarks/bench_mc_check.py", out)
     print(json.dumps(out, indent=2))

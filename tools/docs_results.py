@@ -35,7 +35,7 @@ for _path in (ROOT / "ros2_ws" / "src" / "marsdeploy_ros", ROOT / "tools", ROOT)
 import docs_commands  # noqa: E402
 from docs_commands import markdown_table as _table  # noqa: E402
 
-from sim_core.interface.names import MARGIN_NAMES  # noqa: E402
+from sim_core.interface.names import FAILURE_CAUSES, MARGIN_NAMES  # noqa: E402
 
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 BLOCK = re.compile(r"(<!-- results:([\w-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
@@ -200,6 +200,74 @@ def calibration_search() -> str:
         f"{w['index']}. The five best:\n\n"
         + _table(["candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"], rows)
         + _source(d)
+    )
+
+
+def calibration_2() -> str:
+    d = load("docs/results/calibration_2.json")
+    cands = d["candidates"]
+    adm = [c for c in cands if c.get("admissible")]
+    out = [c for c in cands if not c.get("admissible")]
+    creep = sum(1 for c in out if not c["creep_ok"])
+    vac = sum(1 for c in out if not c["vacuum_ok"])
+    latch = sum(1 for c in out if not c["latch_ok"])
+    scored = [c for c in adm if "score" in c]
+    ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
+    keys = [p["key"] for p in d["parameters"]]
+    short = [k.split(".")[-1] for k in keys]
+    best = _table(
+        ["rank", "candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"],
+        [
+            [
+                str(i),
+                str(r["index"]),
+                *(f"{r['parameters'][k]:.3g}" for k in keys),
+                _s(r["n_min_total_design"], "{:.2f}"),
+                _s(r["F_min"], "{:.3g}"),
+                f"{int(r['S01']) + int(r['S08'])}",
+            ]
+            for i, r in enumerate(ranked[:5])
+        ],
+    )
+    rank_of = {r["index"]: i for i, r in enumerate(ranked)}
+    tried = sorted(d["guard"].items(), key=lambda kv: rank_of[int(kv[0])])
+    guard = _table(
+        [
+            "rank",
+            "candidate",
+            "MC P(success) [95 %], 400 joint",
+            "neighbours",
+            "end T_SR + 4 s: statuses changed",
+            "parts held",
+        ],
+        [
+            [
+                str(rank_of[int(k)]),
+                k,
+                f"{g['mc']['p_success']:.3f} [{g['mc']['ci_low']:.3f}, {g['mc']['ci_high']:.3f}]",
+                "no failure, locks >= 0.5 s early" if g["neighbours_ok"] else "fails",
+                f"{g['late_end_changed']} of {g['late_end_runs']} ({g['late_end_share']:.1%})",
+                f"{g['parts_passed']} of 3",
+            ]
+            for k, g in tried
+        ],
+    )
+    w = d.get("winner")
+    verdict = (
+        "The guard's tries are not finished (at most 24, or 90 minutes): no default is chosen yet."
+        if w is None
+        else f"Chosen: candidate {w['index']} ({w['rule']})."
+    )
+    return (
+        f"{len(cands)} candidates: {len(adm)} admissible; {len(out)} not ({creep} creep longer "
+        f"than 0.5 s, {vac} lock later than 1 s after release in vacuum, {latch} latch too "
+        f"soft). Scored within the budget: {len(scored)} of {len(adm)} "
+        f"({d['scoring_spent_s'] / 60:.1f} of 45 min). S01 holds for "
+        f"{sum(r['S01'] for r in scored)}, S08 for {sum(r['S08'] for r in scored)}. "
+        f"The five best:\n\n"
+        + best
+        + f"\nThe cliff guard so far ({len(tried)} tried, {d['guard_spent_s'] / 60:.1f} of 90 "
+        "min):\n\n" + guard + f"\n{verdict}\n" + _source(d)
     )
 
 
@@ -539,6 +607,48 @@ def fsil_montecarlo() -> str:
     )
 
 
+def bench_mc_check() -> str:
+    d = load("benchmarks/results_mc_check.json")
+    rows = [
+        [
+            f"441 points x 4 dispersions x {d['samples']} samples, {d['workers']} processes, "
+            "whole command",
+            f"{d['wall_s_one_at_a_time']:.0f} s (target {d['target_s']:.0f} s), "
+            f"{d['runs_per_s_one_at_a_time']:.0f} runs/s",
+        ],
+        [
+            f"then {d['samples']} joint samples at every point ({d['runs_joint']} runs)",
+            f"{d['wall_s_joint']:.0f} s, {d['runs_per_s_joint']:.0f} runs/s",
+        ],
+    ]
+    return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
+
+
+def mc_check_defaults() -> str:
+    d = load("benchmarks/results_mc_check.json")
+    s = d["summary"]
+    causes = FAILURE_CAUSES
+    head = "failed samples there: " + ", ".join(c.replace(" at the end", "") for c in causes)
+    found = _table(
+        ["samples", "over-confident points", "largest gap: point, n, implied, MC [upper]", head],
+        [
+            [
+                m,
+                f"{k} of {s['points']}",
+                f"F {w['F']:g}, T_SR {w['T_SR']:g} s: n {w['n']:.2f}, {w['p_implied']:.4f}, "
+                f"{w['p_mc']:.3f} [{w['ci_high']:.3f}]",
+                ", ".join(str(s["causes_over_confident"][m][c]) for c in causes),
+            ]
+            for m, k in s["over_confident"].items()
+            for w in [s["worst"][m]]
+        ],
+    )
+    return (
+        f"{d['samples']} samples of each dispersion and {d['samples']} joint samples at each of "
+        f"the {d['points']} points, seed 1:\n\n" + found + _source(d)
+    )
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "verdict-line": verdict_line,
     "model-numbers": model_numbers,
@@ -546,6 +656,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "paper-check": paper_check,
     "sensitivity": sensitivity,
     "calibration-search": calibration_search,
+    "calibration-2": calibration_2,
     "blockers": blockers,
     "mechanism-audit": mechanism_audit,
     "montecarlo": montecarlo,
@@ -556,6 +667,8 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-fsil-cpu": bench_fsil_cpu,
     "bench-view": bench_view,
     "bench-grid": bench_grid,
+    "bench-mc-check": bench_mc_check,
+    "mc-check-defaults": mc_check_defaults,
     "bench-compare": bench_compare,
     "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
     "bench-compare-overhead": lambda: bench_compare("benchmarks/results_compare_overhead.json"),

@@ -139,7 +139,13 @@ def _csv(rows: list[dict], modes: list[str]) -> str:
     for r in rows:
         causes = ["; ".join(f"{c}: {k}" for c, k in r[m]["failures"].items()) for m in modes]
         w.writerow(
-            [r["F"], r["T_SR"], r["n_min_total"], *[r[m][k] for m in modes for k in fields], *causes]
+            [
+                r["F"],
+                r["T_SR"],
+                r["n_min_total"],
+                *[r[m][k] for m in modes for k in fields],
+                *causes,
+            ]
         )
     return buf.getvalue()
 
