@@ -148,7 +148,12 @@ def _load_plugins(sub) -> None:
     """Sub-commands of other installed packages; sim_core itself imports no ROS."""
     from importlib.metadata import entry_points
 
+    # by name, the first of each name: the order the environment lists installed packages in
+    # (site-packages, an editable install, a colcon overlay) must not change the command list
+    found: dict = {}
     for ep in entry_points(group=PLUGIN_GROUP):
+        found.setdefault(ep.name, ep)
+    for ep in (found[name] for name in sorted(found)):
         if ep.name in ("simulate", "trim", "grid", "montecarlo"):
             continue
         try:

@@ -152,3 +152,24 @@ def test_partial_config_file_and_set_precedence(tmp_path, capsys):
     assert main(["simulate", "--config", str(good), "--set", "gust.speed_mps=0", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["F"] == 0.5
+
+
+def test_the_command_list_does_not_depend_on_how_packages_are_listed(monkeypatch):
+    """The plugin commands come in name order whatever order the environment lists the installed
+    packages' entry points in (a fresh venv, an editable install and a colcon overlay differ)."""
+    import argparse
+    import importlib.metadata
+
+    from sim_core import cli
+
+    def names(order) -> list[str]:
+        eps = list(importlib.metadata.entry_points(group=cli.PLUGIN_GROUP))
+        monkeypatch.setattr(importlib.metadata, "entry_points", lambda group: order(eps))
+        sub = argparse.ArgumentParser().add_subparsers()
+        cli._load_plugins(sub)
+        return list(sub.choices)
+
+    got = names(lambda e: e)
+    assert got == names(lambda e: e[::-1])
+    if "graph" in got:  # the ROS package installed: its entry point "graph" sorts before "mcap"
+        assert got.index("graph") < got.index("mcap")
