@@ -210,16 +210,16 @@ class AbsorberConfig:
     law: str = spec("-", "assumption: a progressive rotary damper, or none", options=ABSORBER_LAWS)
     stroke_deg: float = spec(
         "deg",
-        "calibrated (range 45-120): engaged over the last stroke_deg before aligned; the energy "
-        "bound (14-17 J of the left wing over 17 N m) asks for 45-60 deg at least",
+        "calibrated (study 2, range 30-60): engaged over the last stroke_deg before aligned; an "
+        "arrival absorber, short next to the 180 deg stroke",
         gt=0,
         le=180,
     )
     c_max_Nms_per_rad: float = spec(
-        "N m s/rad", "calibrated (range 0.5-5): coefficient at full engagement", ge=0
+        "N m s/rad", "calibrated (study 2, range 0.2-3): coefficient at full engagement", ge=0
     )
     exponent: float = spec(
-        "-", "calibrated (range 0.5-3): c = c_max x^p over the engagement x in [0, 1]", ge=0
+        "-", "calibrated (study 2, range 0-2): c = c_max x^p over the engagement x in [0, 1]", ge=0
     )
 
 
@@ -229,7 +229,7 @@ class LatchConfig:
 
     stiffness_Nm_per_rad: float = spec(
         "N m/rad",
-        "calibrated (range 1000-5000): 0.8 deg under 18 N m; a latch may give about 1 deg at most",
+        "calibrated (study 2, range 1031-5000): at most 1 deg under 18 N m (0.28 deg by default)",
         gt=0,
     )
     damping_ratio: float = spec(
@@ -394,11 +394,13 @@ class GustConfig:
         "-",
         "assumption: steady (U from t = 0, the aircraft at rest sideways), one_minus_cos (the "
         "aircraft drifts with the air and meets U/2 (1 - cos(pi s / H)) over 2 H of fall, "
-        "CS-25.341's shape) or ramp_hold (the same rise over H, then U held); released from a "
-        "parachute-borne capsule, the aircraft drifts with the mean wind",
+        "CS-25.341's shape) or ramp_hold (the same rise over H, then U held); steady a priori "
+        "(docs/calibration_plan_2.md: Table 4's V_A0 = W_A0 = 0, the gust in the initial condition)",
         options=GUST_MODELS,
     )
-    gradient_m: float = spec("m", "calibrated (range 15-90): H, m of fall", gt=0)
+    gradient_m: float = spec(
+        "m", "one_minus_cos and ramp_hold only: H, m of fall (first study, range 15-90)", gt=0
+    )
     axis: str = spec(
         "-", "assumption: inertial (the initial -Y_A) or body (A's current -Y)", options=GUST_AXES
     )
@@ -550,8 +552,8 @@ class RobustnessConfig:
     )
     step_sigma: float = spec(
         "sigma",
-        "calibrated (the paper gives no step; range 0.1-1): the finite-difference step of Eq. (6), "
-        "small next to sigma, yet large next to the margins' integration error",
+        "a priori (the paper gives no step): the finite-difference step of Eq. (6), the forward "
+        "secant to the median deviation of a normal input on its side (0.674 sigma)",
         gt=0,
     )
     sigma_target: float = spec("sigma", "sigma level the recommended design point must hold", gt=0)

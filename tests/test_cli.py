@@ -64,13 +64,13 @@ def test_simulate_says_why_a_run_failed(capsys):
     assert right["cause"] == "still moving at the end" and 0 < right["time_to_lock_s"] <= 2.0
     assert main(args) == 0
     line = capsys.readouterr().out
-    assert "(right and left wing not locked at t = 1.3 s; cause: still moving at the end: " in line
+    assert "(right wing not locked at t = 1.3 s; cause: still moving at the end: " in line
     assert f"right wing at {right['theta_deg']:.1f} deg, {right['rate_deg_s']:.1f} deg/s" in line
     assert "lock slack -;" in line
     assert main(["simulate", "--t-sr", "0"]) == 0
     assert "cause: tips in contact)" in capsys.readouterr().out
     assert main(["simulate"]) == 0
-    assert re.search(r"; lock slack 0\.\d{3} s; ", capsys.readouterr().out)
+    assert re.search(r"; lock slack \d\.\d{3} s; ", capsys.readouterr().out)
 
 
 def test_simulate_out_dir(tmp_path, capsys):

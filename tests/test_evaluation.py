@@ -163,9 +163,10 @@ def test_evaluation_carries_cause_and_slack(cfg):
     [
         # the run ends 0.3 s after the right release: both wings are mid-stroke
         ({"simulation.duration_after_last_release_s": 0.3}, STILL_MOVING),
-        ({"deployment.F": 0.3}, STILL_MOVING),  # the right wing 0.17 s from its lock at 3 s
+        # the right wing 1.6 s from its lock at 4 s
+        ({"deployment.F": 0.15, "deployment.T_SR": 2.0}, STILL_MOVING),
         # a weak spring: both wings pinned folded by the air to the end
-        ({"deployment.F": 0.15, "deployment.T_SR": 2.0}, HELD_BY_AIR),
+        ({"deployment.F": 0.05}, HELD_BY_AIR),
         ({"faults.release_right.kind": "stuck"}, NOT_RELEASED),
         ({"deployment.T_SR": 0.0}, TIPS_IN_CONTACT),  # both at once: the tips meet
         (
@@ -195,10 +196,10 @@ def test_causes_of_simulated_failures(cfg, overrides, cause):
         assert all(0 < e["time_to_lock_s"] <= horizon for e in unlocked)
 
 
-def test_lock_slack_of_the_nominal_run(cfg):
+def test_lock_slack_of_a_successful_run(cfg):
     from sim_core import simulate
 
-    r = simulate(cfg)
+    r = simulate(cfg.replace(**{"gust.speed_mps": 0.0}))  # (the nominal run is in danger)
     ev = r.evaluation
     assert ev.status == SUCCESS and ev.failure_cause is None
     assert ev.lock_slack_s == pytest.approx(r.t_end - max(ev.lock_time.values()))

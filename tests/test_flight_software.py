@@ -411,9 +411,10 @@ def test_closed_loop_in_a_full_simulation(cfg):
     assert frames[cmd["t"]].encoder_angle[1] >= trig
     before = [f for f in r.flight.frames if f.t < cmd["t"]][-2]
     assert before.encoder_angle[1] < trig  # the first samples at the trigger, debounced
-    assert r.evaluation.status == "success"
+    # both wings deploy and lock (the verdict is the hinge moment's, as the fixed delay's)
+    assert r.evaluation.failure_reason is None and None not in r.evaluation.lock_time.values()
     assert r.summary()["flight_software"]["sequencer"] == "closed_loop"
-    # with the left encoder lost it falls back on the timeout (the latch closes later)
+    # with the left encoder lost it releases on the left latch switch (closed before the timeout)
     lost = c.replace(
         **{
             "faults.sensor.kind": "dropout",
@@ -421,7 +422,12 @@ def test_closed_loop_in_a_full_simulation(cfg):
             "faults.sensor.t_end_s": 10.0,
         }
     )
-    assert _releases(simulate(lost))["right"] == pytest.approx(1.0)
+    r = simulate(lost)
+    cmd = next(x for x in r.flight.commands if x["wing"] == "right")
+    assert cmd["t"] < c.deployment.T_SL + c.flight_software.closed_loop.timeout_s
+    frames = {f.t: f for f in r.flight.frames}
+    assert frames[cmd["t"]].latch_closed[1] and not frames[cmd["t"]].encoder_valid[1]
+    assert _releases(r)["right"] == pytest.approx(cmd["t"] + c.flight_software.closed_loop.margin_s)
 
 
 def test_fixed_delay_issues_exact_times_at_the_last_sample_before(cfg):

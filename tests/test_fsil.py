@@ -140,9 +140,10 @@ def test_junit_failure_names_the_violated_limit(tmp_path):
     suite = tmp_path / "wrong.yaml"
     suite.write_text(
         "scenarios:\n"
-        "  - {name: tight, config: {limits.hinge_moment_max_Nm: 5.0}, expect: {status: success}}\n"
+        "  - {name: tight, config: {gust.speed_mps: 0.0, limits.hinge_moment_max_Nm: 5.0},"
+        " expect: {status: success}}\n"
         "  - {name: no_right, config: {faults.release_right.kind: stuck}, expect: {status: success}}\n"
-        "  - {name: ok, expect: {status: success}}\n"
+        "  - {name: ok, config: {gust.speed_mps: 0.0}, expect: {status: success}}\n"
     )
     junit = tmp_path / "r.xml"
     code = main(
@@ -253,9 +254,9 @@ def test_graph_exits_1_when_the_scenario_is_not_met(tmp_path, capsys):
     """One rule for `simulate --scenario`, `graph --scenario` and `fsil`: a verdict that misses
     the scenario's expectation exits 1 (the verdict is still printed)."""
     f = tmp_path / "wrong.yaml"
-    f.write_text("name: wrong\nexpect: {status: failure}\n")  # the nominal run succeeds
+    f.write_text("name: wrong\nexpect: {status: failure}\n")  # the nominal run is in danger
     argv = ["graph", "--scenario", str(f), "--domain-id", str(domain())]
     assert main([*argv, "--logs", str(tmp_path / "logs")]) == 1
     out = capsys.readouterr()
-    assert "NOT met" in out.out and "monitor verdict: SUCCESS" in out.out
+    assert "NOT met" in out.out and "monitor verdict: DANGER" in out.out
     assert main(["simulate", "--scenario", str(f)]) == 1

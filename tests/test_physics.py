@@ -142,12 +142,18 @@ def test_mirror_symmetry_of_a_symmetric_deployment(cfg):
 
 
 def test_margins_converge_under_step_refinement(cfg):
-    def margins(tol):
-        ev = simulate(cfg.replace(**{"integrator.rtol": tol, "integrator.atol": tol})).evaluation
+    def margins(tol, **steps):
+        c = cfg.replace(**{"integrator.rtol": tol, "integrator.atol": tol, **steps})
+        ev = simulate(c).evaluation
         return np.array([ev.margins[k] for k in ("load_factor", "hinge_moment", "wing_bending")])
 
-    m6, m8, m9 = margins(1e-6), margins(1e-8), margins(1e-9)
-    assert np.all(np.abs(m6 - m9) < 1e-3)  # the default tolerance
+    m6, m9 = margins(1e-6), margins(1e-9)
+    assert np.all(np.abs(m6 - m9) < 1e-3)  # the default tolerance and steps
+    # the latch's 52 N m impact peak is read at the steps (peak-refined): below 1e-4 N m that
+    # reading, not the integration, moves with the step pattern, so the finer pair samples it at
+    # 10 kHz (integrator.h_max_s 0.1 ms)
+    fine = {"integrator.h_max_s": 1e-4, "integrator.h_init_s": 1e-4}
+    m6, m8, m9 = margins(1e-6, **fine), margins(1e-8, **fine), margins(1e-9, **fine)
     assert np.all(np.abs(m8 - m9) < 1e-4)
     assert np.all(np.abs(m8 - m9) <= np.abs(m6 - m9) + 1e-6)
 
@@ -160,13 +166,18 @@ def dop853(c, tol=1e-11):
 
 
 def test_abm_agrees_with_dop853_reference(cfg):
-    # at most 1 ms steps in both: the peaks are sampled alike (the margins are read at the steps)
+    # at most 0.1 ms steps in both: the peaks are sampled alike (the margins are read at the
+    # steps; at 1 ms DOP853's long steps read the latch's 52 N m impact peak up to 0.02 N m off)
     tight = cfg.replace(
-        **{"integrator.rtol": 1e-9, "integrator.atol": 1e-9, "integrator.h_max_s": 1e-3}
+        **{
+            "integrator.rtol": 1e-9,
+            "integrator.atol": 1e-9,
+            "integrator.h_max_s": 1e-4,
+            "integrator.h_init_s": 1e-4,
+        }
     )
     a = simulate(tight)
-    # the reference at 1e-11: at 1e-10 its own steps read the latch's impact peak 1e-3 N m low
-    b = simulate(dop853(tight))
+    b = simulate(dop853(tight, 1e-10))
     assert b.config.integrator.method == "dop853"
     assert a.evaluation.status == b.evaluation.status
     for k, v in a.evaluation.margins.items():
@@ -203,7 +214,8 @@ def test_dop853_kinematic_lock_agrees_with_abm(cfg):
     )
     a = simulate(kin)
     b = simulate(dop853(kin, 1e-10))
-    assert a.evaluation.status == b.evaluation.status == "success"
+    assert a.evaluation.status == b.evaluation.status
+    assert a.evaluation.failure_reason is b.evaluation.failure_reason is None  # both lock
     for w in ("right", "left"):
         assert a.evaluation.lock_time[w] == pytest.approx(b.evaluation.lock_time[w], abs=1e-6)
     la = [e for e in a.events if e.kind == "lock"]

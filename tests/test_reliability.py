@@ -117,8 +117,8 @@ def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
     s = suite(
         work / "s.yaml",
         "{name: boom, sequencer: 'misbehaving_fsw:Boom'}",
-        "{name: nominal, expect: {status: success}}",
-        "{name: late, config: {deployment.T_SR: 2.0}, expect: {status: success}}",
+        "{name: nominal, expect: {status: danger}}",
+        "{name: late, config: {deployment.T_SR: 2.0}, expect: {status: failure}}",
     )
     out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--logs", "logs"], work)
     assert out.returncode == 1, out.stdout + out.stderr
@@ -153,7 +153,7 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     s = suite(
         work / "s.yaml",
         "{name: hang, sequencer: 'misbehaving_fsw:Hang', timeout: 15}",
-        "{name: nominal, expect: {status: success}}",
+        "{name: nominal, expect: {status: danger}}",
     )
     t0 = time.monotonic()
     out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--json"], work)

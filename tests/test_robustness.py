@@ -676,7 +676,7 @@ def test_paper_check_statements_on_a_hand_made_grid():
 
 
 # ---- failure causes and lock slack ----------------------------------------------------------------
-CAUSE_GRID = ["--F", "0.15,0.3,0.7", "--t-sr", "0,1,2"]
+CAUSE_GRID = ["--F", "0.05,0.1,0.15", "--t-sr", "0,1,2"]
 SCHEMA_1_COLUMNS = (  # the runs table before the causes were recorded
     "run_key, kind, F, T_SR, dispersion, side, seed, inputs, status, failure_reason, "
     "m_load_factor, m_hinge_moment, m_wing_bending, lock_right, lock_left, extrema, wall_time, "
@@ -686,8 +686,9 @@ SCHEMA_1_COLUMNS = (  # the runs table before the causes were recorded
 
 @pytest.fixture(scope="module")
 def cause_grid(tmp_path_factory):
-    """A grid whose nominal runs succeed, fail still moving (F 0.3, T_SR 1 s: the right wing
-    0.17 s from its lock at the end), held by the air (F 0.15, T_SR 2 s) and by contact."""
+    """A grid whose nominal runs succeed (F 0.1, T_SR 1 s), fail still moving (F 0.15, T_SR 2 s:
+    the right wing 1.6 s from its lock at the end), held by the air (F 0.05) and by contact
+    (T_SR 0)."""
     d = tmp_path_factory.mktemp("causes")
     assert main(["grid", *CAUSE_GRID, "--workers", "2", "--out", str(d)]) == 0
     return d
@@ -747,22 +748,22 @@ def test_grid_records_causes_and_slack(cause_grid, cfg):
 
     nominal = _stored(cause_grid, "dispersion = 'nominal'")
     causes = {(r["F"], r["T_SR"]): r["failure_cause"] for r in nominal.values()}
-    assert causes[(0.3, 1.0)] == "still moving at the end"
-    assert causes[(0.15, 2.0)] == "held by the air"
-    assert causes[(0.7, 0.0)] == "tips in contact"
-    assert causes[(0.7, 1.0)] is None
+    assert causes[(0.15, 2.0)] == "still moving at the end"
+    assert causes[(0.05, 2.0)] == "held by the air"
+    assert causes[(0.1, 0.0)] == "tips in contact"
+    assert causes[(0.1, 1.0)] is None
     # the stored record is the simulation's
-    ev = simulate(cfg, 0.7, 1.0).evaluation
-    r = nominal[_nominal_key(0.7, 1.0)]
+    ev = simulate(cfg, 0.1, 1.0).evaluation
+    r = nominal[_nominal_key(0.1, 1.0)]
     assert r["lock_slack_s"] == pytest.approx(ev.lock_slack_s) and r["status"] == "success"
     assert json.loads(r["wing_end"]) == json.loads(json.dumps(ev.wing_end))
-    assert nominal[_nominal_key(0.3, 1.0)]["lock_slack_s"] is None
+    assert nominal[_nominal_key(0.15, 2.0)]["lock_slack_s"] is None
 
 
 def test_design_points_csv_has_the_causes_and_slack(cause_grid):
     rows = list(csv.DictReader(open(cause_grid / "design_points.csv")))
     stored = _stored(cause_grid)
-    assert len(rows) == 9
+    assert len(rows) == 10  # the grid's 9 points and the design point (0.7, 1.0 s) off it
     for row in rows:
         F, T = float(row["F"]), float(row["T_SR"])
         nom = stored[_nominal_key(F, T)]
@@ -780,7 +781,7 @@ def test_design_points_csv_has_the_causes_and_slack(cause_grid):
         for d in ("drop_speed", "gust", "pitch", "height"):
             (pert,) = [r for r in point if r["dispersion"] == d]
             assert row[f"cause_{d}"] == (pert["failure_cause"] or "")
-    still = next(r for r in rows if (r["F"], r["T_SR"]) == ("0.3", "1.0"))
+    still = next(r for r in rows if (r["F"], r["T_SR"]) == ("0.15", "2.0"))
     assert still["failure_cause"] == "still moving at the end"
 
 
@@ -793,7 +794,7 @@ def test_report_counts_failures_per_cause(cause_grid):
         if line.startswith("| ") and not line.startswith("| cause")
         for cells in [[c.strip() for c in line.strip("|").split("|")]]
     )
-    stored = _stored(cause_grid, "status = 'failure' AND F IN (0.15, 0.3, 0.7)")
+    stored = _stored(cause_grid, "status = 'failure' AND F IN (0.05, 0.1, 0.15)")
     expected = {}
     for r in stored.values():
         col = 0 if r["dispersion"] == "nominal" else 1
@@ -818,10 +819,10 @@ def test_cause_and_slack_maps_show_the_store(cause_grid):
     for png in ("failure_cause", "lock_slack"):
         assert (cause_grid / f"{png}.png").stat().st_size > 10_000
     store = Store.open_existing(cause_grid)
-    grid = analyse_grid(store.cfg, store.records("sens"), [0.15, 0.3, 0.7], [0.0, 1.0, 2.0])
+    grid = analyse_grid(store.cfg, store.records("sens"), [0.05, 0.1, 0.15], [0.0, 1.0, 2.0])
     store.close()
     stored = _stored(cause_grid, "dispersion = 'nominal'")
-    Fs, Ts = [0.15, 0.3, 0.7], [0.0, 1.0, 2.0]
+    Fs, Ts = [0.05, 0.1, 0.15], [0.0, 1.0, 2.0]
     # the pcolormesh arrays are (T_SR, F) in row-major order
     want_cause = [
         CAUSE_CATEGORIES.index(stored[_nominal_key(f, t)]["failure_cause"] or "no failure")
@@ -860,8 +861,8 @@ def test_rescore_classifies_the_causes_again(cause_grid, capsys):
         (r["F"], r["T_SR"]): r
         for r in csv.DictReader(open(cause_grid / "rescored" / over / "design_points.csv"))
     }
-    assert rows[("0.3", "1.0")]["failure_cause"] == "held by the air"  # 0.17 s > 0.05 s
-    assert rows[("0.7", "0.0")]["failure_cause"] == "tips in contact"  # an event stays
+    assert rows[("0.15", "2.0")]["failure_cause"] == "held by the air"  # 1.6 s > 0.05 s
+    assert rows[("0.1", "0.0")]["failure_cause"] == "tips in contact"  # an event stays
 
 
 def _make_schema_1(d):

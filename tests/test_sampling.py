@@ -224,7 +224,7 @@ def _case(name):
 def test_graph_stream_evaluates_to_simulates_verdict(name):
     """Status and failure reason exactly simulate's; release and lock times and the finished
     run's samples bit for bit (a sequencer's own command times included); the margins
-    within FLOAT_TOL plus the last step's refinement (0 here), the live margins at the end too."""
+    within FLOAT_TOL plus the last step's refinement, the live margins at the end too."""
     cfg, seq = _case(name)
     res = simulate(cfg, sequencer=seq() if seq else None)
     ref = res.evaluation
@@ -240,7 +240,6 @@ def test_graph_stream_evaluates_to_simulates_verdict(name):
     t, y, aux, _ = dep.samples()
     assert np.array_equal(t, res.t) and np.array_equal(y, res.y)
     assert np.array_equal(aux, res.aux)
-    assert end_refinement(res) == 0.0
     bound = FLOAT_TOL + end_refinement(res)
     for k in MARGINS:
         assert abs(ev.margins[k] - ref.margins[k]) <= bound, k

@@ -55,7 +55,8 @@ def test_info_json(offline, capsys):
     assert d["sim_time"] == [0.0, pytest.approx(3.0)]
     assert d["topics"][C.LOADS]["rate_hz"] == pytest.approx(200.0, rel=1e-6)
     assert d["parameters"]["F"] == 0.7 and d["parameters"]["T_SR_applied"] == 1.0
-    assert d["verdict"]["status"] == "success"
+    summary = json.loads((offline[1] / "out" / "summary.json").read_text())
+    assert d["verdict"]["status"] == summary["status"] == "danger"  # the hinge moment
 
 
 def test_evaluate_matches_and_agrees_with_simulate(offline, capsys):

@@ -70,7 +70,8 @@ def test_fresh_deployment_entities_counts_and_times(fresh):
         assert ents[f"/world/{b}/plates"][1] == 1  # static geometry
     assert ents["/plots/load_factor/load_factor"][0] == 601
     assert ents["/plots/load_factor/limit_max_5"][0] == 2  # a line from start to end
-    assert ents["/events"][0] == 4  # two releases, two locks
+    # two releases, two locks, the hinge moment limit's first violation (the run is in danger)
+    assert ents["/events"][0] == 5
 
 
 @pytest.mark.parametrize("frame", ["body", "inertial"])
@@ -107,7 +108,7 @@ def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):
         ents, _ = read_rrd(tmp_path / "x.rrd")
         assert DEPLOYMENT_ENTITIES <= set(ents)
         assert ents["/world/B"][0] == fresh[0]["/world/B"][0]
-        assert ents["/events"][0] == 4
+        assert ents["/events"][0] == 5
 
 
 def test_limit_violations_are_events(tmp_path):
@@ -164,7 +165,7 @@ def test_grid_failure_cause_and_lock_slack_layers(tmp_path):
     import sqlite3
 
     store = tmp_path / "grid"
-    grid = ["grid", "--F", "0.3,0.7", "--t-sr", "0,1.0", "--workers", "1", "--no-report"]
+    grid = ["grid", "--F", "0.15,0.7", "--t-sr", "0,1.0,2.0", "--workers", "1", "--no-report"]
     assert main([*grid, "--out", str(store)]) == 0
     rrd = tmp_path / "g.rrd"
     assert main(["view", "--grid", str(store), "--no-trajectories", "--save", str(rrd)]) == 0

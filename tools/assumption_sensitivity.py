@@ -25,12 +25,26 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from results_io import write_results  # noqa: E402
 
 # name -> (label, overrides of simulation inputs)
+FIRST_STUDY = [  # the first study's defaults (docs/calibration.md, part 1), on today's model
+    "gust.model=one_minus_cos",
+    "hinges.absorber.stroke_deg=118.3",
+    "hinges.absorber.c_max_Nms_per_rad=4.424",
+    "hinges.absorber.exponent=1.505",
+    "hinges.latch.stiffness_Nm_per_rad=1259",
+    "robustness.step_sigma=0.168",
+]
 VARIANTS = {
-    "defaults": ("the calibrated defaults", []),
-    "gust_steady": ("gust.model steady (from rest sideways)", ["gust.model=steady"]),
-    "gust_ramp_hold": ("gust.model ramp_hold", ["gust.model=ramp_hold"]),
-    "gust_H20": ("gust.gradient_m 20", ["gust.gradient_m=20"]),
-    "gust_H80": ("gust.gradient_m 80", ["gust.gradient_m=80"]),
+    "defaults": ("the calibrated defaults (study 2)", []),
+    "first_study": ("the first study's defaults (1-cos gust H 80.6 m, long absorber)", FIRST_STUDY),
+    "gust_one_minus_cos": (
+        "gust.model one_minus_cos (H 80.6 m, drifting with the air)",
+        ["gust.model=one_minus_cos"],
+    ),
+    "gust_one_minus_cos_H20": (
+        "gust.model one_minus_cos, gust.gradient_m 20",
+        ["gust.model=one_minus_cos", "gust.gradient_m=20"],
+    ),
+    "gust_ramp_hold": ("gust.model ramp_hold (H 80.6 m)", ["gust.model=ramp_hold"]),
     "gust_body": ("gust.axis body", ["gust.axis=body"]),
     "table_sharp": ("sharp-stall table", ["aero.table_file=flat_plate_360.csv"]),
     "sideslip_isotropic": ("aero.sideslip isotropic", ["aero.sideslip=isotropic"]),

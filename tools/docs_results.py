@@ -109,29 +109,25 @@ def _mark(st: dict) -> str:
 
 def paper_check() -> str:
     d = load("docs/results/assumption_sensitivity.json")
-    cal = {s["id"]: s for s in d["variants"]["defaults"]["statements"]}
-    old = {s["id"]: s for s in d["variants"]["previous_model"]["statements"]}
+    vs = d["variants"]
+    cols = [
+        ("previous model", {s["id"]: s for s in vs["previous_model"]["statements"]}),
+        ("first study", {s["id"]: s for s in vs["first_study"]["statements"]}),
+        ("second study (defaults)", {s["id"]: s for s in vs["defaults"]["statements"]}),
+    ]
+    cal = cols[-1][1]
     rows = [
-        [
-            k,
-            cal[k]["paper"],
-            cal[k]["threshold"],
-            _mark(old[k]),
-            _mark(cal[k]),
-            "fitted" if k in FITTED else "validated",
-        ]
+        [k, cal[k]["paper"], cal[k]["threshold"]]
+        + [_mark(c[k]) for _, c in cols]
+        + ["fitted" if k in FITTED else "validated"]
         for k in cal
     ]
-    n_cal = sum(s["passed"] for s in cal.values())
     n_val = sum(s["passed"] for k, s in cal.items() if k not in FITTED)
-    n_old = sum(s["passed"] for s in old.values())
+    held = "; ".join(f"{name} {sum(s['passed'] for s in c.values())}" for name, c in cols)
     return (
-        _table(
-            ["id", "the paper (Sec. 6)", "threshold", "previous model", "calibrated model", "role"],
-            rows,
-        )
-        + f"\nThe calibrated model: {n_cal} of {len(cal)} statements hold ({n_val} of "
-        f"{len(cal) - len(FITTED)} validated); the previous model: {n_old}.\n" + _source(d)
+        _table(["id", "the paper (Sec. 6)", "threshold", *(n for n, _ in cols), "role"], rows)
+        + f"\nStatements held of {len(cal)}: {held} (the defaults: {n_val} of "
+        f"{len(cal) - len(FITTED)} validated).\n" + _source(d)
     )
 
 
@@ -172,7 +168,7 @@ def blockers() -> str:
         fixes = [
             v["label"]
             for n, v in vs.items()
-            if n not in ("defaults", "previous_model") and k in v["passed"]
+            if n not in ("defaults", "previous_model", "first_study") and k in v["passed"]
         ]
         rows.append([k, st["paper"], st["measured"], "; ".join(fixes) or "none of the options"])
     return _table(["id", "the paper", "calibrated model", "holds instead with"], rows) + _source(d)

@@ -53,6 +53,14 @@ VARIANTS = {  # name -> overrides on top of BASE
     "linear stop (k 22)": {"hinges.lock.model": "linear_stop"},
     "light absorber (0.7 N m s)": {"hinges.absorber.c_max_Nms_per_rad": 0.7},
     "heavy absorber (4 N m s)": {"hinges.absorber.c_max_Nms_per_rad": 4.0},
+    # the shipped defaults (the second study's; sim_core/data/defaults.yaml), restated on BASE
+    "second study's defaults (steady gust, absorber 36 deg, 2.26 N m s, p 1.3)": {
+        "gust.model": "steady",
+        "hinges.absorber.stroke_deg": 35.98,
+        "hinges.absorber.c_max_Nms_per_rad": 2.263,
+        "hinges.absorber.exponent": 1.296,
+        "hinges.latch.stiffness_Nm_per_rad": 3685.0,
+    },
 }
 
 

@@ -49,17 +49,22 @@ hinges:
   lock:
     model: latch                      # assumption: latch | kinematic (a rigid lock after a plastic
                                       # impact) | linear_stop (the two-sided stop below, alone)
-  # The values marked "calibrated" here and in gust and robustness come from docs/calibration.md (the search of
-  # docs/calibration_plan.md over the stated ranges, fitted on the paper's S01 and S08 only).
+  # The values marked "calibrated (study 2)" come from docs/calibration.md, part 2: the search of
+  # docs/calibration_plan_2.md over the stated ranges, admissible candidates only (creep time at
+  # F = 0.5 <= 0.5 s, both wings lock within 1 s of release in vacuum, <= 1 deg under 18 N m),
+  # fitted on the paper's S01 and S08 only. No candidate passed the plan's cliff guard (joint Monte
+  # Carlo at the design point); these are the plan's fallback choice (candidate 113) and fail it.
   absorber:
     law: progressive_damper           # assumption: progressive_damper | none
-    stroke_deg: 118.3                 # calibrated (range 45-120): engaged over the last 118 deg;
-                                      # the energy bound asks for at least 45-60 deg
-    c_max_Nms_per_rad: 4.424          # calibrated (range 0.5-5): coefficient at full engagement
-    exponent: 1.505                   # calibrated (range 0.5-3): c = c_max x^p, x the engagement
+    stroke_deg: 35.98                 # calibrated (study 2, range 30-60, fails the guard):
+                                      # engaged over the last 36 deg, an arrival absorber
+    c_max_Nms_per_rad: 2.263          # calibrated (study 2, range 0.2-3, fails the guard):
+                                      # coefficient at full engagement; creep time 0.47 s at F 0.5
+    exponent: 1.296                   # calibrated (study 2, range 0-2, fails the guard):
+                                      # c = c_max x^p, x the engagement
   latch:
-    stiffness_Nm_per_rad: 1259.0      # calibrated (range 1000-5000): 0.8 deg under 18 N m; a
-                                      # latch may give no more than about 1 deg at the limit
+    stiffness_Nm_per_rad: 3685.0      # calibrated (study 2, range 1031-5000, fails the guard):
+                                      # 0.28 deg under 18 N m; a latch may give at most 1 deg
     damping_ratio: 0.1                # assumption (range 0.02-0.3): structural damping of the
                                       # latched wing, of the critical 2 sqrt(k I_hinge)
     damping_ramp_deg: 0.2             # assumption: damping grows over the first 0.2 deg of latch
@@ -133,14 +138,15 @@ gust:
   # Sec. 5.4: horizontal, from the right-wing side to the left-wing side of the aircraft at t = 0
   # (the paper's worst case). How it meets the aircraft is not in the paper (docs/model.md):
   speed_mps: 30.0                     # Sec. 5.4 mean; the amplitude U
-  model: one_minus_cos                # assumption: steady (U from t = 0, the aircraft at rest
-                                      # sideways) | one_minus_cos (the aircraft drifts with the air
-                                      # and meets a discrete gust U/2 (1 - cos(pi s / H)), s the
-                                      # distance fallen, 0 <= s <= 2 H; CS-25.341's shape) |
-                                      # ramp_hold (the same rise over H, then U held). Default
-                                      # one_minus_cos: released from a parachute-borne capsule,
-                                      # the aircraft drifts with the mean wind
-  gradient_m: 80.64                   # calibrated (range 15-90): H, m of fall
+  model: steady                       # a priori (docs/calibration_plan_2.md, section 1): steady
+                                      # (U from t = 0, the aircraft at rest sideways: Table 4's
+                                      # V_A0 = W_A0 = 0, the gust "in the initial condition") |
+                                      # one_minus_cos (the aircraft drifts with the air and meets a
+                                      # discrete gust U/2 (1 - cos(pi s / H)), s the distance
+                                      # fallen, 0 <= s <= 2 H; CS-25.341's shape) | ramp_hold (the
+                                      # same rise over H, then U held)
+  gradient_m: 80.64                   # one_minus_cos and ramp_hold only: H, m of fall (the first
+                                      # study's calibrated value, range 15-90)
   axis: inertial                      # assumption: inertial | body (along A's current -Y)
 
 deployment:
@@ -196,10 +202,11 @@ dispersions:
 
 robustness:
   difference: forward                 # Eq. (6) forward differences, as the paper; or central
-  step_sigma: 0.168                   # calibrated (the paper gives no step; range 0.1-1): Eq. (6)
-                                      # is a derivative, so the step must be small next to sigma,
-                                      # yet its effect on a margin must dwarf the margins'
-                                      # integration error. 1 is the stress view (a secant).
+  step_sigma: 0.674                   # a priori (the paper gives no step; docs/calibration_plan_2.md
+                                      # section 1): the forward secant to the median deviation of
+                                      # a normal input on its side (0.674 sigma), the slope the
+                                      # dispersed inputs meet; 0.1 (a derivative) and 1 (the
+                                      # stress view) are reported as sensitivity
   sigma_target: 5.0                   # sigma level the recommended design point must hold
 
 # ---- flight software in the loop (docs/fsil.md) ----------------------------------------------------
