@@ -18,21 +18,13 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-from results_io import write_results
+from results_io import timed, write_results
 
 TARGET_S = 600.0  # the target: 441 points x 4 dispersions x 50 samples within 10 minutes
-
-
-def timed(cmd: list[str]) -> float:
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
-    return time.perf_counter() - t0
 
 
 def main() -> int:

@@ -12,6 +12,7 @@ import json
 import os
 import platform
 import subprocess
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,3 +54,10 @@ def write_results(path: str | Path, script: str, data: dict) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps({"provenance": provenance(script), **data}, indent=2) + "\n")
     return p
+
+
+def timed(cmd: list[str]) -> float:
+    """Wall time of one whole command, s (its output captured; a non-zero exit raises)."""
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t0

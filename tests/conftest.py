@@ -6,6 +6,7 @@ skip at all fails the session. Without the variable (a quick local run) a missin
 the module, and ``-rs`` lists why.
 """
 
+import contextlib
 import importlib
 import os
 
@@ -30,6 +31,26 @@ def require(module: str):
     if REQUIRE_ALL:
         return importlib.import_module(module)
     return pytest.importorskip(module)
+
+
+@contextlib.contextmanager
+def loopback_dask_scheduler():
+    """The address of an in-process Dask cluster on loopback (one worker, one thread), closed
+    on leaving; skips (fails under REQUIRE_ALL) without dask.distributed."""
+    distributed = require("dask.distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
+    try:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
 
 
 def pytest_sessionfinish(session, exitstatus):

@@ -10,7 +10,7 @@ import shutil
 from collections import Counter
 
 import pytest
-from conftest import require
+from conftest import loopback_dask_scheduler
 
 from sim_core import load_config
 from sim_core.cli import main
@@ -127,24 +127,12 @@ def test_mc_check_of_a_real_grid(small_grid, tmp_path, capsys):
 
 
 def test_dask_gives_the_same_check_as_local(small_grid, tmp_path):
-    distributed = require("dask.distributed")
     local = _copy(small_grid, tmp_path / "local")
     dask = _copy(small_grid, tmp_path / "dask")
     argv = ["--samples", "3", "--joint-samples", "3"]
     assert main(["grid", "mc-check", str(local), *argv, "--workers", "2"]) == 0
-    cluster = distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp://",
-        host="127.0.0.1",
-        dashboard_address=None,
-    )
-    try:
-        assert main(["grid", "mc-check", str(dask), *argv, "--scheduler",
-                     cluster.scheduler_address]) == 0  # fmt: skip
-    finally:
-        cluster.close()
+    with loopback_dask_scheduler() as address:
+        assert main(["grid", "mc-check", str(dask), *argv, "--scheduler", address]) == 0
     assert (local / "mc_check" / "mc_check.csv").read_text() == (
         dask / "mc_check" / "mc_check.csv"
     ).read_text()

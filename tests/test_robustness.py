@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import require
+from conftest import loopback_dask_scheduler, require
 
 from sim_core.cli import main
 from sim_core.robustness.analysis import GridResult, mc_jobs, wilson_interval
@@ -457,34 +457,10 @@ def test_a_signal_stops_the_workers_and_keeps_the_finished_runs(sig, tmp_path):
 
 
 def test_dask_gives_the_same_store_as_local(tmp_path, small_grid):
-    distributed = require("dask.distributed")
-    cluster = distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=False,
-        protocol="tcp://",
-        host="127.0.0.1",
-        dashboard_address=None,
-    )
-    try:
-        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        d = tmp_path / "dask"
-        assert (
-            main(
-                [
-                    "grid",
-                    *SMALL,
-                    "--scheduler",
-                    cluster.scheduler_address,
-                    "--out",
-                    str(d),
-                    "--no-report",
-                ]
-            )
-            == 0
-        )
-    finally:
-        cluster.close()
+    d = tmp_path / "dask"
+    with loopback_dask_scheduler() as address:
+        argv = ["grid", *SMALL, "--scheduler", address, "--out", str(d), "--no-report"]
+        assert main(argv) == 0
     assert _rows(d) == _rows(small_grid)
 
 

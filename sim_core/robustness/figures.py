@@ -64,6 +64,27 @@ def _status_markers(ax, grid: GridResult, status: np.ndarray) -> None:
             ax.scatter(FF[m], TT[m], marker=marker, s=14, c=colour, label=st.capitalize(), **edge)
 
 
+def _map_axes(ax, title: str) -> None:
+    """Title and the (F, T_SR) axis labels shared by every map."""
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("deployment torque scale F")
+    ax.set_ylabel("right-wing delay T_SR [s]")
+
+
+def _category_mesh(ax, grid: GridResult, labels: np.ndarray, categories: list[str], cmap) -> None:
+    """Each point's label drawn as its category's index, one colour per category."""
+    idx = np.array([[categories.index(x) for x in row] for row in labels], float)
+    ax.pcolormesh(
+        _mesh_edges(grid.F),
+        _mesh_edges(grid.T_SR),
+        idx.T,
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=len(categories) - 0.5,
+        shading="flat",
+    )
+
+
 def sigma_map(ax, grid: GridResult, values: np.ndarray, status: np.ndarray, title: str):
     import matplotlib.pyplot as plt
 
@@ -79,9 +100,7 @@ def sigma_map(ax, grid: GridResult, values: np.ndarray, status: np.ndarray, titl
         shading="flat",
     )
     _status_markers(ax, grid, status)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
+    _map_axes(ax, title)
     return im
 
 
@@ -89,17 +108,8 @@ def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
-    idx = np.array([[categories.index(x) for x in row] for row in labels], float)
     cmap = ListedColormap(plt.get_cmap("tab10").colors[: len(categories)])
-    ax.pcolormesh(
-        _mesh_edges(grid.F),
-        _mesh_edges(grid.T_SR),
-        idx.T,
-        cmap=cmap,
-        vmin=-0.5,
-        vmax=len(categories) - 0.5,
-        shading="flat",
-    )
+    _category_mesh(ax, grid, labels, categories, cmap)
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(i)) for i in range(len(categories))]
     danger = grid.array(lambda p: p.danger_point).astype(bool)
     if danger.any():  # danger points apart: their contribution follows the danger rule
@@ -110,9 +120,7 @@ def _categorical_map(ax, grid: GridResult, labels: np.ndarray, categories: list[
         handles.append(plt.Line2D([], [], marker="^", ls="", mfc="orange", mec="black"))
         categories = [*categories, "danger point"]
     ax.legend(handles, categories, fontsize=7, loc="upper right", framealpha=0.8)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
+    _map_axes(ax, title)
 
 
 def cause_map(grid: GridResult) -> np.ndarray:
@@ -141,23 +149,12 @@ def _label_map(ax, grid: GridResult, labels: np.ndarray, categories, colours: di
     from matplotlib.colors import ListedColormap
 
     categories = list(categories)
-    idx = np.array([[categories.index(x) for x in row] for row in labels], float)
     cmap = ListedColormap(_colours(categories, colours))
-    ax.pcolormesh(
-        _mesh_edges(grid.F),
-        _mesh_edges(grid.T_SR),
-        idx.T,
-        cmap=cmap,
-        vmin=-0.5,
-        vmax=len(categories) - 0.5,
-        shading="flat",
-    )
+    _category_mesh(ax, grid, labels, categories, cmap)
     present = [k for k in categories if (labels == k).any()]
     handles = [plt.Rectangle((0, 0), 1, 1, color=cmap(categories.index(k))) for k in present]
     ax.legend(handles, present, fontsize=7, loc="upper right", framealpha=0.8)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
+    _map_axes(ax, title)
 
 
 def failure_cause_figure(grid: GridResult):
@@ -214,9 +211,7 @@ def lock_slack_figure(grid: GridResult):
         names.append(f"locked < {NEAR_END_S:g} s before the end")
     ax.legend(handles, names, fontsize=7, loc="upper right", framealpha=0.8)
     fig.colorbar(im, ax=ax, label="lock slack: end time - last lock time [s]")
-    ax.set_title("lock slack of the nominal runs", fontsize=9)
-    ax.set_xlabel("deployment torque scale F")
-    ax.set_ylabel("right-wing delay T_SR [s]")
+    _map_axes(ax, "lock slack of the nominal runs")
     return fig
 
 
