@@ -341,11 +341,13 @@ def log_deployment(
             rr.send_columns(
                 path, indexes=times, columns=rr.Scalars.columns(scalars=v), recording=rec
             )
+        # limit lines wider than the curves: a latched wing's angle lies on the 180 deg line,
+        # which stays visible around it
         for name, value in limits[group].items():
             path = f"{p}/{group}/limit_{_slug(name)}"
             rr.log(
                 path,
-                rr.SeriesLines(names=f"limit {name}", colors=[(220, 40, 40)], widths=1.0),
+                rr.SeriesLines(names=f"limit {name}", colors=[(220, 40, 40)], widths=4.0),
                 static=True,
                 recording=rec,
             )
