@@ -157,7 +157,7 @@ def sensitivity() -> str:
 
 
 def blockers() -> str:
-    """For each statement the calibrated model fails: the one-change options under which it holds."""
+    """For each statement the defaults fail: the one-change options under which it holds."""
     d = load("docs/results/assumption_sensitivity.json")
     vs = d["variants"]
     cal = {x["id"]: x for x in vs["defaults"]["statements"]}
@@ -171,7 +171,7 @@ def blockers() -> str:
             if n not in ("defaults", "previous_model", "first_study") and k in v["passed"]
         ]
         rows.append([k, st["paper"], st["measured"], "; ".join(fixes) or "none of the options"])
-    return _table(["id", "the paper", "calibrated model", "holds instead with"], rows) + _source(d)
+    return _table(["id", "the paper", "the defaults", "holds instead with"], rows) + _source(d)
 
 
 def calibration_search() -> str:

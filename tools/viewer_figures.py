@@ -5,7 +5,7 @@ Simulates the design point (F = 0.7, T_SR = 1.0 s; or ``--set`` overrides), save
 headless Chromium (``marsdeploy_tools.webshot``) with the time cursor moved to ``--at`` s of
 sim time, where the right wing is on its way. Refuses to write a picture that did not render.
 
-    python tools/viewer_figures.py [--at 1.6] [--out docs/figures/viewer_deployment.png]
+    python tools/viewer_figures.py [--at 1.3] [--out docs/figures/viewer_deployment.png]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from marsdeploy_tools.webshot import Served, rendered, screenshot  # noqa: E402
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--at", type=float, default=1.6, help="time cursor, s of sim time")
+    ap.add_argument("--at", type=float, default=1.3, help="time cursor, s of sim time")
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "viewer_deployment.png"))
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args(argv)
