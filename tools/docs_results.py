@@ -211,20 +211,24 @@ def calibration_2() -> str:
     ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
     keys = [p["key"] for p in d["parameters"]]
     short = [k.split(".")[-1] for k in keys]
-    best = _table(
-        ["rank", "candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"],
+    head = ["rank", "candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"]
+    rows = [
         [
-            [
-                str(i),
-                str(r["index"]),
-                *(f"{r['parameters'][k]:.3g}" for k in keys),
-                _s(r["n_min_total_design"], "{:.2f}"),
-                _s(r["F_min"], "{:.3g}"),
-                f"{int(r['S01']) + int(r['S08'])}",
-            ]
-            for i, r in enumerate(ranked[:5])
-        ],
-    )
+            str(i),
+            str(r["index"]),
+            *(f"{r['parameters'][k]:.3g}" for k in keys),
+            _s(r["n_min_total_design"], "{:.2f}"),
+            _s(r["F_min"], "{:.3g}"),
+            f"{int(r['S01']) + int(r['S08'])}",
+        ]
+        for i, r in enumerate(ranked)
+    ]
+    best = _table(head, rows[:5])
+    if len(rows) > 5:
+        best += (
+            f"\n<details><summary>The other {len(rows) - 5} scored candidates, in rank order"
+            "</summary>\n\n" + _table(head, rows[5:]) + "\n</details>\n"
+        )
     rank_of = {r["index"]: i for i, r in enumerate(ranked)}
     tried = sorted(d["guard"].items(), key=lambda kv: rank_of[int(kv[0])])
     guard = _table(
@@ -262,8 +266,8 @@ def calibration_2() -> str:
         f"{sum(r['S01'] for r in scored)}, S08 for {sum(r['S08'] for r in scored)}. "
         f"The five best:\n\n"
         + best
-        + f"\nThe cliff guard so far ({len(tried)} tried, {d['guard_spent_s'] / 60:.1f} of 90 "
-        "min):\n\n" + guard + f"\n{verdict}\n" + _source(d)
+        + f"\nThe cliff guard{' so far' if w is None else ''} ({len(tried)} tried, "
+        f"{d['guard_spent_s'] / 60:.1f} of 90 min):\n\n" + guard + f"\n{verdict}\n" + _source(d)
     )
 
 
