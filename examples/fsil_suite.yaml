@@ -7,73 +7,92 @@
 description: nominal, T_SR / F / gust / pitch / height corners, a violated limit, each fault
 scenarios:
   - name: nominal
+    tags: [design_point]
     description: the design point; the left hinge's moment exceeds its 18 N m limit
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: t_sr_0.0
+    tags: [schedule, contact]
     description: both wings at once by schedule (T_SR = T_SL = 0), the tips touch
     config: {deployment.T_SR: 0.0}
     expect: {status: failure, failure_contains: "wing contact"}
   - name: t_sr_2.0
+    tags: [schedule, deadline]
     description: released 2 s late, the right wing does not reach its lock by T_SR + 2 s
     config: {deployment.T_SR: 2.0}
     expect: {status: failure, failure_contains: "right wing not locked"}
   - name: f_0.3
+    tags: [torque]
     description: a weaker spring scale F = 0.3 deploys both wings, the hinge moment just above 18 N m
     config: {deployment.F: 0.3}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: f_1.5
+    tags: [torque]
     description: a stronger spring scale F = 1.5 brings the wings in harder (about 106 N m)
     config: {deployment.F: 1.5}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: hinge_limit_5Nm
+    tags: [limits, no_gust]
     description: without the gust, the hinge moment limit tightened from 18 to 5 N m (peak 12)
     config: {gust.speed_mps: 0.0, limits.hinge_moment_max_Nm: 5.0}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: load_factor_limit_1.4
+    tags: [limits, no_gust]
     description: without the gust, the load factor limit lowered from 5 to 1.4 (peak 1.53)
     config: {gust.speed_mps: 0.0, limits.load_factor_max: 1.4}
     expect: {status: danger, failure_contains: "load_factor"}
   - name: fault_both_at_once
+    tags: [fault, release, contact]
     config: {faults.both_at_once: true}
     expect: {status: failure, failure_contains: "contact"}
   - name: fault_never_right
+    tags: [fault, release]
     config: {faults.release_right.kind: stuck}
     expect: {status: failure, failure_contains: "not locked"}
   - name: no_gust
+    tags: [gust, no_gust]
     description: without the gust the design point deploys safely (hinge moment about 12 N m)
     config: {gust.speed_mps: 0.0}
     expect: {status: success}
   - name: gust_plus_1sigma
+    tags: [gust, dispersion]
     config: {gust.speed_mps: 36.0}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: pitch_plus_10deg
+    tags: [pitch, dispersion, contact]
     description: nose 10 deg up, the right wing's tip meets the left wing
     config: {initial.pitch_deg: 10.0}
     expect: {status: failure, failure_contains: "contact"}
   - name: pitch_minus_10deg
+    tags: [pitch, dispersion]
     config: {initial.pitch_deg: -10.0}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: height_6400m
+    tags: [height, dispersion]
     config: {initial.height_m: 6400.0}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: closed_loop
+    tags: [closed_loop]
     description: the sensor-driven sequencer (right wing after the left encoder reads its trigger)
     sequencer: closed_loop
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: closed_loop_encoder_dropout
+    tags: [closed_loop, fault, sensor]
     description: the left encoder drops out; the closed loop releases on the left latch switch
     sequencer: closed_loop
     config: {faults.sensor: {kind: dropout, channel: encoder_left, t_start_s: 0.0, t_end_s: 10.0}}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: actuator_latency
+    tags: [actuator]
     description: 20 ms release latency with up to 10 ms jitter on each command
     config: {actuators.latency_s: 0.02, actuators.jitter_s: 0.01}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: fault_right_late
-    description: the right release fires 0.8 s late (T_SR 1.0 s becomes 1.8 s); not locked at 3 s
+    tags: [fault, release]
+    description: the right release fires 0.8 s late (T_SR 1.0 s becomes 1.8 s); held folded by the air
     config: {faults.release_right: {kind: late, late_s: 0.8}}
     expect: {status: failure, failure_contains: "right wing not locked"}
   - name: fault_left_weak_spring
+    tags: [fault, spring]
     description: the left hinge spring at 30 % of T_deploy; the gust still brings the wing out
     config: {faults.release_left: {kind: weak_spring, spring_fraction: 0.3}}
     expect: {status: danger, failure_contains: "hinge_moment"}

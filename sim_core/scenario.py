@@ -11,17 +11,20 @@ A scenario is a mapping::
     sequencer: closed_loop             # flight_software.sequencer
     expect: {status: success}          # status success|danger|failure, failure_contains: "..."
     timeout: 60                        # s of wall time through the graph (fsil, graph)
+    tags: [gust, closed_loop]          # words to select by (fsil -k), defaults' tags added
 
 A suite is ``scenarios: [ ... ]`` with an optional ``defaults:`` mapping merged into each
 (its ``config``, ``dispersions`` and ``expect`` key by key). ``--scenario`` takes a scenario file,
 or one scenario of a suite as ``SUITE.yaml::NAME`` (:func:`load_scenario_ref`). Bad input raises
-ConfigError naming the key; the CLI exits 2.
+ConfigError naming the key; the CLI exits 2. :func:`select` picks scenarios by a ``-k``
+expression over their names and tags.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,11 +41,15 @@ SCENARIO_KEYS = (
     "sequencer",
     "expect",
     "timeout",
+    "tags",
 )
 # s of wall time a scenario may take through the graph (start-up included), at most: a day (the
 # graph commands' own --timeout bound); a few seconds of flight never need more
 TIMEOUT_MAX_S = 86400.0
 EXPECT_KEYS = ("status", "failure_contains")
+# a tag, and a word of a -k expression: letters, digits, _ . - (no spaces, no parentheses)
+WORD = re.compile(r"[A-Za-z0-9_.\-]+")
+KEYWORDS = ("and", "or", "not")  # the -k operators, never a tag
 
 
 def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -102,6 +109,7 @@ class Scenario:
     sequencer: str | None = None
     expect: Expectation = field(default_factory=Expectation)
     timeout: float | None = None  # s of wall time through the graph (None: the command's)
+    tags: tuple[str, ...] = ()  # words a -k expression selects it by (with its name)
 
     def config(self, base: Config) -> Config:
         """``base`` with this scenario applied: overrides, then the dispersions (key and mean
@@ -195,7 +203,91 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
         seq,
         Expectation(status, contains),
         None if timeout is None else float(timeout),
+        _tags(d.get("tags"), where),
     )
+
+
+def _tags(v: Any, where: str) -> tuple[str, ...]:
+    if v is None:
+        return ()
+    if not isinstance(v, list):
+        raise ConfigError(f"{where}: scenario key 'tags' must be a list of words, got {v!r}")
+    for tag in v:
+        if not isinstance(tag, str) or not WORD.fullmatch(tag) or tag in KEYWORDS:
+            raise ConfigError(
+                f"{where}: scenario key 'tags' holds {tag!r}: a tag is one word of letters, "
+                f"digits, '_', '.' or '-', not {', '.join(KEYWORDS)}"
+            )
+    return tuple(dict.fromkeys(v))
+
+
+def select(scenarios: list[Scenario], expr: str | None, what: str = "-k") -> list[Scenario]:
+    """The scenarios an expression selects, in their order (all when ``expr`` is None), as
+    pytest's ``-k``: words joined by ``and``, ``or``, ``not`` and parentheses; a word matches a
+    scenario whose tags hold it or whose name contains it (case-insensitive). A malformed
+    expression, or one that selects none, is a ConfigError naming ``what``."""
+    if expr is None:
+        return list(scenarios)
+    tokens = re.findall(r"\(|\)|[^\s()]+", expr)
+    for tok in tokens:
+        if tok not in "()" and not WORD.fullmatch(tok):
+            raise ConfigError(f"{what} {expr!r}: {tok!r} is not a word (letters, digits, _ . -)")
+    pos = 0
+
+    def peek() -> str | None:
+        return tokens[pos] if pos < len(tokens) else None
+
+    def take() -> str:
+        nonlocal pos
+        tok = peek()
+        if tok is None:
+            raise ConfigError(f"{what} {expr!r}: ends where a word or '(' was expected")
+        pos += 1
+        return tok
+
+    def disjunction():
+        terms = [conjunction()]
+        while peek() == "or":
+            take()
+            terms.append(conjunction())
+        return lambda sc: any(f(sc) for f in terms)
+
+    def conjunction():
+        factors = [negation()]
+        while peek() == "and":
+            take()
+            factors.append(negation())
+        return lambda sc: all(f(sc) for f in factors)
+
+    def negation():
+        tok = take()
+        if tok == "not":
+            inner = negation()
+            return lambda sc: not inner(sc)
+        if tok == "(":
+            inner = disjunction()
+            if peek() != ")":
+                raise ConfigError(f"{what} {expr!r}: '(' without its ')'")
+            take()
+            return inner
+        if tok in (")", "and", "or"):
+            raise ConfigError(f"{what} {expr!r}: {tok!r} where a word or '(' was expected")
+        word = tok.lower()
+        return lambda sc: word in sc.name.lower() or tok in sc.tags
+
+    if not tokens:
+        raise ConfigError(f"{what}: the expression is empty")
+    match = disjunction()
+    if peek() is not None:
+        raise ConfigError(f"{what} {expr!r}: unexpected {peek()!r}")
+    chosen = [sc for sc in scenarios if match(sc)]
+    if not chosen:
+        tags = sorted({t for sc in scenarios for t in sc.tags})
+        raise ConfigError(
+            f"{what} {expr!r} selects none of the {len(scenarios)} scenarios (names: "
+            f"{', '.join(sc.name for sc in scenarios)}; tags: {', '.join(tags) or 'none'})"
+        )
+    return chosen
 
 
 SUITE_KEYS = ("scenarios", "defaults", "description")  # a suite file's top-level keys
@@ -237,7 +329,9 @@ def load_scenario(path: str | Path, what: str = "--scenario") -> Scenario:
 def _merge_defaults(defaults: dict, d: dict) -> dict:
     out = copy.deepcopy(defaults)
     for k, v in d.items():
-        if k in ("config", "dispersions", "expect") and isinstance(out.get(k), dict):
+        if k == "tags" and isinstance(out.get(k), list) and isinstance(v, list):
+            out[k] = [*out[k], *v]  # the defaults' tags and the scenario's own
+        elif k in ("config", "dispersions", "expect") and isinstance(out.get(k), dict):
             if not isinstance(v, dict):
                 out[k] = v  # reported by scenario_from_dict
             else:

@@ -233,6 +233,36 @@ def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
     assert needle in capsys.readouterr().err
 
 
+def test_list_prints_the_selected_scenarios_and_starts_no_graph(capsys):
+    assert main(["fsil", str(SUITE), "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(load_suite(SUITE)) == 19
+    assert lines[0].split()[:2] == ["nominal", "[design_point]"]
+    assert main(["fsil", str(SUITE), "--list", "-k", "closed_loop and not sensor"]) == 0
+    assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == ["closed_loop"]
+
+
+def test_k_that_selects_nothing_is_exit_2_naming_the_tags(capsys):
+    assert main(["fsil", str(SUITE), "-k", "no_such_thing"]) == 2
+    err = capsys.readouterr().err
+    assert "-k 'no_such_thing' selects none of the 19 scenarios" in err and "closed_loop" in err
+
+
+def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
+    """`fsil -k`: the graph runs the selection alone, in the suite's order; the JUnit report
+    holds only those testcases."""
+    junit = tmp_path / "k.xml"
+    argv = ["fsil", str(SUITE), "-k", "fault and release and not contact", "--json"]
+    argv += ["--junit", str(junit), "--domain-id", str(domain()), "--logs", str(tmp_path / "l")]
+    assert main(argv) == 0
+    out = capsys.readouterr()
+    res = json.loads(out.out)
+    assert [s["name"] for s in res["scenarios"]] == ["fault_never_right", "fault_right_late"]
+    assert res["met"] == 2 and "selects 2 of the 19 scenarios" in out.err
+    cases = ET.parse(junit).getroot().iter("testcase")
+    assert [c.get("name") for c in cases] == ["fault_never_right", "fault_right_late"]
+
+
 def test_graph_runs_one_scenario_file(tmp_path, capsys):
     """`mars-deploy graph --scenario FILE`: the scenario's overrides and expectation."""
     f = tmp_path / "tight.yaml"

@@ -123,16 +123,16 @@ def _rows(p: argparse.ArgumentParser, full_name: str) -> list[list[str]]:
                 for c in a._choices_actions
             ]
             continue
-        if a.option_strings:
-            name = ", ".join(a.option_strings)
+        if a.option_strings:  # each spelling its own code span (-k, --filter)
+            name = ", ".join(map(_code, a.option_strings))
             value = (
                 "" if a.nargs == 0 else f._format_args(a, f._get_default_metavar_for_optional(a))
             )
         else:
-            name = a.metavar if isinstance(a.metavar, str) and not a.choices else a.dest
+            name = _code(a.metavar if isinstance(a.metavar, str) and not a.choices else a.dest)
             value = f._metavar_formatter(a, a.dest)(1)[0] if a.choices else ""
         help_text = f._expand_help(a) if a.help else ""
-        rows.append([_code(name), _code(value), _default(a), _cell(help_text)])
+        rows.append([name, _code(value), _default(a), _cell(help_text)])
     return rows
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 from sim_core.interface import names as N
-from sim_core.scenario import load_scenario, load_suite, reason_text
+from sim_core.scenario import load_scenario, load_suite, reason_text, select
 
 from .processes import config_disagreement
 
@@ -485,6 +485,19 @@ def register_fsil(sub: argparse._SubParsersAction):
         description=__doc__.split("\n")[0],
     )
     p.add_argument("suite", metavar="SUITE.yaml", help="YAML file with a 'scenarios:' list")
+    p.add_argument(
+        "-k",
+        "--filter",
+        dest="select",
+        metavar="EXPR",
+        help="run only the scenarios this expression selects: words (a tag, or text of the "
+        'name) joined by and, or, not and parentheses, e.g. "gust and not closed_loop"',
+    )
+    p.add_argument(
+        "--list",
+        action="store_true",
+        help="print the (selected) scenarios, their tags and descriptions, and exit; no graph",
+    )
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--sequencer",
@@ -565,8 +578,17 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     if args.sequencer:  # flight_software.sequencer for every scenario without its own
         over.append(f"flight_software.sequencer={args.sequencer}")
     base = resolve_config(args.config, over)
-    scenarios = load_suite(args.suite)
+    suite = load_suite(args.suite)
+    scenarios = select(suite, args.select)
     configs = [sc.config(base) for sc in scenarios]  # every one resolves before a graph starts
+    if args.list:
+        _print_list(scenarios)
+        return 0
+    if len(scenarios) < len(suite):
+        print(
+            f"fsil: -k {args.select!r} selects {len(scenarios)} of the {len(suite)} scenarios",
+            file=sys.stderr,
+        )
     if cmd is None:
         from sim_core.sequencers import SequencerError, load_sequencer
 
@@ -639,6 +661,14 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         sys.stderr.write("fsil: some scenarios did not meet their expected verdict\n")
         return 1
     return 0
+
+
+def _print_list(scenarios) -> None:
+    """One line per scenario: its name, tags and description."""
+    w = max(len(sc.name) for sc in scenarios)
+    for sc in scenarios:
+        tags = f"[{', '.join(sc.tags)}]" if sc.tags else "[]"
+        print(f"{sc.name:<{w}}  {tags}" + (f"  {sc.description}" if sc.description else ""))
 
 
 def _print_table(results: list[dict]) -> None:
