@@ -290,3 +290,24 @@ def test_graph_exits_1_when_the_scenario_is_not_met(tmp_path, capsys):
     out = capsys.readouterr()
     assert "NOT met" in out.out and "monitor verdict: DANGER" in out.out
     assert main(["simulate", "--scenario", str(f)]) == 1
+
+
+def test_a_run_id_of_decimal_digits_stays_a_string(tmp_path, monkeypatch):
+    """A run id is 12 random hex digits, all decimal about once in 280 runs: passed to the
+    nodes as a quoted string, else rcl reads it as an integer and every node refuses it."""
+    from marsdeploy_ros import processes
+    from marsdeploy_ros.processes import _ros_args
+
+    assert _ros_args({"run_id": "507827936062", "x": "it's", "e": ""}) == [
+        "-p",
+        "run_id:='507827936062'",
+        "-p",
+        "x:='it''s'",
+        "-p",
+        "e:=''",
+    ]
+    monkeypatch.setattr(processes, "new_run_id", lambda: "507827936062")
+    scenarios = load_suite(SUITE)[:1]
+    rep = run_suite(scenarios, load_config(), domain_id=domain(), log_dir=str(tmp_path / "l"))
+    assert rep.results[0]["outcome"] == "met", rep.results[0]["message"]
+    assert rep.jobs[0]["run_id"] == "507827936062"

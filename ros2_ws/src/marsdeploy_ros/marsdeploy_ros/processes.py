@@ -82,8 +82,8 @@ def _ros_args(params: dict) -> list[str]:
             text = "true" if v else "false"
         elif isinstance(v, list):
             text = "[" + ",".join(f"'{x}'" for x in v) + "]"
-        elif isinstance(v, str):
-            text = v if v else "''"
+        elif isinstance(v, str):  # quoted: rcl reads the value as YAML, so '507827936062'
+            text = "'" + v.replace("'", "''") + "'"  # (a run id) would else be an integer
         else:
             text = repr(v)
         out += ["-p", f"{k}:={text}"]
