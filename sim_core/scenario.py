@@ -245,19 +245,19 @@ def select(scenarios: list[Scenario], expr: str | None, what: str = "-k") -> lis
         pos += 1
         return tok
 
-    def disjunction():
-        terms = [conjunction()]
-        while peek() == "or":
+    def joined(op: str, operand, combine):
+        """operand (op operand)*, its matches combined (any for 'or', all for 'and')."""
+        parts = [operand()]
+        while peek() == op:
             take()
-            terms.append(conjunction())
-        return lambda sc: any(f(sc) for f in terms)
+            parts.append(operand())
+        return lambda sc: combine(f(sc) for f in parts)
+
+    def disjunction():
+        return joined("or", conjunction, any)
 
     def conjunction():
-        factors = [negation()]
-        while peek() == "and":
-            take()
-            factors.append(negation())
-        return lambda sc: all(f(sc) for f in factors)
+        return joined("and", negation, all)
 
     def negation():
         tok = take()
