@@ -97,6 +97,31 @@ def test_spawn_without_a_display_says_so(monkeypatch, capsys):
     assert viewer.poll() is not None
 
 
+def test_spawned_viewer_that_dies_after_listening_is_reported(monkeypatch, capsys):
+    """A native viewer without a display opens its gRPC port and dies a few ms later; which of the
+    two the command sees first is a race. A stand-in viewer that listens and then exits makes
+    that order certain: the command still says the viewer needs a display and exits 1."""
+    import textwrap
+
+    from sim_core.cli import main
+
+    stand_in = textwrap.dedent(
+        """
+        import socket, sys, time
+        s = socket.socket(); s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("127.0.0.1", int(sys.argv[1]))); s.listen(); time.sleep(0.3); sys.exit(3)
+        """
+    )
+    monkeypatch.setattr(
+        viewer,
+        "viewer_command",
+        lambda kind, bind, port, *_: [sys.executable, "-c", stand_in, str(port)],
+    )
+    assert main(["view", "--spawn", "--grpc-port", "9981"]) == 1
+    err = capsys.readouterr().err
+    assert "the viewer exited with 3" in err and "needs a display" in err, err
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

@@ -66,6 +66,9 @@ FLUSH_TIMEOUT_S = 120.0  # s a connected viewer may take to receive a whole reco
 # the Rerun SDK's own connect timeout (5 s in 0.41), not this
 TRAIL_S = 0.3  # s of A's path drawn behind it (about 20 m at 65 m/s): enough to show the
 # direction of flight without zooming the view out to the whole fall
+SPAWN_ALIVE_S = 1.0  # s a spawned native viewer must stay up after taking the data: without a
+# display it opens its gRPC port and then dies a few ms later (winit finds no display), so
+# "listening" alone does not show that a window exists
 BIND = "127.0.0.1"  # viewers listen on loopback only unless --bind says otherwise
 # The cameras, in metres in each scene's axes, looking at A's CG. "world" (follow / inertial:
 # X0 down, Y0 east, Z0 south): from above, behind and to the right of the falling aircraft, close
@@ -622,6 +625,27 @@ def _wait_listening(host: str, port: int, proc, timeout: float = 30.0) -> None:
     raise RuntimeError(f"the viewer did not listen on {host}:{port} within {timeout:g} s")
 
 
+def _exited_within(proc, seconds: float) -> bool:
+    """Whether ``proc`` ends within ``seconds`` (waits at most that long)."""
+    import subprocess
+
+    try:
+        proc.wait(timeout=seconds)
+    except subprocess.TimeoutExpired:
+        return False
+    return True
+
+
+def _no_native_viewer(viewer, why) -> int:
+    """Stop what is left of a spawned native viewer and say why it is not there; exit 1."""
+    stop_group(viewer)
+    print(
+        f"error: {why} (the native viewer needs a display; --serve runs the web viewer)",
+        file=sys.stderr,
+    )
+    return 1
+
+
 def _check_view_args(args: argparse.Namespace) -> None:
     import ipaddress
 
@@ -718,13 +742,7 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
             try:
                 _wait_listening(_local_host(args.bind), args.grpc_port, viewer)
             except RuntimeError as exc:
-                stop_group(viewer)
-                print(
-                    f"error: {exc} (the native viewer needs a display; --serve runs the web "
-                    "viewer)",
-                    file=sys.stderr,
-                )
-                return 1
+                return _no_native_viewer(viewer, exc)
             url = f"rerun+http://{_local_host(args.bind)}:{args.grpc_port}/proxy"
             rr.connect_grpc(url, default_blueprint=bp)
         else:
@@ -742,6 +760,9 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
             try:
                 rr.get_global_data_recording().flush(timeout_sec=FLUSH_TIMEOUT_S)
             except RuntimeError as exc:
+                if viewer is not None and _exited_within(viewer, SPAWN_ALIVE_S):
+                    rr.disconnect()
+                    return _no_native_viewer(viewer, f"the viewer exited with {viewer.returncode}")
                 where = "--connect" if args.connect else "the spawned viewer"
                 print(
                     f"error: {where}: nothing listens at {url}, so nothing was sent (Rerun: {exc})",
@@ -750,6 +771,8 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
                 rr.disconnect()  # the SDK's last connection attempt (5 s in 0.41)
                 return 1
         rr.disconnect()
+        if viewer is not None and _exited_within(viewer, SPAWN_ALIVE_S):
+            return _no_native_viewer(viewer, f"the viewer exited with {viewer.returncode}")
         if save:
             os.replace(tmp, save)
             tmp = None
