@@ -263,6 +263,39 @@ def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
     assert [c.get("name") for c in cases] == ["fault_never_right", "fault_right_late"]
 
 
+def test_maxfail_stops_the_suite_after_that_many_misses(tmp_path, capsys):
+    """`fsil --maxfail 1`: the first scenario that misses its expectation ends the suite; the
+    one under way is stopped and, with the rest, not run (JUnit: skipped), each saying why;
+    exit 1."""
+    suite = tmp_path / "s.yaml"
+    suite.write_text(
+        "scenarios:\n"
+        "  - {name: meets, config: {gust.speed_mps: 0.0}, expect: {status: success}}\n"
+        "  - {name: misses, expect: {status: success}}\n"  # the nominal run is in danger
+        # 30 s of flight, several seconds of wall time: under way when the limit is reached
+        "  - {name: after, config: {simulation.duration_after_last_release_s: 30}}\n"
+        "  - {name: last, expect: {status: danger}}\n"
+    )
+    junit = tmp_path / "s.xml"
+    argv = ["fsil", str(suite), "--maxfail", "1", "--json", "--junit", str(junit)]
+    assert main([*argv, "--domain-id", str(domain()), "--logs", str(tmp_path / "l")]) == 1
+    res = {s["name"]: s for s in json.loads(capsys.readouterr().out)["scenarios"]}
+    assert [res[n]["outcome"] for n in ("meets", "misses", "after", "last")] == [
+        "met",
+        "not met",
+        "not run",
+        "not run",
+    ]
+    assert res["last"]["message"] == "not run: --maxfail 1 reached"
+    skipped = ET.parse(junit).getroot().find("testsuite").get("skipped")
+    assert skipped == "2"
+
+
+def test_maxfail_below_1_is_exit_2(capsys):
+    assert main(["fsil", str(SUITE), "--maxfail", "0"]) == 2
+    assert "--maxfail must be at least 1, got 0" in capsys.readouterr().err
+
+
 def test_graph_runs_one_scenario_file(tmp_path, capsys):
     """`mars-deploy graph --scenario FILE`: the scenario's overrides and expectation."""
     f = tmp_path / "tight.yaml"

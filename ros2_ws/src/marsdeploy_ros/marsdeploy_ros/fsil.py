@@ -315,11 +315,14 @@ def run_suite(
     share_domain: bool = False,
     dds_profile: str | None = None,
     stop: threading.Event | None = None,
+    maxfail: int | None = None,
 ) -> SuiteReport:
     """Run every scenario through the graph. Each job takes its own domain (``domain_id`` + job
     number when given, else free ones) and run id. ``stop`` ends every job early; so does an
     exception in the calling thread (a signal: every graph is stopped first, then the report
-    says what ran, the rest NOT_RUN, and ``interrupted`` holds it)."""
+    says what ran, the rest NOT_RUN, and ``interrupted`` holds it), and ``maxfail`` scenarios
+    that did not meet their expectation or ended as an error (those under way are stopped and,
+    with the rest, NOT_RUN)."""
     from sim_core.config import config_hash, resolved_yaml
     from sim_core.fileio import atomic_write_text
 
@@ -374,11 +377,16 @@ def run_suite(
         threads = [threading.Thread(target=one, args=(job,)) for job in job_list]
         for t in threads:
             t.start()
-        interrupted = None
+        interrupted, stop_reason = None, None
         try:
             while any(t.is_alive() for t in threads):
                 for t in threads:
                     t.join(0.1)
+                if maxfail and not stop.is_set():
+                    so_far = _results(scenarios, entries, hashes, job_list, False, None)
+                    if sum(r["outcome"] in (NOT_MET, ERROR) for r in so_far) >= maxfail:
+                        stop_reason = f"--maxfail {maxfail} reached"
+                        stop.set()
         except BaseException as exc:  # a signal: stop every graph, then report what ran
             interrupted = exc
             stop.set()
@@ -390,7 +398,9 @@ def run_suite(
             lease.release()
     if failures and interrupted is None:
         raise failures[0]
-    results = _results(scenarios, entries, hashes, job_list, stop.is_set(), interrupted)
+    results = _results(
+        scenarios, entries, hashes, job_list, stop.is_set(), interrupted, stop_reason
+    )
     kept = run_dir.finish(all(r["outcome"] == MET for r in results))
     for r in results:
         if kept is None:
@@ -408,10 +418,13 @@ def run_suite(
     return SuiteReport(results, wall, started, kept, jobs_info, interrupted)
 
 
-def _results(scenarios, entries, hashes, job_list, stopped: bool, interrupted) -> list[dict]:
-    """Each scenario's result: its verdict judged (MET / NOT_MET), its error, or NOT_RUN."""
+def _results(
+    scenarios, entries, hashes, job_list, stopped: bool, interrupted, stop_reason=None
+) -> list[dict]:
+    """Each scenario's result: its verdict judged (MET / NOT_MET), its error, or NOT_RUN (why:
+    ``stop_reason``, else the interruption)."""
     by_id = {e["id"]: (job, e) for job in job_list for e in job.entries}
-    why_not = "the suite was interrupted" + (
+    why_not = stop_reason or "the suite was interrupted" + (
         f" ({interrupted})" if interrupted and str(interrupted) else ""
     )
     results = []
@@ -543,6 +556,13 @@ def register_fsil(sub: argparse._SubParsersAction):
         help="keep the node logs and configs here (default: a temporary directory, removed "
         "when every scenario met its expectation, kept and named otherwise)",
     )
+    p.add_argument(
+        "--maxfail",
+        type=int,
+        metavar="N",
+        help="stop after N scenarios did not meet their expectation or ended as an error (the "
+        "scenarios under way and the rest: not run)",
+    )
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     return cmd_fsil
 
@@ -562,6 +582,8 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     profile = check_dds_profile(args.dds_profile)  # bad: exit 2
     if not 1 <= args.jobs <= JOBS_MAX:
         raise ConfigError(f"--jobs must lie in 1..{JOBS_MAX}, got {args.jobs}")
+    if args.maxfail is not None and args.maxfail < 1:
+        raise ConfigError(f"--maxfail must be at least 1, got {args.maxfail}")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None:
         if not cmd:
@@ -624,6 +646,7 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         log_dir=args.logs,
         share_domain=args.share_domain,
         dds_profile=profile,
+        maxfail=args.maxfail,
     )
     results = report.results
     if args.junit:
