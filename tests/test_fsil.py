@@ -38,6 +38,12 @@ def domain(n: int = 1) -> int:
     return d
 
 
+@pytest.fixture(autouse=True)
+def _in_a_temporary_directory(tmp_path, monkeypatch):
+    """fsil keeps its --rerun-failed record under the working directory: not the source tree."""
+    monkeypatch.chdir(tmp_path)
+
+
 @pytest.fixture(scope="module")
 def example_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("fsil")
@@ -51,6 +57,7 @@ def example_run(tmp_path_factory):
         capture_output=True,
         text=True,
         timeout=600,
+        cwd=d,
     )
     return out, junit, rec
 
@@ -289,6 +296,23 @@ def test_maxfail_stops_the_suite_after_that_many_misses(tmp_path, capsys):
     assert res["last"]["message"] == "not run: --maxfail 1 reached"
     skipped = ET.parse(junit).getroot().find("testsuite").get("skipped")
     assert skipped == "2"
+    # --rerun-failed: the three that did not meet (missed or not run), recorded under the cwd
+    assert json.loads((tmp_path / ".fsil_cache" / "lastfailed.json").read_text()) == {
+        str(suite.resolve()): ["after", "last", "misses"]
+    }
+    argv = ["fsil", str(suite), "--rerun-failed", "--json", "--domain-id", str(domain())]
+    assert main([*argv, "--logs", str(tmp_path / "l2")]) == 1
+    out = capsys.readouterr()
+    ran = {s["name"]: s["outcome"] for s in json.loads(out.out)["scenarios"]}
+    assert ran == {"misses": "not met", "after": "met", "last": "met"}
+    assert "--rerun-failed selects 3 of the 4 scenarios" in out.err
+    assert main(["fsil", str(suite), "--rerun-failed", "--list"]) == 0
+    assert capsys.readouterr().out.split() == ["misses", "[]"]
+
+
+def test_rerun_failed_without_a_recorded_run_is_exit_2(tmp_path, capsys):
+    assert main(["fsil", str(SUITE), "--rerun-failed", "--cache-dir", str(tmp_path / "c")]) == 2
+    assert "no earlier run of" in capsys.readouterr().err
 
 
 def test_maxfail_below_1_is_exit_2(capsys):
@@ -344,3 +368,11 @@ def test_a_run_id_of_decimal_digits_stays_a_string(tmp_path, monkeypatch):
     rep = run_suite(scenarios, load_config(), domain_id=domain(), log_dir=str(tmp_path / "l"))
     assert rep.results[0]["outcome"] == "met", rep.results[0]["message"]
     assert rep.jobs[0]["run_id"] == "507827936062"
+
+
+def test_rerun_failed_after_a_run_that_met_everything_runs_nothing(tmp_path, capsys):
+    cache = tmp_path / "c"
+    cache.mkdir()
+    (cache / "lastfailed.json").write_text(json.dumps({str(SUITE.resolve()): []}))
+    assert main(["fsil", str(SUITE), "--rerun-failed", "--cache-dir", str(cache)]) == 0
+    assert "left nothing to rerun" in capsys.readouterr().err

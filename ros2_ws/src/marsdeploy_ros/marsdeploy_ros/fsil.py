@@ -485,6 +485,44 @@ def _config_error(verdict: dict, expected: str, name: str) -> str | None:
     return None
 
 
+# ---- the scenarios that did not meet, for --rerun-failed ----------------------------------------
+CACHE_DIR = ".fsil_cache"  # relative to the working directory, as pytest's .pytest_cache
+LAST_FAILED = "lastfailed.json"  # {absolute suite path: [names of the scenarios that did not meet]}
+
+
+def _cache_file(cache_dir: str) -> Path:
+    return Path(cache_dir) / LAST_FAILED
+
+
+def _cache(cache_dir: str) -> dict:
+    try:
+        data = json.loads(_cache_file(cache_dir).read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def last_failed(cache_dir: str, suite: str) -> set[str] | None:
+    """The scenarios of ``suite`` that did not meet their expectation when it last ran (None:
+    no run of it recorded)."""
+    names = _cache(cache_dir).get(str(Path(suite).resolve()))
+    return None if not isinstance(names, list) else set(names)
+
+
+def record_failed(cache_dir: str, suite: str, results: list[dict]) -> None:
+    """Keep the scenarios that did not meet; a run of part of the suite (-k, --rerun-failed)
+    updates only the scenarios it ran."""
+    from sim_core.fileio import atomic_write_text
+
+    key = str(Path(suite).resolve())
+    data = _cache(cache_dir)
+    ran = {r["name"] for r in results}
+    before = set(data.get(key) or []) - ran
+    data[key] = sorted(before | {r["name"] for r in results if r["outcome"] != MET})
+    Path(cache_dir).mkdir(parents=True, exist_ok=True)
+    atomic_write_text(_cache_file(cache_dir), json.dumps(data, indent=1) + "\n")
+
+
 # ---- the mars-deploy sub-command ------------------------------------------------------------
 JOBS_MAX = 16  # parallel graphs: each is four processes; more than the cores only queues them
 
@@ -510,6 +548,18 @@ def register_fsil(sub: argparse._SubParsersAction):
         "--list",
         action="store_true",
         help="print the (selected) scenarios, their tags and descriptions, and exit; no graph",
+    )
+    p.add_argument(
+        "--rerun-failed",
+        action="store_true",
+        help="run only the scenarios that did not meet their expectation (missed, error, not "
+        "run) when this suite last ran from this directory (with -k: those it also selects)",
+    )
+    p.add_argument(
+        "--cache-dir",
+        metavar="DIR",
+        default=CACHE_DIR,
+        help="where each suite's scenarios that did not meet are kept for --rerun-failed",
     )
     g = p.add_mutually_exclusive_group()
     g.add_argument(
@@ -602,15 +652,31 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     base = resolve_config(args.config, over)
     suite = load_suite(args.suite)
     scenarios = select(suite, args.select)
+    if args.rerun_failed:
+        failed = last_failed(args.cache_dir, args.suite)
+        if failed is None:
+            raise ConfigError(
+                f"--rerun-failed: no earlier run of '{args.suite}' is recorded in "
+                f"'{args.cache_dir}' (run the suite once without it)"
+            )
+        scenarios = [sc for sc in scenarios if sc.name in failed]
+        if not scenarios:
+            print(f"fsil: the last run of '{args.suite}' left nothing to rerun", file=sys.stderr)
+            return 0
     configs = [sc.config(base) for sc in scenarios]  # every one resolves before a graph starts
     if args.list:
         _print_list(scenarios)
         return 0
     if len(scenarios) < len(suite):
-        print(
-            f"fsil: -k {args.select!r} selects {len(scenarios)} of the {len(suite)} scenarios",
-            file=sys.stderr,
+        by = " and ".join(
+            w
+            for w, on in (
+                (f"-k {args.select!r}", args.select),
+                ("--rerun-failed", args.rerun_failed),
+            )
+            if on
         )
+        print(f"fsil: {by} selects {len(scenarios)} of the {len(suite)} scenarios", file=sys.stderr)
     if cmd is None:
         from sim_core.sequencers import SequencerError, load_sequencer
 
@@ -649,6 +715,10 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         maxfail=args.maxfail,
     )
     results = report.results
+    try:
+        record_failed(args.cache_dir, args.suite, results)
+    except OSError as exc:  # a read-only working directory: the run stands, --rerun-failed lacks it
+        print(f"fsil: warning: --cache-dir '{args.cache_dir}' not written ({exc})", file=sys.stderr)
     if args.junit:
         from sim_core.fileio import atomic_write_text
 
