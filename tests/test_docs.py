@@ -181,7 +181,7 @@ def test_the_reference_follows_a_change_of_a_parser():
     sub = docs_commands._subparsers(parser)
     fsil = sub.choices["fsil"]
     fsil.add_argument(
-        "--repeat", type=int, default=3, metavar="N", help="run each scenario N times"
+        "--iterations", type=int, default=3, metavar="N", help="run each scenario N times"
     )
     junit = next(a for a in fsil._actions if "--junit" in a.option_strings)
     fsil._remove_action(junit)
@@ -193,8 +193,8 @@ def test_the_reference_follows_a_change_of_a_parser():
     reference = docs_commands.command_reference(parser)
     assert reference != dict(docs_results.blocks(COMMANDS_MD.read_text()))["command-reference"]
     section = _section(reference, "mars-deploy fsil")
-    assert "| `--repeat` | `N` | `3` | run each scenario N times |" in section
-    assert "[--repeat N]" in section and "--junit" not in section
+    assert "| `--iterations` | `N` | `3` | run each scenario N times |" in section
+    assert "[--iterations N]" in section and "--junit" not in section
     assert "| `--rtf` | `RTF` | `0.0` | a re-worded help |" in section
     assert "| `--level` | `{low,high}` | `low` | how much |" in _section(
         reference, "mars-deploy newcmd"

@@ -376,3 +376,44 @@ def test_rerun_failed_after_a_run_that_met_everything_runs_nothing(tmp_path, cap
     (cache / "lastfailed.json").write_text(json.dumps({str(SUITE.resolve()): []}))
     assert main(["fsil", str(SUITE), "--rerun-failed", "--cache-dir", str(cache)]) == 0
     assert "left nothing to rerun" in capsys.readouterr().err
+
+
+def test_repeats_are_compared_field_by_field_exactly():
+    from marsdeploy_ros.fsil import NOT_MET, check_repeats, repeated
+
+    sc = load_suite(SUITE)[:1]
+    runs, base_of = repeated(sc, 3)
+    assert [r.name for r in runs] == ["nominal[1]", "nominal[2]", "nominal[3]"]
+    assert set(base_of.values()) == {"nominal"} and repeated(sc, 1)[0] == sc
+
+    def result(name, hinge, slack=float("nan"), wall=0.1):
+        v = {"status": "danger", "margins": {"hinge_moment": hinge}, "lock_slack_s": slack}
+        return {"name": name, "verdict": {**v, "wall_time": wall, "run": name}, "outcome": "met"}
+
+    res = [result("nominal[1]", -34.3), result("nominal[2]", -34.3, wall=9.0)]
+    res.append(result("nominal[3]", -34.3 + 1e-12))
+    check_repeats(res, base_of)
+    assert [r["outcome"] for r in res] == ["met", "met", NOT_MET]  # NaN, wall time, run id: same
+    assert res[2]["nondeterministic"] and res[2]["message"].startswith(
+        "nondeterministic: differs from nominal[1] in margins.hinge_moment: -34.3 vs"
+    )
+
+
+def test_repeat_gives_identical_verdicts_through_two_graphs(tmp_path, capsys):
+    """`fsil --repeat 3 --jobs 2`: the repeats of a scenario run on both graphs (dealt round-robin)
+    and agree exactly: the graph is in lockstep, whatever the machine's load."""
+    argv = ["fsil", str(SUITE), "-k", "closed_loop_encoder_dropout or fault_right_late"]
+    argv += ["--repeat", "3", "--jobs", "2", "--json", "--domain-id", str(domain(2))]
+    assert main([*argv, "--logs", str(tmp_path / "l")]) == 0
+    res = json.loads(capsys.readouterr().out)["scenarios"]
+    names = [
+        f"{n}[{k}]" for n in ("fault_right_late", "closed_loop_encoder_dropout") for k in (1, 2, 3)
+    ]
+    assert sorted(r["name"] for r in res) == sorted(names)
+    assert {r["job"] for r in res} == {0, 1} and all(r["outcome"] == "met" for r in res)
+    assert not any(r.get("nondeterministic") for r in res)
+
+
+def test_repeat_out_of_range_is_exit_2(capsys):
+    assert main(["fsil", str(SUITE), "--repeat", "0"]) == 2
+    assert "--repeat must lie in 1..100, got 0" in capsys.readouterr().err

@@ -485,6 +485,62 @@ def _config_error(verdict: dict, expected: str, name: str) -> str | None:
     return None
 
 
+# ---- --repeat: the same scenario, the same verdict ----------------------------------------------
+REPEAT_MAX = 100  # repeats of each scenario; more than enough to show a rare race
+# verdict fields that differ between identical runs by design: wall-clock time, the run's id, the
+# scenario's (repeat's) name, the diagnostics published at a wall-clock rate
+NOT_COMPARED = ("wall_time", "run", "scenario", "diagnostics_published")
+
+
+def repeated(scenarios, n: int) -> tuple[list, dict[str, str]]:
+    """Each scenario ``n`` times, named NAME[1] .. NAME[n] (``n`` 1: as they are), and each run's
+    name -> its scenario's."""
+    if n == 1:
+        return list(scenarios), {sc.name: sc.name for sc in scenarios}
+    runs = [
+        dataclasses.replace(sc, name=f"{sc.name}[{k}]") for sc in scenarios for k in range(1, n + 1)
+    ]
+    return runs, {r.name: r.name.rpartition("[")[0] for r in runs}
+
+
+def _differences(a, b, path: str = "") -> list[str]:
+    """Where two verdict trees differ: 'path: a vs b' for each leaf (numbers compared exactly)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [
+            d
+            for k in sorted(set(a) | set(b), key=str)
+            if not (not path and k in NOT_COMPARED)
+            for d in _differences(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+        ]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [
+            d
+            for i, (x, y) in enumerate(zip(a, b, strict=True))
+            for d in _differences(x, y, f"{path}[{i}]")
+        ]
+    same = a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)  # NaN
+    return [] if same else [f"{path}: {a!r} vs {b!r}"]
+
+
+def check_repeats(results: list[dict], base_of: dict[str, str]) -> None:
+    """Each repeat with a verdict against its scenario's first: a difference makes it NOT_MET,
+    its message naming the fields (the graph runs in lockstep: nothing may differ)."""
+    first: dict[str, dict] = {}
+    for r in results:
+        if r["verdict"] is None:
+            continue
+        ref = first.setdefault(base_of[r["name"]], r)
+        diff = _differences(ref["verdict"], r["verdict"]) if ref is not r else []
+        if diff:
+            shown = "; ".join(diff[:3]) + (f"; and {len(diff) - 3} more" if len(diff) > 3 else "")
+            r.update(
+                outcome=NOT_MET,
+                met=False,
+                nondeterministic=True,
+                message=f"nondeterministic: differs from {ref['name']} in {shown}",
+            )
+
+
 # ---- the scenarios that did not meet, for --rerun-failed ----------------------------------------
 CACHE_DIR = ".fsil_cache"  # relative to the working directory, as pytest's .pytest_cache
 LAST_FAILED = "lastfailed.json"  # {absolute suite path: [names of the scenarios that did not meet]}
@@ -607,6 +663,14 @@ def register_fsil(sub: argparse._SubParsersAction):
         "when every scenario met its expectation, kept and named otherwise)",
     )
     p.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="N",
+        help="run each scenario N times (NAME[1] .. NAME[N]); every repeat must give the first's "
+        "verdict, margins and event times exactly, a difference is reported as nondeterminism",
+    )
+    p.add_argument(
         "--maxfail",
         type=int,
         metavar="N",
@@ -634,6 +698,8 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         raise ConfigError(f"--jobs must lie in 1..{JOBS_MAX}, got {args.jobs}")
     if args.maxfail is not None and args.maxfail < 1:
         raise ConfigError(f"--maxfail must be at least 1, got {args.maxfail}")
+    if not 1 <= args.repeat <= REPEAT_MAX:
+        raise ConfigError(f"--repeat must lie in 1..{REPEAT_MAX}, got {args.repeat}")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None:
         if not cmd:
@@ -699,9 +765,10 @@ def cmd_fsil(args: argparse.Namespace) -> int:
             )
     from sim_core.interrupts import exit_code_of
 
+    runs, base_of = repeated(scenarios, args.repeat)
     # a signal (mars-deploy's main raises sim_core.interrupts.Interrupted) ends it early, reported
     report = run_suite(
-        scenarios,
+        runs,
         base,
         record_dir=args.record,
         jobs=args.jobs,
@@ -715,8 +782,12 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         maxfail=args.maxfail,
     )
     results = report.results
+    if args.repeat > 1:
+        check_repeats(results, base_of)
     try:
-        record_failed(args.cache_dir, args.suite, results)
+        record_failed(
+            args.cache_dir, args.suite, [{**r, "name": base_of[r["name"]]} for r in results]
+        )
     except OSError as exc:  # a read-only working directory: the run stands, --rerun-failed lacks it
         print(f"fsil: warning: --cache-dir '{args.cache_dir}' not written ({exc})", file=sys.stderr)
     if args.junit:
