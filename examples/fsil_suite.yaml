@@ -7,14 +7,29 @@
 description: nominal, T_SR / F / gust / pitch / height corners, a violated limit, each fault
 scenarios:
   - name: nominal
-    tags: [design_point]
+    tags: [design_point, events]
     description: the design point; the left hinge's moment exceeds its 18 N m limit
-    expect: {status: danger, failure_contains: "hinge_moment"}
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      events:  # the paper's schedule (T_SL 0, T_SR 1 s), no actuator latency
+        - {event: release.left, within: [0, 0.001]}
+        - {event: release.right, within: [1.0, 1.001]}
+        - {event: lock.left, before: release.right}
+        - {event: contact, count: 0}
+      order: [release.left, lock.left, release.right, lock.right]
+      holds:  # the latched wing stays within 1 deg of aligned (the latch's own give)
+        - {signal: theta.left, min: 179, max: 181, from: lock.left, to: finished}
   - name: t_sr_0.0
-    tags: [schedule, contact]
+    tags: [schedule, contact, events]
     description: both wings at once by schedule (T_SR = T_SL = 0), the tips touch
     config: {deployment.T_SR: 0.0}
-    expect: {status: failure, failure_contains: "wing contact"}
+    expect:
+      status: failure
+      failure_contains: "wing contact"
+      events:
+        - {event: contact, before: 0.1}
+        - {event: lock.left, count: 0}
   - name: t_sr_2.0
     tags: [schedule, deadline]
     description: released 2 s late, the right wing does not reach its lock by T_SR + 2 s
@@ -52,7 +67,9 @@ scenarios:
     tags: [gust, no_gust]
     description: without the gust the design point deploys safely (hinge moment about 12 N m)
     config: {gust.speed_mps: 0.0}
-    expect: {status: success}
+    expect:
+      status: success
+      margins: {hinge_moment: {min: 2.0}, wing_bending: {min: 5.0}}  # safe with room to spare
   - name: gust_plus_1sigma
     tags: [gust, dispersion]
     config: {gust.speed_mps: 36.0}
@@ -71,26 +88,46 @@ scenarios:
     config: {initial.height_m: 6400.0}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: closed_loop
-    tags: [closed_loop]
+    tags: [closed_loop, events]
     description: the sensor-driven sequencer (right wing after the left encoder reads its trigger)
     sequencer: closed_loop
-    expect: {status: danger, failure_contains: "hinge_moment"}
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      crossings:  # flight_software.closed_loop.trigger_angle_deg
+        left_past_trigger: {signal: encoder.left, above: 150}
+      events:
+        - {event: release_command.right, after: left_past_trigger}
+        - {event: release_command.right, before: 1.0}  # before the fixed schedule's T_SR
+        - {event: release_command.left, count: 1}  # never a second release of a wing
+        - {event: release_command.right, count: 1}
+        - {event: contact, count: 0, between: [release.right, finished]}
   - name: closed_loop_encoder_dropout
-    tags: [closed_loop, fault, sensor]
+    tags: [closed_loop, fault, sensor, events]
     description: the left encoder drops out; the closed loop releases on the left latch switch
     sequencer: closed_loop
     config: {faults.sensor: {kind: dropout, channel: encoder_left, t_start_s: 0.0, t_end_s: 10.0}}
-    expect: {status: danger, failure_contains: "hinge_moment"}
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      events:  # the switch closes 2 deg before the lock; the release follows the lock
+        - {event: release_command.right, after: lock.left, before: lock.left + 0.1}
   - name: actuator_latency
     tags: [actuator]
     description: 20 ms release latency with up to 10 ms jitter on each command
     config: {actuators.latency_s: 0.02, actuators.jitter_s: 0.01}
     expect: {status: danger, failure_contains: "hinge_moment"}
   - name: fault_right_late
-    tags: [fault, release]
+    tags: [fault, release, events]
     description: the right release fires 0.8 s late (T_SR 1.0 s becomes 1.8 s); held folded by the air
     config: {faults.release_right: {kind: late, late_s: 0.8}}
-    expect: {status: failure, failure_contains: "right wing not locked"}
+    expect:
+      status: failure
+      failure_contains: "right wing not locked"
+      events:  # commanded on time, released late, never locked
+        - {event: release_command.right, within: [1.0, 1.001]}
+        - {event: release.right, within: [release_command.right + 0.8, release_command.right + 0.801]}
+        - {event: lock.right, count: 0}
   - name: fault_left_weak_spring
     tags: [fault, spring]
     description: the left hinge spring at 30 % of T_deploy; the gust still brings the wing out

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .config import Config, ConfigError, load_config, parse_set
+from .expectations import miss_report
 from .fileio import check_output_dir, check_output_file, write_files_atomically
 from .interface.names import BODY_NAMES, WING_NAMES
 from .interrupts import exit_code_of, interrupt_on_signals
@@ -284,7 +285,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     cfg, scenario = _load(args)
     cfg = with_design(cfg, args.F, args.T_SR)
     _check_sequencer(cfg)
-    result = simulate(cfg, record_sensors=bool(args.mcap))
+    # a scenario's events and signals are those of the messages a graph run publishes, the
+    # sensors' among them
+    traced = scenario is not None and scenario.expect.needs_trace
+    result = simulate(cfg, record_sensors=bool(args.mcap) or traced)
     if args.mcap:
         from .interface.ros2msg import DefinitionNotFoundError
         from .recording import write_mcap
@@ -302,21 +306,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                 "timeseries.csv": timeseries_csv(result),
             },
         )
+    misses = None
+    if scenario is not None:  # the scenario's expectations: exit 1 when one is not met
+        trace = None
+        if traced:
+            from .recording import simulation_messages
+            from .trace import trace_from_messages
+
+            trace = trace_from_messages(simulation_messages(result))
+        misses = scenario.expect.misses(result.evaluation.to_dict(), trace)
     if args.json:
-        print(json.dumps(result.summary(), indent=2))
+        summary = result.summary()
+        if scenario is not None:
+            summary["scenario"] = {
+                "name": scenario.name,
+                "expect": scenario.expect.to_dict(),
+                "met": not misses,
+                "misses": [m.to_dict() for m in misses],
+            }
+        print(json.dumps(summary, indent=2))
     else:
         print(_verdict_line(result))
         if args.out:
             print(
                 f"wrote {Path(args.out) / 'summary.json'} and {Path(args.out) / 'timeseries.csv'}"
             )
-    if scenario is not None:  # the scenario's expected verdict: exit 1 when not met
-        bad = scenario.expect.check(result.evaluation.to_dict())
-        print(
-            f"scenario {scenario.name}: " + (f"NOT MET: {bad}" if bad else "expectation met"),
-            file=sys.stderr,
-        )
-        return EXIT_NOT_MET if bad else EXIT_OK
+    if scenario is not None:
+        print(f"scenario {scenario.name}: " + miss_report(misses), file=sys.stderr)
+        return EXIT_NOT_MET if misses else EXIT_OK
     return EXIT_OK
 
 

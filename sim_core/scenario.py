@@ -9,7 +9,8 @@ A scenario is a mapping::
     dispersions: {gust: 1.0}           # {dispersion: multiple of its sigma}, on its mean
     seed: 3                            # sensors.seed (sensor noise and actuator jitter)
     sequencer: closed_loop             # flight_software.sequencer
-    expect: {status: success}          # status success|danger|failure, failure_contains: "..."
+    expect: {status: success}          # the verdict, margins, events, order, holds
+                                       # (sim_core.expectations)
     timeout: 60                        # s of wall time through the graph (fsil, graph)
     tags: [gust, closed_loop]          # words to select by (fsil -k), defaults' tags added
 
@@ -30,7 +31,9 @@ from pathlib import Path
 from typing import Any
 
 from .config import Config, ConfigError, _set_dotted, from_dict, read_yaml_file
-from .interface.names import STATUSES
+
+# reason_text: re-exported (the graph's runner reads it from here)
+from .expectations import Expectation, expectation_from_dict, reason_text  # noqa: F401
 
 SCENARIO_KEYS = (
     "name",
@@ -46,7 +49,6 @@ SCENARIO_KEYS = (
 # s of wall time a scenario may take through the graph (start-up included), at most: a day (the
 # graph commands' own --timeout bound); a few seconds of flight never need more
 TIMEOUT_MAX_S = 86400.0
-EXPECT_KEYS = ("status", "failure_contains")
 # a tag, and a word of a -k expression: letters, digits, _ . - (no spaces, no parentheses)
 WORD = re.compile(r"[A-Za-z0-9_.\-]+")
 KEYWORDS = ("and", "or", "not")  # the -k operators, never a tag
@@ -62,39 +64,6 @@ def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[f"{prefix}{k}"] = v
     return out
-
-
-def reason_text(verdict: dict) -> str:
-    """What went wrong in a verdict (``Evaluation.to_dict()`` or the monitor's), in words: the
-    failure reason, else each violated limit with its margin (danger), else ''."""
-    if verdict.get("failure_reason"):
-        return str(verdict["failure_reason"])
-    margins = verdict.get("margins") or {}
-    bad = verdict.get("danger_reasons") or [
-        k for k, v in margins.items() if v is not None and v < 0
-    ]
-    return "; ".join(
-        f"limit violated: {k} (margin {margins.get(k, float('nan')):+.4g})" for k in bad
-    )
-
-
-@dataclass(frozen=True)
-class Expectation:
-    """The expected verdict: a status and, optionally, text its reason contains (the failure
-    reason, or for danger the violated limits; case-insensitive)."""
-
-    status: str | None = None
-    failure_contains: str | None = None
-
-    def check(self, verdict: dict) -> str | None:
-        """None when ``verdict`` (status, failure_reason, margins) meets it, else what differs."""
-        status, why = verdict.get("status"), reason_text(verdict)
-        if self.status is not None and status != self.status:
-            return f"expected {self.status}, got {status}" + (f": {why}" if why else "")
-        want = self.failure_contains
-        if want and want.lower() not in why.lower():
-            return f"{status} as expected, but the reason '{why}' does not contain '{want}'"
-        return None
 
 
 @dataclass(frozen=True)
@@ -168,21 +137,7 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     seq = d.get("sequencer")
     if seq is not None and not isinstance(seq, str):
         raise ConfigError(f"{where}: scenario key 'sequencer' must be a string, got {seq!r}")
-    exp = d.get("expect") or {}
-    if not isinstance(exp, dict):
-        raise ConfigError(f"{where}: scenario key 'expect' must be a mapping, got {exp!r}")
-    for key in exp:
-        if key not in EXPECT_KEYS:
-            raise ConfigError(f"{where}: unknown scenario key 'expect.{key}'")
-    status = exp.get("status")
-    if status is not None and status not in STATUSES:
-        raise ConfigError(
-            f"{where}: scenario key 'expect.status' must be one of {', '.join(STATUSES)}, "
-            f"got {status!r}"
-        )
-    contains = exp.get("failure_contains")
-    if contains is not None and not isinstance(contains, str):
-        raise ConfigError(f"{where}: scenario key 'expect.failure_contains' must be a string")
+    expect = expectation_from_dict(d.get("expect"), where)
     timeout = d.get("timeout")
     if timeout is not None and not (
         isinstance(timeout, (int, float))
@@ -201,7 +156,7 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
         {k: float(v) for k, v in disp.items()},
         seed,
         seq,
-        Expectation(status, contains),
+        expect,
         None if timeout is None else float(timeout),
         _tags(d.get("tags"), where),
     )

@@ -578,7 +578,7 @@ def test_scenario_on_the_command_line(tmp_path, capsys):
     )
     assert main(["simulate", "--scenario", str(p)]) == 1
     err = capsys.readouterr().err
-    assert "NOT MET" in err and "expected success, got failure" in err
+    assert "NOT MET" in err and "expected success; got failure" in err
 
 
 # ---- messages -----------------------------------------------------------------------------------------

@@ -244,7 +244,7 @@ def test_list_prints_the_selected_scenarios_and_starts_no_graph(capsys):
     assert main(["fsil", str(SUITE), "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == len(load_suite(SUITE)) == 19
-    assert lines[0].split()[:2] == ["nominal", "[design_point]"]
+    assert lines[0].split()[:3] == ["nominal", "[design_point,", "events]"]
     assert main(["fsil", str(SUITE), "--list", "-k", "closed_loop and not sensor"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == ["closed_loop"]
 
@@ -334,6 +334,7 @@ def test_graph_runs_one_scenario_file(tmp_path, capsys):
         "name": "tight",
         "expect": {"status": "danger", "failure_contains": "hinge_moment"},
         "met": True,
+        "misses": [],
     }
 
 
@@ -345,7 +346,8 @@ def test_graph_exits_1_when_the_scenario_is_not_met(tmp_path, capsys):
     argv = ["graph", "--scenario", str(f), "--domain-id", str(domain())]
     assert main([*argv, "--logs", str(tmp_path / "logs")]) == 1
     out = capsys.readouterr()
-    assert "NOT met" in out.out and "monitor verdict: DANGER" in out.out
+    assert "scenario wrong: NOT MET: expected failure; got danger" in out.out
+    assert "monitor verdict: DANGER" in out.out
     assert main(["simulate", "--scenario", str(f)]) == 1
 
 
@@ -417,3 +419,62 @@ def test_repeat_gives_identical_verdicts_through_two_graphs(tmp_path, capsys):
 def test_repeat_out_of_range_is_exit_2(capsys):
     assert main(["fsil", str(SUITE), "--repeat", "0"]) == 2
     assert "--repeat must lie in 1..100, got 0" in capsys.readouterr().err
+
+
+EVENTS_SUITE = """\
+defaults: {sequencer: closed_loop}
+scenarios:
+  - name: closed_loop_on_time
+    expect:
+      crossings: {left_past_150: {signal: encoder.left, above: 150}}
+      events:
+        - {event: release.left, within: [0, 0.01]}
+        - {event: release.right, after: left_past_150 + 0.05}
+        - {event: release_command.right, count: 1}
+        - {event: contact, count: 0, between: [release.left, finished]}
+      order: [release.left, lock.left, release.right, lock.right]
+      holds: [{signal: theta.left, min: 179, max: 181, from: lock.left}]
+  - name: closed_loop_too_slow
+    expect:
+      events: [{event: lock.right, before: 0.5}]
+      order: [release.right, release.left]
+      holds: [{signal: encoder.right, max: 100, from: release.right}]
+"""
+
+
+def test_events_and_signals_are_checked_through_the_graph_as_offline(tmp_path):
+    """Expectations on events, their order and timing, and signals held within bounds: through
+    the graph (each scenario recorded, without --record, and its recording read back) they give
+    the very misses the offline run gives, each with what was expected, what came and when; the
+    console, the JUnit failure and --json say them."""
+    from sim_core.recording import simulation_messages
+    from sim_core.trace import trace_from_messages
+
+    f = tmp_path / "events.yaml"
+    f.write_text(EVENTS_SUITE)
+    scenarios = load_suite(f)
+    rep = run_suite(scenarios, load_config(), domain_id=domain(), log_dir=str(tmp_path / "l"))
+    on_time, too_slow = rep.results
+    assert on_time["outcome"] == "met" and on_time["misses"] == [], on_time["message"]
+    assert too_slow["outcome"] == "not met"
+    result = simulate(scenarios[1].config(load_config()), record_sensors=True)
+    offline = scenarios[1].expect.misses(
+        {"status": result.evaluation.status}, trace_from_messages(simulation_messages(result))
+    )
+    assert too_slow["misses"] == [m.to_dict() for m in offline]
+    assert [m["expected"].split()[0] for m in too_slow["misses"]] == [
+        "lock.right",
+        "the",
+        "encoder.right",
+    ]
+    assert all(m["t"] is not None and m["t"] > 0 for m in too_slow["misses"][::2])
+    assert Path(too_slow["recording"]).parent == Path(
+        tmp_path / "l" / "scenarios" / "001-closed_loop_too_slow"
+    )
+
+    from marsdeploy_ros.fsil import junit_xml
+
+    root = ET.fromstring(junit_xml("events", rep.results, rep.wall))
+    failure = root.find(".//testcase[@name='closed_loop_too_slow']/failure")
+    assert failure.get("message") == too_slow["message"]
+    assert failure.text.count("\n") == 2 and "(t = " in failure.text

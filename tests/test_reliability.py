@@ -400,10 +400,14 @@ def test_a_requested_domain_in_use_is_refused(delay, work):
     from sim_core.interface.dds import RANDOM_DOMAINS
 
     d = RANDOM_DOMAINS.stop + 20 + int(delay * 10)  # above the random range: no other test's
-    runs = {0.7: start(["graph", "--domain-id", str(d), "--json"], work)}
+    # in real time, each run holds the domain for its start-up and 3 s of flight at least, so the
+    # three overlap however slowly a loaded machine starts them (as fast as possible, the first
+    # could end before the last asks, and both would rightly win)
+    rt = ["--rtf", "1", "--json"]
+    runs = {0.7: start(["graph", "--domain-id", str(d), *rt], work)}
     time.sleep(delay)
-    runs[0.5] = start(["graph", "--domain-id", str(d), "--F", "0.5", "--json"], work)
-    runs[0.6] = start(["graph", "--F", "0.6", "--json"], work, env={"ROS_DOMAIN_ID": str(d)})
+    runs[0.5] = start(["graph", "--domain-id", str(d), "--F", "0.5", *rt], work)
+    runs[0.6] = start(["graph", "--F", "0.6", *rt], work, env={"ROS_DOMAIN_ID": str(d)})
     done = {F: _graph_json(p) for F, p in runs.items()}
     winners = [F for F, (code, _, _) in done.items() if code == 0]
     assert len(winners) == 1, {F: (c, e[-300:]) for F, (c, _, e) in done.items()}

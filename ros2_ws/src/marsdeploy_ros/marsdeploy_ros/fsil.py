@@ -46,17 +46,26 @@ MET, NOT_MET, ERROR, NOT_RUN = "met", "not met", "error", "not run"  # a scenari
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
-def judge(expect, verdict: dict | None, error: str | None) -> tuple[bool, str]:
-    """(met, message): whether the verdict meets the scenario's Expectation, and why not."""
+def judge(expect, verdict: dict | None, error: str | None, trace=None) -> tuple[bool, str, list]:
+    """(met, message, misses): whether the verdict (and, for an expectation on events and
+    signals, the run's ``trace``) meets the scenario's Expectation, why not, and each unmet
+    expectation (``sim_core.expectations.Miss``)."""
     if verdict is None:
-        return False, error or "no verdict"
+        return False, error or "no verdict", []
     if error:
-        return False, error
-    bad = expect.check(verdict)
-    if bad:
-        return False, bad
+        return False, error, []
+    misses = expect.misses(verdict, trace)
+    if misses:
+        return False, "; ".join(str(m) for m in misses), misses
     why = reason_text(verdict)
-    return True, f"{verdict.get('status')}" + (f": {why}" if why else "")
+    return True, f"{verdict.get('status')}" + (f": {why}" if why else ""), []
+
+
+def scenario_trace(path: str | None):
+    """(Trace, None) of a scenario's recording, or (None, why it gives none)."""
+    from sim_core.trace import recording_trace
+
+    return recording_trace(path) if path else (None, "the scenario was not recorded")
 
 
 def junit_xml(
@@ -100,6 +109,7 @@ def junit_xml(
                 "margins": v.get("margins"),
                 "lock_time": v.get("lock_time"),
                 "release_time": v.get("release_time"),
+                "misses": r.get("misses") or [],
                 "error": r.get("error"),
                 "recording": r.get("recording"),
                 "logs": r.get("logs"),
@@ -108,8 +118,14 @@ def junit_xml(
         lines.append(f"    <testcase {attrs}>")
         msg = quoteattr(r["message"])
         if r["outcome"] == NOT_MET:
+            body = "\n".join(
+                f"expected {m['expected']}; got {m['got']}"
+                + (f" (t = {m['t']:.4f} s)" if m.get("t") is not None else "")
+                for m in r.get("misses") or []
+            )  # each unmet expectation on a line of its own
             lines.append(
-                f'      <failure message={msg} type="verdict">{escape(r["message"])}</failure>'
+                f'      <failure message={msg} type="verdict">{escape(body or r["message"])}'
+                "</failure>"
             )
         elif r["outcome"] == ERROR:
             e = r.get("error") or {}
@@ -333,6 +349,9 @@ def run_suite(
     rec = Path(record_dir).resolve() if record_dir else None
     if rec:
         rec.mkdir(parents=True, exist_ok=True)
+    # expectations on events and signals are checked on each scenario's recording: without
+    # --record, it is written beside the scenario's logs
+    traced = any(sc.expect.needs_trace for sc in scenarios)
     entries, hashes = [], []
     for i, sc in enumerate(scenarios):
         cfg = sc.config(base_cfg)  # bad override: ConfigError naming the key (exit 2)
@@ -346,7 +365,13 @@ def run_suite(
             {
                 "id": sc.name,
                 "config_file": str(d / "config.yaml"),
-                "record": str(rec / f"{i:03d}-{_safe(sc.name)}.mcap") if rec else "",
+                "record": (
+                    str(rec / f"{i:03d}-{_safe(sc.name)}.mcap")
+                    if rec
+                    else str(d / "recording.mcap")
+                    if traced
+                    else ""
+                ),
                 "verdict_file": str(d / "verdict.json"),
                 "outcome_file": str(d / "outcome.json"),
                 "timeout": float(sc.timeout or timeout),
@@ -366,10 +391,13 @@ def run_suite(
         t0 = time.monotonic()
         started = time.time()
         failures: list[BaseException] = []
+        judged: dict[str, tuple] = {}  # scenario -> its judgement, once its verdict is in
 
         def one(job: Job) -> None:
             try:
-                run_job(job, rtf, rec is not None, sequencer_cmd, extra, stop, dds_profile)
+                run_job(
+                    job, rtf, rec is not None or traced, sequencer_cmd, extra, stop, dds_profile
+                )
             except BaseException as exc:  # reported after every job stopped
                 failures.append(exc)
                 stop.set()
@@ -383,7 +411,7 @@ def run_suite(
                 for t in threads:
                     t.join(0.1)
                 if maxfail and not stop.is_set():
-                    so_far = _results(scenarios, entries, hashes, job_list, False, None)
+                    so_far = _results(scenarios, entries, hashes, job_list, False, None, judged)
                     if sum(r["outcome"] in (NOT_MET, ERROR) for r in so_far) >= maxfail:
                         stop_reason = f"--maxfail {maxfail} reached"
                         stop.set()
@@ -399,12 +427,14 @@ def run_suite(
     if failures and interrupted is None:
         raise failures[0]
     results = _results(
-        scenarios, entries, hashes, job_list, stop.is_set(), interrupted, stop_reason
+        scenarios, entries, hashes, job_list, stop.is_set(), interrupted, stop_reason, judged
     )
     kept = run_dir.finish(all(r["outcome"] == MET for r in results))
     for r in results:
         if kept is None:
             r["logs"] = None
+            if not rec:  # the recording of an expectation on events went with the logs
+                r["recording"] = None
     jobs_info = [
         {
             "job": job.index,
@@ -419,10 +449,19 @@ def run_suite(
 
 
 def _results(
-    scenarios, entries, hashes, job_list, stopped: bool, interrupted, stop_reason=None
+    scenarios,
+    entries,
+    hashes,
+    job_list,
+    stopped: bool,
+    interrupted,
+    stop_reason=None,
+    judged: dict | None = None,
 ) -> list[dict]:
     """Each scenario's result: its verdict judged (MET / NOT_MET), its error, or NOT_RUN (why:
-    ``stop_reason``, else the interruption)."""
+    ``stop_reason``, else the interruption). ``judged`` keeps each judgement once made (a
+    recording is read once however often the results are asked for)."""
+    judged = {} if judged is None else judged
     by_id = {e["id"]: (job, e) for job in job_list for e in job.entries}
     why_not = stop_reason or "the suite was interrupted" + (
         f" ({interrupted})" if interrupted and str(interrupted) else ""
@@ -435,7 +474,8 @@ def _results(
         report = job.reports.get(sc.name)
         base = {
             "name": sc.name,
-            "expect": dataclasses.asdict(sc.expect),
+            "expect": sc.expect.to_dict(),
+            "misses": [],
             "verdict": None,
             "error": None,
             "status": None,
@@ -455,11 +495,19 @@ def _results(
             error = _config_error(verdict, hashes[i], sc.name) or (verdict.get("error") or {}).get(
                 "text"
             )
-            met, message = judge(sc.expect, verdict, error)
+            if sc.name not in judged:
+                trace, why = scenario_trace(e["record"]) if sc.expect.needs_trace else (None, None)
+                judged[sc.name] = (
+                    (False, f"its events and signals could not be checked: {why}", [])
+                    if why and not error
+                    else judge(sc.expect, verdict, error, trace)
+                )
+            met, message, misses = judged[sc.name]
             base.update(
                 outcome=MET if met else NOT_MET,
                 met=met,
                 message=message,
+                misses=[m.to_dict() for m in misses],
                 verdict=verdict,
                 status=verdict.get("status"),
                 reason=reason_text(verdict),
@@ -836,12 +884,18 @@ def _print_list(scenarios) -> None:
 
 
 def _print_table(results: list[dict]) -> None:
-    """One line per scenario (the whole message), and under an error its traceback or log."""
+    """One line per scenario (the whole message); under a scenario that missed more than one
+    expectation, each on a line of its own; under an error its traceback or log."""
     w = max(len(r["name"]) for r in results)
     marks = {MET: "ok   ", NOT_MET: "FAIL ", ERROR: "ERROR", NOT_RUN: "SKIP "}
     for r in results:
         exp = r["expect"]["status"] or "any"
-        print(f"{marks[r['outcome']]} {r['name']:<{w}}  expected {exp:<8} {r['message']}")
+        misses = r.get("misses") or []
+        message = f"{len(misses)} expectations not met" if len(misses) > 1 else r["message"]
+        print(f"{marks[r['outcome']]} {r['name']:<{w}}  expected {exp:<8} {message}")
+        if len(misses) > 1:
+            for m in misses:
+                print(f"      expected {m['expected']}; got {m['got']}")
         if r["outcome"] == ERROR:
             detail = (r.get("error") or {}).get("traceback")
             if detail:

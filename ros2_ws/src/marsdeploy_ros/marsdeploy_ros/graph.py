@@ -18,9 +18,10 @@ signal number when interrupted (every node stopped).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -289,10 +290,23 @@ def cmd_graph(args: argparse.Namespace) -> int:
         check_output_file(args.record, "--record")
     if args.logs:
         check_output_dir(args.logs, "--logs")
+    record, scratch = args.record, None
+    if scenario is not None and scenario.expect.needs_trace and not record:
+        # its events and signals are checked on the run's recording: kept only with --record
+        scratch = tempfile.mkdtemp(prefix="marsdeploy-graph-")
+        record = str(Path(scratch) / "recording.mcap")
+    try:
+        return _graph_and_verdict(args, cfg, scenario, record, profile)
+    finally:
+        if scratch:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _graph_and_verdict(args, cfg, scenario, record: str | None, profile) -> int:
     try:  # a signal: run_graph stops every node on the way out, mars-deploy's main says so
         v = run_graph(
             cfg=cfg,
-            record=args.record,
+            record=record,
             rtf=args.rtf,
             fault=args.fault,
             domain_id=args.domain_id,
@@ -311,21 +325,25 @@ def cmd_graph(args: argparse.Namespace) -> int:
         return 1
     met = True
     if scenario is not None:
-        from .fsil import judge
+        from .fsil import judge, scenario_trace
 
-        met, message = judge(scenario.expect, v, None)
+        trace, why = scenario_trace(record) if scenario.expect.needs_trace else (None, None)
+        if why:
+            met, message, misses = False, f"its events and signals could not be checked: {why}", []
+        else:
+            met, message, misses = judge(scenario.expect, v, None, trace)
         v["scenario"] = {
             "name": scenario.name,
-            "expect": dataclasses.asdict(scenario.expect),
+            "expect": scenario.expect.to_dict(),
             "met": met,
+            "misses": [m.to_dict() for m in misses],
         }
     code = 0 if met else 1
     if args.json:
         print(json.dumps(v, indent=2))
         return code
     if scenario is not None:
-        exp = scenario.expect.status
-        print(f"scenario {scenario.name}: expected {exp}, {'met' if met else 'NOT met'}: {message}")
+        print(f"scenario {scenario.name}: " + (f"met: {message}" if met else f"NOT MET: {message}"))
     m = v.get("margins", {})
     lt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("lock_time", {}).items()}
     rt = {k: ("-" if x is None else f"{x:.3f} s") for k, x in v.get("release_time", {}).items()}

@@ -23,7 +23,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 from sim_core.interface import contract as C
 from sim_core.interface import messages as M
@@ -37,6 +37,9 @@ SUITE_TOPICS = {t for t, _, _ in C.SUITE_TOPIC_SPECS}
 DERIVED_TOPICS = {t for t, _, _ in C.DERIVED_TOPIC_SPECS}
 ODOM_TOPICS = set(C.ODOM.values())
 JSON_TOPICS = {C.NODE_CONFIG, C.EVENTS, C.VERDICT}  # tagged with their run (contract.RUN_KEY)
+# marked with the scenario they answer (contract.SCENARIO_MARK): a late one of an earlier
+# scenario, which the simulator drops, is not part of this scenario's recording either
+MARKED_TOPICS = set(C.RELEASE.values())
 
 
 def get_message(type_name: str):
@@ -79,6 +82,7 @@ class Recorder(Node):
         declare_run(self)
         self.writer: McapRos2Writer | None = None
         self.scenario: str | None = None
+        self.scenario_index: int | None = None  # the suite's scenario under way (SCENARIO)
         self.held: dict[str, list[tuple[str, bytes, int]]] = {}  # scenario id -> early reports
         if not self.suite:
             self.open(self.output)
@@ -151,7 +155,7 @@ class Recorder(Node):
         if self.writer is not None:
             self.get_logger().warn(f"closing the incomplete recording {self.output}")
             self.close()
-        self.scenario = sc["id"]
+        self.scenario, self.scenario_index = sc["id"], int(sc["index"])
         try:
             self.open(sc["record"])
         except ParameterError as exc:
@@ -211,6 +215,10 @@ class Recorder(Node):
                 return
         if self.writer is None:
             return  # between a suite's scenarios: nothing of a scenario is published then
+        if self.suite and topic in MARKED_TOPICS:
+            frame = deserialize_message(data, Header).frame_id
+            if M.split_scenario_frame(frame)[1] not in (None, self.scenario_index):
+                return  # an answer to an earlier scenario of the suite
         self.write(topic, data, now)
 
     def write(self, topic: str, data: bytes, now: int) -> None:

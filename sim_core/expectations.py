@@ -1,0 +1,625 @@
+"""A scenario's expectations (its ``expect:`` mapping) and their check (docs/fsil.md,
+"Expectations").
+
+Checked the same way offline (``simulate --scenario``) and through the graph (``fsil``): on the
+verdict (status, reason, margins) and on the run's :class:`sim_core.trace.Trace` (events, their
+order and timing, signals held within bounds)::
+
+    expect:
+      status: success                      # success | danger | failure
+      failure_contains: "right wing"       # text the reason contains (case-insensitive)
+      margins: {hinge_moment: {min: 2.0}}  # Eq. (13) margins (names.MARGIN_NAMES), min / max
+      crossings:                           # named events: a signal first at or past a value
+        left_past_150: {signal: encoder.left, above: 150}
+      events:                              # timing (within / after / before) or count
+        - {event: release.left, within: [0, 0.01]}
+        - {event: lock.left, before: 1.5}
+        - {event: release.right, after: left_past_150 + 0.05}
+        - {event: release_command.left, count: {max: 1}}
+        - {event: contact, count: 0, between: [release.left, finished]}
+      order: [release.left, release.right, lock.left, lock.right]   # first occurrences
+      holds:                               # every sample within bounds over a window
+        - {signal: theta.left, min: 179, max: 181, from: lock.left, to: finished}
+
+A time is a number of seconds of sim time, an event's name (its first occurrence) or
+``NAME + x`` / ``NAME - x``. An event is one of :data:`sim_core.trace.EVENT_NAMES` or a
+crossing's name; a signal one of :data:`sim_core.trace.SIGNALS`. A crossing is the first sample
+at or above (``above``) or at or below (``below``) the value, from its optional ``after`` time:
+sampled as published, not interpolated. Windows include their ends. A sample without data (NaN)
+does not hold a bound.
+
+Each unmet expectation is a :class:`Miss`: what was expected, what came, and when (sim time).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .config import ConfigError
+from .interface.names import MARGIN_NAMES, STATUSES
+from .trace import EVENT_NAMES, SIGNALS, Trace
+
+EXPECT_KEYS = ("status", "failure_contains", "margins", "crossings", "events", "order", "holds")
+TRACE_KEYS = ("crossings", "events", "order", "holds")  # the keys checked on a run's Trace
+MARGIN_UNITS = {"load_factor": "", "hinge_moment": " N m", "wing_bending": " N m"}
+NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*")
+NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
+TIME_EXPR = re.compile(rf"\s*({NAME.pattern})\s*(?:([+-])\s*({NUMBER}))?\s*")
+SHOWN = 5  # occurrences or samples quoted in one message, at most
+
+
+def _s(t: float) -> str:
+    return f"{t:.4f} s"
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class Miss:
+    """One unmet expectation: what was expected, what came, and when (s of sim time; None: no
+    single time)."""
+
+    expected: str
+    got: str
+    t: float | None = None
+
+    def __str__(self) -> str:
+        return f"expected {self.expected}; got {self.got}"
+
+    def to_dict(self) -> dict:
+        return {"expected": self.expected, "got": self.got, "t": self.t}
+
+
+@dataclass(frozen=True)
+class TimeRef:
+    """A time: ``offset`` s of sim time after an event's first occurrence (``event`` None: after
+    the drop)."""
+
+    event: str | None
+    offset: float = 0.0
+
+    def __str__(self) -> str:
+        if self.event is None:
+            return _s(self.offset)
+        if self.offset == 0:
+            return self.event
+        return f"{self.event} {'+' if self.offset > 0 else '-'} {abs(self.offset):g} s"
+
+    def resolve(self, line: Timeline) -> float | None:
+        """The time in s, None when the event never came."""
+        if self.event is None:
+            return self.offset
+        t = line.time(self.event)
+        return None if t is None else t + self.offset
+
+    def shown(self, line: Timeline) -> str:
+        """As written, with its value when it names an event: 'lock.left + 0.05 s (0.8620 s)'."""
+        t = self.resolve(line)
+        if self.event is None:
+            return str(self)
+        return f"{self} ({_s(t)})" if t is not None else f"{self} (no {self.event})"
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """A named event: the first sample of ``signal`` at or above (``above``) or at or below the
+    ``value``, at or after ``after``."""
+
+    name: str
+    signal: str
+    above: bool
+    value: float
+    after: TimeRef | None = None
+
+    def time(self, line: Timeline) -> float | None:
+        start = self.after.resolve(line) if self.after is not None else -math.inf
+        if start is None:
+            return None
+        t, v = line.trace.signal(self.signal)
+        hit = (v >= self.value) if self.above else (v <= self.value)
+        idx = np.flatnonzero(hit & (t >= start))
+        return float(t[idx[0]]) if idx.size else None
+
+
+class Timeline:
+    """The events of a trace, with the crossings' times (computed once)."""
+
+    def __init__(self, trace: Trace, crossings: tuple[Crossing, ...]):
+        self.trace = trace
+        self.crossings = {c.name: c for c in crossings}
+        self._memo: dict[str, float | None] = {}
+
+    def times(self, name: str) -> list[float]:
+        if name in self.crossings:
+            t = self.time(name)
+            return [] if t is None else [t]
+        return self.trace.times(name)
+
+    def time(self, name: str, occurrence: int = 1) -> float | None:
+        if name in self.crossings and occurrence == 1:
+            if name not in self._memo:
+                self._memo[name] = None  # a crossing after itself (a cycle) never comes
+                self._memo[name] = self.crossings[name].time(self)
+            return self._memo[name]
+        times = self.times(name)
+        return times[occurrence - 1] if len(times) >= occurrence else None
+
+    def never(self, name: str) -> str:
+        end = self.trace.t_end
+        return f"no {name}" + (f" (the run ended at {_s(end)})" if end is not None else "")
+
+
+@dataclass(frozen=True)
+class EventCheck:
+    """An event's timing (its ``occurrence``-th within ``after`` .. ``before``) or, with
+    ``count``, how often it comes within ``between`` (the whole run when None)."""
+
+    event: str
+    occurrence: int = 1
+    after: TimeRef | None = None
+    before: TimeRef | None = None
+    count: tuple[int, int | None] | None = None  # (min, max); max None: no upper bound
+    between: tuple[TimeRef, TimeRef] | None = None
+
+    def check(self, line: Timeline) -> list[Miss]:
+        return self._count(line) if self.count is not None else self._timing(line)
+
+    def _which(self) -> str:
+        return (
+            self.event if self.occurrence == 1 else f"{self.event} (occurrence {self.occurrence})"
+        )
+
+    def _window(self, line: Timeline) -> str:
+        parts = []
+        if self.after is not None:
+            parts.append(f"at or after {self.after.shown(line)}")
+        if self.before is not None:
+            parts.append(f"at or before {self.before.shown(line)}")
+        return " and ".join(parts)
+
+    def _timing(self, line: Timeline) -> list[Miss]:
+        want = f"{self._which()} " + (self._window(line) or "to come")
+        t = line.time(self.event, self.occurrence)
+        if t is None:
+            n = len(line.times(self.event))
+            got = line.never(self.event) if n == 0 else f"only {n} {self.event}"
+            return [Miss(want, got)]
+        for ref, early in ((self.after, True), (self.before, False)):
+            if ref is None:
+                continue
+            bound = ref.resolve(line)
+            if bound is None:
+                return [Miss(want, f"{self.event} at {_s(t)}, but {line.never(ref.event)}", t)]
+            if (t < bound) if early else (t > bound):
+                side = "early" if early else "late"
+                return [Miss(want, f"{self.event} at {_s(t)}, {abs(t - bound):.4g} s {side}", t)]
+        return []
+
+    def _count(self, line: Timeline) -> list[Miss]:
+        lo, hi = self.count
+        want = (
+            f"{lo} {self.event}"
+            if lo == hi
+            else f"at least {lo} {self.event}"
+            if hi is None
+            else f"at most {hi} {self.event}"
+            if lo == 0
+            else f"{lo} to {hi} {self.event}"
+        )
+        times = line.times(self.event)
+        if self.between is not None:
+            a, b = (ref.resolve(line) for ref in self.between)
+            want += f" between {self.between[0].shown(line)} and {self.between[1].shown(line)}"
+            for ref, t in zip(self.between, (a, b), strict=True):
+                if t is None:
+                    return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
+            times = [t for t in times if a <= t <= b]
+        n = len(times)
+        if n >= lo and (hi is None or n <= hi):
+            return []
+        at = ", ".join(_s(t) for t in times[:SHOWN]) + (", ..." if n > SHOWN else "")
+        got = f"{n}" + (f" (at {at})" if n else "")
+        return [Miss(want, got, times[hi] if hi is not None and n > hi else None)]
+
+
+@dataclass(frozen=True)
+class OrderCheck:
+    """The first occurrences of ``events`` come in this order (equal times are in order)."""
+
+    events: tuple[str, ...]
+
+    def check(self, line: Timeline) -> list[Miss]:
+        want = "the order " + " < ".join(self.events)
+        times = [(e, line.time(e)) for e in self.events]
+        missing = [e for e, t in times if t is None]
+        if missing:
+            return [Miss(want, "; ".join(line.never(e) for e in missing))]
+        for (a, ta), (b, tb) in itertools.pairwise(times):
+            if tb < ta:
+                return [Miss(want, f"{b} at {_s(tb)} before {a} at {_s(ta)}", tb)]
+        return []
+
+
+@dataclass(frozen=True)
+class HoldCheck:
+    """Every sample of ``signal`` from ``start`` to ``end`` lies within [lo, hi] (None: no
+    bound)."""
+
+    signal: str
+    lo: float | None
+    hi: float | None
+    start: TimeRef
+    end: TimeRef | None  # None: the run's end
+
+    def check(self, line: Timeline) -> list[Miss]:
+        unit = SIGNALS[self.signal][0]
+        u = f" {unit}" if unit else ""
+        bounds = (
+            f"within [{self.lo:g}, {self.hi:g}]{u}"
+            if self.lo is not None and self.hi is not None
+            else f">= {self.lo:g}{u}"
+            if self.lo is not None
+            else f"<= {self.hi:g}{u}"
+        )
+        end_ref = self.end or TimeRef("finished")
+        want = f"{self.signal} {bounds} from {self.start.shown(line)} to {end_ref.shown(line)}"
+        a, b = self.start.resolve(line), end_ref.resolve(line)
+        for ref, t in ((self.start, a), (end_ref, b)):
+            if t is None:
+                return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
+        t, v = line.trace.signal(self.signal)
+        inside = (t >= a) & (t <= b)
+        if not inside.any():
+            return [Miss(want, f"no sample of {self.signal} in that window")]
+        tw, vw = t[inside], v[inside]
+        ok = np.isfinite(vw)
+        if self.lo is not None:
+            ok &= vw >= self.lo
+        if self.hi is not None:
+            ok &= vw <= self.hi
+        bad = np.flatnonzero(~ok)
+        if not bad.size:
+            return []
+        k = bad[0]
+        first = "no data" if not math.isfinite(vw[k]) else f"{vw[k]:.6g}{u}"
+        finite = vw[bad][np.isfinite(vw[bad])]
+        worst = ""
+        if finite.size:
+            lo = -np.inf if self.lo is None else self.lo
+            hi = np.inf if self.hi is None else self.hi
+            far = finite[np.argmax(np.abs(finite - np.clip(finite, lo, hi)))]
+            worst = f", the farthest {far:.6g}{u}"
+        got = (
+            f"{first} at {_s(float(tw[k]))} (the first of {bad.size} of {tw.size} samples "
+            f"outside{worst})"
+        )
+        return [Miss(want, got, float(tw[k]))]
+
+
+@dataclass(frozen=True)
+class MarginCheck:
+    """An Eq. (13) margin of the verdict within [lo, hi] (None: no bound)."""
+
+    name: str
+    lo: float | None
+    hi: float | None
+
+    def check(self, verdict: dict) -> list[Miss]:
+        u = MARGIN_UNITS[self.name]
+        parts = ([f">= {self.lo:g}{u}"] if self.lo is not None else []) + (
+            [f"<= {self.hi:g}{u}"] if self.hi is not None else []
+        )
+        want = f"margin {self.name} " + " and ".join(parts)
+        m = (verdict.get("margins") or {}).get(self.name)
+        if m is None or not math.isfinite(m):
+            return [Miss(want, f"no margin ({verdict.get('status')})")]
+        if (self.lo is not None and m < self.lo) or (self.hi is not None and m > self.hi):
+            return [Miss(want, f"{m:+.4g}{u}")]
+        return []
+
+
+def reason_text(verdict: dict) -> str:
+    """What went wrong in a verdict (``Evaluation.to_dict()`` or the monitor's), in words: the
+    failure reason, else each violated limit with its margin (danger), else ''."""
+    if verdict.get("failure_reason"):
+        return str(verdict["failure_reason"])
+    margins = verdict.get("margins") or {}
+    bad = verdict.get("danger_reasons") or [
+        k for k, v in margins.items() if v is not None and v < 0
+    ]
+    return "; ".join(
+        f"limit violated: {k} (margin {margins.get(k, float('nan')):+.4g})" for k in bad
+    )
+
+
+@dataclass(frozen=True)
+class Expectation:
+    """What a scenario expects: a status, text its reason contains (the failure reason, or for
+    danger the violated limits; case-insensitive), margins, and the run's events and signals."""
+
+    status: str | None = None
+    failure_contains: str | None = None
+    margins: tuple[MarginCheck, ...] = ()
+    crossings: tuple[Crossing, ...] = ()
+    events: tuple[EventCheck, ...] = ()
+    order: tuple[OrderCheck, ...] = ()
+    holds: tuple[HoldCheck, ...] = ()
+    source: dict | None = None  # the ``expect:`` mapping as written (reports, --json)
+
+    @property
+    def needs_trace(self) -> bool:
+        """Whether the check reads the run's events and signals (not only its verdict)."""
+        return bool(self.events or self.order or self.holds)
+
+    def to_dict(self) -> dict:
+        """The ``expect:`` mapping (status and failure_contains always present)."""
+        return {
+            "status": self.status,
+            "failure_contains": self.failure_contains,
+            **{
+                k: v
+                for k, v in (self.source or {}).items()
+                if k not in ("status", "failure_contains")
+            },
+        }
+
+    def misses(self, verdict: dict, trace: Trace | None = None) -> list[Miss]:
+        """Every unmet expectation of the run with ``verdict`` (status, failure_reason, margins)
+        and, when :attr:`needs_trace`, its ``trace``; [] when all are met."""
+        out: list[Miss] = []
+        status, why = verdict.get("status"), reason_text(verdict)
+        if self.status is not None and status != self.status:
+            out.append(Miss(self.status, f"{status}" + (f": {why}" if why else "")))
+        want = self.failure_contains
+        if want and want.lower() not in why.lower():
+            out.append(Miss(f"a reason containing '{want}'", f"'{why}'"))
+        for m in self.margins:
+            out += m.check(verdict)
+        if self.needs_trace:
+            if trace is None:
+                raise ValueError("this expectation needs the run's trace")
+            line = Timeline(trace, self.crossings)
+            for c in (*self.events, *self.order, *self.holds):
+                out += c.check(line)
+        return out
+
+    def check(self, verdict: dict, trace: Trace | None = None) -> str | None:
+        """None when the run meets every expectation, else each miss, '; '-joined."""
+        misses = self.misses(verdict, trace)
+        return "; ".join(str(m) for m in misses) or None
+
+
+def miss_report(misses: list[Miss]) -> str:
+    """'expectation met', or 'NOT MET: ' and each miss, '; '-joined (one line)."""
+    return "NOT MET: " + "; ".join(str(m) for m in misses) if misses else "expectation met"
+
+
+# ---- parsing the expect: mapping -----------------------------------------------------------------
+def _mapping(v: Any, key: str, where: str) -> dict:
+    if not isinstance(v, dict):
+        raise ConfigError(f"{where}: scenario key '{key}' must be a mapping, got {v!r}")
+    return v
+
+
+def _only(d: dict, allowed: tuple[str, ...], key: str, where: str) -> None:
+    for k in d:
+        if k not in allowed:
+            raise ConfigError(
+                f"{where}: unknown scenario key '{key}.{k}' (allowed: {', '.join(allowed)})"
+            )
+
+
+def _bounds(d: dict, key: str, where: str) -> tuple[float | None, float | None]:
+    _only(d, ("min", "max"), key, where)
+    lo, hi = d.get("min"), d.get("max")
+    for k, v in (("min", lo), ("max", hi)):
+        if v is not None and not _num(v):
+            raise ConfigError(f"{where}: scenario key '{key}.{k}' must be a number, got {v!r}")
+    if lo is None and hi is None:
+        raise ConfigError(f"{where}: scenario key '{key}' needs min, max or both")
+    if lo is not None and hi is not None and lo > hi:
+        raise ConfigError(f"{where}: scenario key '{key}': min {lo} is above max {hi}")
+    return (None if lo is None else float(lo)), (None if hi is None else float(hi))
+
+
+class _Names:
+    """The event names a scenario may use: the trace's and its crossings'."""
+
+    def __init__(self, crossings: dict[str, Any]):
+        self.crossings = tuple(crossings)
+
+    def event(self, v: Any, key: str, where: str) -> str:
+        if not isinstance(v, str) or v not in (*EVENT_NAMES, *self.crossings):
+            names = ", ".join((*EVENT_NAMES, *self.crossings))
+            raise ConfigError(f"{where}: scenario key '{key}' is {v!r}, not an event ({names})")
+        return v
+
+    def time(self, v: Any, key: str, where: str) -> TimeRef:
+        if _num(v):
+            return TimeRef(None, float(v))
+        m = TIME_EXPR.fullmatch(v) if isinstance(v, str) else None
+        if m is None:
+            raise ConfigError(
+                f"{where}: scenario key '{key}' is {v!r}, not a time (seconds, EVENT, "
+                "EVENT + SECONDS or EVENT - SECONDS)"
+            )
+        name = self.event(m.group(1), key, where)
+        off = float(m.group(3)) * (-1 if m.group(2) == "-" else 1) if m.group(3) else 0.0
+        return TimeRef(name, off)
+
+
+def _signal(v: Any, key: str, where: str) -> str:
+    if not isinstance(v, str) or v not in SIGNALS:
+        raise ConfigError(
+            f"{where}: scenario key '{key}' is {v!r}, not a signal ({', '.join(SIGNALS)})"
+        )
+    return v
+
+
+def _list(v: Any, key: str, where: str) -> list:
+    if not isinstance(v, list):
+        raise ConfigError(f"{where}: scenario key '{key}' must be a list, got {v!r}")
+    return v
+
+
+def _crossings(v: Any, where: str) -> tuple[Crossing, ...]:
+    raw = _mapping(v, "expect.crossings", where)
+    names = _Names(raw)
+    out = []
+    for name, d in raw.items():
+        key = f"expect.crossings.{name}"
+        if not isinstance(name, str) or not NAME.fullmatch(name) or name in EVENT_NAMES:
+            raise ConfigError(
+                f"{where}: scenario key '{key}': a crossing's name is a word of letters, digits, "
+                f"'_' and '.', not an event of the run ({', '.join(EVENT_NAMES)})"
+            )
+        d = _mapping(d, key, where)
+        _only(d, ("signal", "above", "below", "after"), key, where)
+        signal = _signal(d.get("signal"), f"{key}.signal", where)
+        sides = [k for k in ("above", "below") if k in d]
+        if len(sides) != 1:
+            raise ConfigError(f"{where}: scenario key '{key}' needs one of above or below")
+        value = d[sides[0]]
+        if not _num(value):
+            raise ConfigError(
+                f"{where}: scenario key '{key}.{sides[0]}' must be a number, got {value!r}"
+            )
+        after = names.time(d["after"], f"{key}.after", where) if "after" in d else None
+        out.append(Crossing(name, signal, sides[0] == "above", float(value), after))
+    return tuple(out)
+
+
+def _count(v: Any, key: str, where: str) -> tuple[int, int | None]:
+    def whole(x: Any, k: str) -> int:
+        if isinstance(x, bool) or not isinstance(x, int) or x < 0:
+            raise ConfigError(f"{where}: scenario key '{k}' must be an integer >= 0, got {x!r}")
+        return x
+
+    if isinstance(v, dict):
+        _only(v, ("min", "max"), key, where)
+        if not v:
+            raise ConfigError(f"{where}: scenario key '{key}' needs min, max or both")
+        lo = whole(v.get("min", 0), f"{key}.min")
+        hi = None if v.get("max") is None else whole(v["max"], f"{key}.max")
+        if hi is not None and lo > hi:
+            raise ConfigError(f"{where}: scenario key '{key}': min {lo} is above max {hi}")
+        return lo, hi
+    n = whole(v, key)
+    return n, n
+
+
+def _event_check(d: Any, i: int, names: _Names, where: str) -> EventCheck:
+    key = f"expect.events[{i}]"
+    d = _mapping(d, key, where)
+    timing, counting = ("within", "after", "before", "occurrence"), ("count", "between")
+    _only(d, ("event", *timing, *counting), key, where)
+    event = names.event(d.get("event"), f"{key}.event", where)
+    if any(k in d for k in timing) and any(k in d for k in counting):
+        raise ConfigError(
+            f"{where}: scenario key '{key}': either a timing ({', '.join(timing)}) or a count "
+            "(count, between), not both"
+        )
+    if "between" in d and "count" not in d:
+        raise ConfigError(f"{where}: scenario key '{key}.between' needs a count")
+    if "count" in d:
+        between = None
+        if "between" in d:
+            b = d["between"]
+            if not isinstance(b, list) or len(b) != 2:
+                raise ConfigError(
+                    f"{where}: scenario key '{key}.between' must be [FROM, TO], got {b!r}"
+                )
+            between = tuple(names.time(x, f"{key}.between[{j}]", where) for j, x in enumerate(b))
+        return EventCheck(event, count=_count(d["count"], f"{key}.count", where), between=between)
+    if "within" in d and ("after" in d or "before" in d):
+        raise ConfigError(f"{where}: scenario key '{key}': within, or after / before, not both")
+    after = before = None
+    if "within" in d:
+        w = d["within"]
+        if not isinstance(w, list) or len(w) != 2:
+            raise ConfigError(f"{where}: scenario key '{key}.within' must be [FROM, TO], got {w!r}")
+        after, before = (names.time(x, f"{key}.within[{j}]", where) for j, x in enumerate(w))
+    if "after" in d:
+        after = names.time(d["after"], f"{key}.after", where)
+    if "before" in d:
+        before = names.time(d["before"], f"{key}.before", where)
+    occ = d.get("occurrence", 1)
+    if isinstance(occ, bool) or not isinstance(occ, int) or occ < 1:
+        raise ConfigError(
+            f"{where}: scenario key '{key}.occurrence' must be an integer >= 1, got {occ!r}"
+        )
+    return EventCheck(event, occ, after, before)
+
+
+def _hold(d: Any, i: int, names: _Names, where: str) -> HoldCheck:
+    key = f"expect.holds[{i}]"
+    d = _mapping(d, key, where)
+    _only(d, ("signal", "min", "max", "from", "to"), key, where)
+    signal = _signal(d.get("signal"), f"{key}.signal", where)
+    lo, hi = _bounds({k: d[k] for k in ("min", "max") if k in d}, key, where)
+    start = names.time(d.get("from", 0.0), f"{key}.from", where)
+    end = names.time(d["to"], f"{key}.to", where) if "to" in d else None
+    return HoldCheck(signal, lo, hi, start, end)
+
+
+def expectation_from_dict(exp: Any, where: str) -> Expectation:
+    """The Expectation of a scenario's ``expect:`` mapping; ConfigError naming a bad key."""
+    exp = exp or {}
+    if not isinstance(exp, dict):
+        raise ConfigError(f"{where}: scenario key 'expect' must be a mapping, got {exp!r}")
+    for key in exp:
+        if key not in EXPECT_KEYS:
+            raise ConfigError(
+                f"{where}: unknown scenario key 'expect.{key}' (allowed: {', '.join(EXPECT_KEYS)})"
+            )
+    status = exp.get("status")
+    if status is not None and status not in STATUSES:
+        raise ConfigError(
+            f"{where}: scenario key 'expect.status' must be one of {', '.join(STATUSES)}, "
+            f"got {status!r}"
+        )
+    contains = exp.get("failure_contains")
+    if contains is not None and not isinstance(contains, str):
+        raise ConfigError(f"{where}: scenario key 'expect.failure_contains' must be a string")
+    margins = []
+    for name, b in _mapping(exp.get("margins") or {}, "expect.margins", where).items():
+        if name not in MARGIN_NAMES:
+            raise ConfigError(
+                f"{where}: scenario key 'expect.margins.{name}': no such margin "
+                f"({', '.join(MARGIN_NAMES)})"
+            )
+        key = f"expect.margins.{name}"
+        margins.append(MarginCheck(name, *_bounds(_mapping(b, key, where), key, where)))
+    crossings = _crossings(exp.get("crossings") or {}, where)
+    names = _Names({c.name: c for c in crossings})
+    events = tuple(
+        _event_check(d, i, names, where)
+        for i, d in enumerate(_list(exp.get("events") or [], "expect.events", where))
+    )
+    order_list = _list(exp.get("order") or [], "expect.order", where)
+    if order_list and len(order_list) < 2:
+        raise ConfigError(f"{where}: scenario key 'expect.order' needs two events or more")
+    order = (
+        (
+            OrderCheck(
+                tuple(names.event(e, f"expect.order[{j}]", where) for j, e in enumerate(order_list))
+            ),
+        )
+        if order_list
+        else ()
+    )
+    holds = tuple(
+        _hold(d, i, names, where)
+        for i, d in enumerate(_list(exp.get("holds") or [], "expect.holds", where))
+    )
+    return Expectation(
+        status, contains, tuple(margins), crossings, events, order, holds, dict(exp) or None
+    )
