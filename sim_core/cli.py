@@ -100,10 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "action",
         nargs="?",
-        choices=["run", "report", "rescore", "paper-check", "mc-check"],
+        choices=["run", "report", "rescore", "paper-check", "mc-check", "scenario"],
         default="run",
         help="run a grid (default); or, on a store DIR: report, rescore, paper-check, mc-check "
-        "(Monte Carlo at every design point against its sigma levels)",
+        "(Monte Carlo at every design point against its sigma levels), scenario (the scenario "
+        "YAML of one stored run: --F, --t-sr, --dispersion)",
     )
     g.add_argument("dir", nargs="?", help="with an action other than run: the store directory")
     _config_args(g)
@@ -123,19 +124,43 @@ def build_parser() -> argparse.ArgumentParser:
         "0: none)",
     )
     g.add_argument("--seed", type=int, default=1, help="mc-check: the samples' seed (>= 0)")
+    g.add_argument(
+        "--dispersion",
+        metavar="NAME=+1|-1",
+        help="scenario: the run of that dispersion's step on that side (default: the nominal run)",
+    )
+    g.add_argument(
+        "--write",
+        metavar="FILE",
+        help="scenario: write the scenario YAML to FILE (default: print it)",
+    )
     _exec_args(g, "runs/grid")
     g.add_argument("--no-report", action="store_true", help="skip the report after the run")
     g.add_argument("--json", action="store_true", help="paper-check: print the statements as JSON")
 
-    m = sub.add_parser("montecarlo", help="Monte Carlo of the dispersions at one design point")
-    _config_args(m)
-    m.add_argument("--F", type=float, default=0.7)
-    m.add_argument("--t-sr", dest="T_SR", type=float, default=1.0)
-    m.add_argument(
-        "--samples", type=int, required=True, help="samples (per dispersion unless --joint)"
+    m = sub.add_parser(
+        "montecarlo",
+        help="Monte Carlo of the dispersions at one design point; the scenario of a sample",
+        description="Run Monte Carlo samples into a resumable store; 'montecarlo scenario DIR "
+        "--sample K' writes the scenario YAML of the stored sample K (docs/fsil.md).",
     )
+    m.add_argument(
+        "action", nargs="?", choices=["run", "scenario"], default="run", help="run (default)"
+    )
+    m.add_argument("dir", nargs="?", help="scenario: the store directory")
+    _config_args(m)
+    m.add_argument("--F", type=float, default=None, help="design point F (run: 0.7)")
+    m.add_argument("--t-sr", dest="T_SR", type=float, default=None, help="T_SR, s (run: 1.0)")
+    m.add_argument("--samples", type=int, help="run: samples (per dispersion unless --joint)")
     m.add_argument("--joint", action="store_true", help="sample all dispersions together")
-    m.add_argument("--seed", type=int, default=1)
+    m.add_argument("--seed", type=int, default=None, help="the samples' seed (run: 1)")
+    m.add_argument("--sample", type=int, help="scenario: the sample number (0-based)")
+    m.add_argument(
+        "--dispersion", help="scenario: the series' dispersion (joint or a name), if several"
+    )
+    m.add_argument(
+        "--write", metavar="FILE", help="scenario: write the YAML to FILE (default: print it)"
+    )
     m.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
     _exec_args(m, "runs/montecarlo")
     _load_plugins(sub)
@@ -395,6 +420,8 @@ def cmd_grid(args: argparse.Namespace) -> int:
     out_dir = None
     if args.action == "mc-check":
         return _mc_check(args)
+    if args.action == "scenario":
+        return _grid_scenario(args)
     if args.action in ("report", "rescore", "paper-check"):
         if not args.dir:
             raise ConfigError(
@@ -546,11 +573,78 @@ def _paper_check(result, paper, out_dir: Path, as_json: bool) -> int:
     return EXIT_OK
 
 
+def _stored_scenario(args: argparse.Namespace, action: str, find) -> int:
+    """``grid scenario DIR`` / ``montecarlo scenario DIR``: the scenario YAML of the stored run
+    ``find(store)`` picks, printed or written (``--write``, atomically)."""
+    from .robustness.repro import scenario_yaml
+    from .robustness.store import Store
+
+    if not args.dir:
+        raise ConfigError(f"{action} scenario needs the store directory: {action} scenario DIR")
+    if args.config or args.scenario or args.overrides:
+        raise ConfigError(f"{action} scenario writes a stored run as it ran: no --config/--set")
+    if args.write:
+        check_output_file(args.write, "--write")
+    store = Store.open_existing(args.dir)
+    rec = find(store)
+    text = scenario_yaml(store, rec)
+    if args.write:
+        from .fileio import atomic_write_text
+
+        atomic_write_text(args.write, text)
+        print(f"wrote {args.write}: run '{rec.run_key}' ({rec.status})")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _grid_scenario(args: argparse.Namespace) -> int:
+    from .robustness.repro import find_grid_run, parse_dispersion
+    from .robustness.runner import parse_range
+
+    def find(store):
+        F, T = parse_range(args.F_range, "--F"), parse_range(args.T_SR_range, "--t-sr")
+        if len(F) != 1 or len(T) != 1:  # the defaults are whole axes
+            raise ConfigError("grid scenario needs one design point: --F VALUE --t-sr VALUE")
+        name, side = parse_dispersion(args.dispersion, store)
+        return find_grid_run(store, float(F[0]), float(T[0]), name, side)
+
+    return _stored_scenario(args, "grid", find)
+
+
+def _mc_scenario(args: argparse.Namespace) -> int:
+    from .robustness.repro import find_mc_run
+
+    if args.sample is None or args.sample < 0:
+        raise ConfigError("montecarlo scenario needs --sample K (an integer >= 0)")
+    return _stored_scenario(
+        args,
+        "montecarlo",
+        lambda store: find_mc_run(
+            store, args.sample, args.F, args.T_SR, args.dispersion, args.seed
+        ),
+    )
+
+
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     from .robustness.analysis import MAX_SAMPLES, mc_jobs, mc_summary, point_sigma
     from .robustness.runner import execute, sensitivity_jobs
     from .robustness.store import Store
 
+    if args.action == "scenario":
+        return _mc_scenario(args)
+    if args.dir:
+        raise ConfigError(
+            f"unexpected argument '{args.dir}' (did you mean 'montecarlo scenario {args.dir}'?)"
+        )
+    for flag, value in (("--sample", args.sample), ("--dispersion", args.dispersion)):
+        if value is not None:
+            raise ConfigError(f"{flag} applies to 'montecarlo scenario DIR' only")
+    if args.samples is None:
+        raise ConfigError("montecarlo needs --samples N")
+    args.F = 0.7 if args.F is None else args.F
+    args.T_SR = 1.0 if args.T_SR is None else args.T_SR
+    args.seed = 1 if args.seed is None else args.seed
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise ConfigError(
             f"--samples must lie in [1, {MAX_SAMPLES}] (the 95 % interval of P(success) is "

@@ -297,15 +297,23 @@ def _merge_defaults(defaults: dict, d: dict) -> dict:
 
 
 def load_suite(path: str | Path, what: str = "suite file") -> list[Scenario]:
-    """The scenarios of a suite file: ``scenarios:`` (a list), ``defaults:`` merged into each.
-    ``what`` names the input the file was given as in the messages of a file that cannot be read
-    (``mars-deploy fsil SUITE.yaml``: the suite file; ``--scenario SUITE.yaml::NAME``)."""
-    return _suite_from_data(read_yaml_file(path, what), path)
+    """The scenarios of a suite file: ``scenarios:`` (a list), ``defaults:`` merged into each;
+    a scenario file (one scenario mapping with its ``name``, as ``grid scenario`` writes) is a
+    suite of one. ``what`` names the input the file was given as in the messages of a file that
+    cannot be read (``mars-deploy fsil SUITE.yaml``: the suite file; ``--scenario
+    SUITE.yaml::NAME``)."""
+    data = read_yaml_file(path, what)
+    if isinstance(data, dict) and "scenarios" not in data and "name" in data:
+        return [scenario_from_dict(data, f"scenario file '{path}'")]
+    return _suite_from_data(data, path)
 
 
 def _suite_from_data(data: Any, path: str | Path) -> list[Scenario]:
     if not isinstance(data, dict) or "scenarios" not in data:
-        raise ConfigError(f"suite '{path}' must hold a mapping with a 'scenarios' list")
+        raise ConfigError(
+            f"suite '{path}' must hold a mapping with a 'scenarios' list (or be one scenario "
+            "with its 'name')"
+        )
     for key in data:
         if key not in SUITE_KEYS:
             allowed = ", ".join(SUITE_KEYS)
