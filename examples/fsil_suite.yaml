@@ -133,3 +133,16 @@ scenarios:
     description: the left hinge spring at 30 % of T_deploy; the gust still brings the wing out
     config: {faults.release_left: {kind: weak_spring, spring_fraction: 0.3}}
     expect: {status: danger, failure_contains: "hinge_moment"}
+  - name: gust_sweep
+    tags: [gust, sweep, events]
+    description: the gust's speed against the sequencer, one case each; no contact, one command per wing
+    seed: {per_case: 11}  # each case its own sensor noise, kept when cases are added
+    matrix:
+      gust.speed_mps: [24.0, 36.0]
+      sequencer: [fixed, closed_loop]
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      events:
+        - {event: contact, count: 0}
+        - {event: release_command.right, count: 1}

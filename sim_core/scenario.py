@@ -7,12 +7,14 @@ A scenario is a mapping::
     description: ...                   # optional, free text
     config: {gust.speed_mps: 36.0}     # config overrides, dotted or nested (faults, sensors, ...)
     dispersions: {gust: 1.0}           # {dispersion: multiple of its sigma}, on its mean
-    seed: 3                            # sensors.seed (sensor noise and actuator jitter)
+    seed: 3                            # sensors.seed (sensor noise and actuator jitter), or
+                                       # {per_case: 3}: each case its own (case_seed)
     sequencer: closed_loop             # flight_software.sequencer
     expect: {status: success}          # the verdict, margins, events, order, holds
                                        # (sim_core.expectations)
     timeout: 60                        # s of wall time through the graph (fsil, graph)
     tags: [gust, closed_loop]          # words to select by (fsil -k), defaults' tags added
+    matrix: {gust.speed_mps: [24, 36]} # a sweep: one case per combination (expand_matrix)
 
 A suite is ``scenarios: [ ... ]`` with an optional ``defaults:`` mapping merged into each
 (its ``config``, ``dispersions`` and ``expect`` key by key). ``--scenario`` takes a scenario file,
@@ -24,6 +26,8 @@ expression over their names and tags.
 from __future__ import annotations
 
 import copy
+import hashlib
+import itertools
 import math
 import re
 from dataclasses import dataclass, field
@@ -45,6 +49,7 @@ SCENARIO_KEYS = (
     "expect",
     "timeout",
     "tags",
+    "matrix",
 )
 # s of wall time a scenario may take through the graph (start-up included), at most: a day (the
 # graph commands' own --timeout bound); a few seconds of flight never need more
@@ -52,6 +57,12 @@ TIMEOUT_MAX_S = 86400.0
 # a tag, and a word of a -k expression: letters, digits, _ . - (no spaces, no parentheses)
 WORD = re.compile(r"[A-Za-z0-9_.\-]+")
 KEYWORDS = ("and", "or", "not")  # the -k operators, never a tag
+# a word of a -k expression may also hold what a matrix case's name does: = , [ ] +
+K_WORD = re.compile(r"[A-Za-z0-9_.\-=,\[\]+]+")
+# cases of one matrix, at most: a sweep that large is a Monte Carlo or a grid (mars-deploy
+# montecarlo, grid), not a suite of graph runs
+MATRIX_MAX_CASES = 1000
+CASE_KEYS = ("config", "dispersions", "seed", "sequencer", "expect", "tags", "description")
 
 
 def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -131,9 +142,12 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
             raise ConfigError(
                 f"{where}: scenario key 'dispersions.{k}' must be a number of sigmas, got {v!r}"
             )
-    seed = d.get("seed")
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-        raise ConfigError(f"{where}: scenario key 'seed' must be an integer >= 0, got {seed!r}")
+    if "matrix" in d:
+        raise ConfigError(
+            f"{where}: a scenario with a matrix is a family of cases; load it as a suite "
+            "(load_suite, fsil FILE, --scenario FILE::CASE)"
+        )
+    seed = _seed(d.get("seed"), name, where)
     seq = d.get("sequencer")
     if seq is not None and not isinstance(seq, str):
         raise ConfigError(f"{where}: scenario key 'sequencer' must be a string, got {seq!r}")
@@ -162,6 +176,105 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     )
 
 
+def _whole(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int) and v >= 0
+
+
+def case_seed(base: int, name: str) -> int:
+    """The seed of the scenario ``name`` under the rule ``seed: {per_case: base}``: drawn from
+    (base, name), so a case keeps its seed when other cases are added or reordered."""
+    digest = hashlib.sha256(f"{base}/{name}".encode()).digest()
+    return int.from_bytes(digest[:4], "big") % 2**31
+
+
+def _seed(v: Any, name: str, where: str) -> int | None:
+    """``seed: N`` (every case the same: common random numbers) or ``seed: {per_case: N}``
+    (each case its own, :func:`case_seed`)."""
+    if v is None or _whole(v):
+        return v
+    if isinstance(v, dict) and list(v) == ["per_case"] and _whole(v["per_case"]):
+        return case_seed(v["per_case"], name)
+    raise ConfigError(
+        f"{where}: scenario key 'seed' must be an integer >= 0 or {{per_case: N}} (N >= 0), "
+        f"got {v!r}"
+    )
+
+
+def _label(v: Any) -> str:
+    """A value as it reads in a case's name."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def expand_matrix(d: dict, where: str) -> list[dict]:
+    """The cases of a scenario mapping with a ``matrix:`` (itself, without one). Each axis is
+    either ``KEY: [values]`` (KEY a config key, ``sequencer``, ``seed`` or
+    ``dispersions.NAME``) or ``AXIS: {LABEL: fragment}``, a fragment being part of a scenario
+    (CASE_KEYS) merged in as a suite's defaults are. Every combination is one case, named
+    ``NAME[label,label,...]`` (a KEY's label: its last part = the value; an AXIS's: AXIS=LABEL),
+    the axes in their order, the later merged over the earlier."""
+    if "matrix" not in d:
+        return [d]
+    matrix = d["matrix"]
+    if not isinstance(matrix, dict) or not matrix:
+        raise ConfigError(f"{where}: scenario key 'matrix' must be a non-empty mapping of axes")
+    axes: list[list[tuple[str, dict]]] = []
+    for axis, values in matrix.items():
+        key = f"matrix.{axis}"
+        if not isinstance(axis, str) or not WORD.fullmatch(axis):
+            raise ConfigError(f"{where}: scenario key '{key}': an axis is one word (a key)")
+        if isinstance(values, list):
+            if not values:
+                raise ConfigError(f"{where}: scenario key '{key}' has no values")
+            short = axis.rpartition(".")[2]
+            if axis in ("sequencer", "seed"):
+                options = [(f"{short}={_label(v)}", {axis: v}) for v in values]
+            elif axis.startswith("dispersions."):
+                name = axis.partition(".")[2]
+                options = [(f"{name}={_label(v)}", {"dispersions": {name: v}}) for v in values]
+            else:
+                options = [(f"{short}={_label(v)}", {"config": {axis: v}}) for v in values]
+        elif isinstance(values, dict) and values:
+            options = []
+            for label, frag in values.items():
+                if not isinstance(frag, dict):
+                    raise ConfigError(
+                        f"{where}: scenario key '{key}.{label}' must be a mapping of scenario "
+                        f"keys ({', '.join(CASE_KEYS)})"
+                    )
+                for k in frag:
+                    if k not in CASE_KEYS:
+                        raise ConfigError(
+                            f"{where}: unknown scenario key '{key}.{label}.{k}' (a case may set "
+                            f"{', '.join(CASE_KEYS)})"
+                        )
+                options.append((f"{axis}={label}", frag))
+        else:
+            raise ConfigError(
+                f"{where}: scenario key '{key}' must be a list of values or a mapping of "
+                "labelled cases"
+            )
+        axes.append(options)
+    n = math.prod(len(a) for a in axes)
+    if n > MATRIX_MAX_CASES:
+        raise ConfigError(
+            f"{where}: the matrix has {n} cases, more than {MATRIX_MAX_CASES} (a grid or a Monte "
+            "Carlo sweeps that many: mars-deploy grid, montecarlo)"
+        )
+    base = {k: v for k, v in d.items() if k != "matrix"}
+    cases = []
+    for combo in itertools.product(*axes):
+        case = base
+        for _, frag in combo:
+            case = _merge_defaults(case, frag)
+        case["name"] = f"{d.get('name', 'scenario')}[{','.join(label for label, _ in combo)}]"
+        cases.append(case)
+    return cases
+
+
 def _tags(v: Any, where: str) -> tuple[str, ...]:
     if v is None:
         return ()
@@ -185,8 +298,10 @@ def select(scenarios: list[Scenario], expr: str | None, what: str = "-k") -> lis
         return list(scenarios)
     tokens = re.findall(r"\(|\)|[^\s()]+", expr)
     for tok in tokens:
-        if tok not in "()" and not WORD.fullmatch(tok):
-            raise ConfigError(f"{what} {expr!r}: {tok!r} is not a word (letters, digits, _ . -)")
+        if tok not in "()" and not K_WORD.fullmatch(tok):
+            raise ConfigError(
+                f"{what} {expr!r}: {tok!r} is not a word (letters, digits, _ . - = , [ ] +)"
+            )
     pos = 0
 
     def peek() -> str | None:
@@ -267,10 +382,11 @@ def load_scenario_ref(ref: str | Path, what: str = "--scenario") -> Scenario:
             )
         return scenarios[name]
     data = read_yaml_file(text, what)
-    if isinstance(data, dict) and "scenarios" in data:
-        names = [sc.name for sc in _suite_from_data(data, text)]
+    if isinstance(data, dict) and ("scenarios" in data or "matrix" in data):
+        names = [sc.name for sc in load_suite(text, what)]
+        kind = "suite" if "scenarios" in data else "matrix"
         raise ConfigError(
-            f"{what}: '{text}' is a suite of {len(names)} scenarios; name one as "
+            f"{what}: '{text}' is a {kind} of {len(names)} scenarios; name one as "
             f"'{text}{SUITE_SEPARATOR}NAME' (its scenarios: {', '.join(names)})"
         )
     return scenario_from_dict(data, f"scenario file '{text}'")
@@ -304,8 +420,18 @@ def load_suite(path: str | Path, what: str = "suite file") -> list[Scenario]:
     SUITE.yaml::NAME``)."""
     data = read_yaml_file(path, what)
     if isinstance(data, dict) and "scenarios" not in data and "name" in data:
-        return [scenario_from_dict(data, f"scenario file '{path}'")]
+        where = f"scenario file '{path}'"
+        return _unique([scenario_from_dict(c, where) for c in expand_matrix(data, where)], where)
     return _suite_from_data(data, path)
+
+
+def _unique(scenarios: list[Scenario], where: str) -> list[Scenario]:
+    seen: set[str] = set()
+    for sc in scenarios:
+        if sc.name in seen:
+            raise ConfigError(f"{where}: scenario key 'name' repeats '{sc.name}'")
+        seen.add(sc.name)
+    return scenarios
 
 
 def _suite_from_data(data: Any, path: str | Path) -> list[Scenario]:
@@ -331,9 +457,10 @@ def _suite_from_data(data: Any, path: str | Path) -> list[Scenario]:
             raise ConfigError(f"{where} must be a mapping")
         if "name" not in item:
             raise ConfigError(f"{where}: scenario key 'name' is required in a suite")
-        sc = scenario_from_dict(_merge_defaults(defaults, item), where)
-        if sc.name in seen:
-            raise ConfigError(f"{where}: scenario key 'name' repeats '{sc.name}'")
-        seen.add(sc.name)
-        out.append(sc)
+        for case in expand_matrix(_merge_defaults(defaults, item), where):
+            sc = scenario_from_dict(case, where)
+            if sc.name in seen:
+                raise ConfigError(f"{where}: scenario key 'name' repeats '{sc.name}'")
+            seen.add(sc.name)
+            out.append(sc)
     return out

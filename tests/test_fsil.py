@@ -243,16 +243,33 @@ def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
 def test_list_prints_the_selected_scenarios_and_starts_no_graph(capsys):
     assert main(["fsil", str(SUITE), "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(load_suite(SUITE)) == 19
+    assert len(lines) == len(load_suite(SUITE)) == 23  # 19 and a matrix of 4 cases
     assert lines[0].split()[:3] == ["nominal", "[design_point,", "events]"]
     assert main(["fsil", str(SUITE), "--list", "-k", "closed_loop and not sensor"]) == 0
-    assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == ["closed_loop"]
+    assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
+        "closed_loop",
+        "gust_sweep[speed_mps=24,sequencer=closed_loop]",  # a matrix case, by its label
+        "gust_sweep[speed_mps=36,sequencer=closed_loop]",
+    ]
+    sweep = [ln.split() for ln in _listed(capsys, "sequencer=fixed")]
+    assert [ln[0] for ln in sweep] == [
+        "gust_sweep[speed_mps=24,sequencer=fixed]",
+        "gust_sweep[speed_mps=36,sequencer=fixed]",
+    ]
+    seeds = [ln[ln.index("seed") + 1] for ln in sweep]  # each case its own (seed: per_case)
+    assert seeds[0] != seeds[1] and all(s.isdigit() for s in seeds)
+
+
+def _listed(capsys, expr: str) -> list[str]:
+    capsys.readouterr()
+    assert main(["fsil", str(SUITE), "--list", "-k", expr]) == 0
+    return capsys.readouterr().out.splitlines()
 
 
 def test_k_that_selects_nothing_is_exit_2_naming_the_tags(capsys):
     assert main(["fsil", str(SUITE), "-k", "no_such_thing"]) == 2
     err = capsys.readouterr().err
-    assert "-k 'no_such_thing' selects none of the 19 scenarios" in err and "closed_loop" in err
+    assert "-k 'no_such_thing' selects none of the 23 scenarios" in err and "closed_loop" in err
 
 
 def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
@@ -265,7 +282,7 @@ def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
     out = capsys.readouterr()
     res = json.loads(out.out)
     assert [s["name"] for s in res["scenarios"]] == ["fault_never_right", "fault_right_late"]
-    assert res["met"] == 2 and "selects 2 of the 19 scenarios" in out.err
+    assert res["met"] == 2 and "selects 2 of the 23 scenarios" in out.err
     cases = ET.parse(junit).getroot().iter("testcase")
     assert [c.get("name") for c in cases] == ["fault_never_right", "fault_right_late"]
 

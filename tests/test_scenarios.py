@@ -3,7 +3,7 @@ expression over names and tags, and bad input refused naming the key or the expr
 
 import pytest
 
-from sim_core.config import ConfigError
+from sim_core.config import ConfigError, load_config
 from sim_core.scenario import load_suite, scenario_from_dict, select
 
 SUITE = """\
@@ -76,7 +76,7 @@ def test_and_binds_tighter_than_or(suite):
         ("gust)", "unexpected ')'"),
         ("or gust", "'or' where a word"),
         ("gust pitch", "unexpected 'pitch'"),
-        ("gust,pitch", "is not a word"),
+        ("gust;pitch", "is not a word"),
     ],
 )
 def test_a_malformed_expression_is_refused_naming_it(suite, expr, needle):
@@ -98,3 +98,117 @@ def test_a_bad_tag_is_refused_naming_the_key(tags, needle):
     with pytest.raises(ConfigError, match="scenario key 'tags'") as e:
         scenario_from_dict({"name": "a", "tags": tags})
     assert needle in str(e.value)
+
+
+MATRIX = """\
+defaults: {tags: [sweep]}
+scenarios:
+  - name: calm
+  - name: sweep
+    seed: {per_case: 4}
+    sequencer: closed_loop
+    config: {gust.speed_mps: 30.0, initial.height_m: 7000.0}
+    matrix:
+      gust.speed_mps: [24.0, 36.0]
+      dispersions.pitch: [-1, 1]
+      fault:
+        none: {}
+        right_late:
+          config: {faults.release_right: {kind: late, late_s: 0.8}}
+          expect: {status: failure}
+          tags: [fault]
+    expect: {events: [{event: contact, count: 0}]}
+"""
+
+
+@pytest.fixture
+def matrix(tmp_path):
+    f = tmp_path / "m.yaml"
+    f.write_text(MATRIX)
+    return f
+
+
+def test_a_matrix_expands_to_one_named_case_per_combination(matrix):
+    scenarios = load_suite(matrix)
+    assert _names(scenarios)[:3] == [
+        "calm",
+        "sweep[speed_mps=24,pitch=-1,fault=none]",
+        "sweep[speed_mps=24,pitch=-1,fault=right_late]",
+    ]
+    assert len(scenarios) == 1 + 2 * 2 * 2
+    late = next(sc for sc in scenarios if sc.name == "sweep[speed_mps=36,pitch=1,fault=right_late]")
+    # the axes over the scenario's own keys; a labelled case's fragment merged as defaults are
+    assert late.overrides == {
+        "gust.speed_mps": 36.0,
+        "initial.height_m": 7000.0,
+        "faults.release_right.kind": "late",
+        "faults.release_right.late_s": 0.8,
+    }
+    assert late.dispersions == {"pitch": 1.0} and late.sequencer == "closed_loop"
+    assert late.expect.status == "failure" and late.expect.events  # both kept
+    assert late.tags == ("sweep", "fault")
+    cfg = late.config(load_config())
+    assert cfg.faults.release_right.late_s == 0.8 and cfg.gust.speed_mps == 36.0
+
+
+def test_per_case_seeds_differ_and_stay_when_the_matrix_grows(matrix, tmp_path):
+    seeds = {sc.name: sc.seed for sc in load_suite(matrix)}
+    assert seeds["calm"] is None
+    assert len({s for n, s in seeds.items() if n != "calm"}) == 8  # each case its own
+    grown = tmp_path / "grown.yaml"
+    grown.write_text(MATRIX.replace("[24.0, 36.0]", "[20.0, 24.0, 36.0]"))
+    again = {sc.name: sc.seed for sc in load_suite(grown)}
+    assert len(again) == 1 + 12 and all(again[n] == s for n, s in seeds.items())
+    common = tmp_path / "common.yaml"
+    common.write_text(MATRIX.replace("seed: {per_case: 4}", "seed: 4"))
+    assert {sc.seed for sc in load_suite(common)} == {None, 4}  # common random numbers
+
+
+def test_k_picks_matrix_cases_by_their_labels(matrix):
+    chosen = select(load_suite(matrix), "pitch=1 and fault=none")
+    assert _names(chosen) == [
+        "sweep[speed_mps=24,pitch=1,fault=none]",
+        "sweep[speed_mps=36,pitch=1,fault=none]",
+    ]
+
+
+def test_a_matrix_case_is_named_for_simulate_and_a_matrix_file_lists_its_cases(matrix, tmp_path):
+    from sim_core.scenario import load_scenario_ref
+
+    sc = load_scenario_ref(f"{matrix}::sweep[speed_mps=24,pitch=-1,fault=none]")
+    assert sc.overrides["gust.speed_mps"] == 24.0
+    one = tmp_path / "one.yaml"
+    one.write_text("name: s\nmatrix: {initial.pitch_deg: [-5, 5]}\n")
+    with pytest.raises(ConfigError, match=r"is a matrix of 2 scenarios; name one as") as e:
+        load_scenario_ref(one)
+    assert "s[pitch_deg=-5], s[pitch_deg=5]" in str(e.value)
+    assert _names(load_suite(one)) == ["s[pitch_deg=-5]", "s[pitch_deg=5]"]
+
+
+@pytest.mark.parametrize(
+    "matrix, needle",
+    [
+        ("[]", "'matrix' must be a non-empty mapping"),
+        ("{gust.speed_mps: []}", "'matrix.gust.speed_mps' has no values"),
+        ("{gust.speed_mps: 3}", "must be a list of values or a mapping of labelled cases"),
+        ("{fault: {late: 3}}", "'matrix.fault.late' must be a mapping"),
+        ("{fault: {late: {name: x}}}", "unknown scenario key 'matrix.fault.late.name'"),
+        ("{gust.speed_mpz: [1]}", "gust.speed_mpz"),
+        ("{dispersions.wind: [1]}", "no such dispersion"),
+        ("{a: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], b: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10],"
+         " c: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]}", "1100 cases, more than 1000"),
+        ("{initial.pitch_deg: [1, 1]}", "repeats 's[pitch_deg=1]'"),
+    ],
+)  # fmt: skip
+def test_a_bad_matrix_names_its_key(matrix, needle, tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"scenarios:\n  - name: s\n    matrix: {matrix}\n")
+    with pytest.raises(ConfigError) as e:
+        for sc in load_suite(f):
+            sc.config(load_config())
+    assert needle in str(e.value), str(e.value)
+
+
+def test_a_bad_seed_rule_names_the_key():
+    with pytest.raises(ConfigError, match=r"'seed' must be an integer >= 0 or \{per_case: N\}"):
+        scenario_from_dict({"name": "a", "seed": {"per_case": -1}})

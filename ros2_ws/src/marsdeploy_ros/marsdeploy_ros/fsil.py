@@ -876,11 +876,12 @@ def cmd_fsil(args: argparse.Namespace) -> int:
 
 
 def _print_list(scenarios) -> None:
-    """One line per scenario: its name, tags and description."""
+    """One line per scenario (a matrix's cases each): its name, tags, seed and description."""
     w = max(len(sc.name) for sc in scenarios)
     for sc in scenarios:
         tags = f"[{', '.join(sc.tags)}]" if sc.tags else "[]"
-        print(f"{sc.name:<{w}}  {tags}" + (f"  {sc.description}" if sc.description else ""))
+        seed = f"  seed {sc.seed}" if sc.seed is not None else ""
+        print(f"{sc.name:<{w}}  {tags}{seed}" + (f"  {sc.description}" if sc.description else ""))
 
 
 def _print_table(results: list[dict]) -> None:
