@@ -34,7 +34,7 @@ from .fileio import check_output_dir, check_output_file, write_files_atomically
 from .interface.names import BODY_NAMES, WING_NAMES
 from .interrupts import exit_code_of, interrupt_on_signals
 from .scenario import Scenario, load_scenario_ref
-from .sequencers import SequencerError, load_sequencer
+from .sequencers import SequencerError, check_sequencer
 from .simulation import SimulationResult, simulate, with_design
 from .trim import TrimError, trim
 
@@ -212,7 +212,7 @@ def _load(args: argparse.Namespace) -> tuple[Config, Scenario | None]:
 def _check_sequencer(cfg: Config) -> None:
     """Load the configured sequencer once before any run: a bad name, a missing module or class
     is a ConfigError (exit 2), an exception of the user's module a SequencerError (exit 1)."""
-    load_sequencer(cfg.flight_software.sequencer)
+    check_sequencer(cfg)
 
 
 def _float_text(x: float) -> str:

@@ -752,6 +752,12 @@ class FlightSoftwareConfig:
         "module:Class (a sim_core.sequencers.Sequencer of one's own)",
     )
     closed_loop: ClosedLoopConfig
+    params: dict[str, Any] = spec(
+        "-",
+        "free keys for the sequencer, passed to its reset as its params (typed and checked by "
+        "its Params dataclass when it declares one: sim_core.sequencers); part of the "
+        "configuration hash, so a parameter value is a configuration, not a subclass",
+    )
     max_time_s: float = spec(
         "s",
         "a run whose sequencer has not commanded both wings ends here (after the last command "
@@ -806,7 +812,8 @@ class Config:
         A config that :func:`from_dict` validated keeps its other values as they are: only the
         sections on the path to a replaced key are rebuilt (the rest is shared, immutable). A
         config made otherwise, or a whole section replaced, is rebuilt from its tree."""
-        if not self.__dict__.get(_VALIDATED) or any(_is_section(k) for k in overrides):
+        rebuild = any(_is_section(k) or _in_free_mapping(k) for k in overrides)
+        if not self.__dict__.get(_VALIDATED) or rebuild:
             return _rebuilt(self, overrides)
         return _replaced(self, overrides) if overrides else self
 
@@ -905,10 +912,14 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
     node: Any = data
     for i, part in enumerate(parts[:-1]):
+        inside = _in_free_mapping(".".join(parts[: i + 1]))
+        if inside and isinstance(node, dict) and not isinstance(node.get(part), dict):
+            node[part] = {}  # a free mapping takes any key, nested ones too
         if not isinstance(node, dict) or part not in node:
             raise ConfigError(f"unknown config key '{'.'.join(parts[: i + 1])}' (in --set {key})")
         node = node[part]
-    if not isinstance(node, dict) or parts[-1] not in node:
+    free = _in_free_mapping(".".join(parts[:-1])) and len(parts) > 1
+    if not isinstance(node, dict) or (parts[-1] not in node and not free):
         raise ConfigError(f"unknown config key '{key}'")
     node[parts[-1]] = value
 
@@ -934,15 +945,25 @@ def _merge(base: dict[str, Any], over: dict[str, Any], path: str = "") -> dict[s
     out = copy.deepcopy(base)
     for key, value in over.items():
         dotted = f"{path}{key}"
-        if key not in out:
+        if key not in out and not _in_free_mapping(path.rstrip(".")):
             raise ConfigError(f"unknown config key '{dotted}'")
-        if isinstance(out[key], dict):
+        if dotted in FREE_MAPPINGS:
+            if not isinstance(value, dict):
+                raise ConfigError(f"config key '{dotted}' must be a mapping, got {value!r}")
+            out[key] = {**out[key], **copy.deepcopy(value)}  # its keys are free
+        elif isinstance(out.get(key), dict):
             if not isinstance(value, dict):
                 raise ConfigError(f"config key '{dotted}' must be a mapping, got {value!r}")
             out[key] = _merge(out[key], value, dotted + ".")
         else:
             out[key] = value
     return out
+
+
+def convert_value(tp: Any, value: Any, key: str) -> Any:
+    """``value`` as the type ``tp`` (float, int, bool, str, list[...], dict), the one conversion
+    of the configuration's keys; ConfigError naming ``key``."""
+    return _convert(tp, value, key)
 
 
 def _convert(tp: Any, value: Any, key: str) -> Any:
@@ -969,6 +990,10 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"config key '{key}' must be a string, got {value!r}")
         return value
+    if origin is dict:  # a free mapping (FREE_MAPPINGS): string keys, plain YAML values
+        if not isinstance(value, dict):
+            raise ConfigError(f"config key '{key}' must be a mapping, got {value!r}")
+        return {k: _plain(v, f"{key}.{k}") for k, v in value.items() if _word_key(k, key)}
     if origin is list:
         (item_tp,) = typing.get_args(tp)
         if not isinstance(value, list):
@@ -977,6 +1002,33 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     if origin in (typing.Union, types.UnionType):
         raise TypeError(f"unsupported union type for {key}")
     raise TypeError(f"unsupported config type {tp!r} for {key}")
+
+
+def _word_key(k: Any, key: str) -> bool:
+    if not isinstance(k, str) or not k or "." in k:
+        raise ConfigError(f"config key '{key}': its keys are names without dots, got {k!r}")
+    return True
+
+
+def _plain(v: Any, key: str) -> Any:
+    """A free mapping's value: YAML's plain data (None, bool, int, finite float, str, and lists
+    and mappings of them), copied."""
+    if v is None or isinstance(v, (bool, int, str)):
+        return v
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ConfigError(f"config key '{key}' must be finite, got {v!r}")
+        return v
+    if isinstance(v, list):
+        return [_plain(x, f"{key}[{i}]") for i, x in enumerate(v)]
+    if isinstance(v, dict):
+        return {k: _plain(x, f"{key}.{k}") for k, x in v.items() if _word_key(k, key)}
+    raise ConfigError(f"config key '{key}' must be plain YAML data, got {v!r}")
+
+
+def _in_free_mapping(key: str) -> bool:
+    """Whether a dotted key names a free mapping (FREE_MAPPINGS) or lies inside one."""
+    return any(key == m or key.startswith(m + ".") for m in FREE_MAPPINGS)
 
 
 class _Declared(typing.NamedTuple):
@@ -1287,6 +1339,10 @@ def declared_keys(cls: Any = Config, path: str = "") -> Iterator[tuple[str, Any,
             yield from declared_keys(hints[f.name], f"{path}{f.name}.")
         else:
             yield f"{path}{f.name}", hints[f.name], f.metadata.get("spec")
+
+
+# the keys whose value is a free mapping (a dict field: its keys are the user's, not declared)
+FREE_MAPPINGS = tuple(k for k, tp, _ in declared_keys() if typing.get_origin(tp) is dict)
 
 
 def _sections(cls: Any, path: str = "") -> Iterator[tuple[str, Any]]:

@@ -17,6 +17,7 @@ when the sequencer needs no sensors).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import math
 import os
@@ -24,9 +25,11 @@ import re
 import sys
 import sysconfig
 import traceback
+import typing
 from abc import ABC, abstractmethod
+from typing import Any
 
-from .config import SEQUENCER_NAMES, SEQUENCER_PATTERN, Config, ConfigError
+from .config import SEQUENCER_NAMES, SEQUENCER_PATTERN, Config, ConfigError, convert_value
 from .interface.names import WING_NAMES
 from .interface.sensors import ReleaseCommand, SensorFrame
 
@@ -34,14 +37,23 @@ INF = math.inf
 
 
 class Sequencer(ABC):
-    """A release sequencer: ``reset(cfg)`` once, then ``step(frame)`` at every sample time."""
+    """A release sequencer: ``reset(cfg)`` once, then ``step(frame)`` at every sample time.
+
+    Its parameters come from the configuration's ``flight_software.params`` (so one class serves
+    every value, and each value is a configuration of its own, hashed as such): ``reset`` sets
+    ``self.params``. A subclass that declares ``Params``, a dataclass whose fields have defaults
+    and the types float, int, bool, str or list, gets an instance of it, each key checked (an
+    unknown key, a wrong type: ConfigError naming ``flight_software.params.KEY``); one that does
+    not gets the mapping as it is (free keys)."""
 
     needs_sensors: bool = True  # False: step reads only frame.t (the offline loop skips ahead)
+    Params: type | None = None  # the dataclass of its flight_software.params (None: free keys)
 
     def reset(self, cfg: Config) -> None:
         """Start a new run under the configuration ``cfg``."""
         self.cfg = cfg
         self.rate_hz = cfg.sensors.rate_hz
+        self.params = sequencer_params(type(self), cfg.flight_software.params)
 
     @abstractmethod
     def step(self, frame: SensorFrame) -> list[ReleaseCommand]:
@@ -51,6 +63,33 @@ class Sequencer(ABC):
         """The earliest sim time after t at which a command may be issued: by default the next
         sample time (INF when done)."""
         return sample_time(sample_index_after(t, self.rate_hz), self.rate_hz)
+
+
+def sequencer_params(cls: type, raw: dict[str, Any]) -> Any:
+    """``flight_software.params`` as the sequencer class ``cls`` takes them: an instance of its
+    ``Params`` dataclass (checked key by key), or the mapping itself when it declares none."""
+    params = getattr(cls, "Params", None)
+    if params is None:
+        return dict(raw)
+    if not dataclasses.is_dataclass(params):
+        raise ConfigError(f"{cls.__name__}.Params must be a dataclass, got {params!r}")
+    hints = typing.get_type_hints(params)
+    fields = {f.name: f for f in dataclasses.fields(params)}
+    for key in raw:
+        if key not in fields:
+            have = ", ".join(fields) or "none"
+            raise ConfigError(
+                f"config key 'flight_software.params.{key}': {cls.__name__} takes no parameter "
+                f"'{key}' (its parameters: {have})"
+            )
+    values = {}
+    for name in fields:
+        if name in raw:
+            values[name] = convert_value(hints[name], raw[name], f"flight_software.params.{name}")
+    try:
+        return params(**values)
+    except TypeError as exc:  # a field without a default left out
+        raise ConfigError(f"config key 'flight_software.params': {cls.__name__}: {exc}") from None
 
 
 def sample_time(k: int, rate_hz: float) -> float:
@@ -73,10 +112,16 @@ def last_sample_at_or_before(t: float, rate_hz: float) -> float:
     return sample_time(sample_index_after(t, rate_hz) - 1, rate_hz)
 
 
+@dataclasses.dataclass(frozen=True)
+class NoParams:
+    """The parameters of a built-in sequencer: none (its own keys are a config section)."""
+
+
 class FixedDelay(Sequencer):
     """Today's schedule: the left wing at T_SL, the right wing at T_SR, exact times."""
 
     needs_sensors = False
+    Params = NoParams
 
     def reset(self, cfg: Config) -> None:
         super().reset(cfg)
@@ -103,6 +148,7 @@ class ClosedLoop(Sequencer):
     """The right wing follows the left one as soon as the left is seen far enough out."""
 
     needs_sensors = True
+    Params = NoParams  # its keys: flight_software.closed_loop
 
     def reset(self, cfg: Config) -> None:
         super().reset(cfg)
@@ -348,6 +394,16 @@ class GuardedSequencer:
                 self.spec, "next_action", message=f"returned {nxt!r}, not a time >= {t:g}", t=t
             )
         return float(nxt)
+
+
+def check_sequencer(cfg: Config) -> Sequencer:
+    """The configured sequencer, loaded (:func:`load_sequencer`) and its
+    ``flight_software.params`` checked against its ``Params``: a bad name, module, class or
+    parameter is a ConfigError naming the key (exit 2 before any run), an exception of the
+    user's module a SequencerError. Not yet reset."""
+    seq = load_sequencer(cfg.flight_software.sequencer)
+    sequencer_params(type(seq), cfg.flight_software.params)
+    return seq
 
 
 def load_guarded(spec: str) -> GuardedSequencer:

@@ -24,9 +24,13 @@ DEFAULTS = yaml.safe_load(C.default_yaml_text())
 
 
 def _leaves(tree: dict, path: str = "") -> list[str]:
+    """The dotted leaf keys of a tree; a free mapping (FREE_MAPPINGS) is one leaf."""
+    from sim_core.config import FREE_MAPPINGS
+
     out = []
     for k, v in tree.items():
-        out += _leaves(v, f"{path}{k}.") if isinstance(v, dict) else [f"{path}{k}"]
+        leaf = not isinstance(v, dict) or f"{path}{k}" in FREE_MAPPINGS
+        out += [f"{path}{k}"] if leaf else _leaves(v, f"{path}{k}.")
     return out
 
 

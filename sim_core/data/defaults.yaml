@@ -248,4 +248,5 @@ flight_software:
     margin_s: 0.05                    # assumption: a short wait after the trigger
     timeout_s: 1.0                    # fallback at T_SL + 1.0 s (the paper's T_SR)
     debounce_samples: 2               # the trigger holds on 2 consecutive samples
+  params: {}                          # free keys for a module:Class sequencer (its Params)
   max_time_s: 10.0                    # a run whose sequencer never commands both wings ends here

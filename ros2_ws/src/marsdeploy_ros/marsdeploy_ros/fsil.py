@@ -792,13 +792,15 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         )
         print(f"fsil: {by} selects {len(scenarios)} of the {len(suite)} scenarios", file=sys.stderr)
     if cmd is None:
-        from sim_core.sequencers import SequencerError, load_sequencer
+        from sim_core.sequencers import SequencerError, check_sequencer
 
-        for spec in dict.fromkeys(c.flight_software.sequencer for c in configs):
-            try:
-                load_sequencer(spec)  # a bad name, a missing module or class: exit 2 now
+        for sc, c in zip(scenarios, configs, strict=True):
+            try:  # a bad name, a missing module or class, a bad parameter: exit 2 now
+                check_sequencer(c)
             except SequencerError:
                 pass  # the user's module raised on import: the error of each scenario using it
+            except ConfigError as exc:
+                raise ConfigError(f"scenario '{sc.name}': {exc}") from None
     else:
         own = [
             sc.name

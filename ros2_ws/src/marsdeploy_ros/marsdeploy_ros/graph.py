@@ -278,10 +278,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
         scenario = load_scenario_ref(args.scenario)
         cfg = scenario.config(cfg)
     with_fault(cfg, args.fault)
-    from sim_core.sequencers import SequencerError, load_sequencer
+    from sim_core.sequencers import SequencerError, check_sequencer
 
     try:  # a bad name is refused now (exit 2), before any node starts
-        load_sequencer(cfg.flight_software.sequencer)
+        check_sequencer(cfg)
     except SequencerError as exc:  # the user's module raised on import: no run can be made
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)
         print(exc.traceback, file=sys.stderr)
