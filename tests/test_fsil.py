@@ -116,7 +116,30 @@ def test_junit_has_one_testcase_per_scenario(example_run):
     assert [c.get("name") for c in cases] == [s.name for s in load_suite(SUITE)]
     assert root.find("testsuite").get("failures") == "0"
     hinge = next(c for c in cases if c.get("name") == "hinge_limit_5Nm")
-    assert json.loads(hinge.find("system-out").text)["status"] == "danger"
+    offline, graph, data = hinge.find("system-out").text.splitlines()
+    assert json.loads(data)["status"] == "danger"
+    # the one command that reruns it offline, and the one through the graph
+    ref = f"{SUITE}::hinge_limit_5Nm"
+    assert offline == f"offline: mars-deploy simulate --scenario {ref}"
+    assert graph == f"graph: mars-deploy fsil {ref}"
+
+
+def test_the_repro_commands_rerun_the_scenario(tmp_path, capsys):
+    """Each testcase's two commands, run as they are written, rerun that scenario alone and
+    meet its expectation again (SUITE.yaml::NAME for fsil; the base --set carried over)."""
+    import shlex
+
+    junit = tmp_path / "r.xml"
+    argv = ["fsil", f"{SUITE}::closed_loop", "--junit", str(junit), "--set", "sensors.seed=5"]
+    assert main([*argv, "--domain-id", str(domain())]) == 0
+    (case,) = ET.parse(junit).getroot().findall(".//testcase")
+    lines = case.find("system-out").text.splitlines()
+    commands = {k: shlex.split(v) for k, _, v in (ln.partition(": ") for ln in lines[:2])}
+    assert commands["offline"][-2:] == ["--set", "sensors.seed=5"]
+    assert main(commands["offline"][1:]) == 0
+    assert "scenario closed_loop: expectation met" in capsys.readouterr().err
+    assert main([*commands["graph"][1:], "--domain-id", str(domain())]) == 0
+    assert "1 of 1 scenarios met" in capsys.readouterr().out
 
 
 def test_one_recording_per_scenario_with_every_message(example_run):

@@ -35,7 +35,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
 from sim_core.interface import names as N
-from sim_core.scenario import load_scenario, load_suite, reason_text, select
+from sim_core.scenario import SUITE_SEPARATOR, load_scenario, load_suite, reason_text, select
 
 from .processes import config_disagreement
 
@@ -115,6 +115,8 @@ def junit_xml(
                 "logs": r.get("logs"),
             }
         )
+        repro = r.get("repro") or {}
+        out = "".join(f"{k}: {repro[k]}\n" for k in ("offline", "graph") if k in repro) + out
         lines.append(f"    <testcase {attrs}>")
         msg = quoteattr(r["message"])
         if r["outcome"] == NOT_MET:
@@ -639,7 +641,12 @@ def register_fsil(sub: argparse._SubParsersAction):
         help="run a suite of scenarios through the ROS 2 node graph (JUnit, recordings)",
         description=__doc__.split("\n")[0],
     )
-    p.add_argument("suite", metavar="SUITE.yaml", help="YAML file with a 'scenarios:' list")
+    p.add_argument(
+        "suite",
+        metavar="SUITE.yaml",
+        help="YAML file with a 'scenarios:' list (or one scenario); SUITE.yaml::NAME runs the "
+        "scenario NAME alone",
+    )
     p.add_argument(
         "-k",
         "--filter",
@@ -679,6 +686,12 @@ def register_fsil(sub: argparse._SubParsersAction):
         "a scenario's own sequencer is then not used)",
     )
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
+    p.add_argument(
+        "--report",
+        metavar="DIR",
+        help="write DIR/report.md and DIR/report.html (self-contained): each scenario's "
+        "verdict, margins, event timeline, recording and rerun commands, the failing first",
+    )
     p.add_argument("--record", metavar="DIR", help="one MCAP per scenario in this directory")
     p.add_argument(
         "--jobs",
@@ -757,6 +770,7 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         ("junit", check_output_file),
         ("record", check_output_dir),
         ("logs", check_output_dir),
+        ("report", check_output_dir),
     ):
         if getattr(args, opt):
             check(getattr(args, opt), f"--{opt}")
@@ -764,7 +778,18 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     if args.sequencer:  # flight_software.sequencer for every scenario without its own
         over.append(f"flight_software.sequencer={args.sequencer}")
     base = resolve_config(args.config, over)
-    suite = load_suite(args.suite)
+    suite_path, sep, only = args.suite.rpartition(SUITE_SEPARATOR)
+    if not sep:
+        suite_path, only = args.suite, None
+    args.suite = suite_path  # the suite file (--rerun-failed's record, the JUnit's name)
+    suite = load_suite(suite_path)
+    if only is not None:
+        names = [sc.name for sc in suite]
+        if only not in names:
+            raise ConfigError(
+                f"suite '{suite_path}' has no scenario {only!r} (its scenarios: {', '.join(names)})"
+            )
+        suite = [sc for sc in suite if sc.name == only]
     scenarios = select(suite, args.select)
     if args.rerun_failed:
         failed = last_failed(args.cache_dir, args.suite)
@@ -834,6 +859,8 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     results = report.results
     if args.repeat > 1:
         check_repeats(results, base_of)
+    for r in results:
+        r["repro"] = repro_commands(args, base_of[r["name"]])
     try:
         record_failed(
             args.cache_dir, args.suite, [{**r, "name": base_of[r["name"]]} for r in results]
@@ -846,6 +873,13 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         atomic_write_text(
             args.junit, junit_xml(Path(args.suite).stem, results, report.wall, report.started)
         )
+    if args.report:
+        from .report import write_report
+
+        md, page = write_report(
+            args.report, Path(args.suite).stem, results, report.wall, report.started
+        )
+        print(f"fsil: report in {md} and {page}", file=sys.stderr)
     met = sum(r["met"] for r in results)
     if args.json:
         out = {
@@ -875,6 +909,29 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         sys.stderr.write("fsil: some scenarios did not meet their expected verdict\n")
         return 1
     return 0
+
+
+def repro_commands(args: argparse.Namespace, name: str) -> dict[str, str]:
+    """The one command that reruns scenario ``name`` offline and the one that reruns it through
+    the graph, each with the options of this run that shape the run (``--config``, ``--set``,
+    ``--sequencer``, ``--sequencer-cmd``, ``--rtf``); the files as absolute paths, so either runs
+    from any directory."""
+    ref = f"{Path(args.suite).resolve()}{SUITE_SEPARATOR}{name}"
+    common = []
+    if args.config:
+        common += ["--config", str(Path(args.config).resolve())]
+    for item in args.overrides:
+        common += ["--set", item]
+    offline = ["mars-deploy", "simulate", "--scenario", ref, *common]
+    graph = ["mars-deploy", "fsil", ref, *common]
+    if args.sequencer:
+        offline += ["--sequencer", args.sequencer]
+        graph += ["--sequencer", args.sequencer]
+    if args.sequencer_cmd:
+        graph += ["--sequencer-cmd", args.sequencer_cmd]
+    if args.rtf:
+        graph += ["--rtf", f"{args.rtf:g}"]
+    return {"offline": shlex.join(offline), "graph": shlex.join(graph)}
 
 
 def _print_list(scenarios) -> None:
