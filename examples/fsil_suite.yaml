@@ -112,6 +112,32 @@ scenarios:
       failure_contains: "hinge_moment"
       events:  # the switch closes 2 deg before the lock; the release follows the lock
         - {event: release_command.right, after: lock.left, before: lock.left + 0.1}
+  - name: closed_loop_encoder_lost_after_command
+    tags: [closed_loop, fault, sensor, events]
+    description: the left encoder drops out 5 ms after the left release command; the latch switch still triggers
+    sequencer: closed_loop
+    config:
+      faults.sensor: {kind: dropout, channel: encoder_left, trigger: release_command.left,
+                      delay_s: 0.005, duration_s: 0.5}
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      events:
+        - {event: release_command.right, after: lock.left, before: lock.left + 0.1}
+  - name: closed_loop_encoder_intermittent
+    tags: [closed_loop, fault, sensor, events]
+    description: a third of the left encoder's samples lost at random (seeded); the right wing still follows
+    sequencer: closed_loop
+    seed: 4
+    config:
+      faults.sensor: {kind: intermittent, channel: encoder_left, trigger: time, t_start_s: 0.0,
+                      t_end_s: 10.0, probability: 0.3}
+    expect:
+      status: danger
+      failure_contains: "hinge_moment"
+      events:
+        - {event: release_command.right, before: 0.5}
+        - {event: release_command.right, count: 1}
   - name: actuator_latency
     tags: [actuator]
     description: 20 ms release latency with up to 10 ms jitter on each command

@@ -48,7 +48,16 @@ LOAD_FACTORS = ("aero_normal", "aero_lift", "accelerometer")
 INTEGRATOR_METHODS = ("abm", "dop853")
 DIFFERENCES = ("forward", "central")
 RELEASE_FAULTS = ("none", "late", "stuck", "weak_spring")
-SENSOR_FAULTS = ("none", "dropout", "stuck", "bias_step")
+SENSOR_FAULTS = ("none", "dropout", "stuck", "bias_step", "intermittent", "saturate")
+# what starts a sensor fault: the time window, an event of the run (the flight software's release
+# command, the hinge's release, the wing's lock: the names of sim_core.trace), or a condition on
+# the truth (an angular rate of A above a threshold)
+FAULT_TRIGGERS = (
+    "time",
+    *(f"{kind}.{w}" for kind in ("release_command", "release", "lock") for w in ("right", "left")),
+    "condition",
+)
+FAULT_CONDITION_SIGNALS = ("p", "q", "r")  # A's body rates (FRD): roll, pitch, yaw
 SENSOR_CHANNELS = ("imu", "encoder_right", "encoder_left", "latch_right", "latch_left", "pressure")
 SEQUENCER_NAMES = ("fixed", "closed_loop")
 SEQUENCER_PATTERN = r"^[\w.]+:\w+$"  # module:Class of a user's own sequencer
@@ -687,17 +696,50 @@ class ReleaseFaultConfig:
 
 @dataclass(frozen=True)
 class SensorFaultConfig:
-    """A fault of one sensor channel over [t_start_s, t_end_s): dropout (invalid, NaN), stuck (the
-    last value before t_start_s held, reported valid) or bias_step (bias added)."""
+    """A fault of one sensor channel while it is active: dropout (invalid, NaN), stuck (the last
+    value before it began held, reported valid), bias_step (bias added), intermittent (each
+    sample dropped with a probability, from its own seeded stream) or saturate (the gyro clipped
+    at a limit). Active over [t_start_s, t_end_s) (trigger time), from delay_s after an event of
+    the run for duration_s (an event trigger), or while an angular rate of A exceeds a threshold
+    (trigger condition)."""
 
-    kind: str = spec("-", "none, dropout, stuck or bias_step", options=SENSOR_FAULTS)
+    kind: str = spec(
+        "-", "none, dropout, stuck, bias_step, intermittent or saturate", options=SENSOR_FAULTS
+    )
     channel: str = spec("-", "the faulty channel", options=SENSOR_CHANNELS)
-    t_start_s: float = spec("s", "the fault begins", ge=0)
-    t_end_s: float = spec("s", "the fault ends (exclusive)", ge=0)
+    trigger: str = spec(
+        "-",
+        "what makes it active: time (the window below), an event of the run (the wing's release "
+        "command, release or lock) or condition (an angular rate above a threshold)",
+        options=FAULT_TRIGGERS,
+    )
+    t_start_s: float = spec("s", "trigger time: the fault begins", ge=0)
+    t_end_s: float = spec("s", "trigger time: the fault ends (exclusive)", ge=0)
+    delay_s: float = spec(
+        "s", f"an event trigger: from the event to the fault's start; at most 30 s: {RUN_SECONDS}",
+        ge=0, le=MAX_DELAY_S,
+    )  # fmt: skip
+    duration_s: float = spec(
+        "s", f"an event trigger: how long it lasts (60: the rest of the run): {RUN_SECONDS}",
+        gt=0, le=MAX_RUN_S,
+    )  # fmt: skip
+    condition_signal: str = spec(
+        "-", "trigger condition: the truth angular rate of A compared (p roll, q pitch, r yaw)",
+        options=FAULT_CONDITION_SIGNALS,
+    )  # fmt: skip
+    condition_above_dps: float = spec(
+        "deg/s", "trigger condition: active while |rate| exceeds this", ge=0
+    )
     bias: float = spec(
         "channel's unit",
         "kind bias_step: added; imu: rad/s on each gyro axis and m/s^2 on each accelerometer "
         "axis, encoder: rad, pressure: Pa on both; not for a latch switch",
+    )
+    probability: float = spec(
+        "-", "kind intermittent: the chance that an active sample is dropped", ge=0, le=1
+    )
+    limit_dps: float = spec(
+        "deg/s", "kind saturate (imu): each gyro axis reads at most this in magnitude", gt=0
     )
 
 
@@ -1267,7 +1309,8 @@ def sequencer_is_named(cfg: Config) -> None:
 
 
 def sensor_fault_is_meaningful(cfg: Config) -> None:
-    """`faults.sensor.t_end_s` >= `t_start_s`, and a latch switch has no `bias_step`."""
+    """`faults.sensor.t_end_s` >= `t_start_s`, a latch switch has no `bias_step`, and only the
+    imu saturates."""
     f = cfg.faults.sensor
     _need(f.t_end_s >= f.t_start_s, "faults.sensor.t_end_s", f.t_end_s, "must be >= t_start_s")
     _need(
@@ -1275,6 +1318,12 @@ def sensor_fault_is_meaningful(cfg: Config) -> None:
         "faults.sensor.kind",
         f.kind,
         f"does not apply to channel {f.channel} (a switch has no bias)",
+    )
+    _need(
+        not (f.kind == "saturate" and f.channel != "imu"),
+        "faults.sensor.kind",
+        f.kind,
+        f"applies to channel imu only (its gyro), not {f.channel}",
     )
 
 

@@ -121,13 +121,15 @@ def run_flight(
             break
         if sensing:
             y, aux = dep.state()
-            frame = sensors.sample(t_v, y, aux, dep.mode)
+            frame = sensors.sample(t_v, y, aux, dep.mode, dep.events)
             log.frames.append(frame)
         else:
             frame = time_frame(t_v)
         for c in seq.step(frame):
             log.commands.append({"t": t_v, "wing": c.wing, "t_cmd": c.t})
             times.append(c.t)
+            if sensors is not None:  # a sensor fault may start on the command
+                sensors.note_command(c.wing, c.t)
             for w, te in act.command(c):
                 pending.append((te, w))
                 times.append(te)

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from . import layout as L
-from .config import Config
+from .config import FAULT_CONDITION_SIGNALS, Config
 from .dynamics import WORK_SIZE, rhs
 from .environment import atmosphere
 from .interface.sensors import SensorFrame
@@ -33,8 +33,16 @@ G_UNIT = 9.80665  # m/s^2: the "g" of accelerometer specifications (mg, ug, rang
 N_DRAWS = 16  # normals per sample: accel 3, gyro 3, accel walk 3, gyro walk 3, encoders 2, p 2
 
 
+FAULT_STREAM = 2  # the stream of a fault's own draws (0: sensors, 1: actuators)
+# s added to a sample's time before it is compared with a fault's window: the offline loop
+# (k / rate) and the graph (its own sums) give a sample time that may differ in the last bits,
+# and a window's edge computed as event + delay + duration lands on a sample time; far below
+# a sample period (5 ms), far above the rounding (1e-16 s)
+EDGE_S = 1e-9
+
+
 def sensor_rng(seed: int, stream: int) -> np.random.Generator:
-    """The Generator of one stream (0: sensors, 1: actuators) of a seed."""
+    """The Generator of one stream (0: sensors, 1: actuators, 2: faults) of a seed."""
     return np.random.default_rng([int(seed), stream])
 
 
@@ -65,6 +73,8 @@ class SensorModel:
         self.enc_noise = math.radians(s.encoder.noise_deg)
         self.latch_from = math.pi - math.radians(s.latch_switch.travel_deg)
         self._t_prev: float | None = None
+        self.fault_rng = sensor_rng(self.seed, FAULT_STREAM)  # kind intermittent's draws
+        self.event_times: dict[str, float] = {}  # "release_command.left" -> first sim time, s
         self._held: dict[str, tuple] = {}  # the stuck fault's frozen values
         self._last: dict[str, tuple] = {}  # each channel's last value before the fault
         self._work = np.empty(WORK_SIZE)
@@ -89,9 +99,39 @@ class SensorModel:
         g = self._aux[L.A_G] * m.P[L.P_GRAV_ON]
         return acc - g * g_vec
 
+    # ---- what a conditional fault waits for ------------------------------------------------
+    def note_command(self, wing: str, t: float) -> None:
+        """The flight software commanded ``wing``'s release for sim time t (s): both flight
+        loops tell the sensors, as the actuator is told (an event trigger of a fault)."""
+        self.event_times.setdefault(f"release_command.{wing}", float(t))
+
+    def note_events(self, events) -> None:
+        """The run's events so far (``DeploymentRun.events``: releases, locks), each at its own
+        time, however late the loop looks at them."""
+        for e in events:
+            if e.kind in ("release", "lock") and e.wing is not None:
+                self.event_times.setdefault(f"{e.kind}.{e.wing}", float(e.t))
+
+    def fault_active(self, t: float, y: np.ndarray) -> bool:
+        """Whether the configured fault acts on the sample at sim time t (s) of state y."""
+        f = self.fault
+        t = t + EDGE_S  # a sample on a window's edge falls inside it however t was computed
+        if f.trigger == "time":
+            return f.t_start_s <= t < f.t_end_s
+        if f.trigger == "condition":
+            axis = FAULT_CONDITION_SIGNALS.index(f.condition_signal)
+            rate = abs(float(y[L.Y_OMEGA + axis]))
+            return rate > math.radians(f.condition_above_dps)
+        t_ev = self.event_times.get(f.trigger)
+        return t_ev is not None and t_ev + f.delay_s <= t < t_ev + f.delay_s + f.duration_s
+
     # ---- one sample -------------------------------------------------------------------------
-    def sample(self, t: float, y: np.ndarray, aux: np.ndarray, mode: np.ndarray) -> SensorFrame:
-        """The sensors at sim time t (s) of the state y, loads aux and hinge modes."""
+    def sample(
+        self, t: float, y: np.ndarray, aux: np.ndarray, mode: np.ndarray, events=()
+    ) -> SensorFrame:
+        """The sensors at sim time t (s) of the state y, loads aux and hinge modes; ``events``:
+        the run's events so far (for a fault that starts on one)."""
+        self.note_events(events)
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
         z = self.rng.standard_normal(N_DRAWS)
@@ -119,7 +159,7 @@ class SensorModel:
             "pressure": (float(ps[0]), float(ps[1])),
         }
         valid = dict.fromkeys(ch, True)
-        self._apply_fault(t, ch, valid)
+        self._apply_fault(t, y, ch, valid)
         imu = ch["imu"]
         return SensorFrame(
             t=float(t),
@@ -135,18 +175,25 @@ class SensorModel:
             pressure_valid=valid["pressure"],
         )
 
-    def _apply_fault(self, t: float, ch: dict, valid: dict) -> None:
+    def _apply_fault(self, t: float, y: np.ndarray, ch: dict, valid: dict) -> None:
         f = self.fault
         if f.kind == "none":
             return
         c = f.channel
-        if not f.t_start_s <= t < f.t_end_s:
+        # one draw per sample whatever the fault does, so the intermittent dropouts depend on
+        # the seed and the sample's index alone
+        drop = self.fault_rng.random() < f.probability if f.kind == "intermittent" else False
+        if not self.fault_active(t, y):
             self._last[c] = ch[c]
+            self._held.pop(c, None)  # a fault that comes back holds the value before it again
             return
-        if f.kind == "dropout":
+        if f.kind == "dropout" or (f.kind == "intermittent" and drop):
             valid[c] = False
             ch[c] = tuple(False if isinstance(v, bool) else math.nan for v in ch[c])
         elif f.kind == "stuck":
             ch[c] = self._held.setdefault(c, self._last.get(c, ch[c]))
-        else:  # bias_step
+        elif f.kind == "bias_step":
             ch[c] = tuple(v + f.bias for v in ch[c])
+        elif f.kind == "saturate":  # the imu: its gyro axes (the last three) clipped
+            lim = math.radians(f.limit_dps)
+            ch[c] = (*ch[c][:3], *(min(max(v, -lim), lim) for v in ch[c][3:]))

@@ -172,6 +172,8 @@ def test_the_option_keys():
         "faults.release_left.kind",
         "faults.sensor.kind",
         "faults.sensor.channel",
+        "faults.sensor.trigger",
+        "faults.sensor.condition_signal",
     }
 
 

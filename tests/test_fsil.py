@@ -266,7 +266,7 @@ def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
 def test_list_prints_the_selected_scenarios_and_starts_no_graph(capsys):
     assert main(["fsil", str(SUITE), "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(load_suite(SUITE)) == 23  # 19 and a matrix of 4 cases
+    assert len(lines) == len(load_suite(SUITE)) == 25  # 21 and a matrix of 4 cases
     assert lines[0].split()[:3] == ["nominal", "[design_point,", "events]"]
     assert main(["fsil", str(SUITE), "--list", "-k", "closed_loop and not sensor"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
@@ -292,7 +292,7 @@ def _listed(capsys, expr: str) -> list[str]:
 def test_k_that_selects_nothing_is_exit_2_naming_the_tags(capsys):
     assert main(["fsil", str(SUITE), "-k", "no_such_thing"]) == 2
     err = capsys.readouterr().err
-    assert "-k 'no_such_thing' selects none of the 23 scenarios" in err and "closed_loop" in err
+    assert "-k 'no_such_thing' selects none of the 25 scenarios" in err and "closed_loop" in err
 
 
 def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
@@ -305,7 +305,7 @@ def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
     out = capsys.readouterr()
     res = json.loads(out.out)
     assert [s["name"] for s in res["scenarios"]] == ["fault_never_right", "fault_right_late"]
-    assert res["met"] == 2 and "selects 2 of the 23 scenarios" in out.err
+    assert res["met"] == 2 and "selects 2 of the 25 scenarios" in out.err
     cases = ET.parse(junit).getroot().iter("testcase")
     assert [c.get("name") for c in cases] == ["fault_never_right", "fault_right_late"]
 
@@ -518,3 +518,28 @@ def test_events_and_signals_are_checked_through_the_graph_as_offline(tmp_path):
     failure = root.find(".//testcase[@name='closed_loop_too_slow']/failure")
     assert failure.get("message") == too_slow["message"]
     assert failure.text.count("\n") == 2 and "(t = " in failure.text
+
+
+def test_each_scenario_has_its_own_node_logs(tmp_path):
+    """The job's node logs split at each scenario's start: a scenario's folder holds every
+    node's lines of that scenario alone, and its result points there."""
+    scenarios = load_suite(SUITE)[:2]
+    logs = tmp_path / "l"
+    rep = run_suite(
+        scenarios,
+        load_config(),
+        domain_id=domain(),
+        log_dir=str(logs),
+        record_dir=str(tmp_path / "r"),
+    )
+    names = [sc.name for sc in scenarios]
+    for r, name in zip(rep.results, names, strict=True):
+        d = Path(r["logs"])
+        assert d.parent.name.endswith(name) and d.name == "logs", d
+        nodes = {p.name for p in d.iterdir()}
+        assert nodes == {"simulator.log", "monitor.log", "release_sequencer.log", "recorder.log"}
+        for node in nodes:
+            text = (d / node).read_text()
+            assert text.count("=== scenario: ") == 1 and f"=== scenario: {name}" in text, node
+    assert "finished at t = " in (Path(rep.results[0]["logs"]) / "simulator.log").read_text()
+    assert (logs / "job0" / "simulator.log").exists()  # the job's whole log stays

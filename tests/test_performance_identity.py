@@ -131,6 +131,8 @@ def _candidates(key: str, cfg: C.Config) -> list:
             "source_dir",
             2.0,
         ]
+    if isinstance(v, dict):  # a free mapping (config.FREE_MAPPINGS)
+        return [{"a": 1.0}, {"a": {"b": [1, "x"]}}, {}, "x", [1.0], {"a": math.nan}, {1: 2}]
     return [[x * 1.01 for x in v], v[:2], "x", [1.0, "a", 2.0], [True, 0.0, 0.0]]
 
 

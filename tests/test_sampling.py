@@ -109,6 +109,7 @@ def graph_equivalent(cfg, sequencer: Sequencer | None = None, rate_hz: float = R
             taken.add(w)
             t = max(t_cmd, dep.t)
             fsw_times.append(t)
+            sensors.note_command(w, t)  # a sensor fault may start on it (as the node does)
             for wing, t_eff in actuator.command(ReleaseCommand(w, t)):
                 actuations.append((t_eff, wing))
                 fsw_times.append(t_eff)
@@ -138,7 +139,7 @@ def graph_equivalent(cfg, sequencer: Sequencer | None = None, rate_hz: float = R
         take_commands()
         apply_due(dep.t)
         y, aux = dep.state()
-        frame = sensors.sample(dep.t, y, aux, dep.mode) if seq.needs_sensors else None
+        frame = sensors.sample(dep.t, y, aux, dep.mode, dep.events) if seq.needs_sensors else None
         between = dep.loads_between(t_published, dep.t)  # publish_state
         t_published = dep.t
         smp = sample(model.P, y, aux, None, cfg.evaluation.load_factor, between)

@@ -239,7 +239,19 @@ faults:
   release_right: {kind: none, late_s: 0.0, spring_fraction: 1.0}
   release_left: {kind: none, late_s: 0.0, spring_fraction: 1.0}
   both_at_once: false                 # one release command frees both hinges
-  sensor: {kind: none, channel: imu, t_start_s: 0.0, t_end_s: 0.0, bias: 0.0}
+  sensor:
+    kind: none
+    channel: imu
+    trigger: time                     # or release_command.W, release.W, lock.W, condition
+    t_start_s: 0.0
+    t_end_s: 0.0
+    delay_s: 0.0                      # an event trigger: the fault starts this long after it
+    duration_s: 60.0                  # ... and lasts this long (60: the rest of the run)
+    condition_signal: p               # trigger condition: |p| (roll rate of A) ...
+    condition_above_dps: 0.0          # ... above this
+    bias: 0.0
+    probability: 0.0                  # kind intermittent: chance of dropping an active sample
+    limit_dps: 2000.0                 # kind saturate: the gyro's clip (2000: the BMI088 range)
 
 flight_software:
   sequencer: fixed                    # fixed | closed_loop | module:Class

@@ -299,3 +299,14 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+# The line each node writes to its log when a suite's scenario begins (the mark, then the
+# scenario's id): mars-deploy fsil splits the job's node logs at these lines into each
+# scenario's own logs (fsil.split_logs).
+SCENARIO_LOG_MARK = "=== scenario: "
+
+
+def log_scenario(node, sid: str) -> None:
+    """Mark the start of scenario ``sid`` in this node's log."""
+    node.get_logger().info(f"{SCENARIO_LOG_MARK}{sid}")

@@ -258,6 +258,41 @@ def run_job(
         job.restarts += 1
 
 
+def _scenario_logs(e: dict) -> Path:
+    """The folder of a scenario's own node logs (beside its config.yaml)."""
+    return Path(e["config_file"]).parent / "logs"
+
+
+def split_logs(job: Job) -> None:
+    """Each scenario's part of the job's node logs, in its own folder (``logs/<node>.log``
+    beside its config.yaml): every node of the graph marks the start of a scenario in its log
+    (common.SCENARIO_LOG_MARK), so the lines from one mark to the next are that scenario's; the
+    start-up before the first mark stays in the job's logs alone. A graph restarted after an
+    error adds its logs (``<node>.N.log``) after the earlier ones."""
+    from .common import SCENARIO_LOG_MARK
+
+    by_id = {e["id"]: e for e in job.entries}
+    parts: dict[tuple[str, str], list[str]] = {}
+
+    def attempt(p: Path) -> int:
+        mid = p.name.split(".")[1:-1]
+        return int(mid[0]) if mid and mid[0].isdigit() else 0
+
+    for log in sorted(job.work.glob("*.log"), key=lambda p: (attempt(p), p.name)):
+        node = log.name.split(".")[0]
+        current = None
+        for line in log.read_text(errors="replace").splitlines(keepends=True):
+            if SCENARIO_LOG_MARK in line:
+                sid = line.split(SCENARIO_LOG_MARK, 1)[1].strip()
+                current = sid if sid in by_id else current
+            if current is not None:
+                parts.setdefault((current, node), []).append(line)
+    for (sid, node), lines in parts.items():
+        d = _scenario_logs(by_id[sid])
+        d.mkdir(parents=True, exist_ok=True)
+        (d / f"{node}.log").write_text("".join(lines))
+
+
 def _completed(e: dict) -> bool:
     """A scenario that gave its verdict (and whose outcome the simulator wrote without error)."""
     o = _read(e["outcome_file"])
@@ -428,6 +463,8 @@ def run_suite(
             lease.release()
     if failures and interrupted is None:
         raise failures[0]
+    for job in job_list:
+        split_logs(job)
     results = _results(
         scenarios, entries, hashes, job_list, stop.is_set(), interrupted, stop_reason, judged
     )
@@ -487,7 +524,7 @@ def _results(
             "domain_id": job.domain,
             "run_id": job.run_id,
             "recording": e["record"] or None,
-            "logs": str(job.work),
+            "logs": str(_scenario_logs(e) if _scenario_logs(e).is_dir() else job.work),
         }
         if report is not None:
             err = report["error"]

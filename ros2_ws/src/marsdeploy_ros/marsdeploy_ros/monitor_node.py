@@ -33,6 +33,7 @@ from .common import (
     declare_config,
     declare_run,
     extra_publishers,
+    log_scenario,
     make_executor,
     of_this_run,
     reload_config,
@@ -156,6 +157,7 @@ class Monitor(Node):
         sc = json.loads(msg.data)
         if not of_this_run(self, sc, C.SCENARIO):
             return
+        log_scenario(self, sc["id"])
         try:
             cfg = reload_config(self, sc["config_file"])
         except Exception as exc:

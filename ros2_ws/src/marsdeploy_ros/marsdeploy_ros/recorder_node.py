@@ -31,7 +31,16 @@ from sim_core.interface.cdr import encoder
 from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
 
 from . import qos as Q
-from .common import ParameterError, declare, declare_run, make_executor, of_this_run, run_node, tag
+from .common import (
+    ParameterError,
+    declare,
+    declare_run,
+    log_scenario,
+    make_executor,
+    of_this_run,
+    run_node,
+    tag,
+)
 
 SUITE_TOPICS = {t for t, _, _ in C.SUITE_TOPIC_SPECS}
 DERIVED_TOPICS = {t for t, _, _ in C.DERIVED_TOPIC_SPECS}
@@ -152,6 +161,7 @@ class Recorder(Node):
         sc = json.loads(msg.data)
         if not of_this_run(self, sc, C.SCENARIO):
             return
+        log_scenario(self, sc["id"])
         if self.writer is not None:
             self.get_logger().warn(f"closing the incomplete recording {self.output}")
             self.close()

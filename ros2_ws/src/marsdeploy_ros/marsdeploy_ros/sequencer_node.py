@@ -46,6 +46,7 @@ from .common import (
     declare_config,
     declare_run,
     extra_publishers,
+    log_scenario,
     of_this_run,
     reload_config,
     run_node,
@@ -200,6 +201,7 @@ class ReleaseSequencer(Node):
         sc = json.loads(msg.data)
         if not of_this_run(self, sc, C.SCENARIO):
             return
+        log_scenario(self, sc["id"])
         try:
             cfg = reload_config(self, sc["config_file"])
         except Exception as exc:  # reported; the monitor then sees no confirmation

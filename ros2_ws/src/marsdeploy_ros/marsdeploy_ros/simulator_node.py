@@ -47,6 +47,7 @@ from .common import (
     declare_run,
     extra_publishers,
     fill,
+    log_scenario,
     make_executor,
     of_this_run,
     reload_config,
@@ -433,6 +434,8 @@ class Simulator(Node):
             self.taken.add(w)
             t = self.dep.t if t_cmd is None else max(t_cmd, self.dep.t)
             self.fsw_times.append(t)
+            if self.sensing:  # a sensor fault may start on the command (as offline)
+                self.sensors.note_command(w, t)
             for wing, t_eff in self.actuator.command(ReleaseCommand(w, t)):
                 self.actuations.append((t_eff, wing))
                 self.fsw_times.append(t_eff)
@@ -459,7 +462,7 @@ class Simulator(Node):
         go first; a sequencer acts on a /clock once the stamped samples of that time are in."""
         if not self.sensing:
             return
-        frame = self.sensors.sample(self.dep.t, y, aux, self.dep.mode)
+        frame = self.sensors.sample(self.dep.t, y, aux, self.dep.mode, self.dep.events)
         msgs = sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
         for topic, d in msgs:
@@ -610,6 +613,7 @@ class Simulator(Node):
         """One scenario of a suite: announce it, reset, wait for every node's ready, run, wait
         for the verdict (and the closed recording), all within the scenario's time."""
         sid = sc["id"]
+        log_scenario(self, sid)
         with self.lock:
             self.scenario_index = index  # from now on, answers to earlier scenarios are dropped
             self.stale = {}
