@@ -137,9 +137,22 @@ class Spec:
 _COMPARE = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
 
 
-def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, **bounds: Any) -> Any:
-    """A declared config field: ``mass_kg: float = spec("kg", "Table 3", gt=0)``."""
-    return field(default=default, metadata={"spec": Spec(unit, doc, **bounds)})
+def spec(
+    unit: str,
+    doc: str,
+    *,
+    default: Any = dataclasses.MISSING,
+    default_factory: Any = dataclasses.MISSING,
+    **bounds: Any,
+) -> Any:
+    """A declared config field: ``mass_kg: float = spec("kg", "Table 3", gt=0)``. A key added
+    after stores were made carries its default here too (the value of data/defaults.yaml), so a
+    stored configuration without it still reads."""
+    return field(
+        default=default,
+        default_factory=default_factory,
+        metadata={"spec": Spec(unit, doc, **bounds)},
+    )
 
 
 # ---- the sections ---------------------------------------------------------------------------------
@@ -707,39 +720,48 @@ class SensorFaultConfig:
         "-", "none, dropout, stuck, bias_step, intermittent or saturate", options=SENSOR_FAULTS
     )
     channel: str = spec("-", "the faulty channel", options=SENSOR_CHANNELS)
-    trigger: str = spec(
-        "-",
-        "what makes it active: time (the window below), an event of the run (the wing's release "
-        "command, release or lock) or condition (an angular rate above a threshold)",
-        options=FAULT_TRIGGERS,
-    )
     t_start_s: float = spec("s", "trigger time: the fault begins", ge=0)
     t_end_s: float = spec("s", "trigger time: the fault ends (exclusive)", ge=0)
-    delay_s: float = spec(
-        "s", f"an event trigger: from the event to the fault's start; at most 30 s: {RUN_SECONDS}",
-        ge=0, le=MAX_DELAY_S,
-    )  # fmt: skip
-    duration_s: float = spec(
-        "s", f"an event trigger: how long it lasts (60: the rest of the run): {RUN_SECONDS}",
-        gt=0, le=MAX_RUN_S,
-    )  # fmt: skip
-    condition_signal: str = spec(
-        "-", "trigger condition: the truth angular rate of A compared (p roll, q pitch, r yaw)",
-        options=FAULT_CONDITION_SIGNALS,
-    )  # fmt: skip
-    condition_above_dps: float = spec(
-        "deg/s", "trigger condition: active while |rate| exceeds this", ge=0
-    )
     bias: float = spec(
         "channel's unit",
         "kind bias_step: added; imu: rad/s on each gyro axis and m/s^2 on each accelerometer "
         "axis, encoder: rad, pressure: Pa on both; not for a latch switch",
     )
+    # added after stores were made: each with its default (spec)
+    trigger: str = spec(
+        "-",
+        "what makes it active: time (the window below), an event of the run (the wing's release "
+        "command, release or lock) or condition (an angular rate above a threshold)",
+        default="time",
+        options=FAULT_TRIGGERS,
+    )
+    delay_s: float = spec(
+        "s", f"an event trigger: from the event to the fault's start; at most 30 s: {RUN_SECONDS}",
+        default=0.0, ge=0, le=MAX_DELAY_S,
+    )  # fmt: skip
+    duration_s: float = spec(
+        "s", f"an event trigger: how long it lasts (60: the rest of the run): {RUN_SECONDS}",
+        default=60.0, gt=0, le=MAX_RUN_S,
+    )  # fmt: skip
+    condition_signal: str = spec(
+        "-", "trigger condition: the truth angular rate of A compared (p roll, q pitch, r yaw)",
+        default="p", options=FAULT_CONDITION_SIGNALS,
+    )  # fmt: skip
+    condition_above_dps: float = spec(
+        "deg/s", "trigger condition: active while |rate| exceeds this", default=0.0, ge=0
+    )
     probability: float = spec(
-        "-", "kind intermittent: the chance that an active sample is dropped", ge=0, le=1
+        "-",
+        "kind intermittent: the chance that an active sample is dropped",
+        default=0.0,
+        ge=0,
+        le=1,
     )
     limit_dps: float = spec(
-        "deg/s", "kind saturate (imu): each gyro axis reads at most this in magnitude", gt=0
+        "deg/s",
+        "kind saturate (imu): each gyro axis reads at most this in magnitude",
+        default=2000.0,
+        gt=0,
     )
 
 
@@ -794,18 +816,19 @@ class FlightSoftwareConfig:
         "module:Class (a sim_core.sequencers.Sequencer of one's own)",
     )
     closed_loop: ClosedLoopConfig
-    params: dict[str, Any] = spec(
-        "-",
-        "free keys for the sequencer, passed to its reset as its params (typed and checked by "
-        "its Params dataclass when it declares one: sim_core.sequencers); part of the "
-        "configuration hash, so a parameter value is a configuration, not a subclass",
-    )
     max_time_s: float = spec(
         "s",
         "a run whose sequencer has not commanded both wings ends here (after the last command "
         f"it ends simulation.duration_after_last_release_s later); at most 60 s: {RUN_SECONDS}",
         gt=0,
         le=MAX_RUN_S,
+    )
+    params: dict[str, Any] = spec(
+        "-",
+        "free keys for the sequencer, passed to its reset as its params (typed and checked by "
+        "its Params dataclass when it declares one: sim_core.sequencers); part of the "
+        "configuration hash, so a parameter value is a configuration, not a subclass",
+        default_factory=dict,
     )
 
 
@@ -893,7 +916,13 @@ def resolved_yaml(cfg: Config) -> str:
     shipped = _shipped_data() / cfg.aero.table_file
     if cfg.table_path() != shipped:
         tree["aero"]["table_file"] = str(cfg.table_path().resolve())
-    return yaml.safe_dump(tree, sort_keys=False)
+    return dump_yaml(tree, sort_keys=False)
+
+
+def dump_yaml(tree: Any, **kw: Any) -> str:
+    """YAML text that :func:`load_yaml` reads back as ``tree``: PyYAML's safe dump, except that a
+    string YamlLoader would read as a float (``"1e9"``) is quoted."""
+    return yaml.dump(tree, Dumper=YamlDumper, **kw)
 
 
 def default_yaml_text() -> str:
@@ -908,23 +937,29 @@ class YamlLoader(yaml.SafeLoader):
 
 
 _FLOAT_TAG = "tag:yaml.org,2002:float"
-YamlLoader.yaml_implicit_resolvers = {
-    first: [r for r in resolvers if r[0] != _FLOAT_TAG]
-    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-}
-YamlLoader.add_implicit_resolver(
-    _FLOAT_TAG,
-    re.compile(
-        r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+
+
+class YamlDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper with YamlLoader's float resolver: a string that would load as a
+    float is written quoted, so a dumped tree loads back equal (the nodes hash what fsil did)."""
+
+
+for _cls in (YamlLoader, YamlDumper):
+    _cls.yaml_implicit_resolvers = {
+        first: [r for r in resolvers if r[0] != _FLOAT_TAG]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+_FLOAT_RE = re.compile(
+    r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
         |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
         |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
         |[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
         |[-+]?\.(?:inf|Inf|INF)
         |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
+    re.X,
 )
+for _cls in (YamlLoader, YamlDumper):
+    _cls.add_implicit_resolver(_FLOAT_TAG, _FLOAT_RE, list("-+0123456789."))
 
 
 def load_yaml(text: str) -> Any:
@@ -1114,7 +1149,8 @@ def _build(cls: Any, data: dict[str, Any], path: str = "") -> Any:
     kwargs = {}
     for name, d in fields.items():
         if name not in data:
-            if d.field.default is not dataclasses.MISSING:
+            f = d.field
+            if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING:
                 continue
             raise ConfigError(f"missing config key '{path}{name}'")
         kwargs[name] = _checked(d, data[name], path + name)

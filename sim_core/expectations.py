@@ -25,8 +25,8 @@ A time is a number of seconds of sim time, an event's name (its first occurrence
 ``NAME + x`` / ``NAME - x``. An event is one of :data:`sim_core.trace.EVENT_NAMES` or a
 crossing's name; a signal one of :data:`sim_core.trace.SIGNALS`. A crossing is the first sample
 at or above (``above``) or at or below (``below``) the value, from its optional ``after`` time:
-sampled as published, not interpolated. Windows include their ends. A sample without data (NaN)
-does not hold a bound.
+sampled as published, not interpolated. Windows include their ends; two times within
+TIME_TOL_S (1 ns) are the same time. A sample without data (NaN) does not hold a bound.
 
 Each unmet expectation is a :class:`Miss`: what was expected, what came, and when (sim time).
 """
@@ -52,6 +52,10 @@ NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.]*")
 NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
 TIME_EXPR = re.compile(rf"\s*({NAME.pattern})\s*(?:([+-])\s*({NUMBER}))?\s*")
 SHOWN = 5  # occurrences or samples quoted in one message, at most
+# s: two times closer than this are the same time. A stamp holds whole nanoseconds while an
+# event's time is the float the run computed (0.3 s may read 0.30000000000000004), so an
+# event exactly at a window's edge, or two events at one instant, compare equal
+TIME_TOL_S = 1e-9
 
 
 def _s(t: float) -> str:
@@ -125,7 +129,7 @@ class Crossing:
             return None
         t, v = line.trace.signal(self.signal)
         hit = (v >= self.value) if self.above else (v <= self.value)
-        idx = np.flatnonzero(hit & (t >= start))
+        idx = np.flatnonzero(hit & (t >= start - TIME_TOL_S))
         return float(t[idx[0]]) if idx.size else None
 
 
@@ -198,7 +202,7 @@ class EventCheck:
             bound = ref.resolve(line)
             if bound is None:
                 return [Miss(want, f"{self.event} at {_s(t)}, but {line.never(ref.event)}", t)]
-            if (t < bound) if early else (t > bound):
+            if (t < bound - TIME_TOL_S) if early else (t > bound + TIME_TOL_S):
                 side = "early" if early else "late"
                 return [Miss(want, f"{self.event} at {_s(t)}, {abs(t - bound):.4g} s {side}", t)]
         return []
@@ -221,7 +225,7 @@ class EventCheck:
             for ref, t in zip(self.between, (a, b), strict=True):
                 if t is None:
                     return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
-            times = [t for t in times if a <= t <= b]
+            times = [t for t in times if a - TIME_TOL_S <= t <= b + TIME_TOL_S]
         n = len(times)
         if n >= lo and (hi is None or n <= hi):
             return []
@@ -243,7 +247,7 @@ class OrderCheck:
         if missing:
             return [Miss(want, "; ".join(line.never(e) for e in missing))]
         for (a, ta), (b, tb) in itertools.pairwise(times):
-            if tb < ta:
+            if tb < ta - TIME_TOL_S:
                 return [Miss(want, f"{b} at {_s(tb)} before {a} at {_s(ta)}", tb)]
         return []
 
@@ -276,7 +280,7 @@ class HoldCheck:
             if t is None:
                 return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
         t, v = line.trace.signal(self.signal)
-        inside = (t >= a) & (t <= b)
+        inside = (t >= a - TIME_TOL_S) & (t <= b + TIME_TOL_S)
         if not inside.any():
             return [Miss(want, f"no sample of {self.signal} in that window")]
         tw, vw = t[inside], v[inside]
@@ -494,7 +498,24 @@ def _crossings(v: Any, where: str) -> tuple[Crossing, ...]:
             )
         after = names.time(d["after"], f"{key}.after", where) if "after" in d else None
         out.append(Crossing(name, signal, sides[0] == "above", float(value), after))
+    _no_cycle(out, where)
     return tuple(out)
+
+
+def _no_cycle(crossings: list[Crossing], where: str) -> None:
+    """Crossings that start after each other in a ring could never come: refused, naming one."""
+    after = {c.name: c.after.event for c in crossings if c.after is not None}
+    for start in after:
+        seen, name = [start], after[start]
+        while name in after and name not in seen:
+            seen.append(name)
+            name = after[name]
+        if name == start:
+            ring = " -> ".join([*seen, start])
+            raise ConfigError(
+                f"{where}: scenario key 'expect.crossings.{start}.after': the crossings start "
+                f"after each other in a ring ({ring}), so none could come"
+            )
 
 
 def _count(v: Any, key: str, where: str) -> tuple[int, int | None]:

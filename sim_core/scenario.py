@@ -182,8 +182,11 @@ def _whole(v: Any) -> bool:
 
 def case_seed(base: int, name: str) -> int:
     """The seed of the scenario ``name`` under the rule ``seed: {per_case: base}``: drawn from
-    (base, name), so a case keeps its seed when other cases are added or reordered."""
-    digest = hashlib.sha256(f"{base}/{name}".encode()).digest()
+    base and the name, a matrix case's labels taken in sorted order, so a case keeps its seed
+    when other cases are added or the axes reordered."""
+    stem, bracket, labels = name.partition("[")
+    key = stem + (bracket + ",".join(sorted(labels.rstrip("]").split(","))) if bracket else "")
+    digest = hashlib.sha256(f"{base}/{key}".encode()).digest()
     return int.from_bytes(digest[:4], "big") % 2**31
 
 
@@ -256,6 +259,14 @@ def expand_matrix(d: dict, where: str) -> list[dict]:
             raise ConfigError(
                 f"{where}: scenario key '{key}' must be a list of values or a mapping of "
                 "labelled cases"
+            )
+        labels = [label for label, _ in options]
+        twice = sorted({lb for lb in labels if labels.count(lb) > 1})
+        if twice:
+            raise ConfigError(
+                f"{where}: scenario key '{key}': values read the same in a case's name "
+                f"({', '.join(twice)}): give each a value of its own, or label them "
+                "(AXIS: {LABEL: ...})"
             )
         axes.append(options)
     n = math.prod(len(a) for a in axes)

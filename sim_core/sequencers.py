@@ -85,7 +85,14 @@ def sequencer_params(cls: type, raw: dict[str, Any]) -> Any:
     values = {}
     for name in fields:
         if name in raw:
-            values[name] = convert_value(hints[name], raw[name], f"flight_software.params.{name}")
+            key = f"flight_software.params.{name}"
+            try:
+                values[name] = convert_value(hints[name], raw[name], key)
+            except TypeError:  # a field type the configuration does not convert
+                raise ConfigError(
+                    f"config key '{key}': {cls.__name__}.Params declares it as {hints[name]!r}; "
+                    "a parameter is a float, int, bool, str, list or dict"
+                ) from None
     try:
         return params(**values)
     except TypeError as exc:  # a field without a default left out
@@ -112,16 +119,10 @@ def last_sample_at_or_before(t: float, rate_hz: float) -> float:
     return sample_time(sample_index_after(t, rate_hz) - 1, rate_hz)
 
 
-@dataclasses.dataclass(frozen=True)
-class NoParams:
-    """The parameters of a built-in sequencer: none (its own keys are a config section)."""
-
-
 class FixedDelay(Sequencer):
     """Today's schedule: the left wing at T_SL, the right wing at T_SR, exact times."""
 
     needs_sensors = False
-    Params = NoParams
 
     def reset(self, cfg: Config) -> None:
         super().reset(cfg)
@@ -147,8 +148,7 @@ class FixedDelay(Sequencer):
 class ClosedLoop(Sequencer):
     """The right wing follows the left one as soon as the left is seen far enough out."""
 
-    needs_sensors = True
-    Params = NoParams  # its keys: flight_software.closed_loop
+    needs_sensors = True  # its keys: flight_software.closed_loop (it reads no params)
 
     def reset(self, cfg: Config) -> None:
         super().reset(cfg)

@@ -91,7 +91,8 @@ def _get(msg: Any, key: str) -> Any:
 
 
 def _seconds(stamp: Any) -> float:
-    return _get(stamp, "sec") + _get(stamp, "nanosec") * 1e-9
+    """A builtin_interfaces/Time in s: the double nearest it (0.3 s reads 0.3)."""
+    return (_get(stamp, "sec") * 1_000_000_000 + _get(stamp, "nanosec")) / 1e9
 
 
 def _stamp(msg: Any) -> float:

@@ -297,3 +297,48 @@ def test_kernel_option_codes_are_the_declared_tables_indices():
 def test_the_model_packs_each_option_as_its_code(key, slot):
     for code, option in enumerate(DECLARED[key].options):
         assert build_model(load_config(overrides={key: option})).P[slot] == code
+
+
+ADDED_SINCE_STORES = (  # keys a stored configuration may lack (stores made before them)
+    "faults.sensor.trigger",
+    "faults.sensor.delay_s",
+    "faults.sensor.duration_s",
+    "faults.sensor.condition_signal",
+    "faults.sensor.condition_above_dps",
+    "faults.sensor.probability",
+    "faults.sensor.limit_dps",
+    "flight_software.params",
+)
+
+
+def test_a_key_added_after_stores_were_made_defaults_to_data_defaults_yaml():
+    """A stored configuration without the keys added since still reads: each such key's declared
+    default is its value in data/defaults.yaml, and a tree without them builds the defaults."""
+    import copy
+
+    from sim_core.config import _declared, from_dict
+
+    old = copy.deepcopy(DEFAULTS)
+    for key in ADDED_SINCE_STORES:
+        *path, name = key.split(".")
+        cls, node = C.Config, old
+        for part in path:
+            cls, node = _declared(cls)[part].type, node[part]
+        f = _declared(cls)[name].field
+        value = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        assert value == _default(key), key
+        del node[name]
+    assert from_dict(old) == load_config()
+
+
+def test_a_dumped_tree_loads_back_equal_even_a_string_that_reads_as_a_number():
+    """The nodes load the resolved YAML fsil wrote and hash it: a string parameter such as
+    "1e3" (a float to YAML 1.2) is quoted, so both hash the same configuration."""
+    from sim_core.config import config_hash, dump_yaml, from_dict, load_yaml, resolved_yaml
+
+    tree = {"a": "1e9", "b": 1e9, "c": "1.0e6", "d": "-.5", "e": 0.5}
+    assert load_yaml(dump_yaml(tree)) == tree
+    cfg = load_config(None, {"flight_software.params.tag": "1e3"})
+    again = from_dict(load_yaml(resolved_yaml(cfg)))
+    assert again.flight_software.params == {"tag": "1e3"}
+    assert config_hash(again) == config_hash(cfg)

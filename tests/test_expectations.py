@@ -196,6 +196,15 @@ def test_every_miss_is_reported_not_only_the_first():
             {"crossings": {"c": {"signal": "theta.left", "above": "x"}}},
             "'expect.crossings.c.above'",
         ),
+        (
+            {
+                "crossings": {
+                    "a": {"signal": "theta.left", "above": 1, "after": "b"},
+                    "b": {"signal": "theta.left", "above": 2, "after": "a + 0.1"},
+                }
+            },
+            "start after each other in a ring (a -> b -> a)",
+        ),
     ],
 )
 def test_a_bad_expectation_names_its_key(expect, key):
@@ -330,3 +339,20 @@ def test_simulate_json_lists_the_misses(tmp_path, capsys):
     (miss,) = out["misses"]
     assert miss["expected"] == "lock.left at or after 1.0000 s"
     assert miss["t"] == pytest.approx(0.272, abs=1e-3)  # the left wing's lock
+
+
+def test_an_event_exactly_at_an_edge_or_beside_another_is_on_time():
+    """A stamp (whole ns) against an event's computed float: 0.3 s and 0.30000000000000004 s
+    are one instant, for windows, order and counts alike."""
+    t_ev = 0.1 + 0.2  # 0.30000000000000004, as a run computes it
+    trace = Trace({"release_command.right": [0.3], "release.right": [t_ev], "finished": [3.0]}, {})
+    exp = {
+        "events": [
+            {"event": "release.right", "after": "release_command.right"},
+            {"event": "release_command.right", "before": t_ev},
+            {"event": "release.right", "within": [0.3, 0.3]},
+            {"event": "release.right", "count": 1, "between": [0.3, 0.3]},
+        ],
+        "order": ["release.right", "release_command.right"],
+    }
+    assert misses(exp, trace=trace) == []

@@ -543,3 +543,39 @@ def test_each_scenario_has_its_own_node_logs(tmp_path):
             assert text.count("=== scenario: ") == 1 and f"=== scenario: {name}" in text, node
     assert "finished at t = " in (Path(rep.results[0]["logs"]) / "simulator.log").read_text()
     assert (logs / "job0" / "simulator.log").exists()  # the job's whole log stays
+
+
+def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
+    """fsil lays a scenario over its base (--set, --sequencer); simulate --scenario applies
+    --set last. The offline command leaves out what the scenario sets itself, so the two
+    commands resolve to one configuration; with --sequencer-cmd there is no offline rerun."""
+    import argparse
+    import shlex
+
+    from marsdeploy_ros.fsil import repro_commands
+    from marsdeploy_ros.processes import resolve_config
+
+    from sim_core.cli import _load, build_parser
+    from sim_core.config import config_hash
+
+    suite = tmp_path / "s.yaml"
+    suite.write_text(
+        "scenarios:\n  - {name: own, sequencer: fixed, seed: 2, dispersions: {gust: 1.0},"
+        " config: {deployment.T_SR: 2.0}}\n"
+    )
+    (sc,) = load_suite(suite)
+    over = ["deployment.T_SR=0.5", "sensors.seed=3", "gust.speed_mps=10", "initial.pitch_deg=2"]
+    args = argparse.Namespace(
+        suite=str(suite), config=None, overrides=over, sequencer="closed_loop",
+        sequencer_cmd=None, rtf=0.0,
+    )  # fmt: skip
+    cmds = repro_commands(args, sc)
+    offline = shlex.split(cmds["offline"])
+    assert offline[4:] == ["--set", "initial.pitch_deg=2"]  # the scenario sets the others
+    graph_cfg = sc.config(resolve_config(None, [*over, "flight_software.sequencer=closed_loop"]))
+    offline_cfg, _ = _load(build_parser().parse_args(offline[1:]))
+    assert config_hash(offline_cfg) == config_hash(graph_cfg)
+    assert offline_cfg.flight_software.sequencer == "fixed"
+    args.sequencer, args.sequencer_cmd = None, "python my_fsw.py"
+    cmds = repro_commands(args, sc)
+    assert cmds["offline"] is None and "--sequencer-cmd" in cmds["graph"]

@@ -159,6 +159,16 @@ def test_per_case_seeds_differ_and_stay_when_the_matrix_grows(matrix, tmp_path):
     grown.write_text(MATRIX.replace("[24.0, 36.0]", "[20.0, 24.0, 36.0]"))
     again = {sc.name: sc.seed for sc in load_suite(grown)}
     assert len(again) == 1 + 12 and all(again[n] == s for n, s in seeds.items())
+    swapped = tmp_path / "swapped.yaml"  # the axes in another order: the same seeds
+    swapped.write_text(
+        MATRIX.replace("      gust.speed_mps: [24.0, 36.0]\n", "").replace(
+            "      dispersions.pitch: [-1, 1]\n",
+            "      dispersions.pitch: [-1, 1]\n      gust.speed_mps: [24.0, 36.0]\n",
+        )
+    )
+    turned = {sc.name: sc.seed for sc in load_suite(swapped)}
+    assert "sweep[pitch=-1,speed_mps=24,fault=none]" in turned
+    assert sorted(turned.values(), key=str) == sorted(seeds.values(), key=str)
     common = tmp_path / "common.yaml"
     common.write_text(MATRIX.replace("seed: {per_case: 4}", "seed: 4"))
     assert {sc.seed for sc in load_suite(common)} == {None, 4}  # common random numbers
@@ -197,12 +207,16 @@ def test_a_matrix_case_is_named_for_simulate_and_a_matrix_file_lists_its_cases(m
         ("{dispersions.wind: [1]}", "no such dispersion"),
         ("{a: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10], b: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10],"
          " c: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]}", "1100 cases, more than 1000"),
-        ("{initial.pitch_deg: [1, 1]}", "repeats 's[pitch_deg=1]'"),
+        ("{initial.pitch_deg: [1, 1.0]}", "values read the same in a case's name (pitch_deg=1)"),
+        ("{fault: {a: {}, b: {}}, f: {a: {}}}", None),
     ],
 )  # fmt: skip
 def test_a_bad_matrix_names_its_key(matrix, needle, tmp_path):
     f = tmp_path / "bad.yaml"
     f.write_text(f"scenarios:\n  - name: s\n    matrix: {matrix}\n")
+    if needle is None:  # labels of different axes may repeat
+        assert len(load_suite(f)) == 2
+        return
     with pytest.raises(ConfigError) as e:
         for sc in load_suite(f):
             sc.config(load_config())

@@ -68,7 +68,6 @@ def test_a_class_without_params_gets_the_free_mapping():
         (["--set", f"flight_software.sequencer={SPEC}",
           "--set", "flight_software.params.trigger_deg=abc"],
          "'flight_software.params.trigger_deg' must be a number, got 'abc'"),
-        (["--set", "flight_software.params.x=1"], "FixedDelay takes no parameter 'x'"),
         (["--set", "flight_software.params.x=.nan"], "must be finite"),
         (["--set", "flight_software.paramz.x=1"], "unknown config key 'flight_software.paramz'"),
     ],
@@ -121,3 +120,28 @@ def test_fsil_refuses_a_bad_parameter_before_any_graph(tmp_path, capsys):
     assert main(["fsil", str(f)]) == 2
     err = capsys.readouterr().err
     assert "scenario 'trigger_170'" in err and "takes no parameter 'margin'" in err
+
+
+def test_the_built_in_sequencers_ignore_params_so_a_base_value_sweeps_a_matrix(tmp_path):
+    """A base --set of a user's parameter does not stop the fixed or closed-loop cases of a
+    suite: the built-ins read no params (theirs are flight_software.closed_loop)."""
+    cfg = load_config(None, {"flight_software.params.trigger_deg": 120.0})
+    check_sequencer(cfg)  # fixed
+    assert simulate(cfg).evaluation.status == simulate(load_config()).evaluation.status
+
+
+def test_a_params_field_of_a_type_no_key_has_is_exit_2():
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class Odd:
+        window: tuple = (0.0, 1.0)
+
+    class OddSeq(Sequencer):
+        Params = Odd
+
+        def step(self, frame):
+            return []
+
+    with pytest.raises(ConfigError, match=r"'flight_software.params.window': OddSeq.Params"):
+        sequencer_params(OddSeq, {"window": [0.0, 2.0]})

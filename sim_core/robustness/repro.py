@@ -13,25 +13,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import yaml
-
-from ..config import ConfigError, load_config
+from ..config import ConfigError, dump_yaml, load_config
+from ..scenario import _flatten
 from .store import RunRecord, Store
-
-
-def _flat(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in tree.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def config_changes(store: Store) -> dict[str, Any]:
     """The dotted keys where the store's configuration differs from the shipped defaults."""
-    mine, base = _flat(store.cfg.to_dict()), _flat(load_config().to_dict())
+    mine, base = _flatten(store.cfg.to_dict()), _flatten(load_config().to_dict())
     return {k: v for k, v in mine.items() if base.get(k, object()) != v}
 
 
@@ -85,7 +74,7 @@ def scenario_yaml(store: Store, rec: RunRecord) -> str:
         "# offline: mars-deploy simulate --scenario FILE; through the graph: mars-deploy fsil "
         "FILE (or graph --scenario FILE)\n"
     )
-    return head + yaml.safe_dump(run_scenario(store, rec), sort_keys=False, width=100)
+    return head + dump_yaml(run_scenario(store, rec), sort_keys=False, width=100)
 
 
 def _choices(recs: list[RunRecord], what) -> str:
@@ -159,18 +148,18 @@ def find_mc_run(
         and (dispersion is None or r.dispersion == dispersion)
         and (seed is None or r.seed == seed)
     ]
+
+    def listed(recs: list[RunRecord]) -> str:
+        series = sorted({(r.F, r.T_SR, r.dispersion, r.seed) for r in recs})
+        return "; ".join(
+            f"--F {a:g} --t-sr {b:g} --dispersion {d} --seed {s}" for a, b, d, s in series
+        )
+
     series = sorted({(r.F, r.T_SR, r.dispersion, r.seed) for r in pick})
-    labels = "; ".join(
-        f"--F {a:g} --t-sr {b:g} --dispersion {d} --seed {s}" for a, b, d, s in series
-    )
+    labels = listed(pick)
     if not series:
-        every = sorted({(r.F, r.T_SR, r.dispersion, r.seed) for r in mc})
         raise ConfigError(
-            f"store '{store.path}' has no Monte Carlo runs of that choice (it has: "
-            + "; ".join(
-                f"--F {a:g} --t-sr {b:g} --dispersion {d} --seed {s}" for a, b, d, s in every
-            )
-            + ")"
+            f"store '{store.path}' has no Monte Carlo runs of that choice (it has: {listed(mc)})"
         )
     if len(series) > 1:
         raise ConfigError(

@@ -37,12 +37,12 @@ from xml.sax.saxutils import escape, quoteattr
 from sim_core.interface import names as N
 from sim_core.scenario import SUITE_SEPARATOR, load_scenario, load_suite, reason_text, select
 
+from .outcomes import ERROR, MET, NO_OFFLINE, NOT_MET, NOT_RUN
 from .processes import config_disagreement
 
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
 
 WATCHDOG_GRACE_S = 15.0  # s past a scenario's timeout before its whole graph is stopped
-MET, NOT_MET, ERROR, NOT_RUN = "met", "not met", "error", "not run"  # a scenario's outcome
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
@@ -116,7 +116,10 @@ def junit_xml(
             }
         )
         repro = r.get("repro") or {}
-        out = "".join(f"{k}: {repro[k]}\n" for k in ("offline", "graph") if k in repro) + out
+        out = (
+            "".join(f"{k}: {repro[k] or NO_OFFLINE}\n" for k in ("offline", "graph") if k in repro)
+            + out
+        )
         lines.append(f"    <testcase {attrs}>")
         msg = quoteattr(r["message"])
         if r["outcome"] == NOT_MET:
@@ -896,8 +899,9 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     results = report.results
     if args.repeat > 1:
         check_repeats(results, base_of)
+    by_name = {sc.name: sc for sc in scenarios}
     for r in results:
-        r["repro"] = repro_commands(args, base_of[r["name"]])
+        r["repro"] = repro_commands(args, by_name[base_of[r["name"]]])
     try:
         record_failed(
             args.cache_dir, args.suite, [{**r, "name": base_of[r["name"]]} for r in results]
@@ -948,27 +952,50 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     return 0
 
 
-def repro_commands(args: argparse.Namespace, name: str) -> dict[str, str]:
-    """The one command that reruns scenario ``name`` offline and the one that reruns it through
-    the graph, each with the options of this run that shape the run (``--config``, ``--set``,
-    ``--sequencer``, ``--sequencer-cmd``, ``--rtf``); the files as absolute paths, so either runs
-    from any directory."""
-    ref = f"{Path(args.suite).resolve()}{SUITE_SEPARATOR}{name}"
-    common = []
-    if args.config:
-        common += ["--config", str(Path(args.config).resolve())]
+def repro_commands(args: argparse.Namespace, sc) -> dict[str, str | None]:
+    """The one command that reruns scenario ``sc`` offline and the one that reruns it through
+    the graph, with the options of this run that shape it (``--config``, ``--set``,
+    ``--sequencer``, ``--sequencer-cmd``, ``--rtf``) and the files as absolute paths.
+
+    fsil lays each scenario over its base (``--set``, ``--sequencer``), while ``simulate
+    --scenario`` applies ``--set`` last: the offline command leaves out every base value the
+    scenario sets itself (its config keys, the keys of its dispersions, its seed, its
+    sequencer), so both run the same configuration. A flight software in its own process
+    (``--sequencer-cmd``) has no offline rerun: ``offline`` is None."""
+    ref = f"{Path(args.suite).resolve()}{SUITE_SEPARATOR}{sc.name}"
+    config = ["--config", str(Path(args.config).resolve())] if args.config else []
+    graph = ["mars-deploy", "fsil", ref, *config]
     for item in args.overrides:
-        common += ["--set", item]
-    offline = ["mars-deploy", "simulate", "--scenario", ref, *common]
-    graph = ["mars-deploy", "fsil", ref, *common]
+        graph += ["--set", item]
     if args.sequencer:
-        offline += ["--sequencer", args.sequencer]
         graph += ["--sequencer", args.sequencer]
     if args.sequencer_cmd:
         graph += ["--sequencer-cmd", args.sequencer_cmd]
     if args.rtf:
         graph += ["--rtf", f"{args.rtf:g}"]
+    if args.sequencer_cmd:
+        return {"offline": None, "graph": shlex.join(graph)}
+    own = set(sc.overrides)
+    if sc.seed is not None:
+        own.add("sensors.seed")
+    if sc.sequencer is not None:
+        own.add("flight_software.sequencer")
+    own |= {d["key"] for name, d in _dispersion_keys().items() if name in sc.dispersions}
+    offline = ["mars-deploy", "simulate", "--scenario", ref, *config]
+    for item in args.overrides:
+        key = item.partition("=")[0].strip()
+        if not any(key == k or key.startswith(k + ".") or k.startswith(key + ".") for k in own):
+            offline += ["--set", item]
+    if args.sequencer and "flight_software.sequencer" not in own:
+        offline += ["--sequencer", args.sequencer]
     return {"offline": shlex.join(offline), "graph": shlex.join(graph)}
+
+
+def _dispersion_keys() -> dict[str, dict]:
+    """Each dispersion of the defaults and the config key it sets."""
+    from sim_core.config import load_config
+
+    return load_config().to_dict()["dispersions"]
 
 
 def _print_list(scenarios) -> None:

@@ -328,10 +328,11 @@ def _graph_and_verdict(args, cfg, scenario, record: str | None, profile) -> int:
         from .fsil import judge, scenario_trace
 
         trace, why = scenario_trace(record) if scenario.expect.needs_trace else (None, None)
-        if why:
+        error = (v.get("error") or {}).get("text")
+        if why and not error:  # an error's recording is cut short: the error is what to say
             met, message, misses = False, f"its events and signals could not be checked: {why}", []
         else:
-            met, message, misses = judge(scenario.expect, v, None, trace)
+            met, message, misses = judge(scenario.expect, v, error, trace)
         v["scenario"] = {
             "name": scenario.name,
             "expect": scenario.expect.to_dict(),

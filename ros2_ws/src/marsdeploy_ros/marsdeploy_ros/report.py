@@ -15,14 +15,15 @@ import math
 import os
 from datetime import UTC, datetime
 from pathlib import Path
+from urllib.parse import quote
 
+from sim_core.expectations import MARGIN_UNITS
 from sim_core.interface.names import MARGIN_NAMES, WING_NAMES
 from sim_core.trace import EVENT_NAMES
 
-from .fsil import ERROR, MET, NOT_MET, NOT_RUN
+from .outcomes import ERROR, MET, NOT_MET, NOT_RUN
 
 ORDER = {NOT_MET: 0, ERROR: 1, NOT_RUN: 2, MET: 3}  # the failing first
-UNITS = {"load_factor": "", "hinge_moment": " N m", "wing_bending": " N m"}
 COLOURS = {NOT_MET: "#c62828", ERROR: "#ef6c00", NOT_RUN: "#757575", MET: "#2e7d32"}
 TIMELINE_W, TIMELINE_H, PAD = 720, 64, 40  # px of an event timeline
 CLUSTER_PX = 10  # px: events closer than this on the timeline share one number
@@ -58,14 +59,15 @@ def _margins(r: dict) -> dict[str, float | None]:
 
 
 def _fmt_margin(name: str, v: float | None) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:+.3f}{UNITS[name]}"
+    return "-" if v is None or not math.isfinite(v) else f"{v:+.3f}{MARGIN_UNITS[name]}"
 
 
 def _link(path: str | None, base: Path) -> str | None:
-    """``path`` relative to the report's folder (so the folder moves as one), None if absent."""
+    """``path`` relative to the report's folder (so the folder moves as one) as a URL path
+    (``#``, ``%``, ``?`` and spaces escaped), None if absent."""
     if not path or not Path(path).exists():
         return None
-    return os.path.relpath(Path(path).resolve(), base.resolve())
+    return quote(os.path.relpath(Path(path).resolve(), base.resolve()))
 
 
 def _counts(results: list[dict]) -> str:
@@ -98,7 +100,8 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         ]
         lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     for r in ordered(results):
-        lines += ["", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
+        anchor = f'<a id="{_anchor(r["name"])}"></a>'  # the summary's link, whatever the renderer
+        lines += ["", anchor, "", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
         for miss in r.get("misses") or []:
             at = f" (t = {miss['t']:.4f} s)" if miss.get("t") is not None else ""
             lines.append(f"- expected {miss['expected']}; got {miss['got']}{at}")
@@ -111,11 +114,12 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
                 lines += ["", f"{what.capitalize()}: [{rel}]({rel})"]
         repro = r.get("repro") or {}
         if repro:
-            lines += ["", "```", *(repro[k] for k in ("offline", "graph") if k in repro), "```"]
+            lines += ["", "```", *(repro[k] for k in ("offline", "graph") if repro.get(k)), "```"]
     return "\n".join(lines) + "\n"
 
 
 def _anchor(name: str) -> str:
+    """A scenario's id in the page (the summary links to it): letters, digits, - and _."""
     return "".join(c if c.isalnum() or c in "-_" else "-" for c in name.lower())
 
 
@@ -237,7 +241,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
         if repro:
             body.append(
                 "<pre>"
-                + "\n".join(e(repro[k]) for k in ("offline", "graph") if k in repro)
+                + "\n".join(e(repro[k]) for k in ("offline", "graph") if repro.get(k))
                 + "</pre>"
             )
         body.append("</section>")
