@@ -76,10 +76,17 @@ class Miss:
     t: float | None = None
 
     def __str__(self) -> str:
-        return f"expected {self.expected}; got {self.got}"
+        return miss_line(self.to_dict(), timed=False)
 
     def to_dict(self) -> dict:
         return {"expected": self.expected, "got": self.got, "t": self.t}
+
+
+def miss_line(miss: dict, timed: bool = True) -> str:
+    """One miss (``Miss.to_dict()``) as it reads in a report: 'expected X; got Y', then its sim
+    time when it has one and ``timed``."""
+    text = f"expected {miss['expected']}; got {miss['got']}"
+    return text + (f" (t = {miss['t']:.4f} s)" if timed and miss.get("t") is not None else "")
 
 
 @dataclass(frozen=True)
@@ -593,14 +600,8 @@ def _hold(d: Any, i: int, names: _Names, where: str) -> HoldCheck:
 
 def expectation_from_dict(exp: Any, where: str) -> Expectation:
     """The Expectation of a scenario's ``expect:`` mapping; ConfigError naming a bad key."""
-    exp = exp or {}
-    if not isinstance(exp, dict):
-        raise ConfigError(f"{where}: scenario key 'expect' must be a mapping, got {exp!r}")
-    for key in exp:
-        if key not in EXPECT_KEYS:
-            raise ConfigError(
-                f"{where}: unknown scenario key 'expect.{key}' (allowed: {', '.join(EXPECT_KEYS)})"
-            )
+    exp = _mapping(exp or {}, "expect", where)
+    _only(exp, EXPECT_KEYS, "expect", where)
     status = exp.get("status")
     if status is not None and status not in STATUSES:
         raise ConfigError(

@@ -9,6 +9,7 @@ the module, and ``-rs`` lists why.
 import contextlib
 import importlib
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -108,3 +109,18 @@ def kinetic_energy(model, y):
 
 
 __all__ = ["GRAPH_MARGIN_TOL", "L", "kinetic_energy", "momenta", "require"]
+
+
+def require_browser() -> str:
+    """The Chromium executable for a test in a real browser; without one, a loud warning and a
+    skip (a failure under REQUIRE_ALL, as in CI)."""
+    from marsdeploy_tools.webshot import browser
+
+    exe = browser()
+    if exe is None:
+        msg = "NO BROWSER: chromium is not installed (apt-get install chromium); not checked"
+        warnings.warn(msg, stacklevel=2)
+        if REQUIRE_ALL:
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return exe

@@ -569,7 +569,8 @@ def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
         suite=str(suite), config=None, overrides=over, sequencer="closed_loop",
         sequencer_cmd=None, rtf=0.0,
     )  # fmt: skip
-    cmds = repro_commands(args, sc)
+    keys = {name: d.key for name, d in load_config().dispersions.items()}
+    cmds = repro_commands(args, sc, keys)
     offline = shlex.split(cmds["offline"])
     assert offline[4:] == ["--set", "initial.pitch_deg=2"]  # the scenario sets the others
     graph_cfg = sc.config(resolve_config(None, [*over, "flight_software.sequencer=closed_loop"]))
@@ -577,5 +578,5 @@ def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
     assert config_hash(offline_cfg) == config_hash(graph_cfg)
     assert offline_cfg.flight_software.sequencer == "fixed"
     args.sequencer, args.sequencer_cmd = None, "python my_fsw.py"
-    cmds = repro_commands(args, sc)
+    cmds = repro_commands(args, sc, keys)
     assert cmds["offline"] is None and "--sequencer-cmd" in cmds["graph"]

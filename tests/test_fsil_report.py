@@ -5,12 +5,11 @@ commands; the page is opened in headless Chromium and read back from the rendere
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
-from conftest import REQUIRE_ALL, require
+from conftest import require, require_browser
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -53,19 +52,14 @@ def test_the_markdown_report_puts_the_failing_first(report):
 
 
 def test_the_html_report_in_headless_chromium(report):
-    from marsdeploy_tools.webshot import CHROMIUM_ARGS, browser
+    from marsdeploy_tools.webshot import CHROMIUM_ARGS
 
-    if browser() is None:
-        msg = "NO BROWSER: chromium is not installed (apt-get install chromium); not checked"
-        warnings.warn(msg, stacklevel=1)
-        if REQUIRE_ALL:
-            pytest.fail(msg)
-        pytest.skip(msg)
+    exe = require_browser()
     sync_api = require("playwright.sync_api")
     page_file = report / "report.html"
     requests = []
     with sync_api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=browser(), args=CHROMIUM_ARGS)
+        b = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
             page = b.new_page(viewport={"width": 1200, "height": 900})
             page.on("request", lambda req: requests.append(req.url))

@@ -8,11 +8,10 @@ Without Chromium the browser test skips with a loud reason (``apt-get install ch
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
-from conftest import REQUIRE_ALL, require
+from conftest import require, require_browser
 
 require("rerun")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
@@ -20,7 +19,6 @@ from marsdeploy_tools import viewer  # noqa: E402
 from marsdeploy_tools.webshot import (  # noqa: E402
     Served,
     analyse,
-    browser,
     content_bottom,
     panels,
     plot_drawn,
@@ -147,12 +145,7 @@ def test_design_point_in_the_real_web_viewer(tmp_path):
     view frames the aircraft (both wings seen, their box a stated share of the view near its
     middle, at the start and with the cursor moved to 1.6 s), the body-frame view is drawn,
     every plot has its limit lines and curves."""
-    if browser() is None:
-        msg = "NO BROWSER: chromium is not installed (apt-get install chromium); not checked"
-        warnings.warn(msg, stacklevel=1)
-        if REQUIRE_ALL:
-            pytest.fail(msg)
-        pytest.skip(msg)
+    require_browser()
     require("playwright")
     start, later = tmp_path / "start.png", tmp_path / "later.png"
     with Served(["--save", str(tmp_path / "v.rrd")]) as srv:

@@ -34,6 +34,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
+from sim_core.expectations import miss_line
 from sim_core.interface import names as N
 from sim_core.scenario import SUITE_SEPARATOR, load_scenario, load_suite, reason_text, select
 
@@ -123,11 +124,8 @@ def junit_xml(
         lines.append(f"    <testcase {attrs}>")
         msg = quoteattr(r["message"])
         if r["outcome"] == NOT_MET:
-            body = "\n".join(
-                f"expected {m['expected']}; got {m['got']}"
-                + (f" (t = {m['t']:.4f} s)" if m.get("t") is not None else "")
-                for m in r.get("misses") or []
-            )  # each unmet expectation on a line of its own
+            # each unmet expectation on a line of its own
+            body = "\n".join(miss_line(m) for m in r.get("misses") or [])
             lines.append(
                 f'      <failure message={msg} type="verdict">{escape(body or r["message"])}'
                 "</failure>"
@@ -900,8 +898,9 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     if args.repeat > 1:
         check_repeats(results, base_of)
     by_name = {sc.name: sc for sc in scenarios}
+    keys = {name: d.key for name, d in base.dispersions.items()}
     for r in results:
-        r["repro"] = repro_commands(args, by_name[base_of[r["name"]]])
+        r["repro"] = repro_commands(args, by_name[base_of[r["name"]]], keys)
     try:
         record_failed(
             args.cache_dir, args.suite, [{**r, "name": base_of[r["name"]]} for r in results]
@@ -952,7 +951,9 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     return 0
 
 
-def repro_commands(args: argparse.Namespace, sc) -> dict[str, str | None]:
+def repro_commands(
+    args: argparse.Namespace, sc, dispersion_keys: dict[str, str]
+) -> dict[str, str | None]:
     """The one command that reruns scenario ``sc`` offline and the one that reruns it through
     the graph, with the options of this run that shape it (``--config``, ``--set``,
     ``--sequencer``, ``--sequencer-cmd``, ``--rtf``) and the files as absolute paths.
@@ -960,8 +961,9 @@ def repro_commands(args: argparse.Namespace, sc) -> dict[str, str | None]:
     fsil lays each scenario over its base (``--set``, ``--sequencer``), while ``simulate
     --scenario`` applies ``--set`` last: the offline command leaves out every base value the
     scenario sets itself (its config keys, the keys of its dispersions, its seed, its
-    sequencer), so both run the same configuration. A flight software in its own process
-    (``--sequencer-cmd``) has no offline rerun: ``offline`` is None."""
+    sequencer; ``dispersion_keys``: each dispersion's config key), so both run the same
+    configuration. A flight software in its own process (``--sequencer-cmd``) has no offline
+    rerun: ``offline`` is None."""
     ref = f"{Path(args.suite).resolve()}{SUITE_SEPARATOR}{sc.name}"
     config = ["--config", str(Path(args.config).resolve())] if args.config else []
     graph = ["mars-deploy", "fsil", ref, *config]
@@ -980,7 +982,7 @@ def repro_commands(args: argparse.Namespace, sc) -> dict[str, str | None]:
         own.add("sensors.seed")
     if sc.sequencer is not None:
         own.add("flight_software.sequencer")
-    own |= {d["key"] for name, d in _dispersion_keys().items() if name in sc.dispersions}
+    own |= {key for name, key in dispersion_keys.items() if name in sc.dispersions}
     offline = ["mars-deploy", "simulate", "--scenario", ref, *config]
     for item in args.overrides:
         key = item.partition("=")[0].strip()
@@ -989,13 +991,6 @@ def repro_commands(args: argparse.Namespace, sc) -> dict[str, str | None]:
     if args.sequencer and "flight_software.sequencer" not in own:
         offline += ["--sequencer", args.sequencer]
     return {"offline": shlex.join(offline), "graph": shlex.join(graph)}
-
-
-def _dispersion_keys() -> dict[str, dict]:
-    """Each dispersion of the defaults and the config key it sets."""
-    from sim_core.config import load_config
-
-    return load_config().to_dict()["dispersions"]
 
 
 def _print_list(scenarios) -> None:
@@ -1019,7 +1014,7 @@ def _print_table(results: list[dict]) -> None:
         print(f"{marks[r['outcome']]} {r['name']:<{w}}  expected {exp:<8} {message}")
         if len(misses) > 1:
             for m in misses:
-                print(f"      expected {m['expected']}; got {m['got']}")
+                print(f"      {miss_line(m, timed=False)}")
         if r["outcome"] == ERROR:
             detail = (r.get("error") or {}).get("traceback")
             if detail:

@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import quote
 
-from sim_core.expectations import MARGIN_UNITS
+from sim_core.expectations import MARGIN_UNITS, miss_line
 from sim_core.interface.names import MARGIN_NAMES, WING_NAMES
 from sim_core.trace import EVENT_NAMES
 
@@ -102,9 +102,7 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
     for r in ordered(results):
         anchor = f'<a id="{_anchor(r["name"])}"></a>'  # the summary's link, whatever the renderer
         lines += ["", anchor, "", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
-        for miss in r.get("misses") or []:
-            at = f" (t = {miss['t']:.4f} s)" if miss.get("t") is not None else ""
-            lines.append(f"- expected {miss['expected']}; got {miss['got']}{at}")
+        lines += [f"- {miss_line(miss)}" for miss in r.get("misses") or []]
         ev = events.get(r["name"]) or []
         if ev:
             lines += ["", "Events: " + ", ".join(f"{name} {t:.3f} s" for t, name in ev) + "."]
@@ -211,12 +209,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
         if misses:
             body.append(
                 '<ul class="misses">'
-                + "".join(
-                    f"<li>expected {e(x['expected'])}; got {e(x['got'])}"
-                    + (f" (t = {x['t']:.4f} s)" if x.get("t") is not None else "")
-                    + "</li>"
-                    for x in misses
-                )
+                + "".join(f"<li>{e(miss_line(x))}</li>" for x in misses)
                 + "</ul>"
             )
         m = _margins(r)
