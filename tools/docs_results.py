@@ -454,24 +454,43 @@ def bench_fsil() -> str:
             f"{g['plain']:.1f}x real time; {g['recorded']:.1f}x real time",
         ],
     ]
+    if "message_cost_s" in d:
+        m = d["message_cost_s"]
+        rows.append(
+            [
+                "one serialized odometry from one process to another (the contract's stream QoS, "
+                "loopback profile): CPU to publish; to receive",
+                f"{m['publish_s'] * 1e6:.0f} us; {m['receive_s'] * 1e6:.0f} us",
+            ]
+        )
     return _table(["quantity", f"median of {d['repeat']}"], rows) + _source(d)
 
 
 def bench_fsil_cpu() -> str:
+    """Each node's CPU per simulated second of a recorded graph; with a baseline measured in
+    the same run (``--baseline``), before and after side by side."""
     d = load("benchmarks/results_fsil.json")
-    c = d["recorded_graph_cpu"]
-    per = c["cpu_s_per_sim_s"]
-    rows = [[f"`{n}`", f"{v:.3f} s", f"{1.0 / v:.1f}x" if v > 0 else "-"] for n, v in per.items()]
-    rows.append(
-        [
-            f"all four, on {c['cores']} cores",
-            f"{c['total_cpu_s_per_sim_s']:.3f} s",
-            f"{c['rtf_bound']:.1f}x",
-        ]
-    )
-    return _table(
-        ["node of a recorded graph", "CPU per simulated second", "real-time bound"], rows
-    ) + _source(d)
+    c, b = d["recorded_graph_cpu"], d.get("recorded_graph_cpu_baseline")
+
+    def cell(v: float) -> str:
+        return f"{v:.3f} s ({1.0 / v:.1f}x)" if v > 0 else "-"
+
+    nodes = list(c["cpu_s_per_sim_s"])
+    rows = []
+    for n in nodes:
+        row = [f"`{n}`", cell(c["cpu_s_per_sim_s"][n])]
+        rows.append(row if b is None else [row[0], cell(b["cpu_s_per_sim_s"][n]), row[1]])
+    total = [
+        f"all four, on {c['cores']} cores",
+        f"{c['total_cpu_s_per_sim_s']:.3f} s ({c['rtf_bound']:.1f}x)",
+    ]
+    if b is not None:
+        total.insert(1, f"{b['total_cpu_s_per_sim_s']:.3f} s ({b['rtf_bound']:.1f}x)")
+    rows.append(total)
+    head = ["node of a recorded graph", "CPU per simulated second (real-time bound)"]
+    if b is not None:
+        head = [head[0], f"before (commit {b['commit']})", "now"]
+    return _table(head, rows) + _source(d)
 
 
 def bench_view() -> str:

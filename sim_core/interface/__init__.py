@@ -9,7 +9,10 @@ reader of a recording speak the same words without importing one another:
 * :mod:`.messages`: one published instant as a plain dataclass and its ROS 2 message contents
   (dicts that the CDR encoder and the rclpy nodes both fill from);
 * :mod:`.ros2msg`: full ``ros2msg`` definitions (the MCAP schema text) from the installed .msg files;
-* :mod:`.cdr`: CDR encoding of those messages from their definitions;
+* :mod:`.cdr`: CDR encoding of those messages from their definitions (and a fixed layout: one
+  shape's bytes with only its numbers rewritten);
+* :mod:`.streams`: the graph's every-sample messages as CDR bytes, written in place, and the
+  readers of the two the recorder and the monitor take apart (odometry, loads);
 * :mod:`.mcap_writer`: MCAP files in the ROS 2 profile, as rosbag2 writes them.
 
 Rule (tests/test_layering.py): nothing in this package imports the rest of ``sim_core``, rclpy,

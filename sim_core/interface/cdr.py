@@ -130,8 +130,10 @@ def _field_encoder(types: dict[str, list[_Field]], f: _Field, package: str) -> E
         code, size = _PRIMITIVES[f.type]
         if not f.array:
             if f.type in ("byte", "char"):  # rclpy gives a byte as bytes of length 1
-                return lambda buf, v: buf.pack(code, size, v[0] if isinstance(v, bytes) else v or 0)
-            return lambda buf, v: buf.pack(code, size, v or 0)
+                return lambda buf, v: buf.pack(
+                    code, size, v[0] if isinstance(v, bytes) else 0 if v is None else v
+                )
+            return lambda buf, v: buf.pack(code, size, 0 if v is None else v)  # -0.0 kept
         if f.count is not None:
             n = f.count
             return lambda buf, v: buf.pack_many(code, size, list(v) if v is not None else [0] * n)
@@ -190,3 +192,91 @@ def encoder(type_name: str) -> Callable[[Any], bytes]:
         return bytes(buf.data)
 
     return serialize
+
+
+# ---- fixed layouts: a stream of one shape, its numbers rewritten in place ----------------------
+def _walk(
+    types: dict[str, list[_Field]],
+    fields: list[_Field],
+    package: str,
+    msg: dict,
+    prefix: str,
+    pos: int,
+    out: list[tuple[str, int, str]],
+) -> int:
+    """The primitive leaves of ``msg`` as ``_compile`` encodes it: (dotted path, offset after
+    the encapsulation header, struct code) appended to ``out``; the position after it. The
+    elements of an array share their field's path."""
+    for f in fields:
+        path, v = prefix + f.name, msg.get(f.name)
+        if f.type in _PRIMITIVES:
+            code, size = _PRIMITIVES[f.type]
+            if f.array:
+                vals = list(v) if v is not None else [0] * (f.count or 0)
+                if f.count is None:
+                    pos += -pos % 4 + 4
+            else:
+                vals = [v]
+            if vals:
+                pos += -pos % size
+            for _ in vals:
+                out.append((path, pos, code))
+                pos += size
+        elif f.type in ("string", "wstring"):
+            vals = [v or ""] if not f.array else list(v or [])
+            if f.array and f.count is None:
+                pos += -pos % 4 + 4
+            elif f.array:
+                vals += [""] * (f.count - len(vals))
+            for s in vals:
+                pos += -pos % 4 + 4 + len(s.encode()) + 1
+        else:
+            key, pkg = _resolve(types, f.type, package)
+            if not f.array:
+                pos = _walk(types, types[key], pkg, v or {}, path + ".", pos, out)
+                continue
+            vals = list(v or [])
+            if f.count is None:
+                pos += -pos % 4 + 4
+            else:
+                vals += [{}] * (f.count - len(vals))
+            for k, m in enumerate(vals):
+                pos = _walk(types, types[key], pkg, m, f"{path}.{k}.", pos, out)
+    return pos
+
+
+class FixedLayout:
+    """The CDR bytes of a stream of ``pkg/msg/Type`` messages that keep one shape: their
+    strings and sequence lengths those of ``template``, only the numbers under ``fields``
+    (dotted paths, e.g. ``header.stamp``, ``pose.pose.position``, ``position`` for a whole
+    sequence) changing. The template is encoded once by :func:`encoder`; :meth:`pack` rewrites
+    each field's numbers in place: the same bytes as :func:`encoder` of the same message, in a
+    few microseconds (the graph's every-sample messages)."""
+
+    def __init__(self, type_name: str, template: dict, fields: list[str]) -> None:
+        types = _parse(full_definition(type_name))
+        leaves: list[tuple[str, int, str]] = []
+        _walk(types, types[""], type_name.split("/")[0], template, "", 0, leaves)
+        self.base = bytearray(encoder(type_name)(template))
+        self.fields = list(fields)
+        self._runs: list[tuple[int, struct.Struct]] = []
+        for name in fields:
+            mine = [(o, c) for p, o, c in leaves if p == name or p.startswith(name + ".")]
+            if not mine:
+                raise KeyError(f"{type_name} has no numeric field '{name}' in this template")
+            fmt, end = "<", mine[0][0]
+            for offset, code in mine:
+                fmt += "x" * (offset - end) + code
+                end = offset + _PRIMITIVES_SIZE[code]
+            self._runs.append((4 + mine[0][0], struct.Struct(fmt)))
+
+    def pack(self, *values) -> bytes:
+        """The message's bytes with ``values[k]`` (a sequence of numbers, in definition order)
+        as the numbers of ``fields[k]``."""
+        base = self.base
+        for (offset, st), v in zip(self._runs, values, strict=True):
+            st.pack_into(base, offset, *v)
+        return bytes(base)
+
+
+_PRIMITIVES_SIZE = {code: size for code, size in _PRIMITIVES.values()}

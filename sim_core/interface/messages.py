@@ -92,10 +92,16 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return R
 
 
+def stamp_pair(t: float) -> tuple[int, int]:
+    """(sec, nanosec) of a sim time t (s): the whole nanosecond nearest it."""
+    ns = int(round(t * 1e9))
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
 def stamp(t: float) -> dict:
     """builtin_interfaces/Time of a sim time t (s)."""
-    ns = int(round(t * 1e9))
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+    sec, nanosec = stamp_pair(t)
+    return {"sec": sec, "nanosec": nanosec}
 
 
 def header(t: float, frame: str = "") -> dict:
@@ -159,9 +165,15 @@ def loads(s: Sample, t: float) -> dict:
 
 
 # ---- sensor messages (contract.SENSOR_TOPICS) from a SensorFrame ------------------------------------
+def flu(v_frd) -> tuple[float, float, float]:
+    """A vector in body A's axes (FRD) in base_link's (FLU)."""
+    x, y, z = (float(c) * s for c, s in zip(v_frd, C.FRD_TO_FLU, strict=True))
+    return (x, y, z)
+
+
 def _flu_vector(v_frd) -> dict:
     """A vector in body A's axes (FRD) as a geometry_msgs/Vector3 in base_link (FLU)."""
-    return {k: float(c) * s for k, c, s in zip("xyz", v_frd, C.FRD_TO_FLU, strict=True)}
+    return dict(zip("xyz", flu(v_frd), strict=True))
 
 
 def _frd_vector(v_flu: dict) -> tuple[float, float, float]:
@@ -170,7 +182,7 @@ def _frd_vector(v_flu: dict) -> tuple[float, float, float]:
     return (x, y, z)
 
 
-def _cov(variance: float, valid: bool) -> list[float]:
+def cov(variance: float, valid: bool) -> list[float]:
     """A diagonal 3x3 covariance; element 0 = -1 when there is no data (sensor_msgs' rule)."""
     if not valid:
         return [-1.0] + [0.0] * 8
@@ -185,18 +197,22 @@ def imu(f: SensorFrame, accel_variance: float = 0.0, gyro_variance: float = 0.0)
         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
         "orientation_covariance": [-1.0] + [0.0] * 8,
         "angular_velocity": _flu_vector(f.imu_angular_rate),
-        "angular_velocity_covariance": _cov(gyro_variance, f.imu_valid),
+        "angular_velocity_covariance": cov(gyro_variance, f.imu_valid),
         "linear_acceleration": _flu_vector(f.imu_specific_force),
-        "linear_acceleration_covariance": _cov(accel_variance, f.imu_valid),
+        "linear_acceleration_covariance": cov(accel_variance, f.imu_valid),
     }
 
 
 def encoders(f: SensorFrame) -> dict:
     """sensor_msgs/JointState of the hinge encoders: position only, rad (NaN when invalid)."""
-    pos = [
+    return {"header": header(f.t), "name": list(C.HINGE_NAMES), "position": encoder_angles(f)}
+
+
+def encoder_angles(f: SensorFrame) -> list[float]:
+    """The encoders' hinge angles, rad (right, left; NaN when invalid)."""
+    return [
         a if ok else float("nan") for a, ok in zip(f.encoder_angle, f.encoder_valid, strict=True)
     ]
-    return {"header": header(f.t), "name": list(C.HINGE_NAMES), "position": pos}
 
 
 def latch(f: SensorFrame, wing: str) -> dict | None:
@@ -207,12 +223,17 @@ def latch(f: SensorFrame, wing: str) -> dict | None:
 
 def pressure(f: SensorFrame, which: str, variance: float = 0.0) -> dict:
     """sensor_msgs/FluidPressure, ``which`` "static" or "dynamic", Pa (NaN when invalid)."""
-    p = f.static_pressure_Pa if which == "static" else f.dynamic_pressure_Pa
     return {
         "header": header(f.t, C.FRAME_BASE_LINK),
-        "fluid_pressure": float(p) if f.pressure_valid else float("nan"),
+        "fluid_pressure": pressure_Pa(f, which),
         "variance": variance,
     }
+
+
+def pressure_Pa(f: SensorFrame, which: str) -> float:
+    """The static or dynamic pressure of a frame, Pa (NaN when invalid)."""
+    p = f.static_pressure_Pa if which == "static" else f.dynamic_pressure_Pa
+    return float(p) if f.pressure_valid else float("nan")
 
 
 def sensor_messages(f: SensorFrame) -> list[tuple[str, dict]]:

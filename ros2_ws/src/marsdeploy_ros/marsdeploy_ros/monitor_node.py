@@ -13,7 +13,9 @@ import json
 import math
 import time
 
+import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,6 +26,7 @@ from sim_core.evaluation import evaluate_series, hinge_moment, limit_bounds, liv
 from sim_core.fileio import atomic_write_text
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
+from sim_core.interface.streams import joint_state
 
 from . import qos as Q
 from .common import (
@@ -43,6 +46,38 @@ from .common import (
 )
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+class Column:
+    """A series that grows a sample at a time and reads as a numpy array without a copy (the
+    live margins every few samples look at the whole run so far: converting lists each time
+    grew with the run's length squared)."""
+
+    __slots__ = ("_a", "_n")
+
+    def __init__(self) -> None:
+        self._a = np.empty(1024)
+        self._n = 0
+
+    def append(self, v: float) -> None:
+        if self._n == len(self._a):
+            self._a = np.concatenate([self._a, np.empty(len(self._a))])
+        self._a[self._n] = v
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i: int) -> float:
+        if not -self._n <= i < self._n:
+            raise IndexError(f"sample {i} of {self._n}")
+        return float(self._a[i % self._n])
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        a = self._a[: self._n]
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+
 REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")  # and all LOAD_NAMES kept
 
 
@@ -114,7 +149,7 @@ class Monitor(Node):
             < self.wait_subscribers
         ):
             time.sleep(0.02)
-        self.create_subscription(JointState, C.LOADS, self.on_loads, Q.STREAM)
+        self.create_subscription(JointState, C.LOADS, self.on_loads, Q.STREAM, raw=True)
         self.create_subscription(String, C.EVENTS, self.on_event, Q.EVENT_LOG)
         self.create_subscription(String, C.NODE_CONFIG, self.on_node_config, Q.EVENT_LOG)
         if self.suite:
@@ -139,8 +174,8 @@ class Monitor(Node):
         self.config_hash = config_hash(self.cfg)
         # node -> its NODE_CONFIG report for this scenario (reports may come before the reset)
         self.node_configs = self.configs_by_scenario.setdefault(scenario, {})
-        self.t: list[float] = []
-        self.series: dict[str, list[float]] = {}
+        self.t = Column()  # sample times, s
+        self.series: dict[str, Column] = {}  # load name -> its samples
         self.lock_time: dict[str, float | None] = {"right": None, "left": None}
         self.release_time: dict[str, float | None] = {"right": None, "left": None}
         self.failure: str | None = None
@@ -168,24 +203,30 @@ class Monitor(Node):
         announce_config(self, cfg, self.scenario, self.pub_config)
 
     # ---- data ------------------------------------------------------------------------------
-    def on_loads(self, msg: JointState) -> None:
+    def on_loads(self, data: bytes) -> None:
+        """A /truth/loads sample, read from its CDR bytes (interface.streams.joint_state)."""
         self.last_data = time.monotonic()
         if self.stalled:
             self.stalled = False
             self.get_logger().info("simulator data resumed")
-        values = dict(zip(msg.name, msg.position, strict=False))
+        try:
+            (sec, nanosec), names, position = joint_state(data)
+        except ValueError as exc:
+            self.get_logger().error(f"unreadable loads message: {exc}")
+            return
+        values = dict(zip(names, position, strict=False))
         missing = [n for n in REQUIRED if n not in values]
         if missing:
             self.get_logger().error(f"loads message lacks {missing}")
             return
-        t = seconds(msg.header.stamp)
+        t = seconds(Time(sec=sec, nanosec=nanosec))
         if self.t and t <= self.t[-1] and len(self.out_of_order) < 5:
             # one simulator publishes its samples in time order, once each: a stamp that does
             # not move forward is another simulator's on this domain
             self.out_of_order.append(f"t = {t:.6g} s after t = {self.t[-1]:.6g} s")
         self.t.append(t)
         for k, v in values.items():
-            self.series.setdefault(k, []).append(v)
+            self.series.setdefault(k, Column()).append(v)
         if len(self.t) % self.every == 0:
             self.publish_diagnostics()
         self.maybe_verdict()

@@ -8,7 +8,8 @@ already written stay readable.
 
 Besides what it receives, it writes the transforms of the aircraft (``/tf_static`` once when it
 opens a file, ``/tf`` once per sample from the three recorded ``/truth/{A,B,C}/odom`` messages of
-that stamp; ``contract.DERIVED_TOPIC_SPECS``), encoded by ``sim_core.interface.cdr``: no node
+that stamp; ``contract.DERIVED_TOPIC_SPECS``), encoded by ``sim_core.interface`` (``cdr``,
+``streams``: each odometry's pose read from its bytes, the /tf written in place): no node
 publishes them live (``tf2_msgs`` is not among the PyPI message packages the graph is built on;
 ``make`` builds it for ``mcap replay`` alone).
 """
@@ -29,6 +30,7 @@ from sim_core.interface import contract as C
 from sim_core.interface import messages as M
 from sim_core.interface.cdr import encoder
 from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
+from sim_core.interface.streams import StreamEncoder, odometry_pose
 
 from . import qos as Q
 from .common import (
@@ -90,6 +92,7 @@ class Recorder(Node):
         self.suite = declare(self, "suite", False, "one MCAP per /deployment/scenario")
         declare_run(self)
         self.writer: McapRos2Writer | None = None
+        self.streams = StreamEncoder()  # the derived /tf, serialized in place
         self.scenario: str | None = None
         self.scenario_index: int | None = None  # the suite's scenario under way (SCENARIO)
         self.held: dict[str, list[tuple[str, bytes, int]]] = {}  # scenario id -> early reports
@@ -125,36 +128,40 @@ class Recorder(Node):
         self.verdict_seen = False
         self.verdict = {}
         self.done = False
-        self.tf_pending: dict[tuple[int, int], dict[str, dict]] = {}  # stamp -> body -> transform
-        self.write_derived(C.TF_STATIC, M.tf_static(), time.time_ns())
+        self.tf_pending: dict[tuple[int, int], dict[str, tuple]] = {}  # stamp -> body -> pose
+        self.write_derived(
+            C.TF_STATIC, encoder(C.TOPIC_TYPES[C.TF_STATIC])(M.tf_static()), time.time_ns()
+        )
 
-    def write_derived(self, topic: str, msg: dict, now: int) -> None:
+    def write_derived(self, topic: str, data: bytes, now: int) -> None:
         """Write a message this recorder makes itself (contract.DERIVED_TOPIC_SPECS)."""
         if topic not in self.writer.topics:
             self.writer.add_topic(topic, C.TOPIC_TYPES[topic], [contract_qos(topic)])
-        self.writer.write(topic, encoder(C.TOPIC_TYPES[topic])(msg), log_time_ns=now)
+        self.writer.write(topic, data, log_time_ns=now)
 
     def derive_tf(self, data: bytes, now: int) -> None:
         """One body's odometry to its transform; once the three bodies of a sample (one odometry
         stamp) are in, one /tf message of them (A, B, C), logged when the last arrived and
         stamped with that log time: a display looks transforms up at its playback time, which
-        in this recording is the receive time (the sample's sim time stays in its odometry)."""
-        m = deserialize_message(data, Odometry)
-        key = (m.header.stamp.sec, m.header.stamp.nanosec)
-        p, o = m.pose.pose.position, m.pose.pose.orientation
-        tr = M.transform(
-            m.header.frame_id, m.child_frame_id, 0.0, (p.x, p.y, p.z), (o.w, o.x, o.y, o.z)
-        )
+        in this recording is the receive time (the sample's sim time stays in its odometry).
+        The pose is read from the CDR bytes (interface.streams.odometry_pose), not deserialized."""
+        try:
+            key, parent, child, position, rotation = odometry_pose(data)
+        except ValueError:  # another encapsulation than rmw_fastrtps' little-endian CDR
+            m = deserialize_message(data, Odometry)
+            p, o = m.pose.pose.position, m.pose.pose.orientation
+            key, parent, child = (
+                (m.header.stamp.sec, m.header.stamp.nanosec),
+                m.header.frame_id,
+                m.child_frame_id,
+            )
+            position, rotation = (p.x, p.y, p.z), (o.w, o.x, o.y, o.z)
         got = self.tf_pending.setdefault(key, {})
-        got[m.child_frame_id] = tr
+        got[child] = (parent, child, position, rotation)
         if len(got) == len(C.BODY_FRAMES):
             del self.tf_pending[key]
-            self.write_tf([got[b] for b in C.BODY_FRAMES], now)
-
-    def write_tf(self, transforms: list[dict], now: int) -> None:
-        for tr in transforms:
-            tr["header"]["stamp"] = {"sec": now // 1_000_000_000, "nanosec": now % 1_000_000_000}
-        self.write_derived(C.TF, {"transforms": transforms}, now)
+            poses = [got[b] for b in C.BODY_FRAMES]
+            self.write_derived(C.TF, self.streams.tf_message(poses, now), now)
 
     def on_scenario(self, msg: String) -> None:
         """A suite's next scenario: a new file (the previous one was closed when complete)."""

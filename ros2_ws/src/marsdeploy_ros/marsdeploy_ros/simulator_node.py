@@ -32,8 +32,9 @@ from sim_core.flight import run_end
 from sim_core.geometry import hinge_lines, plate_boxes
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
-from sim_core.interface.messages import geometry_markers, sensor_messages, split_scenario_frame
+from sim_core.interface.messages import geometry_markers, split_scenario_frame
 from sim_core.interface.sensors import ReleaseCommand
+from sim_core.interface.streams import StreamEncoder
 from sim_core.sampling import sample
 from sim_core.sensors import SensorModel
 from sim_core.sequencers import reads_sensors
@@ -190,15 +191,7 @@ class Simulator(Node):
         self.create_subscription(Header, C.FSW_HEARTBEAT, self.on_heartbeat, Q.STREAM)
         self.node_error: dict | None = None  # a node's report that ends the current scenario
         self.create_subscription(String, C.NODE_ERROR, self.on_node_error, Q.EVENT_LOG)
-        # reusable messages (mutated in place each step)
-        self.m_clock = Clock()
-        self.m_odom = {b: Odometry() for b in C.BODY_FRAMES}
-        for b, m in self.m_odom.items():
-            m.header.frame_id = C.FRAME_INERTIAL
-            m.child_frame_id = b
-        self.m_hinges = JointState(name=list(C.HINGE_NAMES))
-        self.m_loads = JointState(name=list(C.LOAD_NAMES))
-        self.m_sensors = {t: ty() for t, ty in SENSOR_TYPES.items()}
+        self.streams = StreamEncoder()  # the every-sample messages, serialized in place
         self._bs = np.empty((3, 13))
         self.setup(self.cfg)
 
@@ -369,40 +362,21 @@ class Simulator(Node):
         self.counts[topic] += 1
 
     def publish_state(self, y: np.ndarray, aux: np.ndarray) -> None:
-        """/clock, the truth and the loads of the state (y, aux) at the current time."""
-        st = stamp(self.dep.t)
-        self.m_clock.clock = st
-        self._pub(self.pub_clock, C.CLOCK, self.m_clock)
-        between = self.dep.loads_between(self._t_published, self.dep.t)  # peak hold
-        self._t_published = self.dep.t
+        """/clock, the truth and the loads of the state (y, aux) at the current time, serialized
+        by sim_core (interface.streams: the offline writer's bytes)."""
+        t = self.dep.t
+        self._pub(self.pub_clock, C.CLOCK, self.streams.clock_message(t))
+        between = self.dep.loads_between(self._t_published, t)  # peak hold
+        self._t_published = t
         smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor, between)
-        self._pub_state_truth(smp, st)
-        lo = self.m_loads
-        lo.header.stamp = st
-        lo.position = smp.loads
-        self._pub(self.pub_loads, C.LOADS, lo)
-
-    def _pub_state_truth(self, smp, st) -> None:
-        """Odometry and hinges: only those with a subscriber when the run started (the monitor
-        needs the loads alone; a recorder or a viewer subscribes to all)."""
+        # odometry and hinges only for a subscriber at the start (the monitor needs the loads
+        # alone; a recorder or a viewer subscribes to all)
         for i, b in enumerate(C.BODY_FRAMES):
-            if not self.wanted[C.ODOM[b]]:
-                continue
-            m = self.m_odom[b]
-            m.header.stamp = st
-            p, o = m.pose.pose.position, m.pose.pose.orientation
-            p.x, p.y, p.z = smp.position[i]
-            o.w, o.x, o.y, o.z = smp.orientation[i]
-            tl, ta = m.twist.twist.linear, m.twist.twist.angular
-            tl.x, tl.y, tl.z = smp.linear[i]  # twist in the child (body) frame
-            ta.x, ta.y, ta.z = smp.angular[i]
-            self._pub(self.pub_odom[b], C.ODOM[b], m)
+            if self.wanted[C.ODOM[b]]:
+                self._pub(self.pub_odom[b], C.ODOM[b], self.streams.odometry(smp, i, t))
         if self.wanted[C.HINGES]:
-            h = self.m_hinges
-            h.header.stamp = st
-            h.position, h.velocity = smp.hinge_position, smp.hinge_velocity
-            h.effort = smp.hinge_effort
-            self._pub(self.pub_hinges, C.HINGES, h)
+            self._pub(self.pub_hinges, C.HINGES, self.streams.hinges(smp, t))
+        self._pub(self.pub_loads, C.LOADS, self.streams.loads(smp, t))
 
     def publish_geometry(self) -> None:
         """The aircraft's shape of this run's model, once at t = 0 (latched)."""
@@ -463,10 +437,10 @@ class Simulator(Node):
         if not self.sensing:
             return
         frame = self.sensors.sample(self.dep.t, y, aux, self.dep.mode, self.dep.events)
-        msgs = sensor_messages(frame)
+        msgs = self.streams.sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
-        for topic, d in msgs:
-            self._pub(self.pub_sensors[topic], topic, fill(self.m_sensors[topic], d))
+        for topic, data in msgs:
+            self._pub(self.pub_sensors[topic], topic, data)
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
