@@ -46,7 +46,7 @@ def suite_run(domain: int, work: Path, extra: list[str], env: dict | None = None
     cmd = [sys.executable, "-m", "sim_core.cli", "fsil", str(SUITE), "--rtf", "0", "--json"]
     cmd += ["--domain-id", str(domain), "--logs", str(work / f"logs{domain}"), *extra]
     t0 = time.perf_counter()
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env, cwd=work)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
         raise RuntimeError(f"fsil exited {out.returncode}: {out.stderr[-2000:]}")
@@ -57,6 +57,8 @@ SHORT_S, LONG_S = 2.0, 22.0  # s flown after the last release by the two CPU-mea
 
 
 MESSAGES = 20000  # messages of the per-message cost
+MESSAGE_DOMAIN = 150  # its ROS domains, one a repeat (the graphs' start at 160)
+MAX_REPEAT = 5  # the graphs' domains then end at 229 (DOMAIN_MAX 231)
 # one side of the per-message cost: "pub" publishes MESSAGES serialized odometries (pausing 0.2 ms
 # every 10 so the reader keeps up, as a sample's burst does), "sub" takes them raw; each prints
 # its CPU seconds per message
@@ -95,26 +97,45 @@ else:
         pub.publish(data)
         if k % 10 == 9:
             time.sleep(0.0002)
+    cpu = time.process_time() - c0
+    from rclpy.duration import Duration
+    pub.wait_for_all_acked(Duration(seconds=30))  # every message delivered before this exits
+    c0 = time.process_time() - cpu
 print((time.process_time() - c0) / n)
 """
 
 
-def message_cost(domain: int) -> dict[str, float]:
+def message_cost(domain: int, work: Path) -> dict[str, float]:
     """CPU seconds per message of the publishing and the receiving side (see _PINGER)."""
     env = dds_environment(domain)
     run = [sys.executable, "-c", _PINGER]
-    sub = subprocess.Popen([*run, "sub", str(MESSAGES)], stdout=subprocess.PIPE, text=True, env=env)
-    pub = subprocess.run(
-        [*run, "pub", str(MESSAGES)], capture_output=True, text=True, env=env, timeout=300
+    sub = subprocess.Popen(
+        [*run, "sub", str(MESSAGES)], stdout=subprocess.PIPE, text=True, env=env, cwd=work
     )
-    out, _ = sub.communicate(timeout=300)
+    try:
+        pub = subprocess.run(
+            [*run, "pub", str(MESSAGES)],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=work,
+            timeout=300,
+        )
+        out, _ = sub.communicate(timeout=60)
+    except subprocess.TimeoutExpired as exc:
+        raise RuntimeError(f"message cost: no end within {exc.timeout} s") from None
+    finally:
+        if sub.poll() is None:
+            sub.kill()
+            sub.wait()
     if pub.returncode or sub.returncode:
         raise RuntimeError(f"message cost: {pub.stderr[-1000:]}")
     return {"publish_s": float(pub.stdout), "receive_s": float(out)}
 
 
 def baseline_env(checkout: Path | None) -> dict | None:
-    """The environment that runs an earlier checkout's sim_core and nodes (None: this code)."""
+    """The environment that runs an earlier checkout's sim_core and nodes (None: this code);
+    the processes run outside the repository (cwd: the work folder), so PYTHONPATH decides."""
     if checkout is None:
         return None
     path = f"{checkout}{os.pathsep}{checkout / 'ros2_ws' / 'src' / 'marsdeploy_ros'}"
@@ -131,7 +152,7 @@ def graph_cmd(domain: int, logs: Path, record: bool, *extra: str) -> list[str]:
 
 def graph_run(domain: int, work: Path, record: bool) -> dict:
     cmd = graph_cmd(domain, work / f"g{domain}", record)
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True)
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=True, cwd=work)
     return json.loads(out.stdout)
 
 
@@ -147,7 +168,7 @@ def graph_cpu(
     tick = os.sysconf("SC_CLK_TCK")
     seen: dict[str, float] = {}
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env, cwd=work
     )
     while proc.poll() is None:
         for pid in os.listdir("/proc"):
@@ -223,6 +244,8 @@ def main() -> int:
         "--baseline", type=Path, help="a checkout of an earlier commit to measure beside this one"
     )
     args = ap.parse_args()
+    if not 1 <= args.repeat <= MAX_REPEAT:
+        ap.error(f"--repeat {args.repeat}: from 1 to {MAX_REPEAT} (the ROS domains it takes)")
     if args.baseline is not None and not (args.baseline / "sim_core").is_dir():
         ap.error(f"--baseline {args.baseline}: not a checkout of this project (no sim_core/)")
     n = SUITE.read_text().count("- name:")
@@ -257,7 +280,7 @@ def main() -> int:
                 v = graph_run(dom + rec, work, rec)
                 graph[key].append(v["t_end"] / v["wall_time"])
         res["graph_rtf"] = {k: statistics.median(v) for k, v in graph.items()}
-        costs = [message_cost(dom + 30 + k) for k in range(args.repeat)]
+        costs = [message_cost(MESSAGE_DOMAIN + k, work) for k in range(args.repeat)]
         res["message_cost_s"] = {
             k: statistics.median(c[k] for c in costs) for k in ("publish_s", "receive_s")
         }

@@ -148,3 +148,21 @@ def test_the_monitor_reads_the_loads_from_their_bytes():
     assert joint_state(encoder("sensor_msgs/msg/JointState")(d)) == ((0, 0), names, [])
     with pytest.raises(ValueError, match="cut short"):
         joint_state(data[:-12])  # the last position (velocity and effort: two empty counts)
+
+
+def test_a_layout_field_must_be_one_run_of_numbers():
+    """A field with a string or a sequence length inside (a whole transform: its frame ids
+    between its stamp and its pose) would be overwritten with zeros: refused."""
+    tf = "tf2_msgs/msg/TFMessage"
+    template = {"transforms": [M.transform("a", "b", 0.0, (0, 0, 0), (1, 0, 0, 0))]}
+    with pytest.raises(ValueError, match=r"'transforms\.0' is not one run of numbers"):
+        FixedLayout(tf, template, ["transforms.0"])
+    FixedLayout(tf, template, ["transforms.0.transform"])  # translation, rotation: one run
+
+
+def test_cut_short_messages_are_value_errors():
+    t, s = samples(run(None))[0]
+    data = STREAMS.odometry(s, 0, t)
+    for n in (10, 30, 60):  # inside the stamp, the frame ids, the pose
+        with pytest.raises(ValueError, match="cut short"):
+            odometry_pose(data[:n])

@@ -249,8 +249,8 @@ class FixedLayout:
     """The CDR bytes of a stream of ``pkg/msg/Type`` messages that keep one shape: their
     strings and sequence lengths those of ``template``, only the numbers under ``fields``
     (dotted paths, e.g. ``header.stamp``, ``pose.pose.position``, ``position`` for a whole
-    sequence) changing. The template is encoded once by :func:`encoder`; :meth:`pack` rewrites
-    each field's numbers in place: the same bytes as :func:`encoder` of the same message, in a
+    sequence; one run of numbers, else ValueError) changing. The template is encoded once by
+    :func:`encoder`; :meth:`pack` rewrites each field's numbers in place: the same bytes as :func:`encoder` of the same message, in a
     few microseconds (the graph's every-sample messages)."""
 
     def __init__(self, type_name: str, template: dict, fields: list[str]) -> None:
@@ -266,8 +266,14 @@ class FixedLayout:
                 raise KeyError(f"{type_name} has no numeric field '{name}' in this template")
             fmt, end = "<", mine[0][0]
             for offset, code in mine:
-                fmt += "x" * (offset - end) + code
-                end = offset + _PRIMITIVES_SIZE[code]
+                size = _PRIMITIVES_SIZE[code]
+                if offset - end >= size:  # more than alignment: a string or a count between
+                    raise ValueError(
+                        f"{type_name}: field '{name}' is not one run of numbers (a string or a "
+                        "sequence length lies inside it): name its numeric parts"
+                    )
+                fmt += "x" * (offset - end) + code  # alignment padding, zero as encoded
+                end = offset + size
             self._runs.append((4 + mine[0][0], struct.Struct(fmt)))
 
     def pack(self, *values) -> bytes:

@@ -175,11 +175,15 @@ def _string(data: bytes, pos: int) -> tuple[str, int]:
 def odometry_pose(data: bytes) -> tuple[tuple[int, int], str, str, tuple, tuple]:
     """(stamp (sec, nanosec), frame_id, child_frame_id, position, orientation (w, x, y, z)) of a
     serialized nav_msgs/Odometry (CDR, little endian: what rmw_fastrtps writes here), read at
-    the offsets its two strings give. ValueError for another encapsulation."""
-    sec, nanosec, frame, pos = _header(data)
-    child, pos = _string(data, pos)
-    pos += -pos % 8
-    px, py, pz, ox, oy, oz, ow = _POSE.unpack_from(data, 4 + pos)
+    the offsets its two strings give. ValueError for another encapsulation or a message cut
+    short."""
+    try:
+        sec, nanosec, frame, pos = _header(data)
+        child, pos = _string(data, pos)
+        pos += -pos % 8
+        px, py, pz, ox, oy, oz, ow = _POSE.unpack_from(data, 4 + pos)
+    except struct.error as exc:
+        raise ValueError(f"an Odometry cut short: {exc}") from None
     return (sec, nanosec), frame, child, (px, py, pz), (ow, ox, oy, oz)
 
 

@@ -291,11 +291,18 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if close:
-                close()
-            node.destroy_node()
+        # closing (files, the spinner): a stop signal now waits for it, the graph's SIGKILL
+        # after its grace still ends it; one that came before this line is caught below
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
+        try:
+            if node is not None:
+                close = getattr(node, "close", None)
+                if close:
+                    close()
+                node.destroy_node()
+        except KeyboardInterrupt:  # a stop (SIGINT) while closing: the node was ending anyway
+            pass
         if rclpy.ok():
             rclpy.shutdown()
     return code

@@ -18,6 +18,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
@@ -74,8 +75,9 @@ class Column:
         return float(self._a[i % self._n])
 
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
-        a = self._a[: self._n]
-        return a if dtype is None else a.astype(dtype, copy=False)
+        a = self._a[: self._n]  # a view: copy=True (np.array) gets its own
+        a = a if dtype is None else a.astype(dtype, copy=False)
+        return a.copy() if copy else a
 
 
 REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")  # and all LOAD_NAMES kept
@@ -211,9 +213,14 @@ class Monitor(Node):
             self.get_logger().info("simulator data resumed")
         try:
             (sec, nanosec), names, position = joint_state(data)
-        except ValueError as exc:
-            self.get_logger().error(f"unreadable loads message: {exc}")
-            return
+        except ValueError:  # another encapsulation than rmw_fastrtps' little-endian CDR
+            try:
+                m = deserialize_message(data, JointState)
+            except Exception as exc:  # rclpy raises its own kinds
+                self.get_logger().error(f"unreadable loads message: {exc}")
+                return
+            sec, nanosec = m.header.stamp.sec, m.header.stamp.nanosec
+            names, position = list(m.name), list(m.position)
         values = dict(zip(names, position, strict=False))
         missing = [n for n in REQUIRED if n not in values]
         if missing:
@@ -467,9 +474,9 @@ class Monitor(Node):
         text = json.dumps(
             d, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x
         )
-        self.pub_verdict.publish(String(data=text))
-        if self.verdict_file:
+        if self.verdict_file:  # first: a suite's simulator ends on the message (fsil reads both)
             atomic_write_text(self.verdict_file, text + "\n")
+        self.pub_verdict.publish(String(data=text))
         self.get_logger().info(
             f"verdict: {d['status']} {d.get('failure_reason') or ''} margins {d.get('margins')}"
         )
