@@ -65,13 +65,14 @@ MATRIX_MAX_CASES = 1000
 CASE_KEYS = ("config", "dispersions", "seed", "sequencer", "expect", "tags", "description")
 
 
-def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten_keys(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested mapping (a scenario's config, a configuration's tree) as dotted keys."""
     out: dict[str, Any] = {}
     for k, v in tree.items():
         if not isinstance(k, str):
             raise ConfigError(f"scenario key '{prefix}{k}' must be a string")
         if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
+            out.update(flatten_keys(v, f"{prefix}{k}."))
         else:
             out[f"{prefix}{k}"] = v
     return out
@@ -166,7 +167,7 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     return Scenario(
         name,
         desc,
-        _flatten(over),
+        flatten_keys(over),
         {k: float(v) for k, v in disp.items()},
         seed,
         seq,
@@ -417,7 +418,11 @@ def _merge_defaults(defaults: dict, d: dict) -> dict:
             if not isinstance(v, dict):
                 out[k] = v  # reported by scenario_from_dict
             else:
-                out[k] = {**_flatten(out[k]), **_flatten(v)} if k == "config" else {**out[k], **v}
+                out[k] = (
+                    {**flatten_keys(out[k]), **flatten_keys(v)}
+                    if k == "config"
+                    else {**out[k], **v}
+                )
         else:
             out[k] = v
     return out

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .interface import contract as C
+from .interface.messages import seconds_of
 from .interface.names import CONTACT, DIVERGED, FINISHED, LOCK, RELEASE, STARTED, WING_NAMES
 
 RELEASE_COMMAND = "release_command"  # the flight software's command (the other kinds: names.py)
@@ -91,8 +92,8 @@ def _get(msg: Any, key: str) -> Any:
 
 
 def _seconds(stamp: Any) -> float:
-    """A builtin_interfaces/Time in s: the double nearest it (0.3 s reads 0.3)."""
-    return (_get(stamp, "sec") * 1_000_000_000 + _get(stamp, "nanosec")) / 1e9
+    """A builtin_interfaces/Time in s (messages.seconds_of: 0.3 s reads 0.3)."""
+    return seconds_of(_get(stamp, "sec"), _get(stamp, "nanosec"))
 
 
 def _stamp(msg: Any) -> float:

@@ -34,6 +34,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from . import contract as C
 from .mcap_writer import RecordingError
+from .messages import seconds_of
 from .names import FINISHED
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -276,4 +277,4 @@ def summary_counts(path: str | Path) -> dict[str, int]:
 
 def stamp_seconds(h) -> float:
     """The stamp of a decoded std_msgs/Header in seconds (the double nearest it)."""
-    return (h.stamp.sec * 1_000_000_000 + h.stamp.nanosec) / 1e9
+    return seconds_of(h.stamp.sec, h.stamp.nanosec)

@@ -98,6 +98,13 @@ def stamp_pair(t: float) -> tuple[int, int]:
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 
+def seconds_of(sec: int, nanosec: int) -> float:
+    """The sim time (s) of a stamp: the double nearest it, so a whole-nanosecond time such as
+    every k / rate_hz sample time comes back exactly (sec + nanosec * 1e-9 may miss it by an
+    ulp: 0.3 s would read 0.30000000000000004)."""
+    return (sec * 1_000_000_000 + nanosec) / 1e9
+
+
 def stamp(t: float) -> dict:
     """builtin_interfaces/Time of a sim time t (s)."""
     sec, nanosec = stamp_pair(t)

@@ -14,13 +14,13 @@ import math
 from typing import Any
 
 from ..config import ConfigError, dump_yaml, load_config
-from ..scenario import _flatten
+from ..scenario import flatten_keys
 from .store import RunRecord, Store
 
 
 def config_changes(store: Store) -> dict[str, Any]:
     """The dotted keys where the store's configuration differs from the shipped defaults."""
-    mine, base = _flatten(store.cfg.to_dict()), _flatten(load_config().to_dict())
+    mine, base = flatten_keys(store.cfg.to_dict()), flatten_keys(load_config().to_dict())
     return {k: v for k, v in mine.items() if base.get(k, object()) != v}
 
 

@@ -22,6 +22,7 @@ from sim_core import Config, ConfigError, load_config
 from sim_core.config import config_hash, parse_set
 from sim_core.interface import contract as C
 from sim_core.interface.dds import use_loopback
+from sim_core.interface.messages import seconds_of
 
 from . import qos as Q
 
@@ -236,10 +237,8 @@ def stamp(t: float) -> Time:
 
 
 def seconds(t: Time) -> float:
-    """builtin_interfaces/Time -> s: the double nearest the stamp (a whole-nanosecond time such
-    as every k / rate_hz sample time comes back exactly; sec + nanosec * 1e-9 may miss it by an
-    ulp)."""
-    return (t.sec * 1_000_000_000 + t.nanosec) / 1e9
+    """builtin_interfaces/Time -> s: the double nearest the stamp (messages.seconds_of)."""
+    return seconds_of(t.sec, t.nanosec)
 
 
 def refuse_undeclared(node: Node) -> None:

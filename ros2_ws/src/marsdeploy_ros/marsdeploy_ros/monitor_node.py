@@ -15,7 +15,6 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -27,6 +26,7 @@ from sim_core.evaluation import evaluate_series, hinge_moment, limit_bounds, liv
 from sim_core.fileio import atomic_write_text
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
+from sim_core.interface.messages import seconds_of
 from sim_core.interface.streams import joint_state
 
 from . import qos as Q
@@ -226,7 +226,7 @@ class Monitor(Node):
         if missing:
             self.get_logger().error(f"loads message lacks {missing}")
             return
-        t = seconds(Time(sec=sec, nanosec=nanosec))
+        t = seconds_of(sec, nanosec)
         if self.t and t <= self.t[-1] and len(self.out_of_order) < 5:
             # one simulator publishes its samples in time order, once each: a stamp that does
             # not move forward is another simulator's on this domain
