@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from . import vec
+from . import fpmath, vec
 from .config import ConfigError
 from .layout import SIDESLIP_ISOTROPIC
 
@@ -144,7 +144,7 @@ def plate_force(vrel, xp, yp, zp, area, chord, rho, cf_span, rule, table, a0, da
         if vcn2 <= 1e-24:
             return vec.scale(yp, fy), (0.0, 0.0, 0.0), 0.0
     vcn = math.sqrt(vcn2)
-    alpha = math.atan2(w, ut)
+    alpha = fpmath.atan2(w, ut)
     cl, cd, cm = coefficients(alpha, table, a0, da)
     qs = 0.5 * rho * vcn2 * area
     sa = w / vcn

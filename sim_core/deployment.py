@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 
 from . import layout as L
 from . import steppers as S
-from .dynamics import W_MASS, WORK_SIZE, rhs
+from .dynamics import WORK_SIZE, plastic_impact, rhs
 from .evaluation import LoadsBlock, hold_rows
 from .events import KINDS, N_EVENTS, event_values
 from .interface.names import (
@@ -247,16 +247,10 @@ class DeploymentRun:
         f, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
         free = np.array([L.MODE_FREE, L.MODE_FREE], dtype=np.int64)
         rhs(y, free, self.model.P, self.model.plates, self.model.table, f, aux, self._work)
-        M = self._work[W_MASS : W_MASS + L.N_SPEEDS * L.N_SPEEDS].reshape(L.N_SPEEDS, -1).copy()
-        rows = [k for k in (0, 1) if k == j or self.mode[k] in (L.MODE_HELD, L.MODE_RIGID)]
-        J = np.zeros((len(rows), L.N_SPEEDS))
-        for i, k in enumerate(rows):
-            J[i, 6 + k] = 1.0
-        u = y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS]
-        Minv_Jt = np.linalg.solve(M, J.T)
-        lam = np.linalg.solve(J @ Minv_Jt, J @ u)
-        u_new = u - Minv_Jt @ lam
-        lost = 0.5 * (u @ M @ u - u_new @ M @ u_new)
+        rows = [6 + k for k in (0, 1) if k == j or self.mode[k] in (L.MODE_HELD, L.MODE_RIGID)]
+        u = y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS].copy()
+        u_new = np.empty(L.N_SPEEDS)
+        lost = plastic_impact(self._work, np.array(rows, dtype=np.int64), u, u_new)
         y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS] = u_new
         y[L.Y_THETA_B + j] = np.pi
         return y, float(lost)

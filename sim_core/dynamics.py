@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
+from . import fpmath, vec
 from . import layout as L
-from . import vec
 from .aero import plate_force
 from .environment import atmosphere, gravity, wind_at
 
@@ -181,7 +182,7 @@ def absorber_torque(theta, theta_dot, P, o):
     if c_max <= 0.0 or theta <= start:
         return 0.0
     x = min(1.0, (theta - start) / (_PI - start))
-    return -c_max * x ** P[o + L.H_ABS_EXP] * theta_dot
+    return -c_max * fpmath.pow(x, P[o + L.H_ABS_EXP]) * theta_dot
 
 
 @njit(cache=True)
@@ -431,6 +432,53 @@ def _cholesky_solve(work, A, x):
 
 
 @njit(cache=True)
+def plastic_impact(work, rows, u, u_new):
+    """A plastic impact that stops the hinges ``rows`` (indices into the generalized speeds):
+    u_new = u - M^-1 J^T lambda with J u_new = 0, J the rows of those speeds, M the mass matrix
+    at W_MASS of ``work`` (kept). Momentum is kept, kinetic energy lost. Every sum in a fixed
+    order (no BLAS, whose kernels round by CPU). Returns the energy lost (J), or NaN if M is not
+    positive definite."""
+    n = L.N_SPEEDS
+    m = rows.shape[0]
+    X = np.empty((m, n))  # the columns M^-1 J^T
+    scratch = np.empty(n * n + n)
+    for i in range(m):
+        for a in range(n):
+            for b in range(n):
+                scratch[a * n + b] = work[_nn(L.W_MASS, a, b)]
+            scratch[n * n + a] = 0.0
+        scratch[n * n + rows[i]] = 1.0
+        if _cholesky_solve(scratch, 0, n * n) != 0:
+            return math.nan
+        for a in range(n):
+            X[i, a] = scratch[n * n + a]
+    # lambda from (J M^-1 J^T) lambda = J u: one or two unknowns
+    if m == 1:
+        lam0 = u[rows[0]] / X[0, rows[0]]
+        lam1 = 0.0
+    else:
+        s00, s01 = X[0, rows[0]], X[1, rows[0]]
+        s10, s11 = X[0, rows[1]], X[1, rows[1]]
+        det = s00 * s11 - s01 * s10
+        lam0 = (u[rows[0]] * s11 - s01 * u[rows[1]]) / det
+        lam1 = (s00 * u[rows[1]] - s10 * u[rows[0]]) / det
+    for a in range(n):
+        u_new[a] = u[a] - X[0, a] * lam0
+        if m == 2:
+            u_new[a] -= X[1, a] * lam1
+    for i in range(m):
+        u_new[rows[i]] = 0.0  # J u_new = 0 exactly, not to rounding
+    e0 = 0.0
+    e1 = 0.0
+    for a in range(n):
+        for b in range(n):
+            Mab = work[_nn(L.W_MASS, a, b)]
+            e0 += u[a] * Mab * u[b]
+            e1 += u_new[a] * Mab * u_new[b]
+    return 0.5 * (e0 - e1)
+
+
+@njit(cache=True)
 def _solve(mode, work):
     """The generalized accelerations udot (W_UDOT) from M udot = Q + tau, the held or rigid
     hinges' rows replaced by a prescribed zero acceleration (W_FACTOR: the matrix solved); then
@@ -532,14 +580,15 @@ def _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, a
     aux[L.A_HEIGHT] = h
     va = vec.sub(v, wind_A)
     vm = vec.norm(va)
-    alpha_A = math.atan2(va[2], va[0])
+    alpha_A = fpmath.atan2(va[2], va[0])
     # lift: the aerodynamic force normal to A's airflow in A's plane of symmetry (stability axes)
-    lift = F_aero_total[0] * math.sin(alpha_A) - F_aero_total[2] * math.cos(alpha_A)
+    lift = F_aero_total[0] * fpmath.sin(alpha_A) - F_aero_total[2] * fpmath.cos(alpha_A)
     aux[L.A_LOAD_FACTOR_LIFT] = lift / (m_total * g)
     for k in range(3):
         aux[L.A_WIND + k] = wind_N[k]
     aux[L.A_ALPHA] = math.degrees(alpha_A)
-    aux[L.A_BETA] = math.degrees(math.asin(va[1] / vm)) if vm > 0 else 0.0
+    # the sideslip asin(v / |v|), as an angle whose sine and cosine are v and the rest of |v|
+    aux[L.A_BETA] = math.degrees(fpmath.atan2(va[1], math.sqrt(va[0] * va[0] + va[2] * va[2])))
     aux[L.A_AIRSPEED] = vm
     aux[L.A_QBAR] = 0.5 * rho * vm * vm
     aux[L.A_TAU_B] = work[L.W_TAU]
@@ -596,7 +645,7 @@ def body_states(y, P, out):
     Positions and velocities are of the body's CG in the inertial frame N (m, m/s).
     """
     qr = (y[3], y[4], y[5], y[6])
-    qn = math.sqrt(qr[0] ** 2 + qr[1] ** 2 + qr[2] ** 2 + qr[3] ** 2)
+    qn = math.sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
     q = (qr[0] / qn, qr[1] / qn, qr[2] / qn, qr[3] / qn)
     Rna = vec.quat_to_mat(q)
     v = (y[L.Y_VEL], y[L.Y_VEL + 1], y[L.Y_VEL + 2])

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import vec
+from . import fpmath, vec
 from .layout import (
     AXIS_BODY,
     GUST_ONE_MINUS_COS,
@@ -43,7 +43,7 @@ def atmosphere(h, P):
         T_c = P[a + 0] + P[a + 1] * h
     else:
         T_c = P[a + 2] + P[a + 3] * h
-    p_kpa = P[a + 5] * math.exp(-P[a + 6] * h)
+    p_kpa = P[a + 5] * fpmath.exp(-P[a + 6] * h)
     T_k = T_c + 273.1  # the fit's own Kelvin offset
     rho = p_kpa / (P[a + 7] * T_k)
     return T_k, p_kpa * 1000.0, rho
@@ -53,7 +53,8 @@ def atmosphere(h, P):
 def gravity(h, P):
     """Gravitational acceleration [m/s^2] at height h [m] (law of gravity)."""
     r = P[P_R_MARS]
-    return P[P_G0] * (r / (r + h)) ** 2
+    s = r / (r + h)
+    return P[P_G0] * s * s
 
 
 def wind_vector(speed_mps: float) -> np.ndarray:
@@ -79,7 +80,7 @@ def gust_shape(fallen, P):
             return 0.0
     elif fallen >= H:
         return 1.0
-    return 0.5 * (1.0 - math.cos(math.pi * fallen / H))
+    return 0.5 * (1.0 - fpmath.cos(math.pi * fallen / H))
 
 
 @njit(cache=True)

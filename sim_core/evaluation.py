@@ -211,7 +211,7 @@ def bending_moment(F_ZAw: float, M_B: float, M_C: float, b_A: float) -> float:
 
 def hinge_requirement(n_limit: float, m_total: float, g: float, b_out: float, b: float) -> float:
     """Eq. (14): M_ReacReq = n_limit m_total g b_out^2 / (2 b), N m."""
-    return n_limit * m_total * g * b_out**2 / (2.0 * b)
+    return n_limit * m_total * g * b_out * b_out / (2.0 * b)
 
 
 @dataclass

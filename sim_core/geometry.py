@@ -82,4 +82,9 @@ def box_corners(box: PlateBox) -> np.ndarray:
     hx, hy, hz = (s / 2 for s in box.size)
     signs = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
     R = quat_to_matrix(np.array([box.orientation]))[0]
-    return np.asarray(box.center) + (signs * [hx, hy, hz]) @ R.T
+    c = signs * [hx, hy, hz]
+    # c @ R.T written out: elementwise products summed in a fixed order (BLAS rounds by CPU)
+    rotated = np.column_stack(
+        [c[:, 0] * R[k, 0] + c[:, 1] * R[k, 1] + c[:, 2] * R[k, 2] for k in range(3)]
+    )
+    return np.asarray(box.center) + rotated

@@ -206,8 +206,8 @@ def hermite(t0, y0, f0, t1, y1, f1, t, out):
     """Cubic Hermite interpolation of the state between two accepted points."""
     h = t1 - t0
     s = (t - t0) / h
-    h00 = (1 + 2 * s) * (1 - s) ** 2
-    h10 = s * (1 - s) ** 2
+    h00 = (1 + 2 * s) * (1 - s) * (1 - s)
+    h10 = s * (1 - s) * (1 - s)
     h01 = s * s * (3 - 2 * s)
     h11 = s * s * (s - 1)
     for i in range(y0.shape[0]):

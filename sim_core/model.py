@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import fpmath
 from . import layout as L
 from .aero import load_table
 from .config import (
@@ -70,7 +71,8 @@ def T_aero(cfg: Config) -> float:
     P = np.zeros(L.N_P)
     _pack_atmosphere(cfg, P)
     rho = atmosphere(cfg.deployment.design_height_m, P)[2]
-    q = 0.5 * rho * cfg.deployment.design_speed_mps**2
+    V = cfg.deployment.design_speed_mps
+    q = 0.5 * rho * V * V  # not V**2: Python's power is the platform's pow, which rounds by CPU
     g = cfg.geometry
     S_out = g.chord_m * g.span_outer_m
     return q * S_out * g.span_outer_m * cfg.aero.C_L_W_max / 2.0
@@ -208,8 +210,10 @@ def _build_frame(
         tip_W = to_body(np.array([cgs[wing][0], hy + tip_y[j], 0.0]), cgs[wing])
         m = bodies[wing].mass_kg
         Iw = bodies[wing].inertia_kgm2.matrix()
-        r_perp2 = point_W[1] ** 2 + point_W[2] ** 2
-        Ih = float(u @ Iw @ u + m * r_perp2)
+        r_perp2 = point_W[1] * point_W[1] + point_W[2] * point_W[2]
+        # u^T Iw u summed in a fixed order (no BLAS: its kernels round by CPU)
+        Ih = sum(float(u[a] * Iw[a, b] * u[b]) for a in range(3) for b in range(3))
+        Ih += m * r_perp2
         I_hinge.append(Ih)
         k = hz.stop.stiffness_Nm_per_rad
         c = 2.0 * hz.stop.damping_ratio * math.sqrt(k * Ih)
@@ -253,8 +257,8 @@ def _build_frame(
     ht = tail.horizontal
     if ht.area_m2 > 0:
         i_t = math.radians(ht.incidence_deg)  # leading edge down positive (Sec. 3)
-        xp = np.array([math.cos(i_t), 0.0, math.sin(i_t)])
-        zp = np.array([-math.sin(i_t), 0.0, math.cos(i_t)])
+        xp = np.array([fpmath.cos(i_t), 0.0, fpmath.sin(i_t)])
+        zp = np.array([-fpmath.sin(i_t), 0.0, fpmath.cos(i_t)])
         rows.append(
             _plate_row(0, to_body([ht.x_m, 0.0, ht.z_m], cgs[0]), xp, Y, zp, ht.area_m2, ht.chord_m)
         )
@@ -278,8 +282,8 @@ def initial_state(model: Model) -> np.ndarray:
     y = np.zeros(L.N_STATE)
     y[L.Y_POS] = -cfg.initial.height_m  # X0 points down; origin on the ground
     th = math.radians(cfg.initial.pitch_deg)
-    y[L.Y_QUAT : L.Y_QUAT + 4] = [math.cos(th / 2), 0.0, math.sin(th / 2), 0.0]
+    y[L.Y_QUAT : L.Y_QUAT + 4] = [fpmath.cos(th / 2), 0.0, fpmath.sin(th / 2), 0.0]
     V = cfg.initial.speed_mps
     # velocity (V, 0, 0) in N expressed in A's frame: R^T (V,0,0) with R = rot_y(th)
-    y[L.Y_VEL : L.Y_VEL + 3] = [V * math.cos(th), 0.0, V * math.sin(th)]
+    y[L.Y_VEL : L.Y_VEL + 3] = [V * fpmath.cos(th), 0.0, V * fpmath.sin(th)]
     return y

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from . import fpmath
 from . import layout as L
 from .config import FAULT_CONDITION_SIGNALS, Config
 from .dynamics import WORK_SIZE, rhs
@@ -66,7 +67,7 @@ class SensorModel:
         self.gyro_walk = math.radians(imu.gyro_bias_walk_dps_per_s_rtHz)
         self.accel_max = imu.accel_range_g * G_UNIT
         self.gyro_max = math.radians(imu.gyro_range_dps)
-        b0 = self.rng.standard_normal(6)
+        b0 = fpmath.standard_normal(self.rng, 6)
         self.accel_bias = b0[:3] * imu.accel_bias_mg * 1e-3 * G_UNIT
         self.gyro_bias = b0[3:] * math.radians(imu.gyro_bias_dps)
         self.enc_res = math.radians(s.encoder.resolution_deg)
@@ -90,8 +91,9 @@ class SensorModel:
         v = y[L.Y_VEL : L.Y_VEL + 3]
         w = y[L.Y_OMEGA : L.Y_OMEGA + 3]
         acc = self._f[L.Y_VEL : L.Y_VEL + 3] + np.cross(w, v)
-        q = y[L.Y_QUAT : L.Y_QUAT + 4] / np.linalg.norm(y[L.Y_QUAT : L.Y_QUAT + 4])
-        qw, qx, qy, qz = q
+        qw, qx, qy, qz = (float(c) for c in y[L.Y_QUAT : L.Y_QUAT + 4])
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
         # gravity along X0 (down) in A's axes: the first row of R(q) (body to inertial)
         g_vec = np.array(
             [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)]
@@ -134,7 +136,7 @@ class SensorModel:
         self.note_events(events)
         dt = 0.0 if self._t_prev is None else max(t - self._t_prev, 0.0)
         self._t_prev = t
-        z = self.rng.standard_normal(N_DRAWS)
+        z = fpmath.standard_normal(self.rng, N_DRAWS)
         self.accel_bias = self.accel_bias + self.accel_walk * math.sqrt(dt) * z[6:9]
         self.gyro_bias = self.gyro_bias + self.gyro_walk * math.sqrt(dt) * z[9:12]
         sf = self.specific_force(y, mode) + self.accel_bias + self.accel_sigma * z[0:3]
@@ -145,7 +147,7 @@ class SensorModel:
         enc = np.round((theta + self.enc_noise * z[12:14]) / self.enc_res) * self.enc_res
         latch = theta >= self.latch_from
         _, p_static, _ = atmosphere(float(aux[L.A_HEIGHT]), self.model.P)
-        q_dyn = 0.5 * aux[L.A_RHO] * aux[L.A_AIRSPEED] ** 2
+        q_dyn = 0.5 * aux[L.A_RHO] * aux[L.A_AIRSPEED] * aux[L.A_AIRSPEED]
         ps = (
             p_static + self.cfg.pressure.static_noise_Pa * z[14],
             q_dyn + self.cfg.pressure.dynamic_noise_Pa * z[15],

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
+from . import fpmath
 from . import integrator as I
 from . import layout as L
 from .config import Config
@@ -146,11 +149,20 @@ def euler_angles(q: np.ndarray) -> np.ndarray:
     The inertial reference is the paper's (X0 down, Y0 east, Z0 south): all angles are zero
     nose down with the upper surface facing north.
     """
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.degrees(np.column_stack([phi, theta, psi]))
+    out = np.empty((q.shape[0], 3))
+    _euler_rad(np.ascontiguousarray(q, dtype=float), out)
+    return np.degrees(out)
+
+
+@njit(cache=True)
+def _euler_rad(q, out):
+    """euler_angles in rad, with sim_core.fpmath's functions (the same bits on every CPU)."""
+    for k in range(q.shape[0]):
+        w, x, y, z = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        out[k, 0] = fpmath.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        s = min(1.0, max(-1.0, 2 * (w * y - z * x)))
+        out[k, 1] = fpmath.atan2(s, math.sqrt((1.0 - s) * (1.0 + s)))  # asin(s)
+        out[k, 2] = fpmath.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def timeseries_columns(model: Model, t: np.ndarray, y: np.ndarray, aux: np.ndarray) -> dict:

@@ -18,7 +18,7 @@ stepper
 
 Two methods: :class:`AbmPece`, the compiled Adams-Bashforth-Moulton loop of
 :mod:`sim_core.integrator` (many steps per call, the event check compiled inside it), and
-:class:`Dop853`, scipy's DOP853 taken one ``step()`` at a time. ``integrator.method`` picks one
+:class:`Dop853`, the compiled DOP853 of :mod:`sim_core.dop853` taken one step at a time. ``integrator.method`` picks one
 (:func:`make_stepper`).
 """
 
@@ -28,8 +28,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 
 import numpy as np
-from scipy import integrate
 
+from . import dop853
 from . import integrator as I
 from . import layout as L
 from .dynamics import WORK_SIZE, rhs
@@ -254,86 +254,107 @@ class AbmPece(Stepper):
         return y, aux
 
 
-class _SingularMassError(Exception):
-    pass
-
-
 class Dop853(Stepper):
-    """scipy's DOP853 (explicit Runge-Kutta of order 8, error estimates of orders 5 and 3), one
-    ``step()`` at a time, with ``rtol``, ``atol``, ``h_max_s`` as the largest and ``h_init_s`` as
-    the first step after every restart (``h_min_s`` is scipy's own). Interpolant and landing: the
+    """DOP853 (explicit Runge-Kutta of order 8, error estimates of orders 5 and 3) with scipy's
+    tableau and step control, compiled in :mod:`sim_core.dop853` so that it takes the same steps
+    on every CPU; ``rtol``, ``atol``, ``h_max_s`` as the largest and ``h_init_s`` as the first
+    step after every restart (the smallest: 10 ulp of t, as scipy's). Interpolant and landing: the
     method's 7th-order dense output of the step.
     """
 
     def __init__(self, model: Model):
         super().__init__(model)
+        n = L.N_STATE
         self.t = self.t_prev = 0.0
-        self.y = self.y_prev = np.zeros(L.N_STATE)
+        self.y = self.y_prev = np.zeros(n)
         self.aux = np.zeros(L.N_AUX)
-        self._solver = None  # started on the first advance after a restart or a cut
-        self._dense = None  # the last step's dense output, made when first asked for
+        self._h_abs = self.h_init
+        self._K = np.zeros((dop853.N_STAGES_EXTENDED, n))
+        self._ytmp = np.empty(n)
         self._scratch_aux = np.empty(L.N_AUX)
-
-    def _fun(self, _t: float, y: np.ndarray) -> np.ndarray:
-        out = np.empty(L.N_STATE)
-        m = self.model
-        if rhs(y, self.mode, m.P, m.plates, m.table, out, self._scratch_aux, self._work):
-            raise _SingularMassError
-        return out
+        self._out = np.empty(3)
+        self._f_start = np.zeros(n)
+        self._dense = None  # the last step's dense output, made when first asked for
 
     def restart(self, t: float, y: np.ndarray, mode: np.ndarray) -> None:
         self.mode[:] = mode
-        _, self.aux = self.evaluate(y)
+        f, self.aux = self.evaluate(y)
+        self._K[0] = f
         self.t = self.t_prev = t
         self.y = np.array(y, dtype=float)
         self.y_prev = self.y.copy()
-        self._solver = None
+        self._h_abs = self.h_init
         self._dense = None
 
     def advance(self, t_stop: float, record: SampleRecord) -> int:
+        m = self.model
+        K, out = self._K, self._out
         while self.t < t_stop:
-            try:
-                if self._solver is None:
-                    self._solver = integrate.DOP853(
-                        self._fun,
-                        self.t,
-                        self.y,
-                        np.inf,
-                        rtol=self.rtol,
-                        atol=self.atol,
-                        max_step=self.h_max,
-                        first_step=self.h_init,
-                    )
-                message = self._solver.step()
-            except _SingularMassError:
+            y_new, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
+            code = dop853.step(
+                self.t,
+                self.y,
+                self._h_abs,
+                self.h_max,
+                self.rtol,
+                self.atol,
+                K,
+                self.mode,
+                m.P,
+                m.plates,
+                m.table,
+                self._work,
+                y_new,
+                aux,
+                self._ytmp,
+                out,
+            )
+            if code == dop853.SINGULAR:
                 self.message = "mass matrix not positive definite"
                 return SINGULAR
-            if self._solver.status == "failed":
-                self.message = str(message)
+            if code == dop853.TOO_SMALL:
+                self.message = f"step below 10 ulp of t at t={self.t:.6g} s"
                 return DIVERGED
             self._dense = None
             self.t_prev, self.y_prev = self.t, self.y
-            self.t, self.y = self._solver.t, self._solver.y.copy()
-            try:
-                _, self.aux = self.evaluate(self.y)
-            except FloatingPointError:
-                self.message = "mass matrix not positive definite"
-                return SINGULAR
+            self.t, self.y, self.aux = float(out[0]), y_new, aux
+            self._h_abs = float(out[2])
             record.append(self.t, self.y, self.aux, self.mode)
             if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.aux))):
                 self.message = "non-finite state"
                 return DIVERGED
+            self._f_start = K[0].copy()  # the step's own f(y_prev), for its dense output
+            K[0] = K[dop853.N_STAGES]  # f at the new point starts the next step
             if occurred(self.y, self.mode, self.model.P, self._g):
                 return EVENT
         return REACHED
 
     def interpolant(self) -> Callable[[float], np.ndarray]:
         if self._dense is None:
-            if self._solver is None or self.t == self.t_prev:  # right after a restart
+            if self.t == self.t_prev:  # right after a restart
                 y = self.y.copy()
                 return lambda _t: y.copy()
-            dense = self._solver.dense_output()
+            m = self.model
             t0, y0, t1, y1 = self.t_prev, self.y_prev.copy(), self.t, self.y.copy()
+            h = t1 - t0
+            K = self._K.copy()  # the step's stages, but K[0] now holds f(y1)
+            K[0] = self._f_start
+            F = np.empty((dop853.INTERPOLATOR_POWER, L.N_STATE))
+            if dop853.dense_coefficients(
+                y0,
+                y1,
+                h,
+                K,
+                self.mode,
+                m.P,
+                m.plates,
+                m.table,
+                self._work,
+                self._ytmp,
+                self._scratch_aux,
+                F,
+            ):
+                raise FloatingPointError("mass matrix not positive definite")
 
             def at(t: float) -> np.ndarray:
                 # exactly the step's ends there (the polynomial may differ from them by an ulp,
@@ -342,7 +363,9 @@ class Dop853(Stepper):
                     return y0.copy()
                 if t == t1:
                     return y1.copy()
-                return np.asarray(dense(t), dtype=float)
+                out = np.empty(L.N_STATE)
+                dop853.dense_at(t, t0, h, y0, F, out)
+                return out
 
             self._dense = at
         return self._dense
@@ -354,9 +377,11 @@ class Dop853(Stepper):
 
     def cut_to(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         y = self.state_at(t)
-        _, aux = self.evaluate(y)
+        f, aux = self.evaluate(y)
         self.t, self.y, self.aux = t, y, aux
-        self._solver = None  # the next advance starts from the cut point
+        self._K[0] = f
+        self._h_abs = self.h_init  # the next advance starts afresh from the cut point
+        self._dense = None
         return y, aux
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq, root
 
+from . import fpmath
 from . import layout as L
 from .config import Config
 from .dynamics import WORK_SIZE, rhs
@@ -50,9 +51,9 @@ def glide_state(model: Model, airspeed: float, alpha: float, gamma: float) -> np
     y = np.zeros(L.N_STATE)
     y[L.Y_POS] = -model.config.initial.height_m
     pitch = math.pi / 2 + gamma + alpha  # the paper's Euler reference: 0 = nose down
-    y[L.Y_QUAT : L.Y_QUAT + 4] = [math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]
+    y[L.Y_QUAT : L.Y_QUAT + 4] = [fpmath.cos(pitch / 2), 0.0, fpmath.sin(pitch / 2), 0.0]
     y[L.Y_THETA_B] = y[L.Y_THETA_C] = math.pi
-    y[L.Y_VEL : L.Y_VEL + 3] = [airspeed * math.cos(alpha), 0.0, airspeed * math.sin(alpha)]
+    y[L.Y_VEL : L.Y_VEL + 3] = [airspeed * fpmath.cos(alpha), 0.0, airspeed * fpmath.sin(alpha)]
     return y
 
 

@@ -7,6 +7,8 @@ import math
 
 from numba import njit
 
+from . import fpmath
+
 
 @njit(cache=True, inline="always")
 def add(a, b):
@@ -93,8 +95,8 @@ def mmt(a, b):
 @njit(cache=True, inline="always")
 def rot_axis(u, phi):
     """Rotation matrix of angle phi (rad) about the unit axis u (Rodrigues)."""
-    c = math.cos(phi)
-    s = math.sin(phi)
+    c = fpmath.cos(phi)
+    s = fpmath.sin(phi)
     k = 1.0 - c
     return (
         c + k * u[0] * u[0],
@@ -140,5 +142,5 @@ def quat_mul(a, b):
 @njit(cache=True, inline="always")
 def quat_axis(u, phi):
     """Quaternion of a rotation by phi (rad) about the unit axis u."""
-    s = math.sin(0.5 * phi)
-    return (math.cos(0.5 * phi), u[0] * s, u[1] * s, u[2] * s)
+    s = fpmath.sin(0.5 * phi)
+    return (fpmath.cos(0.5 * phi), u[0] * s, u[1] * s, u[2] * s)

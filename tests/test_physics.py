@@ -165,35 +165,72 @@ def dop853(c, tol=1e-11):
     )
 
 
+# Each stepper is run at a setting and at its refinement (the tolerance a decade tighter, the
+# largest step halved). The change under the refinement estimates the coarser run's error
+# (Richardson), of the integration and of the peaks read at the steps alike; the two steppers'
+# refined runs must then agree within SAFETY times the sum of their estimates. The factor covers
+# what one refinement does not show: the lock times are located on each method's own interpolant
+# and land within about 2 ns of each other at every setting (measured: 1.7 ns at the finest
+# pair, 1.0 ns summed estimate). FLOOR: the rounding of the quantities themselves.
+STEPPER_SETTINGS = {"abm": ((1e-9, 1e-4), (1e-10, 5e-5)), "dop853": ((1e-10, 1e-4), (1e-11, 5e-5))}
+SAFETY = 4.0
+FLOOR = 1e-12
+
+
+def refined_pair(base, method):
+    """(coarse, fine) runs of ``base`` under ``method`` at its STEPPER_SETTINGS."""
+    runs = []
+    for tol, h_max in STEPPER_SETTINGS[method]:
+        runs.append(
+            simulate(
+                base.replace(
+                    **{
+                        "integrator.method": method,
+                        "integrator.rtol": tol,
+                        "integrator.atol": tol,
+                        "integrator.h_max_s": h_max,
+                        "integrator.h_init_s": h_max,
+                    }
+                )
+            )
+        )
+    return runs
+
+
+def verdict_numbers(r) -> dict[str, float]:
+    """The margins and lock times of a run (the numbers a verdict rests on)."""
+    out = dict(r.evaluation.margins)
+    out.update({f"lock_time.{w}": t for w, t in r.evaluation.lock_time.items()})
+    return out
+
+
+def trajectory(r) -> np.ndarray:
+    """Deployment angles, A's position and attitude every 10 ms to the end."""
+    _, y, _ = r.resample(0.01)
+    return y[:, [L.Y_THETA_B, L.Y_THETA_C, 0, 1, 2, 3, 4, 5, 6]]
+
+
+def assert_steppers_agree(base):
+    """ABM and DOP853 on ``base``: the same events in the same order, and the verdict's numbers
+    and the trajectory within the bound their own convergence gives (see STEPPER_SETTINGS).
+    Returns the two refined runs."""
+    a0, a1 = refined_pair(base, "abm")
+    d0, d1 = refined_pair(base, "dop853")
+    assert d1.config.integrator.method == "dop853"
+    assert a1.evaluation.status == d1.evaluation.status
+    assert [(e.kind, e.wing) for e in a1.events] == [(e.kind, e.wing) for e in d1.events]
+    va0, va1, vd0, vd1 = (verdict_numbers(r) for r in (a0, a1, d0, d1))
+    for k, v in va1.items():
+        bound = SAFETY * (abs(va0[k] - v) + abs(vd0[k] - vd1[k])) + FLOOR * max(1.0, abs(v))
+        assert abs(v - vd1[k]) <= bound, (k, v, vd1[k], bound)
+    ta0, ta1, td0, td1 = (trajectory(r) for r in (a0, a1, d0, d1))
+    bound = SAFETY * (np.abs(ta0 - ta1).max(0) + np.abs(td0 - td1).max(0)) + FLOOR * 1e3
+    assert np.all(np.abs(ta1 - td1).max(0) <= bound), (np.abs(ta1 - td1).max(0), bound)
+    return a1, d1
+
+
 def test_abm_agrees_with_dop853_reference(cfg):
-    # at most 0.1 ms steps in both: the peaks are sampled alike (the margins are read at the
-    # steps; at 1 ms DOP853's long steps read the latch's 52 N m impact peak up to 0.02 N m off)
-    tight = cfg.replace(
-        **{
-            "integrator.rtol": 1e-9,
-            "integrator.atol": 1e-9,
-            "integrator.h_max_s": 1e-4,
-            "integrator.h_init_s": 1e-4,
-        }
-    )
-    a = simulate(tight)
-    b = simulate(dop853(tight, 1e-10))
-    assert b.config.integrator.method == "dop853"
-    assert a.evaluation.status == b.evaluation.status
-    for k, v in a.evaluation.margins.items():
-        assert v == pytest.approx(b.evaluation.margins[k], abs=1e-3), k
-    for w in ("right", "left"):
-        assert a.evaluation.lock_time[w] == pytest.approx(b.evaluation.lock_time[w], abs=1e-6)
-    # the same events, in the same order, through the one event loop
-    assert [(e.kind, e.wing) for e in a.events] == [(e.kind, e.wing) for e in b.events]
-    # trajectories at common times: deployment angles and A's attitude and position
-    ta, ya, _ = a.resample(0.01)
-    tb, yb, _ = b.resample(0.01)
-    n = min(len(ta), len(tb))
-    theta = slice(L.Y_THETA_B, L.Y_THETA_C + 1)
-    assert np.allclose(ya[:n, theta], yb[:n, theta], atol=1e-5)
-    assert np.allclose(ya[:n, :3], yb[:n, :3], atol=1e-3)  # m, after a 200 m fall
-    assert np.allclose(ya[:n, 3:7], yb[:n, 3:7], atol=1e-5)
+    assert_steppers_agree(cfg)
 
 
 def absorbed(lock_event):
@@ -204,30 +241,15 @@ def absorbed(lock_event):
 def test_dop853_kinematic_lock_agrees_with_abm(cfg):
     """The kinematic lock (a plastic impact, then the wing rigid with A) under both steppers:
     the same lock times, absorbed energies, extrema and end state."""
-    kin = cfg.replace(
-        **{
-            "hinges.lock.model": "kinematic",
-            "integrator.rtol": 1e-9,
-            "integrator.atol": 1e-9,
-            "integrator.h_max_s": 1e-3,
-        }
-    )
-    a = simulate(kin)
-    b = simulate(dop853(kin, 1e-10))
-    assert a.evaluation.status == b.evaluation.status
+    a, b = assert_steppers_agree(cfg.replace(**{"hinges.lock.model": "kinematic"}))
     assert a.evaluation.failure_reason is b.evaluation.failure_reason is None  # both lock
-    for w in ("right", "left"):
-        assert a.evaluation.lock_time[w] == pytest.approx(b.evaluation.lock_time[w], abs=1e-6)
     la = [e for e in a.events if e.kind == "lock"]
     lb = [e for e in b.events if e.kind == "lock"]
     assert [e.wing for e in la] == [e.wing for e in lb]
     assert all("plastic impact" in e.detail for e in lb)
     for ea, eb in zip(la, lb, strict=True):
         assert absorbed(ea) == pytest.approx(absorbed(eb), abs=1.5e-3)  # J, printed to 1 mJ
-    for k, v in a.evaluation.margins.items():
-        assert v == pytest.approx(b.evaluation.margins[k], abs=1e-3), k
     assert np.all(b.y[b.mode[:, 0] == L.MODE_RIGID, L.Y_THETA_B] == np.pi)
-    assert np.allclose(a.y[-1, :7], b.y[-1, :7], atol=1e-4)
 
 
 def test_nominal_run_events_and_timing(cfg):

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..config import Config
 from ..evaluation import WING_CAUSES, failure_cause, margins_from_extrema, status_of
+from ..fpmath import standard_normal
 from ..interface.names import FAILURE_CAUSES, UNKNOWN_CAUSE
 from .runner import Job, fmt, nominal_inputs, sensitivity_jobs
 from .sigma import (
@@ -190,7 +191,7 @@ def mc_jobs(cfg: Config, F: float, T_SR: float, samples: int, joint: bool, seed:
     pre = f"mc|F={fmt(F)}|T_SR={fmt(T_SR)}"
     jobs = []
     if joint:
-        z = np.random.default_rng(seed).standard_normal((samples, len(disp)))
+        z = standard_normal(np.random.default_rng(seed), (samples, len(disp)))
         for k in range(samples):
             inputs = dict(base)
             for i, (_, d) in enumerate(disp):
@@ -200,7 +201,7 @@ def mc_jobs(cfg: Config, F: float, T_SR: float, samples: int, joint: bool, seed:
             )
         return jobs
     for i, (name, d) in enumerate(disp):
-        z = np.random.default_rng([seed, i]).standard_normal(samples)
+        z = standard_normal(np.random.default_rng([seed, i]), samples)
         for k in range(samples):
             inputs = dict(base)
             inputs[d.key] = float(d.mean + d.sigma * z[k])

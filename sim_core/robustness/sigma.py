@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .. import fpmath
 from ..interface.names import DANGER, FAILURE, SUCCESS
 from ..interface.names import MARGIN_NAMES as EVALUATIONS
 
@@ -170,7 +171,7 @@ def normal_cdf(x: float) -> float:
     """Phi(x), the standard normal distribution function."""
     if math.isinf(x):
         return 1.0 if x > 0 else 0.0
-    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+    return 0.5 * fpmath.erfc(-x / math.sqrt(2.0))  # the same bits on every CPU
 
 
 def p_one_sided(n: float) -> float:
