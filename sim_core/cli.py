@@ -313,7 +313,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # a scenario's events and signals are those of the messages a graph run publishes, the
     # sensors' among them
     traced = scenario is not None and scenario.expect.needs_trace
-    result = simulate(cfg, record_sensors=bool(args.mcap) or traced)
+    try:
+        result = simulate(cfg, record_sensors=bool(args.mcap) or traced)
+    except SequencerError as exc:  # no verdict: with --json, the error as JSON (then exit 1)
+        if args.json:
+            out: dict[str, Any] = {"error": exc.to_dict()}
+            if scenario is not None:
+                out["scenario"] = {"name": scenario.name, "met": False, "error": str(exc)}
+            print(json.dumps(out, indent=2))
+        raise
     if args.mcap:
         from .interface.ros2msg import DefinitionNotFoundError
         from .recording import write_mcap

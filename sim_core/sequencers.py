@@ -17,11 +17,13 @@ when the sequencer needs no sensors).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib
 import math
 import os
 import re
+import signal
 import sys
 import sysconfig
 import traceback
@@ -32,6 +34,7 @@ from typing import Any
 from .config import SEQUENCER_NAMES, SEQUENCER_PATTERN, Config, ConfigError, convert_value
 from .interface.names import WING_NAMES
 from .interface.sensors import ReleaseCommand, SensorFrame
+from .interrupts import Interrupted
 
 INF = math.inf
 
@@ -97,6 +100,13 @@ def sequencer_params(cls: type, raw: dict[str, Any]) -> Any:
         return params(**values)
     except TypeError as exc:  # a field without a default left out
         raise ConfigError(f"config key 'flight_software.params': {cls.__name__}: {exc}") from None
+    except BaseException as exc:  # the Params' own checks (__post_init__) refused a value
+        if not users_exception(exc):
+            raise
+        raise ConfigError(
+            f"config key 'flight_software.params': {cls.__name__}.Params refused the values: "
+            f"{type(exc).__name__}: {exc}"
+        ) from None
 
 
 def sample_time(k: int, rate_hz: float) -> float:
@@ -228,7 +238,8 @@ def load_sequencer(spec: str) -> Sequencer:
         raise ConfigError(f"{key} must be fixed, closed_loop or module:Class, got {spec!r}")
     mod_name, cls_name = spec.split(":")
     try:
-        mod = _import_module(mod_name)
+        with _no_process_exit():
+            mod = _import_module(mod_name)
     except ModuleNotFoundError as exc:
         if exc.name is not None and mod_name.startswith(exc.name):  # the module itself
             raise ConfigError(
@@ -236,7 +247,9 @@ def load_sequencer(spec: str) -> Sequencer:
                 f"{os.getcwd()}, PYTHONPATH and the installed packages)"
             ) from None
         raise SequencerError(spec, "import", exc) from None
-    except Exception as exc:  # the user's module raised while importing
+    except BaseException as exc:  # the user's module raised (or exited) while importing
+        if not users_exception(exc):
+            raise
         raise SequencerError(spec, "import", exc) from None
     cls = getattr(mod, cls_name, None)
     if cls is None:
@@ -247,9 +260,27 @@ def load_sequencer(spec: str) -> Sequencer:
             "subclass"
         )
     try:
-        return cls()
-    except Exception as exc:
+        with _no_process_exit():
+            return cls()
+    except BaseException as exc:
+        if not users_exception(exc):
+            raise
         raise SequencerError(spec, "__init__", exc) from None
+
+
+def users_exception(exc: BaseException) -> bool:
+    """Whether an exception that came out of the user's flight software is its own failure:
+    every exception it raises, and every way it may try to end the process or the loop
+    (``sys.exit``: SystemExit, KeyboardInterrupt, GeneratorExit), which a flight loop must report
+    as the flight software's error, never take as the run's end (an exit 0 with no verdict). Not
+    the user's: a SequencerError (already reported), a stop signal of this process
+    (:class:`sim_core.interrupts.Interrupted`, which the commands and the graph's nodes raise),
+    and a plain KeyboardInterrupt while Python's own SIGINT handler is installed (Ctrl-C in an
+    interactive session that called the library directly)."""
+    if isinstance(exc, (SequencerError, Interrupted)):
+        return False
+    interactive = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    return not (type(exc) is KeyboardInterrupt and interactive)
 
 
 # ---- a sequencer that misbehaves -----------------------------------------------------------------
@@ -268,7 +299,10 @@ def is_library_file(filename: str) -> bool:
 def code_location(tb) -> str:
     """``file:line in function`` of the innermost frame of a traceback that is not in Python's
     own library or an installed package (the user's code, or ours), else the innermost frame."""
-    frames = traceback.extract_tb(tb)
+    # the stand-in for os._exit (_no_process_exit) is where it raised, not where it was called
+    frames = [
+        f for f in traceback.extract_tb(tb) if not (f.filename == __file__ and f.name == "refused")
+    ]
     if not frames:
         return "?"
     mine = [f for f in frames if not is_library_file(f.filename)]
@@ -299,7 +333,8 @@ class SequencerError(RuntimeError):
             self.type, self.message, self.where, self.traceback = "InvalidCommand", message, "", ""
         at = "" if t is None else f" at t = {t:.6g} s"
         loc = f" ({self.where})" if self.where else ""
-        super().__init__(f"flight software '{spec}' {method}{at}: {self.type}: {self.message}{loc}")
+        what = f"{self.type}: {self.message}" if self.message else self.type
+        super().__init__(f"flight software '{spec}' {method}{at}: {what}{loc}")
 
     def to_dict(self) -> dict:
         return {
@@ -344,6 +379,29 @@ def check_command(cmd, t_now: float, max_time_s: float, spec: str) -> ReleaseCom
     return ReleaseCommand(cmd.wing, float(max(t, t_now)))
 
 
+class ProcessExitError(SystemExit):
+    """The flight software called ``os._exit`` (raised in its place while it runs)."""
+
+
+@contextlib.contextmanager
+def _no_process_exit():
+    """While the user's code runs, ``os._exit`` raises ProcessExitError instead of ending the
+    process without a word (an exit 0 that a caller would take for a pass); it is the user's
+    error then (users_exception), reported as any other."""
+    real = os._exit
+
+    def refused(code: int = 0) -> None:
+        raise ProcessExitError(
+            f"os._exit({code}) called: the flight software may not end the process"
+        )
+
+    os._exit = refused
+    try:
+        yield
+    finally:
+        os._exit = real
+
+
 class GuardedSequencer:
     """A sequencer as both flight loops drive it (``sim_core.flight`` and the graph's sequencer
     node): every call's exception becomes a SequencerError with the user's file and line, every
@@ -358,10 +416,11 @@ class GuardedSequencer:
 
     def _call(self, method: str, t: float | None, *args):
         try:
-            return getattr(self.seq, method)(*args)
-        except SequencerError:
-            raise
-        except Exception as exc:
+            with _no_process_exit():
+                return getattr(self.seq, method)(*args)
+        except BaseException as exc:  # sys.exit and KeyboardInterrupt too (users_exception)
+            if not users_exception(exc):
+                raise
             raise SequencerError(self.spec, method, exc, t=t) from None
 
     def reset(self, cfg: Config) -> None:

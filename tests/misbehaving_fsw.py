@@ -6,6 +6,8 @@ imported from there: sim_core.sequencers.load_sequencer)."""
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 
 from sim_core.interface.sensors import ReleaseCommand
@@ -37,6 +39,26 @@ class _LeftAtOnce(Sequencer):
 class Boom(_LeftAtOnce):
     def bad(self, frame):
         raise RuntimeError("boom")  # BOOM_LINE
+
+
+class Exits(_LeftAtOnce):
+    def bad(self, frame):
+        sys.exit(0)  # EXIT_LINE
+
+
+class ExitsHard(_LeftAtOnce):
+    def bad(self, frame):
+        os._exit(0)
+
+
+class Interrupts(_LeftAtOnce):
+    def bad(self, frame):
+        raise KeyboardInterrupt
+
+
+class ClosesGenerator(_LeftAtOnce):
+    def bad(self, frame):
+        raise GeneratorExit
 
 
 class Hang(_LeftAtOnce):

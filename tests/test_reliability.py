@@ -12,13 +12,17 @@ free domain of its own unless it tests the domain rules.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import random
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
+import uuid
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -145,6 +149,78 @@ def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
     assert float(root.get("time")) > float(ts.get("time"))  # the graphs' start-ups besides
     assert ts.get("timestamp") and ts.get("hostname")
     assert ts.get("errors") == "1" and ts.get("failures") == "0"
+
+
+# every way the user's code can try to end the process or the loop, and what its error says
+ENDINGS = [
+    ("Exits", "SystemExit: 0"),
+    ("ExitsHard", "os._exit(0) called"),
+    ("Interrupts", "KeyboardInterrupt"),
+    ("ClosesGenerator", "GeneratorExit"),
+]
+
+
+def test_flight_software_that_ends_the_process_is_an_error_offline(work):
+    """simulate --scenario with an expectation that cannot hold: the flight software's exit,
+    os._exit, KeyboardInterrupt or GeneratorExit is its error (exit 1, the exception named; with
+    --json the error as JSON), never an exit 0 with nothing printed."""
+    for cls, needle in ENDINGS:
+        sc = work / f"{cls}.yaml"
+        sc.write_text(
+            f"name: {cls}\nsequencer: 'misbehaving_fsw:{cls}'\nexpect: {{status: success, "
+            "margins: {hinge_moment: {min: 1000}}}\n"
+        )
+        off = mars_deploy(["simulate", "--scenario", str(sc), "--json"], work, timeout=120)
+        assert off.returncode == 1, (cls, off.stdout, off.stderr)
+        assert needle in off.stderr and f"misbehaving_fsw:{cls}" in off.stderr, cls
+        d = json.loads(off.stdout)
+        assert d["error"]["kind"] == "flight_software" and needle in d["error"]["text"], cls
+        assert d["scenario"] == {"name": cls, "met": False, "error": d["error"]["text"]}
+    where = f"misbehaving_fsw.py:{fsw.line_of('EXIT_LINE')}"
+    assert where in mars_deploy(["simulate", "--sequencer", "misbehaving_fsw:Exits"], work).stderr
+
+
+def test_flight_software_that_ends_the_process_is_an_error_at_once_in_the_graph(work):
+    """The same four through the graph: each its scenario's flight_software error at once (well
+    within its timeout of 100 s), the suite going on to a scenario that meets."""
+    s = suite(
+        work / "s.yaml",
+        *[f"{{name: {c}, sequencer: 'misbehaving_fsw:{c}', timeout: 100}}" for c, _ in ENDINGS],
+        "{name: nominal, expect: {status: danger}}",
+    )
+    out = mars_deploy(["fsil", str(s), "--json"], work, timeout=400)
+    assert out.returncode == 1, out.stdout + out.stderr
+    res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    for cls, needle in ENDINGS:
+        r = res[cls]
+        assert r["outcome"] == "error" and r["error"]["kind"] == "flight_software", r
+        assert needle in r["message"] and r["time"] < 20.0, r
+    assert res["nominal"]["outcome"] == "met"
+
+
+def test_an_external_flight_software_that_exits_is_node_died_at_once(work):
+    """--sequencer-cmd of a program that exits (``true``): each scenario a node_died error at
+    once, naming the external program, never a timeout naming healthy nodes."""
+    s = suite(work / "s.yaml", "{name: a, timeout: 100}", "{name: b, timeout: 100}")
+    out = mars_deploy(["fsil", str(s), "--sequencer-cmd", "true", "--json"], work, timeout=300)
+    assert out.returncode == 1, out.stdout + out.stderr
+    for r in json.loads(out.stdout)["scenarios"]:
+        assert r["outcome"] == "error" and r["error"]["kind"] == N.NODE_DIED, r
+        assert "release_sequencer" in r["message"] and "(true)" in r["message"], r
+        assert "monitor" not in r["message"] and "recorder" not in r["message"], r
+        assert r["time"] < 30.0, r
+
+
+def test_an_external_flight_software_that_never_answers_is_named_alone(work):
+    """--sequencer-cmd 'sleep 1000' (alive, never ready): the scenario's timeout error names the
+    release_sequencer alone, the other nodes having answered."""
+    s = suite(work / "s.yaml", "{name: a, timeout: 15}")
+    out = mars_deploy(["fsil", str(s), "--sequencer-cmd", "sleep 1000", "--json"], work)
+    assert out.returncode == 1, out.stdout + out.stderr
+    (r,) = json.loads(out.stdout)["scenarios"]
+    assert r["outcome"] == "error" and "no ready from release_sequencer (" in r["message"], r
+    assert "monitor" not in r["message"] and "never subscribed" in r["message"], r
+    assert r["time"] < 15.0 + 5.0
 
 
 def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
@@ -477,6 +553,141 @@ def test_a_signal_stops_every_process_and_writes_the_junit(sig, work):
     skipped = [n for n, c in cases.items() if c.find("skipped") is not None]
     assert skipped and "interrupted" in cases[skipped[0]].find("skipped").get("message")
     assert any(c.find("skipped") is None and c.find("error") is None for c in cases.values())
+
+
+def tagged(tag: str) -> set[int]:
+    """Every live process whose environment carries ``MARSDEPLOY_RUN_TAG=tag``: whatever started
+    it and whoever its parent is now (an orphan too)."""
+    mark = f"MARSDEPLOY_RUN_TAG={tag}".encode()
+    found = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if mark in (d / "environ").read_bytes():
+                    found.add(int(d.name))
+            except OSError:
+                pass
+    return alive(found)
+
+
+SIGNAL_RUNS = 32  # fsil runs, two at a time
+SIGNAL_WINDOW_S = 9.0  # the signal comes within this much of the start: start-up to closing
+
+
+def test_every_node_dies_with_fsil_whatever_the_signal_and_the_moment(work):
+    """A stop signal (SIGINT, SIGTERM or SIGHUP, at random) at a random moment of a suite whose
+    second scenario ends in an error (so the moments include the start-up, a scenario, the
+    restart after the error, the scenarios after it and the closing): fsil exits with 128 + the
+    signal (or, if it had finished first, its own code), and no process of the run is left, its
+    parent alive or not (each run's processes are found by a tag in their environment)."""
+    s = suite(
+        work / "s.yaml",
+        "{name: a, config: {deployment.T_SR: 0.5}}",
+        "{name: boom, sequencer: 'misbehaving_fsw:Boom'}",
+        "{name: b}",
+    )
+    rng = random.Random(20261223)
+    plans = [
+        (
+            rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGHUP]),
+            rng.uniform(0, SIGNAL_WINDOW_S),
+        )
+        for _ in range(SIGNAL_RUNS)
+    ]
+    problems: list[str] = []
+
+    def one(k: int, sig: int, delay: float) -> None:
+        tag = uuid.uuid4().hex
+        p = start(["fsil", str(s), "--jobs", str(1 + k % 2)], work, env={"MARSDEPLOY_RUN_TAG": tag})
+        time.sleep(delay)
+        p.send_signal(sig)
+        p.communicate(timeout=120)
+        left = tagged(tag)
+        # 128 + sig; 1: it had finished (the error scenario); -sig: it had not yet set up its
+        # handlers (Python's start-up), and so had started nothing
+        if left or p.returncode not in (128 + sig, 1, -sig):
+            what = f"run {k}: {signal.Signals(sig).name} at {delay:.2f} s: exit {p.returncode}"
+            problems.append(what + (f", left running: {sorted(left)}" if left else ""))
+            for pid in left:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
+
+    for k in range(0, SIGNAL_RUNS, 2):
+        pair = [threading.Thread(target=one, args=(i, *plans[i])) for i in (k, k + 1)]
+        for t in pair:
+            t.start()
+        for t in pair:
+            t.join()
+    assert not problems, problems
+
+
+STUCK_NODE = """
+from rclpy.node import Node
+from marsdeploy_ros.common import run_node
+
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck")
+        print("ready", flush=True)
+
+    def close(self):
+        print("closing", flush=True)
+        while True:  # a closing that spins (a DDS shutdown that never ends, say)
+            pass
+
+raise SystemExit(run_node(Stuck))
+"""
+
+
+def test_a_node_stuck_in_its_closing_ends_itself(work):
+    """A node ignores stop signals while it closes (so that a second one cannot cut its files
+    short), but a closing that hangs ends the process after CLOSE_LIMIT_S: a node whose parent
+    died meanwhile, and so will never get the parent's SIGKILL, cannot live on."""
+    from marsdeploy_ros.common import CLOSE_LIMIT_S, EXIT_CLOSE_STUCK
+
+    script = work / "stuck_node.py"
+    script.write_text(STUCK_NODE)
+    p = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    assert p.stdout.readline().strip() == "closing"
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):  # ignored while it closes
+        p.send_signal(sig)
+    out, _ = p.communicate(timeout=CLOSE_LIMIT_S + 20)
+    assert p.returncode == EXIT_CLOSE_STUCK, out
+    assert CLOSE_LIMIT_S - 1.0 < time.monotonic() - t0 < CLOSE_LIMIT_S + 10.0
+    assert "closing took over" in out
+
+
+LEFT_BEHIND = """
+import os, sys
+from pathlib import Path
+from marsdeploy_ros.processes import Graph
+
+deaf = [sys.executable, "-c", "import signal, time; signal.signal(signal.SIGTERM, "
+        "signal.SIG_IGN); print('up', flush=True); time.sleep(1000)"]
+g = Graph({}, Path("unused.yaml"), dict(os.environ), Path(sys.argv[1]), ("release_sequencer",),
+          {"release_sequencer": deaf})
+print(g.procs["release_sequencer"].pid, flush=True)
+# ends without stopping its graph (as an exception between two graphs would)
+"""
+
+
+def test_a_node_left_running_is_killed_when_its_parent_exits(work):
+    """A node process that its graph never stopped (here one that even ignores the SIGTERM it
+    gets when its parent dies) is killed as the process that started it exits."""
+    script = work / "left_behind.py"
+    script.write_text(LEFT_BEHIND)
+    out = subprocess.run(
+        [sys.executable, str(script), str(work)], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    pid = int(out.stdout.split()[0])
+    assert not gone_within({pid}, 2.0), "left running after its parent exited"
 
 
 def test_a_killed_graph_leaves_no_node(work):

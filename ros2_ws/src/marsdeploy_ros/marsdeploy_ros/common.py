@@ -8,6 +8,7 @@ import math
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable
 
 import rclpy
@@ -23,10 +24,20 @@ from sim_core.config import config_hash, parse_set
 from sim_core.interface import contract as C
 from sim_core.interface.dds import use_loopback
 from sim_core.interface.messages import seconds_of
+from sim_core.interrupts import Interrupted
 
 from . import qos as Q
 
 EXIT_BAD_PARAMETER = 2
+# A node closing (its files, its participant) ignores stop signals so that a second one cannot
+# cut the closing short; a closing that has not ended after this long is stuck (a DDS shutdown
+# that spins, say) and the process ends itself hard, so that a node whose parent died while it
+# closed (and so will never get the parent's SIGKILL) cannot live on. Above the parents' grace
+# (processes.STOP_GRACE_S, 5 s: they kill it first) and the recorder's longest close (an MCAP's
+# summary: well under a second).
+CLOSE_LIMIT_S = 10.0
+EXIT_CLOSE_STUCK = 124
+_HARD_EXIT = os._exit  # the real one (sim_core.sequencers stands in for it during user code)
 
 # Parameters every config-reading node declares: shorthands for one config key each (NaN: the
 # configuration's own value). They only add overrides, so a node given the same config_file and
@@ -254,8 +265,16 @@ def refuse_undeclared(node: Node) -> None:
         )
 
 
+def _close_stuck() -> None:
+    sys.stderr.write(f"closing took over {CLOSE_LIMIT_S:g} s: ending the process\n")
+    sys.stderr.flush()
+    _HARD_EXIT(EXIT_CLOSE_STUCK)
+
+
 def _interrupt(signum, _frame):
-    raise KeyboardInterrupt(f"signal {signum}")
+    # Interrupted (a KeyboardInterrupt): a stop signal, which the flight software's guard lets
+    # through, where an exit or KeyboardInterrupt the user's code raises is its error
+    raise Interrupted(signum)
 
 
 def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:
@@ -268,7 +287,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
     """
     use_loopback()
     rclpy.init(args=sys.argv)
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGINT: in place of rclpy's
         signal.signal(sig, _interrupt)
     node = None
     code = 0
@@ -291,9 +310,13 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
         pass
     finally:
         # closing (files, the spinner): a stop signal now waits for it, the graph's SIGKILL
-        # after its grace still ends it; one that came before this line is caught below
+        # after its grace still ends it, and so does CLOSE_LIMIT_S; one that came before this
+        # line is caught below
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_IGN)
+        stuck = threading.Timer(CLOSE_LIMIT_S, _close_stuck)
+        stuck.daemon = True
+        stuck.start()
         try:
             if node is not None:
                 close = getattr(node, "close", None)

@@ -218,7 +218,11 @@ def run_job(
         )
         commands = {"release_sequencer": sequencer_cmd} if sequencer_cmd else None
         suffix = f".{attempt}" if attempt else ""
-        graph = Graph(params, data_file("deployment.yaml"), env, job.work, nodes, commands, suffix)
+        # every node but the simulator (which ends the suite) runs until it is stopped
+        persistent = tuple(n for n in nodes if n != "simulator")
+        graph = Graph(
+            params, data_file("deployment.yaml"), env, job.work, nodes, commands, suffix, persistent
+        )
         watchdog = None
         try:
             watchdog = _watch(graph, remaining, stop)
@@ -236,7 +240,7 @@ def run_job(
         if error is None:
             dead = [
                 n
-                for n, c in graph.failed().items()
+                for n, c in (graph.died or {}).items()
                 if not (n == "simulator" and c == SCENARIO_ERROR_EXIT)
             ]
             if dead:

@@ -5,13 +5,16 @@ configuration resolution of a run. Used by ``mars-deploy graph`` and ``mars-depl
 
 from __future__ import annotations
 
+import atexit
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from importlib import resources
@@ -35,6 +38,32 @@ MODULES = {
 }
 STOP_GRACE_S = 5.0  # s a node gets after SIGINT to close its files before it is killed
 SCENARIO_ERROR_EXIT = 3  # the simulator's exit code when a scenario ended as an error
+
+
+# Every node process this process started, until it is reaped: whatever path a run takes to its
+# end (a signal between two scenarios, a graph being started or stopped when it comes), what is
+# left is killed before this process exits (kill_leftovers, at exit), so "every node stopped" is
+# true when it is said. A process killed with SIGKILL runs no exit code: then each node's
+# parent-death signal ends it (_pdeathsig_prefix) and its own closing limit (common.CLOSE_LIMIT_S).
+_STARTED: dict[int, subprocess.Popen] = {}
+_STARTED_LOCK = threading.Lock()
+
+
+def kill_leftovers() -> list[int]:
+    """SIGKILL the process group of every node this process started that is still alive, and
+    reap it; returns their pids (empty when every graph stopped its own)."""
+    with _STARTED_LOCK:
+        procs = list(_STARTED.values())
+        _STARTED.clear()
+    left = [p for p in procs if p.poll() is None]  # not reaped: its pid is still its own
+    for p in left:
+        _signal_group(p, signal.SIGKILL)  # a node's own children too
+    for p in left:
+        p.wait()
+    return [p.pid for p in left]
+
+
+atexit.register(kill_leftovers)
 
 
 def data_file(name: str) -> Path:
@@ -102,13 +131,19 @@ class Graph:
         nodes: tuple[str, ...] = NODES,
         commands: dict[str, list[str]] | None = None,
         log_suffix: str = "",
+        persistent: tuple[str, ...] = (),
     ):
         """``commands``: a node's process replaced by this command (e.g. an external flight
-        software as the release_sequencer), started with the same environment. Every process
-        is the leader of its own process group (so its children stop with it) and dies with the
-        thread that started it."""
+        software as the release_sequencer), started with the same environment. ``persistent``:
+        the nodes that run until they are stopped (a suite's job: all but the simulator, which
+        ends the suite), whose exit is a death whatever its code. Every process is the leader of
+        its own process group (so its children stop with it) and dies with the thread that
+        started it."""
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
+        self.commands = dict(commands or {})
+        self.persistent = frozenset(persistent)
+        self.died: dict[str, int] | None = None  # failed() as stop_all found it
         self.started = time.monotonic()
         prefix = _pdeathsig_prefix()
         try:
@@ -123,7 +158,7 @@ class Graph:
                     str(params_file),
                     *_ros_args(params.get(name, {})),
                 ]
-                with open(self.logs[name], "w") as fh:
+                with open(self.logs[name], "w") as fh, _STARTED_LOCK:
                     self.procs[name] = subprocess.Popen(
                         [*prefix, *cmd],
                         env=env,
@@ -132,6 +167,7 @@ class Graph:
                         stdin=subprocess.DEVNULL,
                         start_new_session=True,
                     )
+                    _STARTED[self.procs[name].pid] = self.procs[name]
         except BaseException:
             self.stop_all()
             raise
@@ -152,8 +188,14 @@ class Graph:
         return None
 
     def failed(self) -> dict[str, int]:
-        """The nodes that have exited with a non-zero code (a node's own end is 0)."""
-        return {n: p.returncode for n, p in self.procs.items() if p.poll() not in (None, 0)}
+        """The nodes that have exited when they should not have: with a non-zero code (a
+        node's own end is 0), or at all for a persistent one."""
+        out = {}
+        for n, p in self.procs.items():
+            code = p.poll()
+            if code is not None and (code != 0 or n in self.persistent):
+                out[n] = code
+        return out
 
     def stop(self, name: str, grace: float = STOP_GRACE_S) -> int:
         """SIGINT to the node's process group, SIGKILL after ``grace`` s."""
@@ -169,7 +211,10 @@ class Graph:
         return p.returncode
 
     def stop_all(self) -> None:
-        """Stop every node: SIGINT to all at once, then SIGKILL what is left after the grace."""
+        """Stop every node: SIGINT to all at once, then SIGKILL what is left after the grace.
+        ``died`` keeps the nodes that had died before (a stopped node's exit is not a death)."""
+        if self.died is None:
+            self.died = self.failed()
         live = [p for p in self.procs.values() if p.poll() is None]
         for p in live:
             _signal_group(p, signal.SIGINT)
@@ -183,6 +228,9 @@ class Graph:
             _signal_group(p, signal.SIGKILL)
             if p.poll() is None:
                 p.wait()
+        with _STARTED_LOCK:
+            for p in self.procs.values():
+                _STARTED.pop(p.pid, None)
 
     def tail(self, name: str, lines: int = 20) -> str:
         try:
@@ -199,6 +247,9 @@ class Graph:
         log = self.logs[name].read_text(errors="replace") if self.logs[name].exists() else ""
         tb = python_traceback(log)
         text = f"node '{name}' died ({what})"
+        if name in self.commands:  # a program of the user's in the node's place
+            prog = shlex.join(self.commands[name])
+            text = f"the external '{name}' ({prog}) ended ({what}) while the graph ran"
         if tb:
             text += f": {tb['type']}: {tb['message']}" + (
                 f" ({tb['where']})" if tb["where"] else ""

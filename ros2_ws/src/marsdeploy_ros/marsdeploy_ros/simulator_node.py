@@ -310,18 +310,21 @@ class Simulator(Node):
             d.pop(C.RUN_KEY, None)
             raise ScenarioError(d)
 
-    def wait_for_reply(self, what, name: str) -> None:
-        """Wait (within the scenario's time) until ``what()``; ScenarioError otherwise."""
+    def wait_for_reply(self, what, name) -> None:
+        """Wait (within the scenario's time) until ``what()``; ScenarioError otherwise, saying
+        ``name`` (a text, or a function giving it when the time is up: what is still missing
+        then, not what was missing when the wait began)."""
         with self.proto:
             ok = self.proto.wait_for(
                 lambda: what() or self.node_error is not None, max(0.0, self.remaining())
             )
+            text = name() if callable(name) and not ok else name  # read under the lock
         self.raise_node_error()
         if not ok:
             raise ScenarioError(
                 N.run_error(
                     N.TIMEOUT,
-                    f"no {name} within the scenario's {self.timeout:g} s",
+                    f"no {text} within the scenario's {self.timeout:g} s",
                     node="simulator",
                 )
             )
@@ -449,10 +452,12 @@ class Simulator(Node):
         that reads the sensors says it is ready only once its sensor subscriptions have matched
         (its configuration report); one in its own process subscribes to what it likes."""
         need: dict[str, int] = {}
+        subscribers: dict[str, list[str]] = {}  # topic -> the expected nodes that read it
         for node in self.wait_for:
             for topic in C.SUBSCRIBES.get(node, []):
                 if topic in self.counts:
                     need[topic] = need.get(topic, 0) + 1
+                    subscribers.setdefault(topic, []).append(node)
         pubs = {
             C.CLOCK: self.pub_clock,
             C.HINGES: self.pub_hinges,
@@ -464,12 +469,18 @@ class Simulator(Node):
             **self.pub_sensors,
         }
         deadline = time.monotonic() + min(self.startup_timeout, max(0.0, self.remaining()))
+        self.unjoined: set[str] = set()
         while True:
             missing = {t: n for t, n in need.items() if pubs[t].get_subscription_count() < n}
             if not missing:
                 return
             if time.monotonic() > deadline:
                 self.get_logger().warn(f"starting without all subscribers: {missing}")
+                # the expected readers with no subscription of their node on a topic still
+                # short of its readers: they never joined the graph
+                for t in missing:
+                    have = {i.node_name for i in self.get_subscriptions_info_by_topic(t)}
+                    self.unjoined |= {n for n in subscribers[t] if n not in have}
                 return
             time.sleep(0.02)
 
@@ -609,12 +620,22 @@ class Simulator(Node):
         need = set(self.wait_for)
         self.wait_for_reply(
             lambda: need <= self.ready.get(sid, set()),
-            f"ready from {', '.join(sorted(need - self.ready.get(sid, set())))}",
+            lambda: self.not_ready_text(need, sid),
         )
         self.run_scenario()
         self.wait_for_reply(lambda: sid in self.verdicts, "verdict from the monitor")
         if "recorder" in need:
             self.wait_for_reply(lambda: sid in self.recorded, "closed recording")
+
+    def not_ready_text(self, need: set[str], sid: str) -> str:
+        """What a scenario's readiness waits for when its time is up: the nodes that never joined
+        the graph alone when there are any (the others may have had no time left to answer),
+        else every node that has not answered."""
+        late = need - self.ready.get(sid, set())
+        gone = late & getattr(self, "unjoined", set())
+        if gone:
+            return f"ready from {', '.join(sorted(gone))} (it never subscribed to the graph)"
+        return f"ready from {', '.join(sorted(late))}"
 
     def run_scenario(self) -> None:
         self.wanted = {
