@@ -65,6 +65,7 @@ def main() -> int:
         "repeat": args.repeat,
         # what the check found on the shipped defaults (the last repeat's store)
         "summary": check["summary"],
+        "design_point": check["design_point"],  # the paper's point: its Monte Carlo and bands
     }
     write_results("benchmarks/results_mc_check.json", "benchmarks/bench_mc_check.py", out)
     print(json.dumps(out, indent=2))

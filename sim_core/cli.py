@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import errno
 import io
 import json
+import math
+import os
 import signal
 import sys
 from pathlib import Path
@@ -28,13 +31,20 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, ConfigError, load_config, parse_set
+from .config import (
+    PRESET_HELP,
+    Config,
+    ConfigError,
+    parse_set,
+    preset_summary,
+    presets,
+)
 from .expectations import miss_report
 from .fileio import check_output_dir, check_output_file, write_files_atomically
 from .interface.names import BODY_NAMES, WING_NAMES
 from .interrupts import exit_code_of, interrupt_on_signals
-from .scenario import Scenario, load_scenario_ref
-from .sequencers import SequencerError, check_sequencer
+from .scenario import TIMEOUT_MAX_S, Scenario, load_scenario_ref, run_config
+from .sequencers import SequencerError, answer_limit, check_sequencer
 from .simulation import SimulationResult, simulate, with_design
 from .trim import TrimError, trim
 
@@ -50,6 +60,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
     p.add_argument(
         "--set",
@@ -82,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--sequencer",
         metavar="S",
         help="fixed, closed_loop or module:Class (sets flight_software.sequencer)",
+    )
+    s.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        help="s of wall time each answer of the flight software may take (default: the "
+        "scenario's timeout:, else none); past it, a no_answer error naming where it was",
     )
 
     t = sub.add_parser("trim", help="print the deployed-glide trim")
@@ -163,6 +181,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
     _exec_args(m, "runs/montecarlo")
+
+    pr = sub.add_parser(
+        "presets",
+        help="list the shipped named configurations (--preset NAME)",
+        description="The shipped presets: each a named model laid over the defaults by --preset "
+        "NAME (or taken by --config FILE); with NAME, print that preset's file.",
+    )
+    pr.add_argument("name", nargs="?", help="print this preset's YAML")
+    pr.add_argument("--json", action="store_true", help="print names, summaries and paths")
     _load_plugins(sub)
     return parser
 
@@ -180,7 +207,7 @@ def _load_plugins(sub) -> None:
     for ep in entry_points(group=PLUGIN_GROUP):
         found.setdefault(ep.name, ep)
     for ep in (found[name] for name in sorted(found)):
-        if ep.name in ("simulate", "trim", "grid", "montecarlo"):
+        if ep.name in ("simulate", "trim", "grid", "montecarlo", "presets"):
             continue
         try:
             handler = ep.load()(sub)  # one handler, or {name: handler} for several commands
@@ -202,11 +229,12 @@ def _load(args: argparse.Namespace) -> tuple[Config, Scenario | None]:
     overrides = parse_set(args.overrides)
     if getattr(args, "sequencer", None):
         overrides["flight_software.sequencer"] = args.sequencer
-    if not getattr(args, "scenario", None):
-        return load_config(args.config, overrides), None
-    scenario = load_scenario_ref(args.scenario, "--scenario")
-    cfg = scenario.config(load_config(args.config))
-    return (cfg.replace(**overrides) if overrides else cfg), scenario
+    preset = getattr(args, "preset", None)
+    scenario = None
+    if getattr(args, "scenario", None):
+        scenario = load_scenario_ref(args.scenario, "--scenario")
+    cfg = run_config(scenario, preset=preset, config=args.config, overrides=overrides)
+    return cfg, scenario
 
 
 def _check_sequencer(cfg: Config) -> None:
@@ -313,8 +341,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # a scenario's events and signals are those of the messages a graph run publishes, the
     # sensors' among them
     traced = scenario is not None and scenario.expect.needs_trace
+    limit = args.timeout if args.timeout is not None else (scenario and scenario.timeout)
+    if limit is not None and not (math.isfinite(limit) and 0 < limit <= TIMEOUT_MAX_S):
+        raise ConfigError(f"--timeout must be a number of seconds in (0, {TIMEOUT_MAX_S:g}]")
     try:
-        result = simulate(cfg, record_sensors=bool(args.mcap) or traced)
+        with answer_limit(limit):  # each answer of the flight software: no_answer past it
+            result = simulate(cfg, record_sensors=bool(args.mcap) or traced)
     except SequencerError as exc:  # no verdict: with --json, the error as JSON (then exit 1)
         if args.json:
             out: dict[str, Any] = {"error": exc.to_dict()}
@@ -436,10 +468,10 @@ def cmd_grid(args: argparse.Namespace) -> int:
                 f"grid {args.action} needs the store directory: mars-deploy grid {args.action} DIR"
             )
         overrides = parse_set(args.overrides)
-        if args.config or args.scenario:
+        if args.config or args.scenario or args.preset:
             raise ConfigError(
-                f"grid {args.action}: --config and --scenario do not apply to a stored grid; "
-                "give evaluation-only changes with --set"
+                f"grid {args.action}: --preset, --config and --scenario do not apply to a "
+                "stored grid; give evaluation-only changes with --set"
             )
         if args.action == "report" and overrides:
             raise ConfigError(
@@ -500,11 +532,19 @@ def cmd_grid(args: argparse.Namespace) -> int:
     rec = summary["recommended"]
     dp = summary["checks"]["design_point"]
     print(f"report: {out_dir / 'report.md'}, {out_dir / 'design_points.csv'} and figures")
-    print(
-        f"recommended (sigma target {cfg.robustness.sigma_target:g}): F={rec['F']:g}, "
-        f"T_SR={rec['T_SR']:g} s, n_min_total {rec['n_min_total']:.2f}"
-        + ("" if rec["meets_target"] else " (target not met anywhere)")
-    )
+    target = cfg.robustness.sigma_target
+    if rec["meets_target"]:
+        print(
+            f"recommended (sigma target {target:g}): F={rec['F']:g}, T_SR={rec['T_SR']:g} s, "
+            f"n_min_total {rec['n_min_total']:.2f}"
+        )
+    else:  # nothing is recommended: a point that fails is not a recommendation
+        print(
+            f"no design point meets the sigma target {target:g} (its grid neighbours included): "
+            f"none recommended; the highest neighbourhood minimum "
+            f"{rec['neighbourhood_min']:.2f} at F={rec['F']:g}, T_SR={rec['T_SR']:g} s "
+            f"(status {rec['status']})"
+        )
     print(
         f"paper's choice F={dp['F']:g}, T_SR={dp['T_SR']:g} s: n_min_total "
         f"{dp['n_min_total']:.2f} ({dp['V_contributing']} / {dp['E_contributing']})"
@@ -522,14 +562,16 @@ def _mc_check(args: argparse.Namespace) -> int:
     """``grid mc-check DIR``: Monte Carlo at every point of a stored grid (its runs resumable in
     the store), against the first-order levels (sim_core.robustness.mc_check)."""
     from .robustness import mc_check
-    from .robustness.analysis import MAX_SAMPLES, analyse_grid
+    from .robustness.analysis import MAX_SAMPLES, PAPER_CHOICE, analyse_grid, point_sigma
     from .robustness.runner import execute
     from .robustness.store import Store
 
     if not args.dir:
         raise ConfigError("grid mc-check needs the store directory: mars-deploy grid mc-check DIR")
-    if args.config or args.scenario or args.overrides:
-        raise ConfigError("grid mc-check runs the store's own configuration: no --config/--set")
+    if args.config or args.scenario or args.overrides or args.preset:
+        raise ConfigError(
+            "grid mc-check runs the store's own configuration: no --preset/--config/--set"
+        )
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise ConfigError(f"--samples must lie in 1..{MAX_SAMPLES}, got {args.samples}")
     joint = args.samples if args.joint_samples is None else args.joint_samples
@@ -552,18 +594,36 @@ def _mc_check(args: argparse.Namespace) -> int:
         ) from None
     client = _prepare_run(args, cfg)
     jobs = mc_check.check_jobs(cfg, Fs, Ts, args.samples, joint, args.seed)
+    try:  # the paper's design point too, when the store has its sigma levels
+        design_ps = point_sigma(cfg, *PAPER_CHOICE, {r.run_key: r for r in store.records("sens")})
+        if PAPER_CHOICE[0] not in Fs or PAPER_CHOICE[1] not in Ts:  # else among the grid's
+            jobs += mc_check.point_jobs(cfg, *PAPER_CHOICE, args.samples, joint, args.seed)
+    except KeyError:
+        design_ps = None
     execute(cfg, jobs, store, args.workers, client, label="mc-check")
     records = {r.run_key: r for r in store.records("mc")}
     rows = mc_check.analyse(cfg, result, records, args.samples, joint, args.seed)
     modes = mc_check.modes_of(result.dispersions, joint)
+    design = None
+    if design_ps is not None:
+        at = (*PAPER_CHOICE, design_ps, result.dispersions)
+        design = mc_check.point_row(cfg, *at, records, args.samples, joint, args.seed)
     out = store.dir / mc_check.MC_CHECK_DIR
-    s = mc_check.write(out, rows, modes, Fs, Ts, args.samples, joint, args.seed)
+    s = mc_check.write(out, rows, modes, Fs, Ts, args.samples, joint, args.seed, design)
     print(f"mc-check: {out / 'mc_check.md'}, {out / 'mc_check.csv'} and {out / 'mc_check.png'}")
     for m in modes:
         print(
             f"  {m}: the first-order level over-confident at {s['over_confident'][m]} of "
             f"{s['points']} points"
         )
+    if design is not None:
+        for m in modes:
+            d = design[m]
+            print(
+                f"  design point, {m}: P(success) {d['p_mc']:.3f} [{d['ci_low']:.3f}, "
+                f"{d['ci_high']:.3f}]; failures: {_cause_counts_text(d['failures'], None)}"
+                + "".join(f"; {c} from {b}" for c, b in d["bands"].items() if b)
+            )
     return EXIT_OK
 
 
@@ -589,10 +649,12 @@ def _stored_scenario(args: argparse.Namespace, action: str, find) -> int:
 
     if not args.dir:
         raise ConfigError(f"{action} scenario needs the store directory: {action} scenario DIR")
-    if args.config or args.scenario or args.overrides:
-        raise ConfigError(f"{action} scenario writes a stored run as it ran: no --config/--set")
+    if args.config or args.scenario or args.overrides or args.preset:
+        raise ConfigError(
+            f"{action} scenario writes a stored run as it ran: no --preset/--config/--set"
+        )
     if args.write:
-        check_output_file(args.write, "--write")
+        check_output_file(args.write, "--write", parents=True)  # made as it is written
     store = Store.open_existing(args.dir)
     rec = find(store)
     text = scenario_yaml(store, rec)
@@ -696,14 +758,40 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
             + (f" (worst: {out['dispersion']})" if not args.joint else "")
             + f": P(success) = {out['p_success']:.4f} [{out['ci_low']:.4f}, {out['ci_high']:.4f}] "
             f"from {out['samples']} samples; sigma level {out['n_sigma']:.2f} implies "
-            f"{out['p_sigma']:.4f}; failures: {_cause_counts_text(out['failure_causes'])}"
+            f"{out['p_sigma']:.4f}; failures: "
+            + _cause_counts_text(out["failure_causes"], out["failure_bands"])
         )
     return EXIT_OK
 
 
-def _cause_counts_text(counts: dict[str, int]) -> str:
-    """'3 still moving at the end, 1 held by the air' (the causes with failures), or 'none'."""
-    return ", ".join(f"{n} {c}" for c, n in counts.items() if n) or "none"
+def cmd_presets(args: argparse.Namespace) -> int:
+    found = presets()
+    if args.name:
+        if args.name not in found:
+            raise ConfigError(
+                f"presets: no preset named '{args.name}' (presets: {', '.join(found) or 'none'})"
+            )
+        sys.stdout.write(found[args.name].read_text(encoding="utf-8"))
+        return EXIT_OK
+    rows = [{"name": n, "summary": preset_summary(n), "file": str(p)} for n, p in found.items()]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return EXIT_OK
+    for r in rows:
+        print(f"{r['name']}: {r['summary']}\n  --preset {r['name']}  (or --config {r['file']})")
+    return EXIT_OK
+
+
+def _cause_counts_text(counts: dict[str, int], bands: dict | None = None) -> str:
+    """'12 contact (pitch 8.7 to 15.6 deg), 1 held by the air (...)': the causes with failures,
+    each with the band of the input it comes from (analysis.failure_bands), or 'none'."""
+    from .robustness.analysis import band_text
+
+    def one(c: str, n: int) -> str:
+        where = band_text(bands or {}, c)
+        return f"{n} {c}" + (f" ({where})" if where else "")
+
+    return ", ".join(one(c, n) for c, n in counts.items() if n) or "none"
 
 
 def _json_default(x: Any) -> Any:
@@ -715,7 +803,16 @@ COMMANDS = {
     "trim": cmd_trim,
     "grid": cmd_grid,
     "montecarlo": cmd_montecarlo,
+    "presets": cmd_presets,
 }
+
+
+# errno values of a write the machine refused (reported as such, exit 1, not an internal error)
+WRITE_ERRNOS = frozenset(
+    getattr(errno, n)
+    for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO", "EACCES", "EPERM")
+    if hasattr(errno, n)
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -728,12 +825,26 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         with interrupt_on_signals():
-            return COMMANDS[args.command](args)
+            code = COMMANDS[args.command](args)
+            sys.stdout.flush()  # a closed pipe is found here, not after the command returned
+            return code
+    except BrokenPipeError:  # the reader went away (`... | head -1`): as a shell tool, quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush finds nothing
+        return 128 + signal.SIGPIPE
     except ConfigError as exc:
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except (SequencerError, FlightSoftwareError, TrimError) as exc:  # the run, not the input
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
+        return EXIT_NOT_MET
+    except OSError as exc:
+        if exc.errno not in WRITE_ERRNOS:
+            print(f"mars-deploy: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return EXIT_INTERNAL
+        # the machine refused a write (a full disk, a quota, a read-only file system): not a bug
+        where = f" '{exc.filename}'" if exc.filename else ""
+        print(f"mars-deploy: error: cannot write{where}: {exc.strerror}", file=sys.stderr)
         return EXIT_NOT_MET
     except KeyboardInterrupt as exc:
         name = signal.Signals(getattr(exc, "signum", signal.SIGINT)).name

@@ -20,6 +20,7 @@ import json
 import math
 import operator
 import re
+import stat
 import types
 import typing
 from collections.abc import Callable, Iterator
@@ -60,6 +61,7 @@ FAULT_TRIGGERS = (
 FAULT_CONDITION_SIGNALS = ("p", "q", "r")  # A's body rates (FRD): roll, pitch, yaw
 SENSOR_CHANNELS = ("imu", "encoder_right", "encoder_left", "latch_right", "latch_left", "pressure")
 SEQUENCER_NAMES = ("fixed", "closed_loop")
+CLOSED_LOOP_FALLBACKS = ("sensed", "timeout")
 SEQUENCER_PATTERN = r"^[\w.]+:\w+$"  # module:Class of a user's own sequencer
 
 
@@ -227,21 +229,22 @@ class LockConfig:
 
 @dataclass(frozen=True)
 class AbsorberConfig:
-    """Arrival absorber: a progressive rotary damper over the end of the stroke."""
+    """The hinge's rate damper: a progressive rotary damper over the end of the stroke (the
+    whole stroke at stroke_deg 180)."""
 
     law: str = spec("-", "assumption: a progressive rotary damper, or none", options=ABSORBER_LAWS)
     stroke_deg: float = spec(
         "deg",
-        "calibrated (study 2, range 30-60): engaged over the last stroke_deg before aligned; an "
-        "arrival absorber, short next to the 180 deg stroke",
+        "calibrated (study 3, range 30-180): engaged over the last stroke_deg before aligned; 180 "
+        "is a damper acting over the whole stroke",
         gt=0,
         le=180,
     )
     c_max_Nms_per_rad: float = spec(
-        "N m s/rad", "calibrated (study 2, range 0.2-3): coefficient at full engagement", ge=0
+        "N m s/rad", "calibrated (study 3, range 0.1-5): coefficient at full engagement", ge=0
     )
     exponent: float = spec(
-        "-", "calibrated (study 2, range 0-2): c = c_max x^p over the engagement x in [0, 1]", ge=0
+        "-", "calibrated (study 3, range 0-3): c = c_max x^p over the engagement x in [0, 1]", ge=0
     )
 
 
@@ -251,7 +254,7 @@ class LatchConfig:
 
     stiffness_Nm_per_rad: float = spec(
         "N m/rad",
-        "calibrated (study 2, range 1031-5000): at most 1 deg under 18 N m (0.28 deg by default)",
+        "calibrated (study 3, range 1031-5000): at most 1 deg under 18 N m (0.55 deg by default)",
         gt=0,
     )
     damping_ratio: float = spec(
@@ -272,9 +275,17 @@ class StopConfig:
     """The two-sided linear stop about 180 deg (lock.model linear_stop only)."""
 
     stiffness_Nm_per_rad: float = spec(
-        "N m/rad", "the wing's first flapwise mode: k = I_hinge (2 pi f1)^2, f1 = 4 Hz", gt=0
+        "N m/rad",
+        "assumption: the wing's first flapwise mode, k = I_hinge (2 pi f1)^2, f1 = 4 Hz (22); the "
+        "paper preset's 8.256 is study 3's calibration (range 5-60)",
+        gt=0,
     )
-    damping_ratio: float = spec("-", "an elastomer stop pad plus structural damping", ge=0)
+    damping_ratio: float = spec(
+        "-",
+        "an elastomer stop pad plus structural damping (0.2); the paper preset's 0.0367 is study "
+        "3's calibration (range 0.02-0.5)",
+        ge=0,
+    )
     damping_ramp_deg: float = spec(
         "deg", "damping grows over the first degrees of compression (the seat's too)", ge=0
     )
@@ -779,7 +790,8 @@ class FaultsConfig:
 class ClosedLoopConfig:
     """The closed-loop release policy (docs/fsil.md, "Sequencer interface"): the left wing at
     deployment.T_SL; the right wing margin_s after the left encoder reads trigger_angle_deg (the
-    left latch switch closing counts too), or at T_SL + timeout_s whatever the sensors say."""
+    left latch switch closing counts too); from T_SL + timeout_s, at once if the sequencer is
+    blind to the left wing (fallback sensed) or whatever the sensors say (fallback timeout)."""
 
     trigger_angle_deg: float = spec(
         "deg",
@@ -796,10 +808,18 @@ class ClosedLoopConfig:
     )
     timeout_s: float = spec(
         "s",
-        f"fallback: the right wing at T_SL + timeout_s (1.0: the paper's T_SR); at most 30 s: "
+        f"the fallback's time: from T_SL + timeout_s (1.0: the paper's T_SR); at most 30 s: "
         f"{RUN_SECONDS}",
         gt=0,
         le=MAX_DELAY_S,
+    )
+    fallback: str = spec(
+        "-",
+        "assumption: sensed (past the timeout the right wing goes only when the left one cannot "
+        "be seen: no valid left encoder or latch switch reading; a left wing seen short of the "
+        "trigger, held by the air, is waited for, never released into) | timeout (at the "
+        "timeout whatever the sensors say: the fixed delay's blindness, for comparison)",
+        options=CLOSED_LOOP_FALLBACKS,
     )
     debounce_samples: int = spec(
         "samples", "the trigger must hold on this many consecutive samples", ge=1
@@ -962,25 +982,127 @@ for _cls in (YamlLoader, YamlDumper):
     _cls.add_implicit_resolver(_FLOAT_TAG, _FLOAT_RE, list("-+0123456789."))
 
 
-def load_yaml(text: str) -> Any:
-    """A YAML document read with :class:`YamlLoader` (``1e9`` is a float)."""
-    return yaml.load(text, Loader=YamlLoader)  # a SafeLoader: builds no objects
+# A YAML document's size once its aliases are expanded, in nodes (scalars, sequences, mappings):
+# the largest shipped input (the example suite) has about 2 000, a suite of the 1000 cases a matrix
+# may make about 200 000 at most; an alias bomb (a few hundred bytes that expand to billions of
+# nodes) is refused before it is built, as every later step (merging, hashing, dumping) would walk
+# the expanded tree.
+YAML_MAX_NODES = 1_000_000
 
 
-def read_yaml_file(path: str | Path, what: str) -> Any:
-    """The YAML document of the file at ``path`` (:func:`load_yaml`). A file that cannot be read,
-    is not UTF-8 text or is not valid YAML is a ConfigError naming ``what``, the input the file
-    was given as (``--config``, ``--scenario``, ``suite file``), and the file."""
+class YamlTooLarge(yaml.YAMLError):
+    """A YAML document whose expanded size is above YAML_MAX_NODES (or that refers to itself)."""
+
+
+def _expanded_nodes(root: yaml.Node, limit: int) -> int:
+    """The number of nodes of ``root`` with every alias expanded (an alias counts its whole
+    target again), computed once per distinct node; YamlTooLarge above ``limit``."""
+    sizes: dict[int, int] = {}
+    done = object()
+
+    def size(node: yaml.Node, depth: int) -> int:
+        key = id(node)
+        got = sizes.get(key)
+        if got is not None:
+            if got is done:  # reached again while its own size is being counted: a cycle
+                raise YamlTooLarge("the document refers to itself (a recursive alias)")
+            return got
+        if depth > 1000:
+            raise YamlTooLarge("nested more than 1000 levels deep")
+        sizes[key] = done
+        n = 1
+        if isinstance(node, yaml.SequenceNode):
+            n += sum(size(c, depth + 1) for c in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            n += sum(size(k, depth + 1) + size(v, depth + 1) for k, v in node.value)
+        if n > limit:
+            raise YamlTooLarge(f"it expands to more than {limit} nodes (aliases expanded)")
+        sizes[key] = n
+        return n
+
+    return size(root, 0)
+
+
+def load_yaml(text: str, max_nodes: int = YAML_MAX_NODES) -> Any:
+    """A YAML document read with :class:`YamlLoader` (``1e9`` is a float); YamlTooLarge when it
+    would expand to more than ``max_nodes`` nodes (checked on the composed document, before
+    anything is built)."""
+    loader = YamlLoader(text)  # a SafeLoader: builds no objects
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _expanded_nodes(node, max_nodes)
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
+# The largest file each kind of input may be, in bytes, and why (a regular file only: a FIFO, a
+# device such as /dev/zero or a directory is refused before it is opened for reading)
+INPUT_MAX_BYTES = {
+    "config": 1 << 20,  # 1 MiB: the shipped defaults are 12 kB; a partial tree is smaller
+    "scenario": 1 << 20,  # 1 MiB: one scenario is a few hundred bytes
+    "suite": 16 << 20,  # 16 MiB: the example suite is 6 kB; 1000 written-out cases, under 2 MB
+    "table": 16 << 20,  # 16 MiB: the shipped aerodynamic table (0.01 deg steps) is 300 kB
+    "cache": 16 << 20,  # 16 MiB: lastfailed.json lists names only
+}
+
+
+def read_input_text(path: str | Path, what: str, kind: str) -> str:
+    """The UTF-8 text of an input file, bounded: a ConfigError naming ``what`` (the input the file
+    was given as) and the file when it is missing, not a regular file (a FIFO, a device, a
+    directory: refused without reading), larger than INPUT_MAX_BYTES[kind] (said with its
+    reason) or not UTF-8."""
+    limit = INPUT_MAX_BYTES[kind]
+    p = Path(path)
+    try:
+        st = p.stat()
     except OSError as exc:
         raise ConfigError(f"{what}: cannot read '{path}': {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind_text = (
+            "a directory"
+            if stat.S_ISDIR(st.st_mode)
+            else "a FIFO"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a device"
+            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "not a regular file"
+        )
+        raise ConfigError(f"{what}: '{path}' is {kind_text}, not a regular file")
+    too_big = ConfigError(
+        f"{what}: '{path}' is larger than {limit >> 20} MiB, the most a {kind} file may be "
+        "(sim_core.config.INPUT_MAX_BYTES)"
+    )
+    if st.st_size > limit:
+        raise too_big
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(limit + 1)  # a file that grew since stat is bounded too
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read '{path}': {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise too_big
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(
             f"{what}: '{path}' is not UTF-8 text (byte {exc.start}: {exc.reason})"
         ) from None
+
+
+def read_yaml_file(path: str | Path, what: str, kind: str = "config") -> Any:
+    """The YAML document of the file at ``path`` (:func:`load_yaml`), read with
+    :func:`read_input_text`. A file that cannot be read, is not a regular file, is too large,
+    is not UTF-8 text, is not valid YAML or expands too far is a ConfigError naming ``what``,
+    the input the file was given as (``--config``, ``--scenario``, ``suite file``), and the
+    file."""
+    text = read_input_text(path, what, kind)
     try:
         return load_yaml(text)
+    except YamlTooLarge as exc:
+        raise ConfigError(f"{what}: '{path}' is refused: {exc}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{what}: '{path}' is not valid YAML: {exc}") from None
 
@@ -1329,7 +1451,12 @@ def dispersions_set_numeric_keys(cfg: Config) -> None:
 def table_file_exists(cfg: Config) -> None:
     """`aero.table_file` names a file: an absolute path, one beside the `--config` file, or a
     shipped table."""
-    if not cfg.table_path().is_file():
+    p = cfg.table_path()
+    if p.exists() and not p.is_file():
+        raise ConfigError(
+            f"config key 'aero.table_file': '{cfg.aero.table_file}' is not a regular file"
+        )
+    if not p.is_file():
         raise ConfigError(f"config key 'aero.table_file': no such file '{cfg.aero.table_file}'")
 
 
@@ -1397,9 +1524,45 @@ def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:
     return cfg
 
 
-def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
-    """Defaults, then the YAML file at ``path`` (a partial tree), then dotted ``overrides``."""
+# ---- presets: named configurations shipped beside the defaults -------------------------------------
+PRESET_HELP = "a shipped named configuration under --config (mars-deploy presets lists them)"
+
+
+def presets() -> dict[str, Path]:
+    """The shipped presets by name (``sim_core/data/presets/NAME.yaml``): partial trees, each a
+    named model, laid over the defaults by ``--preset NAME`` (or taken by ``--config FILE``)."""
+    return {p.stem: p for p in sorted((_shipped_data() / "presets").glob("*.yaml"))}
+
+
+def preset_summary(name: str) -> str:
+    """A preset's one-line description: its file's first comment line."""
+    for line in presets()[name].read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+    return ""
+
+
+def _preset_tree(name: str) -> dict[str, Any]:
+    found = presets()
+    if name not in found:
+        have = ", ".join(found) or "none"
+        raise ConfigError(f"--preset: no preset named '{name}' (presets: {have})")
+    tree = read_yaml_file(found[name], "--preset")
+    if not isinstance(tree, dict):
+        raise ConfigError(f"--preset: '{found[name]}' must hold a mapping at top level")
+    return tree
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    preset: str | None = None,
+) -> Config:
+    """Defaults, then the preset (a shipped named configuration), then the YAML file at ``path``
+    (a partial tree), then dotted ``overrides``."""
     data = load_yaml(default_yaml_text())
+    if preset is not None:
+        data = _merge(data, _preset_tree(preset))
     source_dir = ""
     if path is not None:
         p = Path(path)
@@ -1428,6 +1591,15 @@ def declared_keys(cls: Any = Config, path: str = "") -> Iterator[tuple[str, Any,
 
 # the keys whose value is a free mapping (a dict field: its keys are the user's, not declared)
 FREE_MAPPINGS = tuple(k for k, tp, _ in declared_keys() if typing.get_origin(tp) is dict)
+
+
+@functools.cache
+def unit_of(key: str) -> str:
+    """The declared unit of a dotted config key ("-" for none, "" for an undeclared key)."""
+    for k, _, spec_ in declared_keys():
+        if k == key:
+            return spec_.unit if spec_ is not None else ""
+    return ""
 
 
 def _sections(cls: Any, path: str = "") -> Iterator[tuple[str, Any]]:

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .config import Config, ConfigError, _set_dotted, from_dict, read_yaml_file
+from .config import Config, ConfigError, _set_dotted, from_dict, load_config, read_yaml_file
 
 # reason_text: re-exported (the graph's runner reads it from here)
 from .expectations import Expectation, expectation_from_dict, reason_text  # noqa: F401
@@ -115,6 +115,30 @@ class Scenario:
             raise ConfigError(f"scenario '{self.name}': {exc}") from None
 
 
+def run_config(
+    scenario: Scenario | None = None,
+    *,
+    base: Config | None = None,
+    preset: str | None = None,
+    config: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> Config:
+    """The one configuration of a run, in every command the same layers in the same order, the
+    later winning: the shipped defaults, the preset (``--preset``), the file (``--config``) (or,
+    for those three, ``base``), the scenario (its config, dispersions, seed and sequencer), then
+    the command line's dotted ``overrides`` (``--set``, and the options that stand for one:
+    ``--sequencer``, ``--F``, ``--t-sr``)."""
+    cfg = base if base is not None else load_config(config, preset=preset)
+    if scenario is not None:
+        cfg = scenario.config(cfg)
+    return cfg.replace(**overrides) if overrides else cfg
+
+
+# The longest scenario name (a matrix case's with its labels included): it titles a JUnit case,
+# a report entry and the folder of the scenario's logs (fsil shortens that one further)
+NAME_MAX_CHARS = 200
+
+
 def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     """A Scenario from its YAML mapping; ConfigError naming a bad key."""
     if not isinstance(d, dict):
@@ -127,6 +151,12 @@ def scenario_from_dict(d: Any, where: str = "scenario") -> Scenario:
     name = d.get("name", "scenario")
     if not isinstance(name, str) or not name:
         raise ConfigError(f"{where}: scenario key 'name' must be a non-empty string, got {name!r}")
+    if len(name) > NAME_MAX_CHARS:
+        raise ConfigError(
+            f"{where}: scenario key 'name' is {len(name)} characters long, more than "
+            f"{NAME_MAX_CHARS} (a name titles a JUnit case, a report entry and a folder): "
+            f"{name[:40]!r}..."
+        )
     where = f"scenario '{name}'"
     desc = d.get("description", "")
     if not isinstance(desc, str):
@@ -393,7 +423,7 @@ def load_scenario_ref(ref: str | Path, what: str = "--scenario") -> Scenario:
                 f"{', '.join(scenarios)})"
             )
         return scenarios[name]
-    data = read_yaml_file(text, what)
+    data = read_yaml_file(text, what, "suite")
     if isinstance(data, dict) and ("scenarios" in data or "matrix" in data):
         names = [sc.name for sc in load_suite(text, what)]
         kind = "suite" if "scenarios" in data else "matrix"
@@ -434,7 +464,7 @@ def load_suite(path: str | Path, what: str = "suite file") -> list[Scenario]:
     suite of one. ``what`` names the input the file was given as in the messages of a file that
     cannot be read (``mars-deploy fsil SUITE.yaml``: the suite file; ``--scenario
     SUITE.yaml::NAME``)."""
-    data = read_yaml_file(path, what)
+    data = read_yaml_file(path, what, "suite")
     if isinstance(data, dict) and "scenarios" not in data and "name" in data:
         where = f"scenario file '{path}'"
         return _unique([scenario_from_dict(c, where) for c in expand_matrix(data, where)], where)

@@ -18,6 +18,7 @@ when the sequencer needs no sensors).
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
 import importlib
 import math
@@ -32,9 +33,10 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 from .config import SEQUENCER_NAMES, SEQUENCER_PATTERN, Config, ConfigError, convert_value
-from .interface.names import WING_NAMES
+from .interface.messages import stamped_time
+from .interface.names import NO_ANSWER, WING_NAMES
 from .interface.sensors import ReleaseCommand, SensorFrame
-from .interrupts import Interrupted
+from .interrupts import Interrupted, RunTimeout, time_limit
 
 INF = math.inf
 
@@ -156,7 +158,9 @@ class FixedDelay(Sequencer):
 
 
 class ClosedLoop(Sequencer):
-    """The right wing follows the left one as soon as the left is seen far enough out."""
+    """The right wing follows the left one as soon as the left is seen far enough out; past the
+    timeout, only if the left one cannot be seen at all (``fallback`` sensed), or whatever the
+    sensors say (``fallback`` timeout)."""
 
     needs_sensors = True  # its keys: flight_software.closed_loop (it reads no params)
 
@@ -167,9 +171,11 @@ class ClosedLoop(Sequencer):
         self.trigger = math.radians(p.trigger_angle_deg)
         self.margin = p.margin_s
         self.timeout = p.timeout_s
+        self.fallback = p.fallback
         self.debounce = p.debounce_samples
         self.left_sent = self.right_sent = False
         self.count = 0
+        self.blind_count = 0  # consecutive samples without a valid left encoder or latch switch
         self.trigger_time: float | None = None  # when the right-wing trigger held (s)
         self.reason = ""
 
@@ -179,6 +185,11 @@ class ClosedLoop(Sequencer):
         enc = frame.encoder_valid[1] and frame.encoder_angle[1] >= self.trigger
         latch = frame.latch_valid[1] and frame.latch_closed[1]
         return bool(enc or latch)
+
+    @staticmethod
+    def blind(frame: SensorFrame) -> bool:
+        """Nothing says where the left wing is: neither its encoder nor its latch switch valid."""
+        return not (frame.encoder_valid[1] or frame.latch_valid[1])
 
     def step(self, frame: SensorFrame) -> list[ReleaseCommand]:
         t = frame.t
@@ -191,11 +202,16 @@ class ClosedLoop(Sequencer):
         t_timeout = self.T_SL + self.timeout
         if t >= self.T_SL:
             self.count = self.count + 1 if self.left_out(frame) else 0
+            self.blind_count = self.blind_count + 1 if self.blind(frame) else 0
+        timed_out = last_sample_at_or_before(t_timeout, self.rate_hz) <= t
         if self.count >= self.debounce:
             self.right_sent, self.trigger_time, self.reason = True, t, "left wing out"
-            out.append(ReleaseCommand("right", min(t + self.margin, max(t_timeout, t))))
-        elif last_sample_at_or_before(t_timeout, self.rate_hz) <= t:
-            self.right_sent, self.reason = True, "timeout"
+            # the margin after the trigger; fallback timeout: the timeout stays the latest time
+            latest = max(t_timeout, t) if self.fallback == "timeout" else math.inf
+            out.append(ReleaseCommand("right", min(t + self.margin, latest)))
+        elif timed_out and (self.fallback == "timeout" or self.blind_count >= self.debounce):
+            self.right_sent = True
+            self.reason = "timeout" if self.fallback == "timeout" else "timeout, left wing unseen"
             out.append(ReleaseCommand("right", max(t_timeout, t)))
         return out
 
@@ -275,9 +291,10 @@ def users_exception(exc: BaseException) -> bool:
     as the flight software's error, never take as the run's end (an exit 0 with no verdict). Not
     the user's: a SequencerError (already reported), a stop signal of this process
     (:class:`sim_core.interrupts.Interrupted`, which the commands and the graph's nodes raise),
+    the run's own time limit running out (:class:`sim_core.interrupts.RunTimeout`),
     and a plain KeyboardInterrupt while Python's own SIGINT handler is installed (Ctrl-C in an
     interactive session that called the library directly)."""
-    if isinstance(exc, (SequencerError, Interrupted)):
+    if isinstance(exc, (SequencerError, Interrupted, RunTimeout)):
         return False
     interactive = signal.getsignal(signal.SIGINT) is signal.default_int_handler
     return not (type(exc) is KeyboardInterrupt and interactive)
@@ -296,12 +313,19 @@ def is_library_file(filename: str) -> bool:
     return os.path.realpath(filename).startswith(_LIBRARY_DIRS)
 
 
+_INTERRUPTS_FILE = sys.modules[Interrupted.__module__].__file__
+
+
 def code_location(tb) -> str:
     """``file:line in function`` of the innermost frame of a traceback that is not in Python's
     own library or an installed package (the user's code, or ours), else the innermost frame."""
-    # the stand-in for os._exit (_no_process_exit) is where it raised, not where it was called
+    # the stand-ins (os._exit's in _no_process_exit, the time limit's handler) are where they
+    # raised, not where the user's code was
     frames = [
-        f for f in traceback.extract_tb(tb) if not (f.filename == __file__ and f.name == "refused")
+        f
+        for f in traceback.extract_tb(tb)
+        if not (f.filename == __file__ and f.name == "refused")
+        and not (f.filename == _INTERRUPTS_FILE and f.name == "expire")
     ]
     if not frames:
         return "?"
@@ -336,9 +360,25 @@ class SequencerError(RuntimeError):
         what = f"{self.type}: {self.message}" if self.message else self.type
         super().__init__(f"flight software '{spec}' {method}{at}: {what}{loc}")
 
+    kind = "flight_software"  # names.ERROR_KINDS
+
+    @classmethod
+    def timed_out(
+        cls, spec: str, exc: BaseException, method: str, t: float | None
+    ) -> SequencerError:
+        """A call that took longer than its limit (``exc``: the RunTimeout, raised where the call
+        was): a ``no_answer`` error naming the innermost frame of the user's code then."""
+        err = cls(spec, method, exc, t=t)
+        err.kind, err.type = NO_ANSWER, "NoAnswer"
+        err.message = f"no answer within {exc} of wall time"
+        at = "" if t is None else f" at t = {t:.6g} s"
+        loc = f" (stuck at {err.where})" if err.where else ""
+        RuntimeError.__init__(err, f"flight software '{spec}' {method}{at}: {err.message}{loc}")
+        return err
+
     def to_dict(self) -> dict:
         return {
-            "kind": "flight_software",
+            "kind": self.kind,
             "sequencer": self.spec,
             "method": self.method,
             "t": self.t,
@@ -376,7 +416,7 @@ def check_command(cmd, t_now: float, max_time_s: float, spec: str) -> ReleaseCom
             f"release command for the {cmd.wing} wing at t = {t:.6g} s, after "
             f"flight_software.max_time_s = {max_time_s:g} s"
         )
-    return ReleaseCommand(cmd.wing, float(max(t, t_now)))
+    return ReleaseCommand(cmd.wing, stamped_time(float(max(t, t_now))))  # as the wire has it
 
 
 class ProcessExitError(SystemExit):
@@ -402,6 +442,25 @@ def _no_process_exit():
         os._exit = real
 
 
+# The wall time each call of the flight software may take (s; None: no limit), while
+# :func:`answer_limit` is active: ``simulate --timeout`` and a scenario's ``timeout:``
+_ANSWER_LIMIT: contextvars.ContextVar[float | None] = contextvars.ContextVar(
+    "answer_limit", default=None
+)
+
+
+@contextlib.contextmanager
+def answer_limit(seconds: float | None):
+    """While active, every call into the flight software that takes longer than ``seconds`` of
+    wall time is a ``no_answer`` SequencerError naming where it was (the run's own work, a first
+    compilation say, is not counted)."""
+    token = _ANSWER_LIMIT.set(seconds)
+    try:
+        yield
+    finally:
+        _ANSWER_LIMIT.reset(token)
+
+
 class GuardedSequencer:
     """A sequencer as both flight loops drive it (``sim_core.flight`` and the graph's sequencer
     node): every call's exception becomes a SequencerError with the user's file and line, every
@@ -416,8 +475,10 @@ class GuardedSequencer:
 
     def _call(self, method: str, t: float | None, *args):
         try:
-            with _no_process_exit():
+            with _no_process_exit(), time_limit(_ANSWER_LIMIT.get()):
                 return getattr(self.seq, method)(*args)
+        except RunTimeout as exc:
+            raise SequencerError.timed_out(self.spec, exc, method, t) from None
         except BaseException as exc:  # sys.exit and KeyboardInterrupt too (users_exception)
             if not users_exception(exc):
                 raise

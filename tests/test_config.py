@@ -174,6 +174,7 @@ def test_the_option_keys():
         "faults.sensor.channel",
         "faults.sensor.trigger",
         "faults.sensor.condition_signal",
+        "flight_software.closed_loop.fallback",
     }
 
 
@@ -342,3 +343,53 @@ def test_a_dumped_tree_loads_back_equal_even_a_string_that_reads_as_a_number():
     again = from_dict(load_yaml(resolved_yaml(cfg)))
     assert again.flight_software.params == {"tag": "1e3"}
     assert config_hash(again) == config_hash(cfg)
+
+
+# ---- presets: the shipped named configurations ----------------------------------------------
+def test_the_shipped_presets_are_listed_and_laid_under_config_and_set(tmp_path, capsys):
+    """`mars-deploy presets` names each shipped preset with its one-line summary and file;
+    --preset NAME lays it over the defaults, under --config and --set (the later layer wins);
+    an unknown name is exit 2 listing the presets."""
+    import json
+
+    from sim_core.cli import main
+
+    found = C.presets()
+    assert set(found) == {"paper", "hardware"}
+    assert main(["presets", "--json"]) == 0
+    rows = {r["name"]: r for r in json.loads(capsys.readouterr().out)}
+    assert set(rows) == set(found) and all(r["summary"] for r in rows.values())
+    assert main(["presets", "paper"]) == 0
+    assert capsys.readouterr().out == found["paper"].read_text()
+    paper = C.load_config(preset="paper")
+    assert paper.hinges.lock.model == "linear_stop" and paper.hinges.absorber.law == "none"
+    f = tmp_path / "c.yaml"
+    f.write_text("hinges: {stop: {stiffness_Nm_per_rad: 12.0}}\n")
+    both = C.load_config(f, {"hinges.stop.damping_ratio": 0.3}, preset="paper")
+    assert both.hinges.stop.stiffness_Nm_per_rad == 12.0  # --config over the preset
+    assert both.hinges.stop.damping_ratio == 0.3  # --set over both
+    assert both.hinges.lock.model == "linear_stop"  # the preset's, under the file
+    with pytest.raises(C.ConfigError, match=r"no preset named 'nope' .presets: hardware, paper"):
+        C.load_config(preset="nope")
+    assert main(["simulate", "--preset", "nope"]) == 2
+    # the file of a preset is a configuration --config takes as it is
+    assert C.config_hash(C.load_config(found["paper"])) == C.config_hash(paper)
+
+
+def test_the_defaults_are_the_default_preset():
+    """The shipped defaults are the preset the third study's rule names (docs/calibration.md,
+    part 3): every key that preset sets has its value in defaults.yaml too."""
+    import json
+    from pathlib import Path
+
+    from sim_core.scenario import flatten_keys
+
+    study = json.loads(
+        (Path(__file__).parents[1] / "docs" / "results" / "calibration_3.json").read_text()
+    )
+    name = study["default"]["preset"]
+    tree = C.read_yaml_file(C.presets()[name], "--preset")
+    defaults, preset = C.load_config().to_dict(), C.load_config(preset=name).to_dict()
+    assert defaults == preset, [
+        k for k in flatten_keys(tree) if flatten_keys(defaults)[k] != flatten_keys(preset)[k]
+    ]

@@ -273,3 +273,24 @@ def test_option_mentions_follow_the_rule():
         "x.md:13: `mars-deploy simulate --bogus`",
         "x.md:14: `mars-deploy fsil --missing`",
     ]
+
+
+def test_every_argument_of_every_command_says_what_it_is():
+    """The command reference has no empty 'meaning' cell: every argument of every command and
+    sub-command carries a help text (mcap info's and evaluate's once had none)."""
+    import argparse
+
+    from sim_core.cli import build_parser
+
+    missing = []
+
+    def walk(parser: argparse.ArgumentParser, name: str) -> None:
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for sub, p in a.choices.items():
+                    walk(p, f"{name} {sub}")
+            elif not isinstance(a, argparse._HelpAction) and not (a.help or "").strip():
+                missing.append(f"{name} {'/'.join(a.option_strings) or a.dest}")
+
+    walk(build_parser(), "mars-deploy")
+    assert not missing, missing

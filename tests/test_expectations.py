@@ -5,6 +5,8 @@ run's recording read back as the graph's runner reads it; bad input names the ke
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -240,7 +242,9 @@ SCENARIO = {
             {"event": "release_command.right", "count": 1},
             {"event": "contact", "count": 0},
         ],
-        "order": ["release.left", "lock.left", "release.right", "lock.right"],
+        # the right wing follows the left one at 150 deg, before the damper has brought it to
+        # its latch (150 deg at 0.27 s, latched at 0.58 s)
+        "order": ["release.left", "release.right", "lock.left", "lock.right"],
         "holds": [
             {
                 "signal": "theta.left",
@@ -303,7 +307,7 @@ def test_simulate_scenario_reports_each_miss_with_its_time(tmp_path, capsys):
     assert main(["simulate", "--scenario", str(f)]) == 1
     err = capsys.readouterr().err
     assert "scenario closed_loop_events: NOT MET: expected lock.right at or before 0.5000 s" in err
-    assert "got lock.right at 1.0" in err and "s late" in err, err
+    assert "got lock.right at 1.1" in err and "s late" in err, err
     assert "expected the order release.right < release.left; got release.left at 0.0000 s" in err
 
 
@@ -330,15 +334,17 @@ def test_simulate_json_lists_the_misses(tmp_path, capsys):
 
     from sim_core.cli import main
 
-    sc = dict(SCENARIO, expect={"status": "danger", "events": [{"event": "lock.left", "after": 1}]})
+    sc = dict(
+        SCENARIO, expect={"status": "success", "events": [{"event": "lock.left", "after": 1}]}
+    )
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(sc))
     assert main(["simulate", "--scenario", str(f), "--json"]) == 1
     out = json.loads(capsys.readouterr().out)["scenario"]
-    assert out["met"] is False and out["expect"]["status"] == "danger"
+    assert out["met"] is False and out["expect"]["status"] == "success"
     (miss,) = out["misses"]
     assert miss["expected"] == "lock.left at or after 1.0000 s"
-    assert miss["t"] == pytest.approx(0.272, abs=1e-3)  # the left wing's lock
+    assert miss["t"] == pytest.approx(0.584, abs=1e-3)  # the left wing's lock
 
 
 def test_an_event_exactly_at_an_edge_or_beside_another_is_on_time():
@@ -356,3 +362,40 @@ def test_an_event_exactly_at_an_edge_or_beside_another_is_on_time():
         "order": ["release.right", "release_command.right"],
     }
     assert misses(exp, trace=trace) == []
+
+
+@pytest.mark.parametrize(
+    "exp, needle",
+    [
+        ({"events": [{"event": "release.right", "within": [1, 0]}]}, "expect.events[0]"),
+        (
+            {"holds": [{"signal": "theta.left", "min": 0, "from": "finished", "to": "started"}]},
+            "expect.holds[0]",
+        ),
+        (
+            {"events": [{"event": "lock.left", "after": "lock.left + 0.2", "before": "lock.left"}]},
+            "expect.events[0]",
+        ),
+        (
+            {
+                "events": [
+                    {"event": "contact", "count": 0, "between": ["finished + 0.1", "lock.left"]}
+                ]
+            },
+            "expect.events[0].between",
+        ),
+    ],
+)
+def test_a_window_that_ends_before_it_starts_is_refused_at_load(exp, needle):
+    """A window whose start surely comes after its end (`within: [1, 0]`, a hold from finished
+    to started: once accepted and then reported as "no sample in that window") is exit 2 at
+    load, naming the key; windows that may hold in a run stay accepted."""
+    with pytest.raises(ConfigError, match=re.escape(needle) + ".*ends before it starts"):
+        expectation_from_dict(exp, "scenario 'x'")
+    for ok in (
+        {"events": [{"event": "lock.left", "within": [0, 1]}]},
+        {"holds": [{"signal": "theta.left", "min": 0, "from": "lock.left", "to": "finished"}]},
+        {"holds": [{"signal": "theta.left", "min": 0, "from": "finished", "to": 1.0}]},
+        {"events": [{"event": "lock.left", "after": "release.left", "before": "lock.right"}]},
+    ):
+        expectation_from_dict(ok, "scenario 'x'")

@@ -4,6 +4,7 @@ records built by hand, the outputs of a real small grid (every probability recou
 store), resuming and extending, Dask against local processes, bad input."""
 
 import csv
+import dataclasses
 import json
 import math
 import shutil
@@ -75,6 +76,31 @@ def test_a_level_above_the_interval_is_over_confident():
     assert s["causes_over_confident"]["drop_speed"][HELD_BY_AIR] == 0
 
 
+def test_each_failure_cause_is_named_with_the_band_it_comes_from():
+    """failure_bands: over the samples failed by a cause, each dispersion's interval and the one
+    whose interval is the narrowest share of its spread (contact: a band of pitch, whatever the
+    other inputs did)."""
+    from sim_core.interface.names import TIPS_IN_CONTACT as CONTACT
+    from sim_core.robustness.analysis import band_text, failure_bands, mc_summary
+
+    cfg = load_config()
+    jobs = mc_jobs(cfg, 0.7, 1.0, 200, True, seed=5)
+    records = []
+    for j in jobs:
+        contact = 9.0 <= j.inputs["initial.pitch_deg"] <= 15.0
+        rec = _record(j, FAILURE if contact else SUCCESS)
+        records.append(dataclasses.replace(rec, failure_cause=CONTACT if contact else None))
+    bands = failure_bands(records, cfg)
+    assert set(bands) == {CONTACT}
+    b = bands[CONTACT]
+    assert b["band"] == "pitch" and b["samples"] == sum(r.status == FAILURE for r in records)
+    pitch = b["inputs"]["pitch"]
+    assert 9.0 <= pitch["low"] < 9.8 and 14.2 < pitch["high"] <= 15.0 and pitch["unit"] == "deg"
+    assert all(b["inputs"][d]["share"] > pitch["share"] for d in ("drop_speed", "gust", "height"))
+    assert band_text(bands, CONTACT) == f"pitch {pitch['low']:.4g} to {pitch['high']:.4g} deg"
+    assert mc_summary(records, 1.0, cfg)["failure_bands"] == bands
+
+
 @pytest.fixture(scope="module")
 def small_grid(tmp_path_factory):
     d = tmp_path_factory.mktemp("mcc") / "grid"
@@ -117,6 +143,12 @@ def test_mc_check_of_a_real_grid(small_grid, tmp_path, capsys):
             assert sorted(r[f"{mode}_causes"].split("; ")) == sorted(want.split("; ")), (F, mode)
     summary = json.loads((out / "mc_check.json").read_text())
     assert summary["samples"] == 6 and summary["joint_samples"] == 4
+    # the paper's design point reported on its own, its failures with where they come from
+    design = summary["design_point"]
+    assert (design["F"], design["T_SR"]) == (0.7, 1.0)
+    assert design["joint"] == next(p["joint"] for p in summary["points"] if p["F"] == 0.7)
+    assert set(design["joint"]["bands"]) == set(design["joint"]["failures"])
+    assert "At the paper's design point" in (out / "mc_check.md").read_text()
     assert (out / "mc_check.png").stat().st_size > 10_000
     assert "over-confident" in (out / "mc_check.md").read_text()
     # a larger --samples extends the check: only the new samples run

@@ -149,13 +149,18 @@ def test_margins_converge_under_step_refinement(cfg):
 
     m6, m9 = margins(1e-6), margins(1e-9)
     assert np.all(np.abs(m6 - m9) < 1e-3)  # the default tolerance and steps
-    # the latch's 52 N m impact peak is read at the steps (peak-refined): below 1e-4 N m that
-    # reading, not the integration, moves with the step pattern, so the finer pair samples it at
-    # 10 kHz (integrator.h_max_s 0.1 ms)
+    # the hinge moment's peak, at the latch's engagement, is read at the steps (peak-refined):
+    # below about 1e-4 N m that reading, not the integration, moves with the step pattern, so the
+    # finer runs sample it at 10 kHz (integrator.h_max_s 0.1 ms), and the reading's own scatter
+    # is measured here, the same tolerance with another step pattern (0.08 ms)
     fine = {"integrator.h_max_s": 1e-4, "integrator.h_init_s": 1e-4}
     m6, m8, m9 = margins(1e-6, **fine), margins(1e-8, **fine), margins(1e-9, **fine)
+    other = margins(1e-9, **{"integrator.h_max_s": 8e-5, "integrator.h_init_s": 8e-5})
+    scatter = np.abs(other - m9)  # measured: 1.4e-5 N m for the hinge moment, 2e-9 the others
+    assert np.all(scatter < 1e-4)
     assert np.all(np.abs(m8 - m9) < 1e-4)
-    assert np.all(np.abs(m8 - m9) <= np.abs(m6 - m9) + 1e-6)
+    # closer with the tighter tolerance, to within the reading's scatter
+    assert np.all(np.abs(m8 - m9) <= np.abs(m6 - m9) + scatter)
 
 
 def dop853(c, tol=1e-11):

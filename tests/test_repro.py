@@ -95,7 +95,7 @@ def test_a_store_s_own_configuration_goes_into_the_scenario(tmp_path):
         (["grid", "scenario", "{grid}", "--F", ".7", "--t-sr", "1", "--dispersion", "gust=-1"],
          "has no run gust=-1 (it has: drop_speed=+1"),
         (["grid", "scenario", "{grid}", "--F", ".7", "--t-sr", "1", "--set", "gust.speed_mps=1"],
-         "no --config/--set"),
+         "no --preset/--config/--set"),
         (["grid", "scenario", "{mc}", "--F", ".7", "--t-sr", "0"], "its T_SR: 1)"),
         (["montecarlo", "scenario", "{mc}"], "needs --sample K"),
         (["montecarlo", "scenario", "{mc}", "--sample", "8"], "samples 0..7"),

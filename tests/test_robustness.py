@@ -16,7 +16,7 @@ import pytest
 from conftest import loopback_dask_scheduler, require
 
 from sim_core.cli import main
-from sim_core.robustness.analysis import GridResult, mc_jobs, wilson_interval
+from sim_core.robustness.analysis import GridResult, band_text, mc_jobs, wilson_interval
 from sim_core.robustness.report import recommend
 from sim_core.robustness.sigma import (
     FAILURE,
@@ -249,6 +249,14 @@ def test_grid_report_files(small_grid, capsys):
     # report again from the store alone
     assert main(["grid", "report", str(d)]) == 0
     assert "recommended" in capsys.readouterr().out
+    # a target met nowhere: nothing is recommended, and the report says so (it once named the
+    # best neighbourhood's point as the recommendation, though its nominal run failed)
+    capsys.readouterr()
+    assert main(["grid", "rescore", str(d), "--set", "robustness.sigma_target=1000"]) == 0
+    out = capsys.readouterr().out
+    assert "none recommended" in out and "recommended (sigma target" not in out
+    (md,) = (d / "rescored").glob("*/report.md")
+    assert "No design point meets the target: none is recommended." in md.read_text()
 
 
 def test_design_point_row_off_the_grid(tmp_path):
@@ -912,5 +920,13 @@ def test_montecarlo_counts_failures_per_cause(tmp_path, capsys):
     assert sum(sum(s["failure_causes"].values()) for s in out["per_dispersion"].values()) > 0
     assert main(args) == 0
     line = capsys.readouterr().out
-    worst = out["per_dispersion"][out["dispersion"]]["failure_causes"]
-    assert "; failures: " + ", ".join(f"{n} {c}" for c, n in worst.items() if n) in line
+    worst = out["per_dispersion"][out["dispersion"]]
+    # each cause with the band of the input it comes from (analysis.failure_bands)
+    bands = {c: band_text(worst["failure_bands"], c) for c in worst["failure_causes"]}
+    assert any(bands.values())  # a cause's samples have a band
+    said = ", ".join(
+        f"{n} {c}" + (f" ({bands[c]})" if bands[c] else "")
+        for c, n in worst["failure_causes"].items()
+        if n
+    )
+    assert "; failures: " + said in line

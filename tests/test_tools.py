@@ -56,7 +56,7 @@ def test_info_json(offline, capsys):
     assert d["topics"][C.LOADS]["rate_hz"] == pytest.approx(200.0, rel=1e-6)
     assert d["parameters"]["F"] == 0.7 and d["parameters"]["T_SR_applied"] == 1.0
     summary = json.loads((offline[1] / "out" / "summary.json").read_text())
-    assert d["verdict"]["status"] == summary["status"] == "danger"  # the hinge moment
+    assert d["verdict"]["status"] == summary["status"] == "success"  # the design point
 
 
 def test_evaluate_matches_and_agrees_with_simulate(offline, capsys):

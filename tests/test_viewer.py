@@ -70,8 +70,8 @@ def test_fresh_deployment_entities_counts_and_times(fresh):
         assert ents[f"/world/{b}/plates"][1] == 1  # static geometry
     assert ents["/plots/load_factor/load_factor"][0] == 601
     assert ents["/plots/load_factor/limit_max_5"][0] == 2  # a line from start to end
-    # two releases, two locks, the hinge moment limit's first violation (the run is in danger)
-    assert ents["/events"][0] == 5
+    # two releases and two locks (the run succeeds: no limit's first violation)
+    assert ents["/events"][0] == 4
 
 
 @pytest.mark.parametrize("frame", ["body", "inertial"])
@@ -108,7 +108,7 @@ def test_from_run_dir_and_mcap_match_the_fresh_one(tmp_path, fresh):
         ents, _ = read_rrd(tmp_path / "x.rrd")
         assert DEPLOYMENT_ENTITIES <= set(ents)
         assert ents["/world/B"][0] == fresh[0]["/world/B"][0]
-        assert ents["/events"][0] == 5
+        assert ents["/events"][0] == 4
 
 
 def test_limit_violations_are_events(tmp_path):

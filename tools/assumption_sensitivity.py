@@ -33,8 +33,22 @@ FIRST_STUDY = [  # the first study's defaults (docs/calibration.md, part 1), on 
     "hinges.latch.stiffness_Nm_per_rad=1259",
     "robustness.step_sigma=0.168",
 ]
+SECOND_STUDY = [  # the second study's defaults (docs/calibration.md, part 2), on today's model
+    "hinges.lock.model=latch",
+    "hinges.absorber.law=progressive_damper",
+    "hinges.absorber.stroke_deg=35.98",
+    "hinges.absorber.c_max_Nms_per_rad=2.263",
+    "hinges.absorber.exponent=1.296",
+    "hinges.latch.stiffness_Nm_per_rad=3685",
+]
+PRESET = "preset:"  # an entry of a variant's list that names a shipped preset (--preset NAME)
 VARIANTS = {
-    "defaults": ("the calibrated defaults (study 2)", []),
+    "defaults": ("the calibrated defaults (study 3: the hardware preset)", []),
+    "paper_preset": (
+        "the paper preset (study 3: a compliant stop, k 8.26 N m/rad, zeta 0.037)",
+        [f"{PRESET}paper"],
+    ),
+    "second_study": ("the second study's defaults (absorber 36 deg, latch 3685)", SECOND_STUDY),
     "first_study": ("the first study's defaults (1-cos gust H 80.6 m, long absorber)", FIRST_STUDY),
     "gust_one_minus_cos": (
         "gust.model one_minus_cos (H 80.6 m, drifting with the air)",
@@ -83,7 +97,11 @@ def _cli(args: list[str]) -> str:
 
 
 def _sets(overrides: list[str]) -> list[str]:
-    return [a for o in overrides for a in ("--set", o)]
+    """The command line of a variant: --preset NAME for a preset entry, --set for the others."""
+    out = []
+    for o in overrides:
+        out += ["--preset", o.removeprefix(PRESET)] if o.startswith(PRESET) else ["--set", o]
+    return out
 
 
 def _summary(statements: list[dict]) -> dict:
@@ -113,13 +131,12 @@ def main() -> int:
         _cli(["grid", "--workers", str(args.workers), "--out", str(d), *_sets(overrides)])
         st = json.loads(_cli(["grid", "paper-check", str(d), "--json"]))
         res["variants"][name] = {"label": label, "overrides": overrides, **_summary(st)}
+        if name in ("defaults", "paper_preset"):
+            tag = "default" if name == "defaults" else "paper"
+            for fig in ("failure_cause", "lock_slack", "n_min_total"):
+                shutil.copyfile(d / f"{fig}.png", ROOT / "docs" / "figures" / f"{fig}_{tag}.png")
         if name == "defaults":
-            shutil.copyfile(
-                d / "n_min_total.png", ROOT / "docs" / "figures" / "n_min_total_default.png"
-            )
             shutil.copyfile(d / "paper_check.png", ROOT / "docs" / "figures" / "paper_check.png")
-            for fig in ("failure_cause", "lock_slack"):
-                shutil.copyfile(d / f"{fig}.png", ROOT / "docs" / "figures" / f"{fig}_default.png")
     for name, (label, overrides) in RESCORED.items():
         if args.only and name not in args.only:
             continue

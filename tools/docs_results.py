@@ -113,7 +113,9 @@ def paper_check() -> str:
     cols = [
         ("previous model", {s["id"]: s for s in vs["previous_model"]["statements"]}),
         ("first study", {s["id"]: s for s in vs["first_study"]["statements"]}),
-        ("second study (defaults)", {s["id"]: s for s in vs["defaults"]["statements"]}),
+        ("second study", {s["id"]: s for s in vs["second_study"]["statements"]}),
+        ("paper preset", {s["id"]: s for s in vs["paper_preset"]["statements"]}),
+        ("hardware preset (defaults)", {s["id"]: s for s in vs["defaults"]["statements"]}),
     ]
     cal = cols[-1][1]
     rows = [
@@ -156,6 +158,10 @@ def sensitivity() -> str:
     ) + _source(d)
 
 
+# the rows of the sensitivity study that are whole models, not one change from the defaults
+WHOLE_MODELS = ("defaults", "previous_model", "first_study", "second_study", "paper_preset")
+
+
 def blockers() -> str:
     """For each statement the defaults fail: the one-change options under which it holds."""
     d = load("docs/results/assumption_sensitivity.json")
@@ -165,11 +171,7 @@ def blockers() -> str:
     for k, st in cal.items():
         if st["passed"]:
             continue
-        fixes = [
-            v["label"]
-            for n, v in vs.items()
-            if n not in ("defaults", "previous_model", "first_study") and k in v["passed"]
-        ]
+        fixes = [v["label"] for n, v in vs.items() if n not in WHOLE_MODELS and k in v["passed"]]
         rows.append([k, st["paper"], st["measured"], "; ".join(fixes) or "none of the options"])
     return _table(["id", "the paper", "the defaults", "holds instead with"], rows) + _source(d)
 
@@ -271,6 +273,109 @@ def calibration_2() -> str:
     )
 
 
+FAMILY_TITLES = {
+    "paper": "`paper`: a compliant stop",
+    "hardware": "`hardware`: a rate damper and a latch",
+}
+
+
+def calibration_3() -> str:
+    """The third study (docs/calibration_plan_3.md): per family the admissibility, the scores of
+    the best, the guards tried and the choice; the default preset by section 6; what the
+    choices cost and how near their neighbours stay (section 7)."""
+    d = load("docs/results/calibration_3.json")
+    out = []
+    for name, fam in d["families"].items():
+        plan = d["families_plan"][name]
+        cands = fam["candidates"]
+        adm = [c for c in cands if c.get("admissible")]
+        scored = [c for c in adm if "score" in c]
+        ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
+        keys = [p["key"] for p in plan["parameters"]]
+        head = ["rank", "candidate", *(k.split(".")[-1] for k in keys)]
+        head += ["n_min_total (S01)", "F_min (S08)", "fitted held"]
+        rows = [
+            [
+                str(i),
+                str(r["index"]),
+                *(f"{r['parameters'][k]:.4g}" for k in keys),
+                _s(r["n_min_total_design"], "{:.2f}"),
+                _s(r["F_min"], "{:.3g}"),
+                f"{int(r['S01']) + int(r['S08'])}",
+            ]
+            for i, r in enumerate(ranked[:5])
+        ]
+        rank_of = {r["index"]: i for i, r in enumerate(ranked)}
+        tried = sorted(fam["guard"].items(), key=lambda kv: rank_of[int(kv[0])])
+        guard = _table(
+            ["rank", "candidate", "neighbours: no failure, locks >= 0.5 s early", "end T_SR + 4 s"],
+            [
+                [
+                    str(rank_of[int(k)]),
+                    k,
+                    "holds" if g["neighbours_ok"] else "fails",
+                    f"{g['late_end_changed']} of {g['late_end_runs']} statuses changed "
+                    f"({g['late_end_share']:.1%})",
+                ]
+                for k, g in tried
+            ],
+        )
+        w = fam.get("winner")
+        choice = (
+            "no choice yet"
+            if w is None
+            else (
+                f"Chosen: candidate {w['index']} ({w['rule']}): "
+                + ", ".join(f"`{k}` {w['parameters'][k]:.4g}" for k in keys)
+                + f"; the design point's n_min_total {w['n_min_total_design']:.2f}, F_min "
+                f"{_s(w['F_min'], '{:.3g}')}, status "
+                + ", ".join(f"{k} {v}" for k, v in w["design_status"].items())
+                + "."
+            )
+        )
+        out.append(
+            f"**{FAMILY_TITLES[name]}.** {len(cands)} candidates, {len(adm)} admissible (both "
+            f"wings lock in vacuum at F 0.5), {len(scored)} scored in "
+            f"{fam['scoring_spent_s'] / 60:.1f} of {plan['budget_min']:g} min; S01 holds for "
+            f"{sum(r['S01'] for r in scored)}, S08 for {sum(r['S08'] for r in scored)}. The five "
+            "best:\n\n" + _table(head, rows) + f"\nThe direct guards ({len(tried)} tried, "
+            f"{fam['guard_spent_s'] / 60:.1f} of 45 min):\n\n" + guard + f"\n{choice}\n"
+        )
+        m = fam.get("measured")
+        if m:
+            sc = m["stroke_cost"]
+            nb = m["neighbours"]
+            out.append(
+                f"What it costs at the design point: overtravel after the arrival "
+                f"{sc['left']['overtravel_deg']:.2f} deg (left), {sc['right']['overtravel_deg']:.2f} "
+                f"deg (right); static give in flight {sc['left']['static_give_deg']:.2f} / "
+                f"{sc['right']['static_give_deg']:.2f} deg; the 18 N m limit moment would deflect "
+                f"its {'stop' if name == 'paper' else 'latch'} by {sc['deflection_at_18Nm_deg']:.2f} "
+                f"deg; lock slack {sc['lock_slack_s']:.2f} s. Its grid holds "
+                f"{len(m['choice']['passed'])} of 16 statements ({', '.join(m['choice']['passed'])}); "
+                "each calibrated value at 0.9 and 1.1 times itself: "
+                + "; ".join(
+                    f"{k.rsplit('*', 1)[0].split('.')[-1]} x{k.rsplit('*', 1)[1]}: "
+                    + (f"{', '.join(v['changed'])} change" if v["changed"] else "none changes")
+                    for k, v in nb.items()
+                )
+                + ".\n"
+            )
+    dflt = d.get("default")
+    if dflt:
+        q = dflt["qualifies"]
+        out.append(
+            f"The default (plan section 6): **{dflt['preset']}** ({dflt['rule']}; "
+            + "; ".join(
+                f"{n}: design point {'succeeds' if v['S16'] else 'does not succeed'}, guards "
+                f"{'passed' if v['guards'] else 'failed'}"
+                for n, v in q.items()
+            )
+            + ").\n"
+        )
+    return "\n".join(out) + _source(d)
+
+
 def mechanism_audit() -> str:
     d = load("docs/results/mechanism_audit.json")
     rows = []
@@ -311,32 +416,94 @@ def mechanism_audit() -> str:
     ) + _source(d)
 
 
+def _failures(s: dict) -> str:
+    """'12 tips in contact (pitch 8.7 to 15.6 deg)', the failed samples by cause and where from."""
+    from sim_core.robustness.analysis import band_text
+
+    out = []
+    for c, k in s["failure_causes"].items():
+        if k:
+            where = band_text(s.get("failure_bands", {}), c)
+            out.append(f"{k} {c}" + (f" ({where})" if where else ""))
+    return "; ".join(out) or "none"
+
+
 def montecarlo() -> str:
     d = load("docs/results/montecarlo.json")
     rows = []
-    for name, per in d["one_at_a_time"]["per_dispersion"].items():
+    for preset, res in d.items():
+        if preset == "provenance":
+            continue
+        per_d = res["one_at_a_time"]["per_dispersion"]
+        for name, per in [*per_d.items(), ("joint", res["joint"])]:
+            rows.append(
+                [
+                    preset,
+                    name,
+                    str(per["samples"]),
+                    f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
+                    f"{per['n_sigma']:.2f}" + (" (combined)" if name == "joint" else ""),
+                    f"{per['p_sigma']:.3f}",
+                    _failures(per),
+                ]
+            )
+    return _table(
+        [
+            "preset",
+            "dispersion",
+            "samples",
+            "P(success) [95 % CI]",
+            "sigma level",
+            "Phi(n)",
+            "failed: cause (where from)",
+        ],
+        rows,
+    ) + _source(d)
+
+
+def presets() -> str:
+    """The shipped presets (docs/configuration.md): each with its summary, the keys it sets, and
+    what it gives on the paper's grid and at its design point (the sensitivity study's grid, the
+    design-point Monte Carlo, the third study's stroke cost)."""
+    from sim_core.config import preset_summary, read_yaml_file
+    from sim_core.config import presets as shipped
+    from sim_core.scenario import flatten_keys
+
+    sens = load("docs/results/assumption_sensitivity.json")["variants"]
+    mc = load("docs/results/montecarlo.json")
+    cal = load("docs/results/calibration_3.json")
+    grid_of = {"hardware": "defaults", "paper": "paper_preset"}
+    dflt = cal["default"]["preset"]
+    rows = []
+    for name, path in shipped().items():
+        keys = flatten_keys(read_yaml_file(path, "--preset"))
+        v = sens[grid_of[name]]
+        j = mc[name]["joint"]
+        sc = cal["families"][name]["measured"]["stroke_cost"]
         rows.append(
             [
-                name,
-                str(per["samples"]),
-                f"{per['p_success']:.3f} [{per['ci_low']:.3f}, {per['ci_high']:.3f}]",
-                f"{per['n_sigma']:.2f}",
-                f"{per['p_sigma']:.3f}",
+                f"`{name}`" + (" (the defaults)" if name == dflt else ""),
+                preset_summary(name),
+                ", ".join(f"`{k}` {val}" for k, val in keys.items() if k.startswith("hinges.")),
+                f"{v['count']} of 16 ({', '.join(v['passed'])})",
+                f"{v['n_min_total_design']}",
+                f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
+                f"{sc['lock_slack_s']:.2f} s; {sc['left']['overtravel_deg']:.1f} deg; "
+                f"{sc['left']['static_give_deg']:.1f} deg",
             ]
         )
-    j = d["joint"]
-    rows.append(
-        [
-            "joint",
-            str(j["samples"]),
-            f"{j['p_success']:.3f} [{j['ci_low']:.3f}, {j['ci_high']:.3f}]",
-            f"{j['n_sigma']:.2f} (combined)",
-            f"{j['p_sigma']:.3f}",
-        ]
-    )
     return _table(
-        ["dispersion", "samples", "P(success) [95 % CI]", "sigma level", "Phi(n)"], rows
-    ) + _source(d)
+        [
+            "preset",
+            "what it is",
+            "the hinge keys it sets (and the a-priori choices of docs/calibration_plan_3.md)",
+            "paper check",
+            "n_min_total at (0.7, 1.0)",
+            "joint Monte Carlo at (0.7, 1.0), 1000 samples",
+            "lock slack; left overtravel; static give",
+        ],
+        rows,
+    ) + _source(load("docs/results/montecarlo.json"))
 
 
 # ---- the configuration reference ------------------------------------------------------------------
@@ -563,41 +730,75 @@ def bench_compare(path: str = "benchmarks/results_compare.json") -> str:
 
 
 def fsil_montecarlo() -> str:
+    """The closed loop against the fixed delays on each preset (tools/fsil_montecarlo.py)."""
     d = load("docs/results/fsil_montecarlo.json")
-    best = f"fixed_T_SR={d['best_fixed_T_SR']:g}"
     names = {"dispersions": "dispersions", "dispersions_actuator_faults": "+ actuator, faults"}
-    rows = []
-    for c, label in names.items():
-        camp = d["campaigns"][c]
-        for key, pol in (
-            ("closed_loop", "closed loop"),
-            (best, f"fixed T_SR = {d['best_fixed_T_SR']:g} s"),
-        ):
-            s = camp["policies"][key]
-            m5 = s["margin_p05"]
-            rows.append(
-                [
-                    label,
-                    pol,
-                    f"{s['p_success']:.3f} [{s['ci_low']:.3f}, {s['ci_high']:.3f}]",
-                    " / ".join(
-                        f"{m5[k]:.2f}" for k in ("load_factor", "hinge_moment", "wing_bending")
-                    ),
-                    f"{s['t_right_median']:.3f}" if s["t_right_median"] is not None else "-",
-                ]
-            )
-        diff = camp["closed_loop_minus_best_fixed"]
-        rows.append(
-            [
-                label,
-                "closed loop - best fixed (paired)",
-                f"{diff['difference']:+.3f} [{diff['ci_low']:+.3f}, {diff['ci_high']:+.3f}]",
-                f"{diff['only_first']} runs succeed only closed loop, {diff['only_second']} only fixed",
-                "",
+    paper = f"fixed_T_SR={d['paper_T_SR']:g}"
+    rows, notes = [], []
+    for preset, res in d["presets"].items():
+        best = f"fixed_T_SR={res['best_fixed_T_SR']:g}"
+        for c, label in names.items():
+            camp = res["campaigns"][c]
+            policies = [
+                ("closed_loop", "closed loop (sensed fallback)"),
+                ("closed_loop_timeout", "closed loop, timeout fallback"),
+                (paper, f"fixed T_SR = {d['paper_T_SR']:g} s (the paper's)"),
             ]
+            if best != paper:
+                policies.append((best, f"fixed T_SR = {res['best_fixed_T_SR']:g} s (best)"))
+            for key, pol in policies:
+                s = camp["policies"][key]
+                m5 = s["margin_p05"]
+                rows.append(
+                    [
+                        preset,
+                        label,
+                        pol,
+                        f"{s['p_success']:.3f} [{s['ci_low']:.3f}, {s['ci_high']:.3f}]",
+                        " / ".join(f"{m5[k]:.2f}" for k in MARGIN_NAMES),
+                        f"{s['t_right_median']:.3f}" if s["t_right_median"] is not None else "-",
+                    ]
+                )
+            for key, pol in (
+                ("closed_loop_minus_paper_fixed", "closed loop - the paper's fixed delay"),
+                ("closed_loop_minus_timeout_fallback", "closed loop - its timeout fallback"),
+            ):
+                diff = camp[key]
+                rows.append(
+                    [
+                        preset,
+                        label,
+                        f"{pol} (paired)",
+                        f"{diff['difference']:+.3f} [{diff['ci_low']:+.3f}, {diff['ci_high']:+.3f}]",
+                        f"{diff['only_first']} samples succeed only with the closed loop, "
+                        f"{diff['only_second']} only with the other",
+                        "",
+                    ]
+                )
+        fixed = res["campaigns"]["dispersions"]["policies"]
+        sweep = ", ".join(
+            f"{t:g} s: {fixed[f'fixed_T_SR={t:g}']['p_success']:.3f}" for t in d["fixed_T_SR"]
+        )
+        per = res["campaigns"]["dispersions_actuator_faults"]["per_fault"]
+        faults = "; ".join(
+            f"{name}: {v['closed_loop']['p_success']:.3f} vs {v['best_fixed']['p_success']:.3f} "
+            f"({v['closed_loop']['samples']} samples)"
+            for name, v in per.items()
+        )
+        lost = "; ".join(
+            f"{pol} {', '.join(f'{k} {why}' for why, k in s['not_success'].items()) or 'none'}"
+            for key, pol in (("closed_loop", "closed loop"), (paper, "the paper's fixed delay"))
+            for s in [fixed[key]]
+        )
+        notes.append(
+            f"**{preset}**: fixed T_SR sweep (dispersions only, P(success)): {sweep}. What the "
+            f"samples that did not succeed ended in (dispersions only): {lost}. Per fault "
+            f"(closed loop vs the best fixed, T_SR {res['best_fixed_T_SR']:g} s): {faults}. "
+            f"{res['runs']} runs in {res['wall_s']:.0f} s on {d['workers']} workers."
         )
     table = _table(
         [
+            "preset",
             "campaign",
             "policy",
             "P(success) [95 %]",
@@ -606,23 +807,12 @@ def fsil_montecarlo() -> str:
         ],
         rows,
     )
-    fixed = d["campaigns"]["dispersions"]["policies"]
-    sweep = ", ".join(
-        f"{t:g} s: {fixed[f'fixed_T_SR={t:g}']['p_success']:.3f}" for t in d["fixed_T_SR"]
-    )
-    per = d["campaigns"]["dispersions_actuator_faults"]["per_fault"]
-    faults = "; ".join(
-        f"{name}: {v['closed_loop']['p_success']:.3f} vs {v['best_fixed']['p_success']:.3f} "
-        f"({v['closed_loop']['samples']} samples)"
-        for name, v in per.items()
-    )
     return (
         table
-        + f"\nFixed T_SR sweep (dispersions only, P(success)): {sweep}.\n\n"
-        + f"Per fault (closed loop vs best fixed): {faults}.\n\n"
-        + f"{d['samples']} joint samples per policy and campaign, seed {d['seed']}, F = {d['F']:g}; "
-        + f"{d['runs']} runs in {d['wall_s']:.0f} s on {d['workers']} workers.\n"
-        + _source(d)
+        + "\n"
+        + "\n\n".join(notes)
+        + f"\n\n{d['samples']} joint samples per policy and campaign, seed {d['seed']}, "
+        f"F = {d['F']:g}.\n" + _source(d)
     )
 
 
@@ -649,7 +839,7 @@ def mc_check_defaults() -> str:
     causes = FAILURE_CAUSES
     head = "failed samples there: " + ", ".join(c.replace(" at the end", "") for c in causes)
     found = _table(
-        ["samples", "over-confident points", "largest gap: point, n, implied, MC [upper]", head],
+        ["dispersion", "over-confident points", "largest gap: point, n, implied, MC [upper]", head],
         [
             [
                 m,
@@ -662,9 +852,27 @@ def mc_check_defaults() -> str:
             for w in [s["worst"][m]]
         ],
     )
+    design = d.get("design_point")
+    at = ""
+    if design:
+        at = "\n\nAt the paper's design point (F 0.7, T_SR 1.0 s), the same samples:\n\n" + _table(
+            ["dispersion", "P(success) [95 % CI]", "implied by n", "failed: cause (where from)"],
+            [
+                [
+                    m,
+                    f"{r['p_mc']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]",
+                    f"{r['p_implied']:.3f} (n {r['n']:.2f})"
+                    + (" over-confident" if r["over_confident"] else ""),
+                    "; ".join(f"{k} {c} ({r['bands'][c]})" for c, k in r["failures"].items())
+                    or "none",
+                ]
+                for m, r in design.items()
+                if isinstance(r, dict)
+            ],
+        )
     return (
         f"{d['samples']} samples of each dispersion and {d['samples']} joint samples at each of "
-        f"the {d['points']} points, seed 1:\n\n" + found + _source(d)
+        f"the {d['points']} points, seed 1:\n\n" + found + at + _source(d)
     )
 
 
@@ -676,6 +884,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "sensitivity": sensitivity,
     "calibration-search": calibration_search,
     "calibration-2": calibration_2,
+    "calibration-3": calibration_3,
     "blockers": blockers,
     "mechanism-audit": mechanism_audit,
     "montecarlo": montecarlo,
@@ -692,6 +901,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
     "bench-compare-overhead": lambda: bench_compare("benchmarks/results_compare_overhead.json"),
     "config": config,
+    "presets": presets,
     "fsil-montecarlo": fsil_montecarlo,
     "commands": docs_commands.command_index,
     "command-reference": docs_commands.command_reference,

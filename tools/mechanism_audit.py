@@ -53,7 +53,7 @@ VARIANTS = {  # name -> overrides on top of BASE
     "linear stop (k 22)": {"hinges.lock.model": "linear_stop"},
     "light absorber (0.7 N m s)": {"hinges.absorber.c_max_Nms_per_rad": 0.7},
     "heavy absorber (4 N m s)": {"hinges.absorber.c_max_Nms_per_rad": 4.0},
-    # the shipped defaults (the second study's; sim_core/data/defaults.yaml), restated on BASE
+    # the second study's defaults, restated on BASE
     "second study's defaults (steady gust, absorber 36 deg, 2.26 N m s, p 1.3)": {
         "gust.model": "steady",
         "hinges.absorber.stroke_deg": 35.98,
@@ -62,6 +62,22 @@ VARIANTS = {  # name -> overrides on top of BASE
         "hinges.latch.stiffness_Nm_per_rad": 3685.0,
     },
 }
+
+
+def _preset(name: str) -> dict:
+    """A shipped preset's keys, as overrides on BASE (each preset sets every key BASE does that
+    matters to it: its gust, table, lock, absorber and latch or stop)."""
+    from sim_core.config import presets, read_yaml_file
+    from sim_core.scenario import flatten_keys
+
+    return flatten_keys(read_yaml_file(presets()[name], "--preset"))
+
+
+# the study-3 presets (the hardware one the shipped defaults), whole
+VARIANTS["the hardware preset (the defaults: rate damper over 132 deg, latch 1866)"] = _preset(
+    "hardware"
+)
+VARIANTS["the paper preset (compliant stop k 8.26 N m/rad, zeta 0.037)"] = _preset("paper")
 
 
 def _row(r) -> dict:

@@ -4,7 +4,8 @@ alternative to the sensitivity method).
     python tools/montecarlo_check.py [--workers N] [--out runs/montecarlo_check]   (make results)
 
 One dispersion at a time (250 samples each) and all four jointly (1000 samples), seed 1, at
-F = 0.7, T_SR = 1.0 s with the defaults. Writes docs/results/montecarlo.json.
+F = 0.7, T_SR = 1.0 s, on each shipped preset (the hardware one is the defaults). Writes
+docs/results/montecarlo.json.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from results_io import write_results  # noqa: E402
 
+PRESETS = ("hardware", "paper")  # the shipped presets (hardware: the defaults)
 RUNS = {  # name -> extra arguments of mars-deploy montecarlo
     "one_at_a_time": ["--samples", "250"],
     "joint": ["--samples", "1000", "--joint"],
@@ -33,25 +35,29 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "runs" / "montecarlo_check"))
     args = ap.parse_args()
     res = {}
-    for name, extra in RUNS.items():
-        p = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "sim_core.cli",
-                "montecarlo",
-                "--json",
-                "--workers",
-                str(args.workers),
-                "--out",
-                f"{args.out}/{name}",
-                *extra,
-            ],
-            check=True,
-            text=True,
-            capture_output=True,
-        )
-        res[name] = json.loads(p.stdout)
+    for preset in PRESETS:
+        res[preset] = {}
+        for name, extra in RUNS.items():
+            p = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "sim_core.cli",
+                    "montecarlo",
+                    "--json",
+                    "--preset",
+                    preset,
+                    "--workers",
+                    str(args.workers),
+                    "--out",
+                    f"{args.out}/{preset}/{name}",
+                    *extra,
+                ],
+                check=True,
+                text=True,
+                capture_output=True,
+            )
+            res[preset][name] = json.loads(p.stdout)
     path = write_results("docs/results/montecarlo.json", "tools/montecarlo_check.py", res)
     print(f"wrote {path}")
     return 0

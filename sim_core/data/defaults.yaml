@@ -49,22 +49,22 @@ hinges:
   lock:
     model: latch                      # assumption: latch | kinematic (a rigid lock after a plastic
                                       # impact) | linear_stop (the two-sided stop below, alone)
-  # The values marked "calibrated (study 2)" come from docs/calibration.md, part 2: the search of
-  # docs/calibration_plan_2.md over the stated ranges, admissible candidates only (creep time at
-  # F = 0.5 <= 0.5 s, both wings lock within 1 s of release in vacuum, <= 1 deg under 18 N m),
-  # fitted on the paper's S01 and S08 only. No candidate passed the plan's cliff guard (joint Monte
-  # Carlo at the design point); these are the plan's fallback choice (candidate 113) and fail it.
+  # The defaults are the `hardware` preset (sim_core/data/presets/hardware.yaml; `mars-deploy
+  # presets` lists every preset). The values marked "calibrated (study 3)" come from
+  # docs/calibration.md, part 3: the search of docs/calibration_plan_3.md over the stated ranges,
+  # fitted on the paper's S01 and S08 only, the best-ranked candidate (30) that passed the plan's
+  # direct guards. A rate damper over most of the stroke slows the wing before the latch.
   absorber:
     law: progressive_damper           # assumption: progressive_damper | none
-    stroke_deg: 35.98                 # calibrated (study 2, range 30-60, fails the guard):
-                                      # engaged over the last 36 deg, an arrival absorber
-    c_max_Nms_per_rad: 2.263          # calibrated (study 2, range 0.2-3, fails the guard):
-                                      # coefficient at full engagement; creep time 0.47 s at F 0.5
-    exponent: 1.296                   # calibrated (study 2, range 0-2, fails the guard):
-                                      # c = c_max x^p, x the engagement
+    stroke_deg: 132.2                 # calibrated (study 3, range 30-180): engaged over the last
+                                      # 132 deg of the stroke, a rate damper more than an absorber
+    c_max_Nms_per_rad: 2.383          # calibrated (study 3, range 0.1-5): coefficient at full
+                                      # engagement
+    exponent: 2.527                   # calibrated (study 3, range 0-3): c = c_max x^p, x the
+                                      # engagement: light at first, heavy near aligned
   latch:
-    stiffness_Nm_per_rad: 3685.0      # calibrated (study 2, range 1031-5000, fails the guard):
-                                      # 0.28 deg under 18 N m; a latch may give at most 1 deg
+    stiffness_Nm_per_rad: 1866.0      # calibrated (study 3, range 1031-5000): 0.55 deg under
+                                      # 18 N m; a latch may give at most 1 deg
     damping_ratio: 0.1                # assumption (range 0.02-0.3): structural damping of the
                                       # latched wing, of the critical 2 sqrt(k I_hinge)
     damping_ramp_deg: 0.2             # assumption: damping grows over the first 0.2 deg of latch
@@ -258,7 +258,12 @@ flight_software:
   closed_loop:
     trigger_angle_deg: 150.0          # assumption: the left wing far enough out (about 0.7 s)
     margin_s: 0.05                    # assumption: a short wait after the trigger
-    timeout_s: 1.0                    # fallback at T_SL + 1.0 s (the paper's T_SR)
+    timeout_s: 1.0                    # the fallback's time: from T_SL + 1.0 s (the paper's T_SR)
+    fallback: sensed                  # assumption: past the timeout, the right wing goes only if
+                                      # the left one cannot be seen (no valid left encoder or latch
+                                      # switch); a left wing seen short of the trigger (held by the
+                                      # air) is waited for, never released into | timeout: at the
+                                      # timeout whatever the sensors say
     debounce_samples: 2               # the trigger holds on 2 consecutive samples
   params: {}                          # free keys for a module:Class sequencer (its Params)
   max_time_s: 10.0                    # a run whose sequencer never commands both wings ends here

@@ -105,6 +105,13 @@ def seconds_of(sec: int, nanosec: int) -> float:
     return (sec * 1_000_000_000 + nanosec) / 1e9
 
 
+def stamped_time(t: float) -> float:
+    """The sim time (s) a stamp of ``t`` carries: ``t`` to the whole nanosecond. A release
+    command's time goes on the wire as a stamp; the offline loop takes it the same way
+    (sequencers.check_command), so both run the same release instant to the last bit."""
+    return seconds_of(*stamp_pair(t))
+
+
 def stamp(t: float) -> dict:
     """builtin_interfaces/Time of a sim time t (s)."""
     sec, nanosec = stamp_pair(t)

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, load_config, unit_of
 from ..evaluation import WING_CAUSES, failure_cause, margins_from_extrema, status_of
 from ..fpmath import standard_normal
 from ..interface.names import FAILURE_CAUSES, UNKNOWN_CAUSE
@@ -221,6 +221,52 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
+def failure_bands(records: list[RunRecord], cfg: Config | None = None) -> dict[str, dict]:
+    """Where each failure cause of a Monte Carlo series comes from: over the samples that failed
+    by it, the interval of every dispersion's input (``inputs``: low, high, in the key's unit,
+    and ``share``, the interval's width over the whole series' spread of that input), and
+    ``band``, the dispersion whose interval is the narrowest share (the tips' contact: a band of
+    initial pitch). Inputs that do not vary over the series are left out."""
+    disp = {d.key: name for name, d in (cfg or load_config()).dispersions.items()}
+    spread = {}
+    for key in disp:
+        vals = [r.inputs[key] for r in records if key in r.inputs]
+        if vals and max(vals) > min(vals):
+            spread[key] = (min(vals), max(vals))
+    failed: dict[str, list[RunRecord]] = {}
+    for r in records:
+        c = cause_of(r, cfg)
+        if c is not None:
+            failed.setdefault(c, []).append(r)
+    out = {}
+    for cause, recs in failed.items():
+        per = {}
+        for key, (lo_all, hi_all) in spread.items():
+            vals = [r.inputs[key] for r in recs if key in r.inputs]
+            if vals:
+                lo, hi = min(vals), max(vals)
+                per[disp[key]] = {
+                    "key": key,
+                    "low": lo,
+                    "high": hi,
+                    "unit": unit_of(key),
+                    "share": (hi - lo) / (hi_all - lo_all),
+                }
+        band = min(per, key=lambda n: per[n]["share"]) if per else None
+        out[cause] = {"samples": len(recs), "band": band, "inputs": per}
+    return out
+
+
+def band_text(bands: dict[str, dict], cause: str) -> str:
+    """'pitch 8.7 to 15.6 deg' for a cause of :func:`failure_bands` ('' without one)."""
+    b = bands.get(cause)
+    if not b or b["band"] is None:
+        return ""
+    i = b["inputs"][b["band"]]
+    unit = "" if i["unit"] in ("", "-") else f" {i['unit']}"
+    return f"{b['band']} {i['low']:.4g} to {i['high']:.4g}{unit}"
+
+
 def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = None) -> dict:
     """Empirical success probability with its 95 % interval, beside the sigma level's; the
     failed runs per cause (``failure_causes``, every FAILURE_CAUSES entry); runs re-scored under
@@ -248,6 +294,7 @@ def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = No
             s: sum(1 for o in outs if o.status == s) for s in (SUCCESS, DANGER, FAILURE)
         },
         "failure_causes": causes,
+        "failure_bands": failure_bands(records, cfg),
         "margin_mean": {e: float(np.nanmean(v)) if n else math.nan for e, v in margins.items()},
         "margin_std": {
             e: float(np.nanstd(v, ddof=1)) if n > 1 else math.nan for e, v in margins.items()

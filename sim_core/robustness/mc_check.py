@@ -31,9 +31,9 @@ import numpy as np
 from ..config import Config
 from ..fileio import write_files_atomically
 from ..interface.names import FAILURE_CAUSES
-from .analysis import MAX_SAMPLES, GridResult, mc_jobs, mc_summary
+from .analysis import MAX_SAMPLES, GridResult, band_text, mc_jobs, mc_summary
 from .runner import Job
-from .sigma import p_two_sided
+from .sigma import PointSigma, p_two_sided
 from .store import RunRecord
 
 JOINT = "joint"
@@ -77,32 +77,49 @@ def analyse(
     """One row per design point: for each dispersion and jointly, the empirical P(success) with
     its Wilson interval, the implied probability, whether the level is over-confident, and the
     failed samples per failure cause (``failures``, the causes that occurred)."""
-    rows = []
-    for f in grid.F:
-        for t in grid.T_SR:
-            ps = grid.points[(f, t)]
-            jobs = point_jobs(cfg, f, t, samples, joint, seed)
-            by_mode: dict[str, list[RunRecord]] = {}
-            for j in jobs:
-                by_mode.setdefault(j.dispersion, []).append(records[j.run_key])
-            row: dict = {"F": float(f), "T_SR": float(t), "n_min_total": ps.n_min_total}
-            levels = {d: ps.n_min[d] for d in grid.dispersions}
-            levels[JOINT] = ps.n_combined
-            for mode in modes_of(grid.dispersions, joint):
-                s = mc_summary(by_mode[mode], levels[mode], cfg)
-                implied = implied_probability(levels[mode])
-                row[mode] = {
-                    "n": levels[mode],
-                    "p_implied": implied,
-                    "p_mc": s["p_success"],
-                    "ci_low": s["ci_low"],
-                    "ci_high": s["ci_high"],
-                    "samples": s["samples"],
-                    "over_confident": implied > s["ci_high"],
-                    "failures": {c: k for c, k in s["failure_causes"].items() if k},
-                }
-            rows.append(row)
-    return rows
+    return [
+        point_row(cfg, f, t, grid.points[(f, t)], grid.dispersions, records, samples, joint, seed)
+        for f in grid.F
+        for t in grid.T_SR
+    ]
+
+
+def point_row(
+    cfg: Config,
+    F: float,
+    T_SR: float,
+    ps: PointSigma,
+    dispersions: list[str],
+    records: dict[str, RunRecord],
+    samples: int,
+    joint: int,
+    seed: int,
+) -> dict:
+    """One design point's row of :func:`analyse` (its sigma levels ``ps``): per mode the Monte
+    Carlo against the implied probability, the failures per cause and the band of the input each
+    cause comes from (``bands``, analysis.failure_bands)."""
+    by_mode: dict[str, list[RunRecord]] = {}
+    for j in point_jobs(cfg, F, T_SR, samples, joint, seed):
+        by_mode.setdefault(j.dispersion, []).append(records[j.run_key])
+    row: dict = {"F": float(F), "T_SR": float(T_SR), "n_min_total": ps.n_min_total}
+    levels = {d: ps.n_min[d] for d in dispersions}
+    levels[JOINT] = ps.n_combined
+    for mode in modes_of(dispersions, joint):
+        s = mc_summary(by_mode[mode], levels[mode], cfg)
+        implied = implied_probability(levels[mode])
+        failures = {c: k for c, k in s["failure_causes"].items() if k}
+        row[mode] = {
+            "n": levels[mode],
+            "p_implied": implied,
+            "p_mc": s["p_success"],
+            "ci_low": s["ci_low"],
+            "ci_high": s["ci_high"],
+            "samples": s["samples"],
+            "over_confident": implied > s["ci_high"],
+            "failures": failures,
+            "bands": {c: band_text(s["failure_bands"], c) for c in failures},
+        }
+    return row
 
 
 def summary(rows: list[dict], modes: list[str]) -> dict:
@@ -150,8 +167,36 @@ def _csv(rows: list[dict], modes: list[str]) -> str:
     return buf.getvalue()
 
 
+def _design_lines(design: dict, modes: list[str]) -> list[str]:
+    """The paper's design point: per mode its Monte Carlo and what failed, with where from."""
+    lines = [
+        "",
+        f"At the paper's design point (F {design['F']:g}, T_SR {design['T_SR']:g} s):",
+        "",
+        "| samples | P(success) [95 %] | implied | failed: cause (where from) |",
+        "|---|---|---|---|",
+    ]
+    for m in modes:
+        d = design[m]
+        failed = "; ".join(
+            f"{k} {c}" + (f" ({d['bands'][c]})" if d["bands"].get(c) else "")
+            for c, k in d["failures"].items()
+        )
+        lines.append(
+            f"| {m} | {d['p_mc']:.3f} [{d['ci_low']:.3f}, {d['ci_high']:.3f}] | "
+            f"{d['p_implied']:.4f} | {failed or 'none'} |"
+        )
+    return lines
+
+
 def _markdown(
-    rows: list[dict], modes: list[str], s: dict, samples: int, joint: int, seed: int
+    rows: list[dict],
+    modes: list[str],
+    s: dict,
+    samples: int,
+    joint: int,
+    seed: int,
+    design: dict | None = None,
 ) -> str:
     lines = [
         "# Monte Carlo check of the first-order sigma levels",
@@ -181,6 +226,8 @@ def _markdown(
     for m in modes:
         c = s["causes_over_confident"][m]
         lines.append(f"| {m} | " + " | ".join(str(c[k]) for k in FAILURE_CAUSES) + " |")
+    if design is not None:
+        lines += _design_lines(design, modes)
     return "\n".join(lines) + "\n"
 
 
@@ -230,15 +277,25 @@ def figure(rows: list[dict], modes: list[str], Fs: list[float], Ts: list[float],
 
 
 def write(
-    out: Path, rows: list[dict], modes: list[str], Fs, Ts, samples: int, joint: int, seed: int
+    out: Path,
+    rows: list[dict],
+    modes: list[str],
+    Fs,
+    Ts,
+    samples: int,
+    joint: int,
+    seed: int,
+    design: dict | None = None,
 ) -> dict:
-    """mc_check.csv, mc_check.json, mc_check.md and mc_check.png into ``out`` (atomically)."""
+    """mc_check.csv, mc_check.json, mc_check.md and mc_check.png into ``out`` (atomically);
+    ``design``: the paper's design point's row (point_row), reported beside the grid's."""
     s = summary(rows, modes)
     meta = {"samples": samples, "joint_samples": joint, "seed": seed}
+    doc = {**meta, "summary": s, "points": rows, "design_point": design}
     files = {
         "mc_check.csv": _csv(rows, modes),
-        "mc_check.json": json.dumps({**meta, "summary": s, "points": rows}, indent=1),
-        "mc_check.md": _markdown(rows, modes, s, samples, joint, seed),
+        "mc_check.json": json.dumps(doc, indent=1),
+        "mc_check.md": _markdown(rows, modes, s, samples, joint, seed, design),
     }
     write_files_atomically(out, files)
     figure(rows, modes, Fs, Ts, out / "mc_check.png")
@@ -253,5 +310,6 @@ __all__ = [
     "implied_probability",
     "modes_of",
     "point_jobs",
+    "point_row",
     "write",
 ]

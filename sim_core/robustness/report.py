@@ -207,9 +207,10 @@ def report_markdown(
         )
     else:
         lines.append(
-            f"No design point meets the target. Best neighbourhood: F = {rec['F']:g}, "
-            f"T_SR = {rec['T_SR']:g} s (neighbourhood minimum "
-            f"{_n(rec['neighbourhood_min'])}, n_min_total {_n(rec['n_min_total'])})."
+            f"No design point meets the target: none is recommended. The highest neighbourhood "
+            f"minimum is at F = {rec['F']:g}, T_SR = {rec['T_SR']:g} s "
+            f"({_n(rec['neighbourhood_min'])}; n_min_total {_n(rec['n_min_total'])}, status "
+            f"{rec['status']})."
         )
     lines += [
         "",

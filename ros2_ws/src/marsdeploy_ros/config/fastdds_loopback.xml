@@ -1,1 +1,0 @@
-../../../../sim_core/interface/fastdds_loopback.xml
