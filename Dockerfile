@@ -19,7 +19,7 @@ COPY tools ./tools
 RUN pip install --no-cache-dir . mcap mcap-ros2-support
 COPY ros2_ws/src ./src
 RUN . /opt/ros/jazzy/setup.sh && colcon build --base-paths src \
-    && pip install --no-cache-dir --no-deps ./src/marsdeploy_ros
+    && pip install --no-cache-dir --no-deps ./src/marsdeploy_ros ./src/marsdeploy_fsw
 
 COPY <<'ENTRY' /entrypoint.sh
 #!/bin/bash

@@ -9,16 +9,27 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test pytest mutation lint bench results clean browser
 
+# `make test` times each stage (tools/stage.sh) and prints the table at its end; the log starts
+# afresh with each `make test`.
+STAGE_LOG := $(CURDIR)/.stage_times
+export STAGE_LOG
+STAGE := bash tools/stage.sh
+ifneq ($(filter test,$(MAKECMDGOALS)),)
+$(shell rm -f $(STAGE_LOG))
+endif
+
 $(BIN)/python:
-	$(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
+	$(STAGE) venv $(PY) -m venv $(VENV)
+	$(STAGE) venv $(BIN)/python -m pip install -q --upgrade pip
 
 ROS_PKG := ros2_ws/src/marsdeploy_ros
+# the client for flight software in its own process (plain rclpy, nothing of marsdeploy)
+FSW_PKG := ros2_ws/src/marsdeploy_fsw
 
 # Reinstall only when the package metadata changes (the installs are editable).
-$(STAMP): pyproject.toml $(ROS_PKG)/setup.py | $(BIN)/python
-	$(BIN)/python -m pip install -q -e '.[dev,ros]'
-	$(BIN)/python -m pip install -q -e $(ROS_PKG)
+$(STAMP): pyproject.toml $(ROS_PKG)/setup.py $(FSW_PKG)/setup.py | $(BIN)/python
+	$(STAGE) install $(BIN)/python -m pip install -q -e '.[dev,ros]'
+	$(STAGE) install $(BIN)/python -m pip install -q -e $(ROS_PKG) -e $(FSW_PKG)
 	touch $(STAMP)
 
 # tf2_msgs (the recordings' /tf and /tf_static) is not among the PyPI message wheels: generated
@@ -31,7 +42,7 @@ $(MSGS): $(STAMP) tools/marsdeploy_tools/msgbuild.py sim_core/interface/ros2msg.
 	  { apt-get install -y -qq g++ >/dev/null || \
 	    { apt-get update -qq && apt-get install -y -qq g++ >/dev/null; }; }; } || \
 	  echo "warning: no C++ compiler could be installed; msgbuild will say what it lacks"
-	$(BIN)/python -m marsdeploy_tools.msgbuild
+	$(STAGE) msgbuild $(BIN)/python -m marsdeploy_tools.msgbuild
 	touch $(MSGS)
 
 # The main job: the paper's design point through the ROS 2 graph, recorded to MCAP.
@@ -40,28 +51,33 @@ demo: $(MSGS)
 	$(BIN)/mars-deploy graph --F 0.7 --t-sr 1.0 --record runs/demo/deployment.mcap --logs runs/demo/logs
 
 lint: $(MSGS)
-	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
+	$(STAGE) lint $(BIN)/ruff check .
+	$(STAGE) lint $(BIN)/ruff format --check .
 
 test: pytest mutation
+	@$(STAGE) --report
 
 # The web viewer's pictures are checked in a real browser: Chromium from the system's packages
 # (Playwright drives it; its own browser download is not needed). Installed when missing and
 # apt-get is usable; otherwise the browser test says loudly that it could not run.
 browser:
-	@command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	@$(STAGE) browser sh -c 'command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
 	  { command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ] && \
 	    { apt-get install -y -qq chromium >/dev/null || \
 	      { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; }; } || \
-	  echo "warning: chromium could not be installed; the browser test will fail or skip"
+	  echo "warning: chromium could not be installed; the browser test will fail or skip"'
 
 # MARSDEPLOY_REQUIRE_ALL=1: the independent checks (MuJoCo, Pinocchio, OpenTURNS, the MCAP readers,
 # the ROS graph, the browser) must run; a skip fails the session (tests/conftest.py).
+# TEST_JOBS processes at once (pytest-xdist), each test file whole on one of them (a file's
+# module fixtures computed once; tests/conftest.py keeps their domains and scratch apart).
+TEST_JOBS ?= 2
 pytest: lint browser
-	MARSDEPLOY_REQUIRE_ALL=1 $(BIN)/python -m pytest -q -rs
+	MARSDEPLOY_REQUIRE_ALL=1 $(STAGE) pytest $(BIN)/python -m pytest -q -rs \
+	  -n $(TEST_JOBS) --dist loadfile --durations 15
 
 mutation: $(MSGS)
-	$(BIN)/python tools/mutation_check.py --jobs 2
+	$(STAGE) mutation $(BIN)/python tools/mutation_check.py --jobs 2
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulate.py

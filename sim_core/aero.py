@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from . import fpmath, vec
-from .config import ConfigError
+from .config import ConfigError, read_input_text
 from .layout import SIDESLIP_ISOTROPIC
 
 # Tables read so far, by the file read (its device and inode: the file itself, whatever link or
@@ -51,13 +51,10 @@ def load_table(path: str | Path) -> np.ndarray:
 
 def _read_table(path: str | Path) -> np.ndarray:
     """Parse and check the coefficient table at ``path`` (:func:`load_table`, not cached)."""
-    try:
-        with open(path) as fh:
-            rows = [ln.strip() for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
-    except OSError as exc:
-        raise ConfigError(
-            f"config key 'aero.table_file': cannot read '{path}': {exc.strerror}"
-        ) from None
+    text = read_input_text(path, "config key 'aero.table_file'", "table")
+    rows = [
+        ln.strip() for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")
+    ]
     if not rows:
         raise ConfigError(f"config key 'aero.table_file': '{path}' is empty")
     header = [h.strip() for h in rows[0].split(",")]

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError
-from .interface.names import MARGIN_NAMES, STATUSES
+from .interface.names import FINISHED, MARGIN_NAMES, STARTED, STATUSES
 from .trace import EVENT_NAMES, SIGNALS, Trace
 
 EXPECT_KEYS = ("status", "failure_contains", "margins", "crossings", "events", "order", "holds")
@@ -544,6 +544,28 @@ def _count(v: Any, key: str, where: str) -> tuple[int, int | None]:
     return n, n
 
 
+def _surely_after(a: TimeRef, b: TimeRef) -> bool:
+    """Whether time ``a`` (``event`` + ``offset``) comes after ``b`` in every run, from what is
+    known of every run: ``started`` is t = 0, every event comes at t >= 0, ``finished`` is the
+    last and at t > 0."""
+    fixed_a, fixed_b = a.event in (None, STARTED), b.event in (None, STARTED)
+    x, y = a.offset, b.offset
+    if (fixed_a and fixed_b) or a.event == b.event:
+        return x > y
+    if fixed_b:  # an event at t >= 0 (finished: > 0) plus x against the time y
+        return x > y or (a.event == FINISHED and x >= y)
+    return a.event == FINISHED and x > y  # finished is at or after every other event
+
+
+def _ordered(a: TimeRef | None, b: TimeRef | None, key: str, where: str, what: str) -> None:
+    """A window whose start surely comes after its end is refused at load, naming it."""
+    if a is not None and b is not None and _surely_after(a, b):
+        raise ConfigError(
+            f"{where}: scenario key '{key}': the window {what} ends before it starts ({a} is "
+            f"after {b} in every run)"
+        )
+
+
 def _event_check(d: Any, i: int, names: _Names, where: str) -> EventCheck:
     key = f"expect.events[{i}]"
     d = _mapping(d, key, where)
@@ -566,6 +588,7 @@ def _event_check(d: Any, i: int, names: _Names, where: str) -> EventCheck:
                     f"{where}: scenario key '{key}.between' must be [FROM, TO], got {b!r}"
                 )
             between = tuple(names.time(x, f"{key}.between[{j}]", where) for j, x in enumerate(b))
+            _ordered(*between, f"{key}.between", where, f"[{b[0]}, {b[1]}]")
         return EventCheck(event, count=_count(d["count"], f"{key}.count", where), between=between)
     if "within" in d and ("after" in d or "before" in d):
         raise ConfigError(f"{where}: scenario key '{key}': within, or after / before, not both")
@@ -579,6 +602,7 @@ def _event_check(d: Any, i: int, names: _Names, where: str) -> EventCheck:
         after = names.time(d["after"], f"{key}.after", where)
     if "before" in d:
         before = names.time(d["before"], f"{key}.before", where)
+    _ordered(after, before, key, where, f"from {after} to {before}")
     occ = d.get("occurrence", 1)
     if isinstance(occ, bool) or not isinstance(occ, int) or occ < 1:
         raise ConfigError(
@@ -595,6 +619,7 @@ def _hold(d: Any, i: int, names: _Names, where: str) -> HoldCheck:
     lo, hi = _bounds({k: d[k] for k in ("min", "max") if k in d}, key, where)
     start = names.time(d.get("from", 0.0), f"{key}.from", where)
     end = names.time(d["to"], f"{key}.to", where) if "to" in d else None
+    _ordered(start, end, key, where, f"from {start} to {end}")
     return HoldCheck(signal, lo, hi, start, end)
 
 

@@ -7,17 +7,32 @@ import tempfile
 from pathlib import Path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_files_atomically(out: str | Path, files: dict[str, str]) -> None:
-    """Write every text file into ``out`` under a temporary name, then rename them all."""
+    """Write every text file into ``out`` under a temporary name, then rename them all; each
+    file gets the mode a plain open would give it (0666 less the umask; mkstemp's own is
+    0600)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    mode = 0o666 & ~_umask()
     tmp = []
     try:
         for name, text in files.items():
             fd, path = tempfile.mkstemp(prefix=f".{name}.", dir=out)
-            with os.fdopen(fd, "w", newline="") as fh:
-                fh.write(text)
             tmp.append((path, out / name))
+            try:
+                with os.fdopen(fd, "w", newline="") as fh:
+                    fh.write(text)
+                    os.fchmod(fh.fileno(), mode)
+            except OSError as exc:  # a full disk, say: name the file being written
+                if exc.filename is None:
+                    exc.filename = str(out / name)
+                raise
         for path, final in tmp:
             os.replace(path, final)
     finally:
@@ -54,11 +69,13 @@ def _probe_writable(directory: Path, option: str, shown: Path) -> None:
         ) from None
 
 
-def check_output_file(path: str | Path, option: str) -> Path:
+def check_output_file(path: str | Path, option: str, parents: bool = False) -> Path:
     """An output file option (``--mcap``, ``--junit``, ``--save``, ...), checked before any work:
-    its directory exists and takes files, and the path is not a directory or another non-regular
-    file (an existing regular file is replaced atomically when written). ConfigError (exit 2)
-    naming ``option`` otherwise. Returns the path, resolved."""
+    its directory exists and takes files (``parents``: or can be made under the nearest existing
+    ancestor, as pytest's --junitxml does; the writer makes it), and the path is not a directory
+    or another non-regular file (an existing regular file is replaced atomically when written).
+    ConfigError (exit 2) naming ``option`` otherwise. Nothing is created here. Returns the path,
+    resolved."""
     from .config import ConfigError
 
     p = Path(path).expanduser()
@@ -69,7 +86,12 @@ def check_output_file(path: str | Path, option: str) -> Path:
     if p.exists() and not p.is_file():
         raise ConfigError(f"{option}: '{path}' exists and is not a regular file")
     parent = p.resolve().parent
-    if not parent.is_dir():
+    if parents:
+        base = _nearest_existing(parent)
+        if not base.is_dir():
+            raise ConfigError(f"{option}: '{base}' is not a directory, so '{path}' cannot be made")
+        parent = base
+    elif not parent.is_dir():
         raise ConfigError(f"{option}: directory '{p.parent}' does not exist")
     _probe_writable(parent, option, p)
     return p.resolve()

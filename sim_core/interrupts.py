@@ -21,6 +21,36 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+class RunTimeout(BaseException):
+    """The wall-clock time a run was given ran out (:func:`time_limit`); a BaseException, so that
+    the user's ``except Exception`` cannot take it. ``seconds``: the limit."""
+
+    def __init__(self, seconds: float):
+        super().__init__(f"{seconds:g} s")
+        self.seconds = seconds
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float | None) -> Iterator[None]:
+    """While active (in the main thread; with ``seconds`` None, or elsewhere, it does nothing):
+    RunTimeout is raised in the main thread once ``seconds`` of wall time have passed, wherever
+    it is (a flight software stuck in its step: the traceback says where)."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(_signum: int, _frame) -> None:
+        raise RunTimeout(seconds)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def exit_code_of(exc: BaseException) -> int:
     """128 + the signal number of an interruption (130 for a plain KeyboardInterrupt)."""
     return 128 + int(getattr(exc, "signum", signal.SIGINT))

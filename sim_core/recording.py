@@ -12,6 +12,7 @@ as the graph's recorder writes them, so Foxglove and RViz show the aircraft.
 from __future__ import annotations
 
 import json
+import os
 from collections import Counter
 from pathlib import Path
 
@@ -29,15 +30,28 @@ from .simulation import SimulationResult
 
 
 def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = None) -> dict:
-    """Write ``result`` to ``path``; returns per-topic message counts."""
-    with McapRos2Writer(path) as w:
-        w.custom_data["source"] = "mars-deploy simulate --mcap"
-        for topic, msg, t_s in simulation_messages(result, dt):
-            ty = C.TOPIC_TYPES[topic]
-            w.add_topic(topic, ty, [contract_qos(topic)])
-            ns = int(round(t_s * 1e9))
-            w.write(topic, encoder(ty)(msg), log_time_ns=ns, publish_time_ns=ns)
-        return {name: topic.count for name, topic in w.topics.items()}
+    """Write ``result`` to ``path``; returns per-topic message counts. The file is written beside
+    ``path`` under a temporary name and renamed when whole: a failure (a full disk, an
+    interruption) leaves no half-written recording behind, nor the temporary file."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with McapRos2Writer(tmp) as w:
+            w.custom_data["source"] = "mars-deploy simulate --mcap"
+            for topic, msg, t_s in simulation_messages(result, dt):
+                ty = C.TOPIC_TYPES[topic]
+                w.add_topic(topic, ty, [contract_qos(topic)])
+                ns = int(round(t_s * 1e9))
+                w.write(topic, encoder(ty)(msg), log_time_ns=ns, publish_time_ns=ns)
+            counts = {name: topic.count for name, topic in w.topics.items()}
+        os.replace(tmp, path)
+        return counts
+    except OSError as exc:  # a write the machine refused: name the file the user asked for
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def simulation_messages(

@@ -20,6 +20,53 @@ from sim_core.dynamics import body_states
 
 REQUIRE_ALL = os.environ.get("MARSDEPLOY_REQUIRE_ALL") == "1"
 
+# ---- tests run on several processes at once (pytest-xdist, `make test`: -n 2 --dist loadfile) --
+# Each worker is one test file at a time; what two workers could share is made theirs alone.
+WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+# the explicit --domain-id values of the tests: above the range a run draws a free domain from
+# (so a test's run that draws one never takes a domain another test asked for), each worker its
+# own block, handed out in turn (a block is long enough that a domain comes round again only
+# long after the run that had it ended)
+TEST_DOMAINS = range(102, 233)  # sim_core.interface.dds: RANDOM_DOMAINS ends at 101, 232 the last
+_BLOCK = len(TEST_DOMAINS) // max(WORKERS, 1)
+_next_domain = [TEST_DOMAINS.start + WORKER * _BLOCK]
+
+
+def fresh_domain(n: int = 1) -> int:
+    """The first of ``n`` consecutive ROS domain IDs (``--jobs n`` takes n) that no other test of
+    this session uses now."""
+    start = TEST_DOMAINS.start + WORKER * _BLOCK
+    if _next_domain[0] + n > start + _BLOCK:
+        _next_domain[0] = start
+    d = _next_domain[0]
+    _next_domain[0] += n
+    return d
+
+
+def pytest_configure(config):
+    """Under xdist, each worker its own temporary directory (its runs' scratch folders, and the
+    tests that look for leftovers there, never see another worker's)."""
+    if "PYTEST_XDIST_WORKER" in os.environ:
+        import tempfile
+        from pathlib import Path
+
+        run = os.environ.get("PYTEST_XDIST_TESTRUNUID", str(os.getppid()))
+        base = Path(tempfile.gettempdir()) / f"marsdeploy-tests-{run[:12]}-gw{WORKER}"
+        base.mkdir(parents=True, exist_ok=True)
+        os.environ["TMPDIR"] = str(base)
+        tempfile.tempdir = None  # re-read TMPDIR
+        config._worker_tmp = base
+
+
+def pytest_unconfigure(config):
+    base = getattr(config, "_worker_tmp", None)
+    if base is not None:
+        import shutil
+
+        shutil.rmtree(base, ignore_errors=True)
+
+
 # |graph - simulate| for a margin (N m for the moments): the graph's simulator steps the same run
 # and its loads' peak hold carries the refined extremes of every integrator step, float64 on the
 # wire, so its monitor evaluates the same numbers; only float rounding is left (the offline
@@ -108,7 +155,7 @@ def kinetic_energy(model, y):
     return ke
 
 
-__all__ = ["GRAPH_MARGIN_TOL", "L", "kinetic_energy", "momenta", "require"]
+__all__ = ["GRAPH_MARGIN_TOL", "L", "fresh_domain", "kinetic_energy", "momenta", "require"]
 
 
 def require_browser() -> str:

@@ -41,6 +41,19 @@ class Boom(_LeftAtOnce):
         raise RuntimeError("boom")  # BOOM_LINE
 
 
+class Chatty(FixedDelay):
+    """The paper's schedule, printing 20 kB at every sample (its log fills by megabytes)."""
+
+    needs_sensors = False
+
+    def step(self, frame):
+        print(f"t = {frame.t:.3f} " + "x" * 20_000, flush=True)
+        return super().step(frame)
+
+    def next_action(self, t):
+        return Sequencer.next_action(self, t)  # every sample
+
+
 class Exits(_LeftAtOnce):
     def bad(self, frame):
         sys.exit(0)  # EXIT_LINE
@@ -63,7 +76,7 @@ class ClosesGenerator(_LeftAtOnce):
 
 class Hang(_LeftAtOnce):
     def bad(self, frame):
-        time.sleep(3600.0)
+        time.sleep(3600.0)  # HANG_LINE
         return []
 
 

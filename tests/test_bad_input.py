@@ -10,6 +10,7 @@ import re
 import sqlite3
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -395,3 +396,174 @@ def test_the_verdict_line_gives_the_releases_that_happened(capsys):
     assert "T_SR=1 s" not in line
     assert main(["simulate", "--set", "faults.release_right.kind=stuck"]) == 0
     assert "released right -, left 0.000 s" in capsys.readouterr().out
+
+
+# ---- unbounded input: every file a command reads is bounded in size, kind and expanded size ----
+BOMB = """name: bomb
+flight_software:
+  params:
+    a: &a [x, x, x, x, x, x, x, x, x, x]
+    b: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a, *a]
+    c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b, *b]
+    d: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c, *c]
+    e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d, *d]
+    f: &f [*e, *e, *e, *e, *e, *e, *e, *e, *e, *e]
+    g: &g [*f, *f, *f, *f, *f, *f, *f, *f, *f, *f]
+    h: &h [*g, *g, *g, *g, *g, *g, *g, *g, *g, *g]
+    i: [*h, *h, *h, *h, *h, *h, *h, *h, *h, *h]
+"""
+
+
+@pytest.fixture()
+def unbounded(tmp_path):
+    """A FIFO, an alias bomb (a kB that expands to 10^9 nodes), a 2 MiB config and a tiny suite."""
+    fifo = tmp_path / "suite.fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "bomb.yaml").write_text(BOMB)
+    (tmp_path / "bomb_suite.yaml").write_text(
+        "scenarios:\n  - " + BOMB.replace("\n", "\n    ").rstrip() + "\n"
+    )
+    (tmp_path / "big.yaml").write_text("# padding\n" * 220_000)
+    (tmp_path / "tiny.yaml").write_text("scenarios:\n  - {name: a}\n")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["fsil", "/dev/zero", "--list"], "'/dev/zero' is a device, not a regular file"),
+        (
+            ["fsil", "{d}/tiny.yaml", "--list", "--config", "/dev/zero"],
+            "--config: '/dev/zero' is a device",
+        ),
+        (["fsil", "{d}/suite.fifo", "--list"], "is a FIFO, not a regular file"),
+        (["fsil", "{d}/bomb_suite.yaml", "--list"], "expands to more than 1000000 nodes"),
+        (["simulate", "--scenario", "{d}/bomb.yaml"], "expands to more than 1000000 nodes"),
+        (["simulate", "--config", "{d}/big.yaml"], "larger than 1 MiB, the most a config file"),
+        (["simulate", "--config", "{d}"], "is a directory, not a regular file"),
+        (["simulate", "--set", "aero.table_file=/dev/zero"], "'/dev/zero' is not a regular file"),
+    ],
+)
+def test_unbounded_input_is_refused_before_anything_starts(args, needle, unbounded):
+    """`fsil /dev/zero` and `--config /dev/zero` once grew to 24 GB, a FIFO blocked for ever and
+    a kB alias bomb in flight_software.params ran for minutes: each is exit 2 naming the file and
+    what is wrong with it, within seconds, before any run."""
+    t0 = time.monotonic()
+    out = _cli(*[a.format(d=unbounded) for a in args], timeout=60)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    _refused(out.stderr, needle)
+    assert time.monotonic() - t0 < 30.0
+
+
+def test_the_expanded_size_is_counted_without_expanding():
+    """A document's size with its aliases expanded is counted on the composed nodes, each
+    distinct node once: 10^9 nodes counted in milliseconds; a self-referring one is refused."""
+    t0 = time.monotonic()
+    with pytest.raises(C.YamlTooLarge, match="more than 1000 nodes"):
+        C.load_yaml(BOMB, max_nodes=1000)
+    assert time.monotonic() - t0 < 1.0
+    # the mapping, its two keys and the list of three counted twice: 9
+    assert C.load_yaml("a: &x [1, 2]\nb: *x\n", max_nodes=9) == {"a": [1, 2], "b": [1, 2]}
+    with pytest.raises(C.YamlTooLarge):
+        C.load_yaml("a: &x [1, 2]\nb: *x\n", max_nodes=8)
+    with pytest.raises(C.YamlTooLarge, match="refers to itself"):
+        C.load_yaml("&a [*a]\n")
+    assert C.load_yaml("") is None
+
+
+# ---- what a command says when it cannot go on, and what it leaves ----------------------------
+def test_a_closed_pipe_ends_quietly():
+    """`simulate --json | head -1`, `fsil --list | head -1`: the reader gone, the command ends as a
+    shell tool does (128 + SIGPIPE, nothing on standard error), never an internal error."""
+    import signal
+
+    for args in (["simulate", "--json"], ["fsil", f"{ROOT}/examples/fsil_suite.yaml", "--list"]):
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([ROOT, env.get("PYTHONPATH", "")])
+        p = subprocess.Popen(
+            [sys.executable, "-m", "sim_core.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=env,
+        )
+        p.stdout.close()  # the reader went away before the first line
+        err = p.stderr.read().decode()
+        assert p.wait(timeout=120) == 128 + signal.SIGPIPE, err
+        assert err == "", err
+
+
+@pytest.fixture()
+def full_disk(tmp_path):
+    """A 64 kB file system (tmpfs: root, here and in CI)."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    d = tmp_path / "full"
+    d.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)], check=True)
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", str(d)], check=True)
+
+
+def test_a_full_disk_is_said_and_leaves_nothing_half_written(full_disk):
+    """`simulate --mcap` and `--out` on a full disk: exit 1 naming the file and the reason (once
+    an internal error), and no half-written recording or table left behind."""
+    out = _cli("simulate", "--mcap", str(full_disk / "run.mcap"))
+    assert out.returncode == 1
+    _refused(out.stderr, f"cannot write '{full_disk / 'run.mcap'}': No space left on device")
+    out = _cli("simulate", "--out", str(full_disk / "o"))
+    assert out.returncode == 1
+    _refused(out.stderr, "No space left on device", str(full_disk / "o"))
+    left = [p for p in full_disk.rglob("*") if p.is_file()]
+    assert left == [], left
+
+
+def test_a_long_scenario_name_is_refused_at_load(tmp_path):
+    """A 300-character name (once accepted by --list, then an internal error: 'File name too
+    long'): exit 2 naming the key and the bound; a long legal one is cut in its file names."""
+    from marsdeploy_ros.fsil import SAFE_NAME_CHARS, _safe
+
+    from sim_core.scenario import NAME_MAX_CHARS
+
+    s = tmp_path / "s.yaml"
+    s.write_text("scenarios:\n  - {name: " + "n" * 300 + "}\n")
+    for args in (["fsil", str(s), "--list"], ["simulate", "--scenario", f"{s}::{'n' * 300}"]):
+        out = _cli(*args)
+        assert out.returncode == 2
+        _refused(out.stderr, "scenario key 'name' is 300 characters long", str(NAME_MAX_CHARS))
+    a, b = _safe("x" * 150 + "a"), _safe("x" * 150 + "b")
+    assert len(a) <= SAFE_NAME_CHARS + 9 and a != b
+
+
+def test_written_files_take_the_umask(tmp_path):
+    """The tables a command writes (atomically, through a temporary file whose own mode is
+    0600) get the mode a plain write would: 0644 under umask 022."""
+    from sim_core.fileio import write_files_atomically
+
+    old = os.umask(0o022)
+    try:
+        write_files_atomically(tmp_path, {"a.txt": "x"})
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_rerun_failed_names_what_it_cannot_rerun(tmp_path):
+    """--rerun-failed after the failing scenario was renamed: exit 2 naming it (once "nothing to
+    rerun" and exit 0); a record that is not fsil's: exit 2 naming the file (once taken for no
+    earlier run)."""
+    from marsdeploy_ros.fsil import LAST_FAILED
+
+    s = tmp_path / "s.yaml"
+    s.write_text("scenarios:\n  - {name: renamed}\n  - {name: b}\n")
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / LAST_FAILED).write_text(json.dumps({str(s.resolve()): ["old_name"]}))
+    out = _cli("fsil", str(s), "--rerun-failed", "--cache-dir", str(cache))
+    assert out.returncode == 2
+    _refused(out.stderr, "failed old_name, which the suite no longer has", "renamed, b")
+    (cache / LAST_FAILED).write_text("{not json")
+    out = _cli("fsil", str(s), "--rerun-failed", "--cache-dir", str(cache))
+    assert out.returncode == 2
+    _refused(out.stderr, f"'{cache / LAST_FAILED}' is not fsil's record of the last runs")

@@ -391,14 +391,51 @@ def test_closed_loop_uses_the_latch_when_the_encoder_fails_and_times_out(cfg):
     s.step(_frame(0.0))
     s.step(_frame(0.5, 3.0, enc_ok=False, latch=True))
     assert s.step(_frame(0.505, 3.0, enc_ok=False, latch=True)) == [ReleaseCommand("right", 0.505)]
-    s = _cl(cfg)
+    # fallback timeout: at T_SL + timeout_s whatever the sensors say
+    s = _cl(cfg, **{"flight_software.closed_loop.fallback": "timeout"})
     s.step(_frame(0.0))
     out = []
     for k in range(1, 400):
         out += s.step(_frame(k / 200, 0.5, latch=False))
-    assert out == [
-        ReleaseCommand("right", cfg.deployment.T_SL + cfg.flight_software.closed_loop.timeout_s)
-    ]
+    t_timeout = cfg.deployment.T_SL + cfg.flight_software.closed_loop.timeout_s
+    assert out == [ReleaseCommand("right", t_timeout)] and s.reason == "timeout"
+
+
+def test_closed_loop_never_releases_into_a_left_wing_seen_held(cfg):
+    """fallback sensed (the default): a left wing seen short of the trigger (held by the air at
+    0.5 rad) is waited for past the timeout, and the right wing follows once it is out; only a
+    sequencer blind to the left wing (no valid encoder or latch switch, debounced) falls back to
+    the timeout."""
+    assert cfg.flight_software.closed_loop.fallback == "sensed"
+    p = cfg.flight_software.closed_loop
+    t_timeout = cfg.deployment.T_SL + p.timeout_s
+    s = _cl(cfg)
+    s.step(_frame(0.0))
+    out = []
+    for k in range(1, 600):  # 3 s held at 0.5 rad: no release
+        out += s.step(_frame(k / 200, 0.5))
+    assert out == [] and s.next_action(3.0) < math.inf
+    trig = math.radians(p.trigger_angle_deg)
+    s.step(_frame(3.0, trig + 0.01))
+    assert s.step(_frame(3.005, trig + 0.02)) == [ReleaseCommand("right", 3.005 + p.margin_s)]
+    assert s.reason == "left wing out"
+    # blind: from the timeout, on the debounce_samples-th blind sample
+    s = _cl(cfg)
+    s.step(_frame(0.0))
+    out = []
+    for k in range(1, 400):
+        blind = k / 200 >= 0.8
+        out += s.step(_frame(k / 200, 0.5, enc_ok=not blind, latch_ok=not blind))
+    assert out == [ReleaseCommand("right", t_timeout)]
+    assert s.reason == "timeout, left wing unseen"
+    # one blind sample past the timeout is not blindness yet
+    s = _cl(cfg)
+    s.step(_frame(0.0))
+    out = []
+    for k in range(1, 400):
+        blind = k == 250
+        out += s.step(_frame(k / 200, 0.5, enc_ok=not blind, latch_ok=not blind))
+    assert out == []
 
 
 def test_closed_loop_in_a_full_simulation(cfg):

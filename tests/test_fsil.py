@@ -9,12 +9,14 @@ another configuration is caught per scenario. Loopback DDS, a domain ID per grap
 
 import json
 import os
+import re
+import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import GRAPH_MARGIN_TOL, require
+from conftest import GRAPH_MARGIN_TOL, fresh_domain, require
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -27,15 +29,12 @@ from sim_core.interface import contract as C  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = ROOT / "examples" / "fsil_suite.yaml"
-_DOMAIN = [150 + 3 * (os.getpid() % 20)]
 MARGINS = ("load_factor", "hinge_moment", "wing_bending")
 
 
 def domain(n: int = 1) -> int:
     """Fresh ROS_DOMAIN_IDs (n consecutive ones for --jobs n)."""
-    d = _DOMAIN[0]
-    _DOMAIN[0] += n
-    return d
+    return fresh_domain(n)
 
 
 @pytest.fixture(autouse=True)
@@ -104,9 +103,9 @@ def test_a_reset_scenario_is_a_fresh_graph_run(example_run, tmp_path):
 
     out, _, _ = example_run
     res = {r["name"]: r["verdict"] for r in json.loads(out.stdout)["scenarios"]}
-    alone = run_graph(T_SR=2.0, domain_id=domain(), timeout=240, log_dir=str(tmp_path))
+    alone = run_graph(F=0.3, T_SR=2.0, domain_id=domain(), timeout=240, log_dir=str(tmp_path))
     for key in ("status", "margins", "extrema", "lock_time", "release_time", "samples"):
-        assert res["t_sr_2.0"][key] == alone[key], key
+        assert res["t_sr_2.0_f_0.3"][key] == alone[key], key
 
 
 def test_junit_has_one_testcase_per_scenario(example_run):
@@ -122,6 +121,18 @@ def test_junit_has_one_testcase_per_scenario(example_run):
     ref = f"{SUITE}::hinge_limit_5Nm"
     assert offline == f"offline: mars-deploy simulate --scenario {ref}"
     assert graph == f"graph: mars-deploy fsil {ref}"
+    # what identifies the run, as the testcase's properties
+    from sim_core.config import config_hash
+
+    props = {p.get("name"): p.get("value") for p in hinge.find("properties")}
+    sc = next(s for s in load_suite(SUITE) if s.name == "hinge_limit_5Nm")
+    cfg = sc.config(load_config())
+    assert props == {
+        "tags": ",".join(sc.tags),
+        "seed": str(cfg.sensors.seed),
+        "sequencer": cfg.flight_software.sequencer,
+        "config_hash": config_hash(cfg),
+    }
 
 
 def test_the_repro_commands_rerun_the_scenario(tmp_path, capsys):
@@ -208,6 +219,7 @@ def test_an_external_sequencer_process_runs_the_suite(tmp_path, capsys):
         "  - {name: late, config: {deployment.T_SR: 2.0}}\n"
         "  - {name: both, config: {faults.both_at_once: true},"
         " expect: {status: failure, failure_contains: contact}}\n"
+        "  - {name: held, config: {initial.pitch_deg: 10.0}, expect: {status: success}}\n"
     )
     cmd = f"{sys.executable} {ROOT / 'examples' / 'external_sequencer.py'}"
     code = main(
@@ -228,6 +240,50 @@ def test_an_external_sequencer_process_runs_the_suite(tmp_path, capsys):
     res = {r["name"]: r["verdict"] for r in json.loads(out.out)["scenarios"]}
     assert res["late"]["release_time"] == {"right": 2.0, "left": 0.0}  # lockstep: exact times
     assert res["nominal"]["release_time"] == {"right": 1.0, "left": 0.0}
+    # nose 10 deg up the air holds the left wing past T_SR: the example reads its encoder and
+    # waits (the fixed delay would release the right wing into it: contact, examples/fsil_suite)
+    assert res["held"]["release_time"]["right"] > 1.5
+    log = (tmp_path / "logs" / "job0" / "release_sequencer.log").read_text()
+    assert re.search(r"right wing at t = \d\.\d+ s: left encoder 1[5-8]\d\.\d deg", log), log
+
+
+def test_several_suites_and_a_directory_run_in_one_graph(tmp_path, capsys):
+    """Two suite files and a directory of them in one run: one graph for all their scenarios,
+    one JUnit testsuite per file, each file's --rerun-failed record its own, each rerun command
+    naming the scenario's own file; a name in two suites, a file given twice and an empty
+    directory are refused at once."""
+    d = tmp_path / "more"
+    d.mkdir()
+    (tmp_path / "a.yaml").write_text("scenarios:\n  - {name: a1}\n")
+    (d / "b.yaml").write_text(
+        "scenarios:\n  - {name: b1, config: {deployment.T_SR: 0.0}, expect: {status: success}}\n"
+    )
+    (d / "c.yml").write_text("scenarios:\n  - {name: c1, config: {deployment.T_SR: 2.0}}\n")
+    argv = ["fsil", "a.yaml", str(d), "--json", "--junit", "r.xml", "--domain-id", str(domain())]
+    code = main(argv)
+    out = capsys.readouterr()
+    assert code == 1, out.err  # b1 expects success; both wings at once touch
+    res = {r["name"]: r for r in json.loads(out.out)["scenarios"]}
+    assert [r["outcome"] for r in res.values()] == ["met", "not met", "met"]
+    assert str((d / "b.yaml").resolve()) + "::b1" in res["b1"]["repro"]["graph"]
+    root = ET.parse(tmp_path / "r.xml").getroot()
+    suites = {s.get("name"): [c.get("name") for c in s.iter("testcase")] for s in root}
+    assert suites == {"a": ["a1"], "b": ["b1"], "c": ["c1"]}
+    assert root.get("tests") == "3" and root.get("failures") == "1"
+    cache = json.loads((tmp_path / ".fsil_cache" / "lastfailed.json").read_text())
+    assert cache[str((d / "b.yaml").resolve())] == ["b1"]
+    assert cache[str((tmp_path / "a.yaml").resolve())] == []
+    assert main(["fsil", "a.yaml", str(d), "--rerun-failed", "--list"]) == 0
+    assert capsys.readouterr().out.split()[0] == "b1"
+    (d / "dup.yaml").write_text("scenarios:\n  - {name: a1}\n")
+    for args, needle in (
+        (["a.yaml", str(d)], "scenario 'a1' is in both"),
+        (["a.yaml", "a.yaml"], "is given twice"),
+        ([str(tmp_path / "empty")], "holds no *.yaml"),
+    ):
+        (tmp_path / "empty").mkdir(exist_ok=True)
+        assert main(["fsil", *args, "--list"]) == 2
+        assert needle in capsys.readouterr().err, needle
 
 
 def test_a_node_on_another_configuration_is_caught_per_scenario(tmp_path):
@@ -266,10 +322,11 @@ def test_bad_suite_is_exit_2_naming_the_key(text, needle, tmp_path, capsys):
 def test_list_prints_the_selected_scenarios_and_starts_no_graph(capsys):
     assert main(["fsil", str(SUITE), "--list"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(load_suite(SUITE)) == 25  # 21 and a matrix of 4 cases
+    assert len(lines) == len(load_suite(SUITE)) == 26  # 22 and a matrix of 4 cases
     assert lines[0].split()[:3] == ["nominal", "[design_point,", "events]"]
     assert main(["fsil", str(SUITE), "--list", "-k", "closed_loop and not sensor"]) == 0
     assert [ln.split()[0] for ln in capsys.readouterr().out.splitlines()] == [
+        "pitch_plus_10deg_closed_loop",
         "closed_loop",
         "gust_sweep[speed_mps=24,sequencer=closed_loop]",  # a matrix case, by its label
         "gust_sweep[speed_mps=36,sequencer=closed_loop]",
@@ -292,7 +349,7 @@ def _listed(capsys, expr: str) -> list[str]:
 def test_k_that_selects_nothing_is_exit_2_naming_the_tags(capsys):
     assert main(["fsil", str(SUITE), "-k", "no_such_thing"]) == 2
     err = capsys.readouterr().err
-    assert "-k 'no_such_thing' selects none of the 25 scenarios" in err and "closed_loop" in err
+    assert "-k 'no_such_thing' selects none of the 26 scenarios" in err and "closed_loop" in err
 
 
 def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
@@ -305,7 +362,7 @@ def test_k_runs_only_the_selected_scenarios_through_the_graph(tmp_path, capsys):
     out = capsys.readouterr()
     res = json.loads(out.out)
     assert [s["name"] for s in res["scenarios"]] == ["fault_never_right", "fault_right_late"]
-    assert res["met"] == 2 and "selects 2 of the 25 scenarios" in out.err
+    assert res["met"] == 2 and "selects 2 of the 26 scenarios" in out.err
     cases = ET.parse(junit).getroot().iter("testcase")
     assert [c.get("name") for c in cases] == ["fault_never_right", "fault_right_late"]
 
@@ -318,10 +375,10 @@ def test_maxfail_stops_the_suite_after_that_many_misses(tmp_path, capsys):
     suite.write_text(
         "scenarios:\n"
         "  - {name: meets, config: {gust.speed_mps: 0.0}, expect: {status: success}}\n"
-        "  - {name: misses, expect: {status: success}}\n"  # the nominal run is in danger
+        "  - {name: misses, expect: {status: danger}}\n"  # the nominal run succeeds
         # 30 s of flight, several seconds of wall time: under way when the limit is reached
         "  - {name: after, config: {simulation.duration_after_last_release_s: 30}}\n"
-        "  - {name: last, expect: {status: danger}}\n"
+        "  - {name: last, expect: {status: success}}\n"
     )
     junit = tmp_path / "s.xml"
     argv = ["fsil", str(suite), "--maxfail", "1", "--json", "--junit", str(junit)]
@@ -382,12 +439,12 @@ def test_graph_exits_1_when_the_scenario_is_not_met(tmp_path, capsys):
     """One rule for `simulate --scenario`, `graph --scenario` and `fsil`: a verdict that misses
     the scenario's expectation exits 1 (the verdict is still printed)."""
     f = tmp_path / "wrong.yaml"
-    f.write_text("name: wrong\nexpect: {status: failure}\n")  # the nominal run is in danger
+    f.write_text("name: wrong\nexpect: {status: failure}\n")  # the nominal run succeeds
     argv = ["graph", "--scenario", str(f), "--domain-id", str(domain())]
     assert main([*argv, "--logs", str(tmp_path / "logs")]) == 1
     out = capsys.readouterr()
-    assert "scenario wrong: NOT MET: expected failure; got danger" in out.out
-    assert "monitor verdict: DANGER" in out.out
+    assert "scenario wrong: NOT MET: expected failure; got success" in out.out
+    assert "monitor verdict: SUCCESS" in out.out
     assert main(["simulate", "--scenario", str(f)]) == 1
 
 
@@ -439,6 +496,21 @@ def test_repeats_are_compared_field_by_field_exactly():
     assert res[2]["nondeterministic"] and res[2]["message"].startswith(
         "nondeterministic: differs from nominal[1] in margins.hinge_moment: -34.3 vs"
     )
+    # the cause first: a release at another time before the 35 numbers that followed from it
+    many = {f"F_ZAw{k}": {"max": k} for k in range(35)}
+    a = result("nominal[1]", -34.3)
+    a["verdict"].update(release_time={"right": 0.972, "left": 0.0}, extrema=many)
+    b = result("nominal[2]", -30.1)
+    b["verdict"].update(
+        release_time={"right": 0.929, "left": 0.0},
+        extrema={k: {"max": v["max"] + 1} for k, v in many.items()},
+    )
+    check_repeats([a, b], base_of)
+    assert b["message"].startswith(
+        "nondeterministic: differs from nominal[1] in release_time.right: 0.972 vs 0.929; "
+        "margins.hinge_moment: -34.3 vs -30.1; extrema."
+    ), b["message"]
+    assert b["message"].endswith("and 34 more")
 
 
 def test_repeat_gives_identical_verdicts_through_two_graphs(tmp_path, capsys):
@@ -472,7 +544,7 @@ scenarios:
         - {event: release.right, after: left_past_150 + 0.05}
         - {event: release_command.right, count: 1}
         - {event: contact, count: 0, between: [release.left, finished]}
-      order: [release.left, lock.left, release.right, lock.right]
+      order: [release.left, release.right, lock.left, lock.right]
       holds: [{signal: theta.left, min: 179, max: 181, from: lock.left}]
   - name: closed_loop_too_slow
     expect:
@@ -542,13 +614,44 @@ def test_each_scenario_has_its_own_node_logs(tmp_path):
             text = (d / node).read_text()
             assert text.count("=== scenario: ") == 1 and f"=== scenario: {name}" in text, node
     assert "finished at t = " in (Path(rep.results[0]["logs"]) / "simulator.log").read_text()
-    assert (logs / "job0" / "simulator.log").exists()  # the job's whole log stays
+    # the job's log keeps its start-up alone: each scenario's output is kept once
+    job_log = (logs / "job0" / "simulator.log").read_text()
+    assert "=== scenario: " not in job_log and "in their own logs: " + names[0] in job_log
+
+
+def test_a_chatty_flight_software_is_capped_per_scenario(tmp_path):
+    """A sequencer that prints 20 kB at every sample (12 MB a scenario): its scenario's log keeps
+    the first and last halves of SCENARIO_LOG_MAX_BYTES and says what it left out, and the job's
+    log holds it no second time."""
+    import shutil
+
+    from marsdeploy_ros.fsil import SCENARIO_LOG_MAX_BYTES
+
+    shutil.copy(Path(__file__).with_name("misbehaving_fsw.py"), tmp_path)
+    s = tmp_path / "s.yaml"
+    s.write_text("scenarios:\n  - {name: chatty, sequencer: 'misbehaving_fsw:Chatty'}\n")
+    out = subprocess.run(
+        [sys.executable, "-m", "sim_core.cli", "fsil", str(s), "--logs", "logs"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        env={k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"},
+    )  # fmt: skip
+    assert out.returncode in (0, 1), out.stderr
+    (log,) = (tmp_path / "logs" / "scenarios").glob("*chatty/logs/release_sequencer.log")
+    text = log.read_text()
+    assert SCENARIO_LOG_MAX_BYTES / 2 < len(text.encode()) < SCENARIO_LOG_MAX_BYTES + 1000
+    assert "bytes of this scenario's output left out" in text
+    times = [float(m) for m in re.findall(r"^t = ([0-9.]+) ", text, re.M)]
+    assert min(times) == 0.0 and max(times) > 2.9  # its first samples and its last kept
+    job = tmp_path / "logs" / "job0" / "release_sequencer.log"
+    assert job.stat().st_size < 100_000
 
 
 def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
-    """fsil lays a scenario over its base (--set, --sequencer); simulate --scenario applies
-    --set last. The offline command leaves out what the scenario sets itself, so the two
-    commands resolve to one configuration; with --sequencer-cmd there is no offline rerun."""
+    """Every command lays the layers the same way (sim_core.scenario.run_config: the defaults,
+    --preset, --config, the scenario, then --set and --sequencer): the offline rerun command
+    carries this run's options as they are and resolves to the configuration fsil ran, the
+    command line winning over what the scenario sets itself; with --sequencer-cmd there is no
+    offline rerun."""
     import argparse
     import shlex
 
@@ -556,7 +659,8 @@ def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
     from marsdeploy_ros.processes import resolve_config
 
     from sim_core.cli import _load, build_parser
-    from sim_core.config import config_hash
+    from sim_core.config import config_hash, parse_set
+    from sim_core.scenario import run_config
 
     suite = tmp_path / "s.yaml"
     suite.write_text(
@@ -566,17 +670,63 @@ def test_the_offline_rerun_runs_the_configuration_the_graph_ran(tmp_path):
     (sc,) = load_suite(suite)
     over = ["deployment.T_SR=0.5", "sensors.seed=3", "gust.speed_mps=10", "initial.pitch_deg=2"]
     args = argparse.Namespace(
-        suite=str(suite), config=None, overrides=over, sequencer="closed_loop",
-        sequencer_cmd=None, rtf=0.0,
+        config=None, preset=None, overrides=over, sequencer="closed_loop", sequencer_cmd=None,
+        rtf=0.0,
     )  # fmt: skip
-    keys = {name: d.key for name, d in load_config().dispersions.items()}
-    cmds = repro_commands(args, sc, keys)
+    cmds = repro_commands(args, sc, str(suite))
     offline = shlex.split(cmds["offline"])
-    assert offline[4:] == ["--set", "initial.pitch_deg=2"]  # the scenario sets the others
-    graph_cfg = sc.config(resolve_config(None, [*over, "flight_software.sequencer=closed_loop"]))
+    assert offline[4:] == [*(a for o in over for a in ("--set", o)), "--sequencer", "closed_loop"]
+    fsil_cfg = run_config(
+        sc,
+        base=resolve_config(None),
+        overrides=parse_set([*over, "flight_software.sequencer=closed_loop"]),
+    )
     offline_cfg, _ = _load(build_parser().parse_args(offline[1:]))
-    assert config_hash(offline_cfg) == config_hash(graph_cfg)
-    assert offline_cfg.flight_software.sequencer == "fixed"
+    assert config_hash(offline_cfg) == config_hash(fsil_cfg)
+    assert offline_cfg.flight_software.sequencer == "closed_loop"  # the command line wins
+    assert offline_cfg.deployment.T_SR == 0.5 and offline_cfg.sensors.seed == 3
+    assert offline_cfg.gust.speed_mps == 10.0  # over the scenario's gust dispersion
     args.sequencer, args.sequencer_cmd = None, "python my_fsw.py"
-    cmds = repro_commands(args, sc, keys)
+    cmds = repro_commands(args, sc, str(suite))
     assert cmds["offline"] is None and "--sequencer-cmd" in cmds["graph"]
+
+
+def test_set_means_the_same_in_simulate_graph_and_fsil(tmp_path):
+    """The same scenario and flags through simulate, graph and fsil: a --set of a value the
+    scenario sets itself (the trigger angle of a sequencer of one's own) wins in all three, and
+    all three give the same verdict and release times (before, simulate took the --set and the
+    graph and fsil the scenario's)."""
+    import shutil
+
+    shutil.copy(ROOT / "examples" / "threshold_sequencer.py", tmp_path)
+    sc = tmp_path / "sc.yaml"
+    sc.write_text(
+        "name: late\nsequencer: 'threshold_sequencer:Threshold'\n"
+        "config: {flight_software.params: {trigger_deg: 120.0}}\n"
+    )
+    flags = ["--set", "flight_software.params.trigger_deg=170"]
+
+    def run(*args):
+        out = subprocess.run(
+            [sys.executable, "-m", "sim_core.cli", *args], cwd=tmp_path, capture_output=True,
+            text=True, timeout=300, env={k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"},
+        )  # fmt: skip
+        assert out.returncode in (0, 1), out.stderr
+        return json.loads(out.stdout)
+
+    def right(d: dict) -> float:  # the right wing's release, s
+        if "release_time" in d:  # the graph's verdict
+            return d["release_time"]["right"]
+        return next(e["t"] for e in d["events"] if e["kind"] == "release" and e["wing"] == "right")
+
+    off = run("simulate", "--scenario", str(sc), *flags, "--json")
+    off_own = run("simulate", "--scenario", str(sc), "--json")
+    g = run("graph", "--scenario", str(sc), *flags, "--json")
+    f = run("fsil", str(sc), *flags, "--json")["scenarios"][0]["verdict"]
+    assert right(off) > right(off_own) + 0.01  # the command line's 170 deg, not the 120
+    assert right(g) == pytest.approx(right(off), abs=1e-9)
+    assert right(f) == pytest.approx(right(off), abs=1e-9)
+    assert off["status"] == g["status"] == f["status"]
+    assert off["lock_time"] == pytest.approx(g["lock_time"]) == f["lock_time"]
+    for k, v in off["margins"].items():
+        assert g["margins"][k] == pytest.approx(v, abs=GRAPH_MARGIN_TOL) == f["margins"][k]

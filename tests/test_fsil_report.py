@@ -4,12 +4,11 @@ commands; the page is opened in headless Chromium and read back from the rendere
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
-from conftest import require, require_browser
+from conftest import fresh_domain, require, require_browser
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -20,32 +19,42 @@ SUITE = """\
 defaults: {sequencer: closed_loop}
 scenarios:
   - name: on_time
-    expect: {status: danger, events: [{event: release.left, within: [0, 0.01]}]}
+    expect: {status: success, events: [{event: release.left, within: [0, 0.01]}]}
   - name: too_slow
     expect:
-      status: danger
+      status: success
       events: [{event: lock.right, before: 0.5}]
       order: [release.right, release.left]
   - name: wrong_status
-    expect: {status: success}
+    expect: {status: danger}
+  - name: boom
+    sequencer: "misbehaving_fsw:Boom"
 """
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    import contextlib
+    import shutil
+
     d = tmp_path_factory.mktemp("report")
+    shutil.copy(Path(__file__).with_name("misbehaving_fsw.py"), d)  # imported from the cwd
     suite = d / "suite.yaml"
     suite.write_text(SUITE)
     argv = ["fsil", str(suite), "--report", str(d / "out"), "--record", str(d / "rec")]
-    assert main([*argv, "--domain-id", str(190 + os.getpid() % 10)]) == 1
+    with contextlib.chdir(d):
+        assert main([*argv, "--domain-id", str(fresh_domain())]) == 1
     return d / "out"
 
 
 def test_the_markdown_report_puts_the_failing_first(report):
     md = (report / "report.md").read_text()
-    assert md.startswith("# fsil report: suite\n\n1 of 3 met, 2 not met;")
+    assert md.startswith("# fsil report: suite\n\n1 of 4 met, 2 not met, 1 error;")
     heads = [ln[3:] for ln in md.splitlines() if ln.startswith("## ")]
-    assert heads == ["too_slow", "wrong_status", "on_time"]
+    assert heads == ["too_slow", "wrong_status", "boom", "on_time"]
+    # an error's entry carries its traceback, the user's frame in it
+    boom = md[md.index("## boom") : md.index("## on_time")]
+    assert "RuntimeError: boom" in boom and "misbehaving_fsw.py" in boom and "```" in boom
     assert "- expected lock.right at or before 0.5000 s; got lock.right at" in md
     assert "mars-deploy simulate --scenario" in md and "suite.yaml::too_slow" in md
     assert "Recording: [../rec/001-too_slow.mcap](../rec/001-too_slow.mcap)" in md
@@ -65,18 +74,21 @@ def test_the_html_report_in_headless_chromium(report):
             page.on("request", lambda req: requests.append(req.url))
             page.goto(page_file.resolve().as_uri())
             assert page.title() == "fsil report: suite"
-            assert page.inner_text("#summary").startswith("1 of 3 met, 2 not met")
+            assert page.inner_text("#summary").startswith("1 of 4 met, 2 not met, 1 error")
             sections = page.query_selector_all("section.scenario")
             assert [s.get_attribute("id") for s in sections] == [
                 "too_slow",
                 "wrong_status",
+                "boom",
                 "on_time",
             ]
             assert [s.get_attribute("data-outcome") for s in sections] == [
                 "not met",
                 "not met",
+                "error",
                 "met",
             ]
+            assert "RuntimeError: boom" in sections[2].query_selector("pre.error").inner_text()
             slow = sections[0]
             # the timeline is drawn: an axis, the run's events from its recording, the misses
             svg = slow.query_selector("svg.timeline")
@@ -102,3 +114,22 @@ def test_the_html_report_in_headless_chromium(report):
             b.close()
     # self-contained: the page fetched nothing but itself
     assert requests == [page_file.resolve().as_uri()]
+
+
+def test_a_scenario_that_never_started_has_no_timeline(tmp_path):
+    """An error before the run's first step (a node that never joined, say) has the error's
+    text and no timeline: nothing happened to draw (once an axis with a lone start)."""
+    from marsdeploy_ros.report import html_page, markdown
+
+    r = {
+        "name": "never",
+        "outcome": "error",
+        "message": "error: the release_sequencer never joined the graph",
+        "expect": {},
+        "error": {"kind": "timeout", "log": "waiting for release_sequencer"},
+    }
+    events = {"never": [(0.0, "started")]}
+    page = html_page("s", [r], 1.0, 0.0, tmp_path, events)
+    assert "<svg" not in page and '<pre class="error">waiting for release_sequencer' in page
+    md = markdown("s", [r], 1.0, 0.0, tmp_path, events)
+    assert "Events:" not in md and "waiting for release_sequencer" in md

@@ -16,6 +16,7 @@ import contextlib
 import json
 import os
 import random
+import shlex
 import shutil
 import signal
 import subprocess
@@ -27,7 +28,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import require
+from conftest import fresh_domain, require
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -121,8 +122,8 @@ def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
     s = suite(
         work / "s.yaml",
         "{name: boom, sequencer: 'misbehaving_fsw:Boom'}",
-        "{name: nominal, expect: {status: danger}}",
-        "{name: late, config: {deployment.T_SR: 2.0}, expect: {status: failure}}",
+        "{name: nominal, expect: {status: success}}",
+        "{name: late, config: {deployment.T_SR: 2.0, deployment.F: 0.3}, expect: {status: failure}}",
     )
     out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--logs", "logs"], work)
     assert out.returncode == 1, out.stdout + out.stderr
@@ -134,7 +135,8 @@ def test_a_raising_sequencer_is_an_error_and_the_suite_goes_on(work):
     assert "boom" in err.get("message") and where in err.get("message")
     assert "Traceback" in err.text and 'raise RuntimeError("boom")' in err.text
     for name in ("nominal", "late"):
-        assert len(cases[name]) == 1 and cases[name][0].tag == "system-out", name  # passed
+        tags = [child.tag for child in cases[name]]
+        assert tags == ["properties", "system-out"], name  # passed: no failure, no error
         assert float(cases[name].get("time")) > 0.2, name  # a real run, not scenario 1's echo
     # the console shows the whole message, the exception first, then its traceback
     line = next(ln for ln in out.stdout.splitlines() if ln.startswith("ERROR") and "boom" in ln)
@@ -186,7 +188,7 @@ def test_flight_software_that_ends_the_process_is_an_error_at_once_in_the_graph(
     s = suite(
         work / "s.yaml",
         *[f"{{name: {c}, sequencer: 'misbehaving_fsw:{c}', timeout: 100}}" for c, _ in ENDINGS],
-        "{name: nominal, expect: {status: danger}}",
+        "{name: nominal, expect: {status: success}}",
     )
     out = mars_deploy(["fsil", str(s), "--json"], work, timeout=400)
     assert out.returncode == 1, out.stdout + out.stderr
@@ -229,7 +231,7 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     s = suite(
         work / "s.yaml",
         "{name: hang, sequencer: 'misbehaving_fsw:Hang', timeout: 15}",
-        "{name: nominal, expect: {status: danger}}",
+        "{name: nominal, expect: {status: success}}",
     )
     t0 = time.monotonic()
     out = mars_deploy(["fsil", str(s), "--junit", "r.xml", "--json"], work)
@@ -242,7 +244,18 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     assert 10.0 < res["hang"]["time"] < 16.0  # bounded by its timeout
     assert res["nominal"]["outcome"] == "met"
     assert wall < 15.0 + 60.0
-    assert junit_cases(work / "r.xml")["hang"].find("error").get("type") == N.NO_ANSWER
+    err = junit_cases(work / "r.xml")["hang"].find("error")
+    assert err.get("type") == N.NO_ANSWER
+    # where it hung, in the error: the sequencer's stack at the timeout (every thread's), and
+    # the user's frame in the message
+    where = f"misbehaving_fsw.py:{fsw.line_of('HANG_LINE')} in bad"
+    assert where in res["hang"]["message"], res["hang"]["message"]
+    assert "most recent call first" in err.text
+    assert f'misbehaving_fsw.py", line {fsw.line_of("HANG_LINE")} in bad' in err.text
+    # its offline rerun honours the scenario's timeout: an error naming the frame, not a hang
+    off = mars_deploy(shlex.split(res["hang"]["repro"]["offline"])[1:], work, timeout=120)
+    assert off.returncode == 1 and "no answer within 15 s" in off.stderr, off.stderr
+    assert where in off.stderr
 
 
 @pytest.mark.parametrize(
@@ -321,118 +334,52 @@ def test_the_first_use_of_a_sequencer_is_done_before_its_clock(work, monkeypatch
 
 
 def test_an_external_flight_software_reading_one_sensor(work):
-    """Under --sequencer-cmd every sensor is published from t = 0 whoever subscribes: a node that
-    reads only the encoders (and not the IMU) releases the right wing from what it reads, at the
-    sample the same logic picks offline, and the suite starts as soon as it is ready."""
+    """Under --sequencer-cmd every sensor is published from t = 0 whoever subscribes, and DDS
+    gives no order across topics (an encoder sample may come after the /clock of its time): a
+    node built on the client (marsdeploy_fsw) that reads only the encoders releases the right wing
+    at the sample the same logic picks offline, in each of five repeats; and the suite starts as
+    soon as it is ready."""
     ext = work / "encoder_fsw.py"
     ext.write_text(ENCODER_FSW)
-    s = suite(
-        work / "s.yaml",
-        "{name: a}",
-        "{name: b, config: {gust.speed_mps: 36.0}, sequencer: closed_loop}",
-    )
+    s = suite(work / "s.yaml", "{name: b, config: {gust.speed_mps: 36.0}, sequencer: closed_loop}")
     cmd = f"{sys.executable} {ext}"
     args = ["fsil", str(s), "--sequencer-cmd", cmd, "--json", "--junit", "r.xml", "--logs", "logs"]
-    out = mars_deploy(args, work)
+    out = mars_deploy([*args, "--repeat", "5"], work)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "the sequencer of b is not used" in out.stderr  # said, not silently ignored
-    res = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    res = json.loads(out.stdout)["scenarios"]
     from sim_core.scenario import load_suite
 
-    for sc in load_suite(s):
-        cfg = sc.config(load_config()).replace(**{"flight_software.sequencer": "fixed"})
-        ref = simulate(cfg, sequencer=EncoderTrigger()).flight
-        t_right = next(a["t"] for a in ref.actuations if a["wing"] == "right")
-        assert res[sc.name]["verdict"]["release_time"]["right"] == pytest.approx(t_right, abs=1e-9)
-    assert float(junit_cases(work / "r.xml")["a"].get("time")) < 20.0
+    (sc,) = load_suite(s)
+    cfg = sc.config(load_config()).replace(**{"flight_software.sequencer": "fixed"})
+    ref = simulate(cfg, sequencer=EncoderTrigger()).flight
+    t_right = next(a["t"] for a in ref.actuations if a["wing"] == "right")
+    assert 0.1 < t_right < 0.9  # the trigger decides, not a schedule
+    assert [r["name"] for r in res] == [f"b[{k}]" for k in range(1, 6)]
+    for r in res:
+        assert r["outcome"] == "met", r
+        assert r["verdict"]["release_time"]["right"] == pytest.approx(t_right, abs=1e-9), r["name"]
+    assert float(junit_cases(work / "r.xml")["b[1]"].get("time")) < 20.0
 
 
 TRIGGER_RAD = 2.6  # rad: the left encoder reading that releases the right wing (about 149 deg)
 
 ENCODER_FSW = f'''
-"""An external flight software that reads only /aircraft/encoders (plain rclpy)."""
-import json, math, os
-import rclpy
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
-
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LOG = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""An external flight software that reads only /aircraft/encoders, on the client."""
+from marsdeploy_fsw import FlightSoftware, run
 
 
-class Fsw(Node):
-    def __init__(self):
-        super().__init__("release_sequencer")
-        self.rel = {{w: self.create_publisher(Header, "/deployment/release/" + w, LATCHED)
-                    for w in ("right", "left")}}
-        self.hb = self.create_publisher(Header, "/deployment/fsw_heartbeat", STREAM)
-        self.ready = self.create_publisher(String, "/deployment/node_config", LOG)
-        self.create_subscription(JointState, "/aircraft/encoders", self.on_enc, STREAM)
-        self.create_subscription(String, "/deployment/scenario", self.on_sc, LATCHED)
-        self.create_subscription(Clock, "/clock", self.on_clock, STREAM)
-        self.enc, self.clock, self.sent, self.running, self.t_last = {{}}, None, set(), False, 0.0
+class Trigger(FlightSoftware):
+    sensors = ("encoders",)
 
-    def on_sc(self, m):
-        sc = json.loads(m.data)
-        self.enc, self.clock, self.sent, self.running, self.t_last = {{}}, None, set(), False, 0.0
-        self.mark = "@" + str(sc["index"])
-        self.ready.publish(String(data=json.dumps({{"node": "release_sequencer", "scenario": sc["id"],
-            "run": sc["run"], "config_hash": sc["config_hash"]}})))
-
-    def on_enc(self, m):
-        t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-        # only the samples of this scenario's next clock: a sample stamped later is still queued
-        # from the previous scenario (the simulator runs ahead once both wings are commanded)
-        if t > (self.t_last + 0.0051 if self.running else 1e-12):
-            return
-        self.enc[round(t * 1e6)] = m.position[1]
-        self.act()
-
-    def on_clock(self, m):
-        t = m.clock.sec + m.clock.nanosec * 1e-9
-        if not self.running and t > 1e-12:
-            return
-        self.running, self.clock, self.t_last = True, m.clock, t
-        self.act()
-
-    def act(self):
-        if self.clock is None:
-            return
-        t = self.clock.sec + self.clock.nanosec * 1e-9
-        left = self.enc.get(round(t * 1e6))
-        if left is None:
-            return  # the encoders of this sample come before its clock
-        if "left" not in self.sent:
-            self.rel["left"].publish(Header(stamp=self.clock, frame_id="left" + self.mark))
-            self.sent.add("left")
-        if "right" not in self.sent and left >= {TRIGGER_RAD}:
-            self.rel["right"].publish(Header(stamp=self.clock, frame_id="right" + self.mark))
-            self.sent.add("right")
-        nxt = 1e9 if len(self.sent) == 2 else t + 1e-6
-        wings = ",".join(sorted(self.sent))
-        self.hb.publish(Header(stamp=self._stamp(nxt), frame_id=wings + self.mark))
-        self.clock = None
-
-    @staticmethod
-    def _stamp(t):
-        from builtin_interfaces.msg import Time
-        s = math.floor(t)
-        return Time(sec=int(s), nanosec=min(int(round((t - s) * 1e9)), 999_999_999))
+    def step(self, t, samples):
+        out = [] if "left" in self.released else ["left"]
+        if "right" not in self.released and samples["encoders"].position[1] >= {TRIGGER_RAD}:
+            out.append("right")
+        return out
 
 
-rclpy.init()
-n = Fsw()
-try:
-    rclpy.spin(n)
-except Exception:
-    pass
+run(Trigger())
 '''
 
 
@@ -473,9 +420,7 @@ def test_a_requested_domain_in_use_is_refused(delay, work):
     configuration, and a third asking for D through an exported ROS_DOMAIN_ID: one of them takes
     the domain and gives its own configuration's verdict, the others are refused before they
     start anything (exit 2, the domain named)."""
-    from sim_core.interface.dds import RANDOM_DOMAINS
-
-    d = RANDOM_DOMAINS.stop + 20 + int(delay * 10)  # above the random range: no other test's
+    d = fresh_domain()  # above the range a run draws from: no other test's
     # in real time, each run holds the domain for its start-up and 3 s of flight at least, so the
     # three overlap however slowly a loaded machine starts them (as fast as possible, the first
     # could end before the last asks, and both would rightly win)
@@ -515,9 +460,7 @@ def test_runs_started_together_keep_to_their_own_domains(work):
 def test_runs_sharing_a_domain_never_take_each_others_verdict(work):
     """With --share-domain two runs on one domain: each gives its own configuration's verdict or
     ends as an error naming the other run (interference), never the other's numbers."""
-    from sim_core.interface.dds import RANDOM_DOMAINS
-
-    d = RANDOM_DOMAINS.stop + 40
+    d = fresh_domain()
     a = start(["graph", "--domain-id", str(d), "--share-domain", "--json"], work)
     time.sleep(0.4)
     b = start(["graph", "--domain-id", str(d), "--share-domain", "--F", "0.5", "--json"], work)
@@ -749,6 +692,44 @@ def test_no_leftovers(work, tmp_path_factory):
     x = mars_deploy(["fsil", str(s), "--sequencer-cmd", "/nonexistent/bin"], work, timeout=60)
     assert x.returncode == 2 and "/nonexistent/bin" in x.stderr
     assert time.monotonic() - t0 < 20.0
+
+
+def test_every_output_is_where_it_was_asked_and_points_nowhere_else(work):
+    """--junit into a missing directory is made (as pytest does) with the umask's mode; a report
+    without --logs keeps its logs inside it, so its links still resolve once the folder is moved
+    (they once pointed at ../../../marsdeploy-fsil-...); graph --scenario shows no recording
+    that is deleted when it exits; a graph stopped by a signal names the logs it keeps."""
+    import re
+    from urllib.parse import unquote
+
+    s = suite(work / "s.yaml", "{name: a, expect: {status: success}}")
+    old = os.umask(0o022)
+    try:
+        f = mars_deploy(["fsil", str(s), "--junit", "out/x/r.xml", "--report", "rep"], work)
+    finally:
+        os.umask(old)
+    assert f.returncode == 0, f.stderr
+    assert (work / "out" / "x" / "r.xml").stat().st_mode & 0o777 == 0o644
+    shutil.move(work / "rep", work / "moved")
+    links = re.findall(r'href="([^"#]+)"', (work / "moved" / "report.html").read_text())
+    assert links and all((work / "moved" / unquote(h)).exists() for h in links), links
+    assert all(not h.startswith("..") for h in links), links
+
+    g = mars_deploy(["graph", "--scenario", f"{s}::a", "--json"], work)
+    assert g.returncode == 0, g.stderr
+    assert json.loads(g.stdout)["graph"]["recording"] is None
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "sim_core.cli", "graph", "--rtf", "0.1"],
+        cwd=work, env=_env(None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(8.0)  # the nodes are up, the run 30 s long at a tenth of real time
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    m = re.search(r"the run's logs are kept in (\S+)", err)
+    assert m and Path(m.group(1)).is_dir(), err
+    assert list(Path(m.group(1)).glob("*.log")), m.group(1)
+    shutil.rmtree(m.group(1))
 
 
 # ---- bad input, refused before anything starts ---------------------------------------------------

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import GRAPH_MARGIN_TOL, require
+from conftest import GRAPH_MARGIN_TOL, fresh_domain, require
 
 rclpy = require("rclpy")
 require("marsdeploy_ros")
@@ -30,13 +30,11 @@ from sim_core.interface import contract as C  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("simulator", "release_sequencer", "monitor", "recorder")
-_DOMAIN = [40 + (os.getpid() % 50)]
 
 
 def domain() -> int:
     """A fresh ROS_DOMAIN_ID per test."""
-    _DOMAIN[0] += 1
-    return _DOMAIN[0]
+    return fresh_domain()
 
 
 # the graph's margins against simulate's (conftest.GRAPH_MARGIN_TOL: the same numbers)
@@ -55,12 +53,20 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
     if not Path(colcon).exists():
         pytest.skip("colcon not installed")
+    # a copy of the package in a workspace of one's own, as a ROS user puts it (symlinks kept,
+    # as cp -r does): nothing in it may point outside it
+    src = tmp_path / "my_ws" / "src"
+    for name in ("marsdeploy_ros", "marsdeploy_fsw"):
+        pkg = ROOT / "ros2_ws" / "src" / name
+        for link in (p for p in pkg.rglob("*") if p.is_symlink()):
+            assert link.resolve().is_relative_to(pkg.resolve()), f"{link} points out of {name}"
+        shutil.copytree(pkg, src / name, symlinks=True, ignore=shutil.ignore_patterns("*.egg-info"))
     out = subprocess.run(
         [
             colcon,
             "build",
             "--base-paths",
-            str(ROOT / "ros2_ws" / "src"),
+            str(src),
             "--build-base",
             str(tmp_path / "build"),
             "--install-base",
@@ -79,8 +85,19 @@ def test_colcon_build_puts_executables_where_ros2_run_looks(tmp_path):
     assert (share / "ament_index" / "resource_index" / "packages" / "marsdeploy_ros").exists()
     assert (share / "marsdeploy_ros" / "launch" / "deployment_launch.py").exists()
     assert (share / "marsdeploy_ros" / "config" / "deployment.yaml").exists()
+    # the launch file's default Fast DDS profile: the loopback one of the installed sim_core
+    from sim_core.interface.dds import LOOPBACK_PROFILE
+
+    launch = (share / "marsdeploy_ros" / "launch" / "deployment_launch.py").read_text()
+    assert "LOOPBACK_PROFILE" in launch and LOOPBACK_PROFILE.is_file()
     site = tmp_path / "install" / "marsdeploy_ros" / "lib"
     assert list(site.glob("python3*/site-packages/marsdeploy_ros/data/foxglove_layout.json"))
+    # the external flight software's client, with its own loopback profile
+    fsw = tmp_path / "install" / "marsdeploy_fsw"
+    assert (
+        fsw / "share" / "ament_index" / "resource_index" / "packages" / "marsdeploy_fsw"
+    ).exists()
+    assert list(fsw.glob("lib/python3*/site-packages/marsdeploy_fsw/fastdds_loopback.xml"))
 
 
 def _agrees_with_simulate(v, cfg):

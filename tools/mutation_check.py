@@ -8,13 +8,16 @@ list must follow the code). The unmutated copy runs first and must pass.
 
 Usage: ``python tools/mutation_check.py [--jobs N] [--only NAME ...] [--list]``; exit 0 when every
 mutant is killed, 1 when any survives or no longer applies, 2 for bad arguments.
-Every copy compiles the numba kernels afresh (about 10-15 s), so mutants run ``--jobs`` at a time.
+A mutant of a Python source compiles the numba kernels afresh (about 10-15 s); a mutant of a data
+file reuses the kernels compiled from the unmutated sources. Mutants run ``--jobs`` at a time,
+each against the tests that see its file first (FIRST_TESTS), then the rest.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import queue
 import re
 import shutil
 import subprocess
@@ -42,6 +45,23 @@ FAST_TESTS = [
     "tests/test_flight_software.py",
     "tests/test_sampling.py",  # the graph's peak hold against simulate (last: the slowest)
 ]
+# The tests that see a file's mistakes first: a mutant of the file runs against them, and only
+# when none fails against the rest of FAST_TESTS. A mutant is killed or survives exactly as it
+# would against FAST_TESTS in one run (a survivor has passed every one of them); the first pass
+# only puts the likeliest killers, and their imports, before the slow rest.
+FIRST_TESTS = {
+    "sim_core/dynamics.py": ["tests/test_hand_derivations.py"],
+    "sim_core/model.py": ["tests/test_hand_derivations.py"],
+    "sim_core/environment.py": ["tests/test_hand_derivations.py", "tests/test_environment.py"],
+    "sim_core/evaluation.py": [
+        "tests/test_hand_derivations.py",
+        "tests/test_evaluation.py",
+        "tests/test_sampling.py",
+    ],
+    "sim_core/data/defaults.yaml": ["tests/test_hand_derivations.py", "tests/test_config.py"],
+    "sim_core/config.py": ["tests/test_config.py"],
+    "sim_core/sensors.py": ["tests/test_flight_software.py"],
+}
 TIMEOUT_S = 600  # per mutant
 
 
@@ -197,6 +217,8 @@ def copy_project(dest: Path) -> None:
     shutil.copytree(ROOT / "sim_core", dest / "sim_core", ignore=ignore)
     shutil.copytree(ROOT / "tests", dest / "tests", ignore=ignore)
     shutil.copytree(ROOT / "examples", dest / "examples", ignore=ignore)  # the example suite
+    # the third study's record names the default preset (tests/test_config.py checks it)
+    shutil.copytree(ROOT / "docs" / "results", dest / "docs" / "results", ignore=ignore)
     shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
 
 
@@ -209,13 +231,17 @@ def apply(m: Mutant, dest: Path) -> None:
     p.write_text(text.replace(m.old, m.new))
 
 
-def run_tests(dest: Path) -> tuple[bool, str, float]:
-    """Run the fast tests in a copy; (passed, first failing test or '', wall s)."""
+def run_tests(
+    dest: Path, tests: list[str] | None = None, cache: Path | None = None
+) -> tuple[bool, str, float]:
+    """Run ``tests`` (default: every fast test) in a copy, compiled kernels from ``cache``
+    (default: the copy's own, compiled from its source); (passed, first failing test or '',
+    wall s)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(dest)
-    env["NUMBA_CACHE_DIR"] = str(dest / ".numba_cache")  # compiled from the copy's own source
+    env["NUMBA_CACHE_DIR"] = str(cache or dest / ".numba_cache")
     env.pop("PYTEST_ADDOPTS", None)
-    tests = [t for t in FAST_TESTS if (dest / t).exists()]
+    tests = [t for t in (tests or FAST_TESTS) if (dest / t).exists()]
     cmd = [
         sys.executable,
         "-m",
@@ -260,21 +286,44 @@ def check_import_location(dest: Path) -> None:
         raise RuntimeError(f"the copy's tests import sim_core from {where}, not from {dest}")
 
 
-def run_one(m: Mutant | None, work: Path) -> tuple[str, bool, str, float]:
+def reuses_kernels(m: Mutant | None) -> bool:
+    """Whether a mutant leaves every Python source as it is (a data file: the defaults), so the
+    kernels compiled from the unmutated sources are its own: sim_core keys its numba cache on
+    every source file for the same reason (sim_core._numba_cache: numba does not see a change
+    in a module that a compiled function only calls)."""
+    return m is None or not m.path.endswith(".py")
+
+
+def run_one(m: Mutant | None, slot: Path) -> tuple[str, bool, str, float]:
+    """One mutant (None: the unmutated project) in ``slot``, a folder at a fixed path with its
+    own kernel cache (``slot/kernels``): a copy made afresh there, the mutant applied, the first
+    tests of its file and then, if none failed, the rest of the fast tests. A mutant of a Python
+    source compiles into a cache of its own, thrown away after; the others (and the unmutated
+    project, first) share the slot's, compiled from the unmutated sources at the same paths."""
     name = m.name if m else "(unmutated)"
-    dest = Path(tempfile.mkdtemp(prefix=f"mutant-{name.strip('()')}-", dir=work))
+    dest = slot / "project"
+    shutil.rmtree(dest, ignore_errors=True)
+    own = slot / "kernels-mutant"
+    shutil.rmtree(own, ignore_errors=True)
+    cache = slot / "kernels" if reuses_kernels(m) else own
     try:
         copy_project(dest)
         if m is None:
             check_import_location(dest)
         else:
             apply(m, dest)
-        passed, why, wall = run_tests(dest)
+        first = FIRST_TESTS.get(m.path, []) if m else []
+        passed, why, wall = run_tests(dest, first or None, cache)
+        if passed and first:
+            rest = [t for t in FAST_TESTS if t not in first]
+            passed, why, more = run_tests(dest, rest, cache)
+            wall += more
         return name, passed, why, wall
     except LookupError as exc:
         return name, True, f"NO LONGER APPLIES: {exc}", 0.0
     finally:
         shutil.rmtree(dest, ignore_errors=True)
+        shutil.rmtree(own, ignore_errors=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -300,15 +349,26 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [m for m in MUTANTS if not args.only or m.name in args.only]
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="marsdeploy-mutation-") as tmp:
-        work = Path(tmp)
-        name, passed, why, wall = run_one(None, work)
+        slots: queue.Queue[Path] = queue.Queue()
+        for k in range(args.jobs):
+            (Path(tmp) / f"slot{k}").mkdir()
+            slots.put(Path(tmp) / f"slot{k}")
+
+        def in_a_slot(m: Mutant | None) -> tuple[str, bool, str, float]:
+            slot = slots.get()
+            try:
+                return run_one(m, slot)
+            finally:
+                slots.put(slot)
+
+        name, passed, why, wall = in_a_slot(None)
         print(f"{name:24s} {'passes' if passed else 'FAILS'} ({wall:.1f} s) {why}", flush=True)
         if not passed:
             print("mutation_check: the unmutated project fails its fast tests", file=sys.stderr)
             return 1
         survivors, stale = [], []
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            for name, passed, why, wall in pool.map(lambda m: run_one(m, work), chosen):
+            for name, passed, why, wall in pool.map(in_a_slot, chosen):
                 if why.startswith("NO LONGER APPLIES"):
                     stale.append(name)
                     print(f"{name:24s} {why}", flush=True)

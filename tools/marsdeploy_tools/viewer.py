@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_core.config import PRESET_HELP
 from sim_core.interface.mcap_writer import RecordingError
 from sim_core.interface.messages import (
     BODY_COLOURS,
@@ -548,9 +549,17 @@ def register(sub: argparse._SubParsersAction):
     src.add_argument("--run", metavar="DIR", help="a simulate --out directory")
     src.add_argument("--mcap", metavar="FILE", help="an MCAP recording")
     src.add_argument("--grid", metavar="DIR", help="a grid store directory")
-    p.add_argument("--config", metavar="FILE")
+    p.add_argument("--preset", metavar="NAME", help=f"for a fresh simulation: {PRESET_HELP}")
     p.add_argument(
-        "--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE"
+        "--config", metavar="FILE", help="for a fresh simulation: YAML over the shipped defaults"
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="for a fresh simulation: one config value (repeatable)",
     )
     p.add_argument("--F", type=float, help="for a fresh simulation")
     p.add_argument("--t-sr", dest="T_SR", type=float, help="for a fresh simulation")
@@ -711,7 +720,8 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
 
     import rerun as rr
 
-    from sim_core.config import load_config, parse_set
+    from sim_core.config import parse_set
+    from sim_core.scenario import run_config
 
     from .recording import EXIT_DAMAGED
 
@@ -723,7 +733,9 @@ def _view(args: argparse.Namespace, save: str | None) -> int:
         source = from_mcap(args.mcap)
     else:
         source = from_simulation(
-            load_config(args.config, parse_set(args.overrides)), args.F, args.T_SR
+            run_config(preset=args.preset, config=args.config, overrides=parse_set(args.overrides)),
+            args.F,
+            args.T_SR,
         )
     rr.init("marsdeploy", spawn=False)
     bp = None if args.grid else blueprint(frame=args.frame)

@@ -17,6 +17,8 @@ from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.substitutions import EnvironmentVariable, LaunchConfiguration
 from launch_ros.actions import Node
 
+from sim_core.interface.dds import LOOPBACK_PROFILE
+
 
 def generate_launch_description() -> LaunchDescription:
     share = get_package_share_directory("marsdeploy_ros")
@@ -35,7 +37,8 @@ def generate_launch_description() -> LaunchDescription:
             "fastdds_profile",
             default_value=EnvironmentVariable(
                 "FASTRTPS_DEFAULT_PROFILES_FILE",
-                default_value=os.path.join(share, "config", "fastdds_loopback.xml"),
+                # the loopback profile ships with sim_core (the package holds no copy of it)
+                default_value=str(LOOPBACK_PROFILE),
             ),
         ),
     ]

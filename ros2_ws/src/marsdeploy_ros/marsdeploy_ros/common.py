@@ -3,6 +3,7 @@ sim_core configuration, time stamps, node entry points."""
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import math
 import os
@@ -23,10 +24,11 @@ from sim_core import Config, ConfigError, load_config
 from sim_core.config import config_hash, parse_set
 from sim_core.interface import contract as C
 from sim_core.interface.dds import use_loopback
-from sim_core.interface.messages import seconds_of
+from sim_core.interface.messages import seconds_of, stamp_pair
 from sim_core.interrupts import Interrupted
 
 from . import qos as Q
+from .processes import STACK_SIGNAL
 
 EXIT_BAD_PARAMETER = 2
 # A node closing (its files, its participant) ignores stop signals so that a second one cannot
@@ -239,12 +241,10 @@ def fill(msg, d: dict):
 
 
 def stamp(t: float) -> Time:
-    """Sim time in seconds -> builtin_interfaces/Time."""
-    sec = math.floor(t)
-    nsec = int(round((t - sec) * 1e9))
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Time(sec=int(sec), nanosec=nsec)
+    """Sim time in seconds -> builtin_interfaces/Time: the whole nanosecond nearest it
+    (messages.stamp_pair, the offline writer's)."""
+    sec, nsec = stamp_pair(t)
+    return Time(sec=int(sec), nanosec=int(nsec))
 
 
 def seconds(t: Time) -> float:
@@ -286,6 +286,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
     message names it).
     """
     use_loopback()
+    faulthandler.register(STACK_SIGNAL, all_threads=True)  # the stacks to the log, on demand
     rclpy.init(args=sys.argv)
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGINT: in place of rclpy's
         signal.signal(sig, _interrupt)

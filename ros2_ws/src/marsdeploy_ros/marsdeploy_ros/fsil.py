@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import re
 import shlex
@@ -34,9 +35,17 @@ from datetime import UTC, datetime
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
+from sim_core.config import PRESET_HELP
 from sim_core.expectations import miss_line
 from sim_core.interface import names as N
-from sim_core.scenario import SUITE_SEPARATOR, load_scenario, load_suite, reason_text, select
+from sim_core.scenario import (
+    SUITE_SEPARATOR,
+    load_scenario,
+    load_suite,
+    reason_text,
+    run_config,
+    select,
+)
 
 from .outcomes import ERROR, MET, NO_OFFLINE, NOT_MET, NOT_RUN
 from .processes import config_disagreement
@@ -69,32 +78,53 @@ def scenario_trace(path: str | None):
     return recording_trace(path) if path else (None, "the scenario was not recorded")
 
 
+def _counts(results: list[dict]) -> str:
+    """The tests, failures, errors and skipped attributes of a JUnit element over ``results``."""
+    c = {k: sum(1 for r in results if r["outcome"] == k) for k in (NOT_MET, ERROR, NOT_RUN)}
+    return (
+        f"tests={quoteattr(str(len(results)))} failures={quoteattr(str(c[NOT_MET]))}"
+        f" errors={quoteattr(str(c[ERROR]))} skipped={quoteattr(str(c[NOT_RUN]))}"
+    )
+
+
 def junit_xml(
     suite_name: str,
     results: list[dict],
     wall: float,
     started: float | None = None,
     hostname: str | None = None,
+    suite_of: dict[str, str] | None = None,
 ) -> str:
-    """One ``testsuite`` with one ``testcase`` per scenario: a ``failure`` (type "verdict")
+    """One ``testsuite`` per suite (``suite_of``: each result's suite name; without it, all of
+    them in ``suite_name``) with one ``testcase`` per scenario: a ``failure`` (type "verdict")
     names the violated limit or the failure reason of a verdict that missed its expectation, an
     ``error`` (type the error's kind or exception) a scenario that gave no verdict, ``skipped``
-    one that did not run. A testcase's time is its scenario's (announcement to verdict); the
+    one that did not run. A testcase's time is its scenario's (announcement to verdict); a
     suite's is their sum, the root's the whole wall time with the graphs' start-up."""
-    counts = {k: sum(1 for r in results if r["outcome"] == k) for k in (NOT_MET, ERROR, NOT_RUN)}
-    total = sum(r.get("time", 0.0) for r in results)
     stamp = datetime.fromtimestamp(started if started is not None else time.time(), UTC)
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f"<testsuites tests={quoteattr(str(len(results)))} failures={quoteattr(str(counts[NOT_MET]))}"
-        f" errors={quoteattr(str(counts[ERROR]))} skipped={quoteattr(str(counts[NOT_RUN]))}"
-        f" time={quoteattr(f'{wall:.3f}')}>",
-        f"  <testsuite name={quoteattr(suite_name)} tests={quoteattr(str(len(results)))}"
-        f" failures={quoteattr(str(counts[NOT_MET]))} errors={quoteattr(str(counts[ERROR]))}"
-        f" skipped={quoteattr(str(counts[NOT_RUN]))} time={quoteattr(f'{total:.3f}')}"
-        f" timestamp={quoteattr(stamp.isoformat(timespec='seconds'))}"
-        f" hostname={quoteattr(hostname or socket.gethostname())}>",
+        f"<testsuites {_counts(results)} time={quoteattr(f'{wall:.3f}')}>",
     ]
+    groups: dict[str, list[dict]] = {}
+    for r in results:
+        groups.setdefault((suite_of or {}).get(r["name"], suite_name), []).append(r)
+    for name, rs in groups.items():
+        total = sum(r.get("time", 0.0) for r in rs)
+        lines.append(
+            f"  <testsuite name={quoteattr(name)} {_counts(rs)} time={quoteattr(f'{total:.3f}')}"
+            f" timestamp={quoteattr(stamp.isoformat(timespec='seconds'))}"
+            f" hostname={quoteattr(hostname or socket.gethostname())}>"
+        )
+        lines += _testcases(name, rs)
+        lines.append("  </testsuite>")
+    lines += ["</testsuites>", ""]
+    return "\n".join(lines)
+
+
+def _testcases(suite_name: str, results: list[dict]) -> list[str]:
+    """The ``testcase`` elements of one suite's results."""
+    lines = []
     for r in results:
         v = r.get("verdict") or {}
         t = f"{r.get('time', 0.0):.3f}"
@@ -122,6 +152,14 @@ def junit_xml(
             + out
         )
         lines.append(f"    <testcase {attrs}>")
+        props = r.get("properties") or {}
+        if props:
+            lines.append("      <properties>")
+            lines += [
+                f"        <property name={quoteattr(k)} value={quoteattr(v)}/>"
+                for k, v in props.items()
+            ]
+            lines.append("      </properties>")
         msg = quoteattr(r["message"])
         if r["outcome"] == NOT_MET:
             # each unmet expectation on a line of its own
@@ -133,19 +171,27 @@ def junit_xml(
         elif r["outcome"] == ERROR:
             e = r.get("error") or {}
             kind = quoteattr(e.get("type") or e.get("kind") or "error")
-            body = e.get("traceback") or e.get("log") or r["message"]
+            body = e.get("stacks") or e.get("traceback") or e.get("log") or r["message"]
             lines.append(f"      <error message={msg} type={kind}>{escape(body)}</error>")
         elif r["outcome"] == NOT_RUN:
             lines.append(f"      <skipped message={msg}/>")
         lines.append(f"      <system-out>{escape(out)}</system-out>")
         lines.append("    </testcase>")
-    lines += ["  </testsuite>", "</testsuites>", ""]
-    return "\n".join(lines)
+    return lines
 
 
 # ---- running ----------------------------------------------------------------------------------
+SAFE_NAME_CHARS = 80  # of a scenario's name in its folder's and recording's file names
+
+
 def _safe(name: str) -> str:
-    return re.sub(r"[^\w.-]+", "_", name).strip("_") or "scenario"
+    """A scenario's name as a file name: word characters, dots and dashes; a long one cut to
+    SAFE_NAME_CHARS with a hash of the whole (file systems take 255 bytes)."""
+    safe = re.sub(r"[^\w.-]+", "_", name).strip("_") or "scenario"
+    if len(safe) > SAFE_NAME_CHARS:
+        digest = hashlib.sha1(name.encode()).hexdigest()[:8]
+        safe = f"{safe[:SAFE_NAME_CHARS]}-{digest}"
+    return safe
 
 
 def _read(path: str) -> dict | None:
@@ -224,8 +270,10 @@ def run_job(
             params, data_file("deployment.yaml"), env, job.work, nodes, commands, suffix, persistent
         )
         watchdog = None
+        stacks = ""
         try:
             watchdog = _watch(graph, remaining, stop)
+            stacks = _stacks_of_a_hang(graph, remaining)
         finally:
             graph.stop_all()
         job.startup += _startup(graph, remaining)
@@ -253,6 +301,8 @@ def run_job(
                     "the graph ended before the scenario's verdict",
                     log=graph.tail("simulator", 30),
                 )
+        if stacks and error is not None and error.get("kind") in (N.NO_ANSWER, N.TIMEOUT):
+            error = _with_stacks(error, stacks)
         ended = outcome.get("ended_wall") or time.time()
         job.reports[current["id"]] = {
             "error": error,
@@ -263,17 +313,54 @@ def run_job(
         job.restarts += 1
 
 
+def _stacks_of_a_hang(graph, entries: list[dict]) -> str:
+    """When the scenario under way ended with no answer of the flight software (or its time
+    out), the stack of every thread of the release sequencer at that moment (Graph.stacks: the
+    shipped node only), '' otherwise."""
+    current = next((e for e in entries if not _completed(e)), None)
+    outcome = _read(current["outcome_file"]) if current else None
+    kind = ((outcome or {}).get("error") or {}).get("kind")
+    return graph.stacks("release_sequencer") if kind in (N.NO_ANSWER, N.TIMEOUT) else ""
+
+
+def _with_stacks(error: dict, stacks: str) -> dict:
+    """A hang's error with the sequencer's stacks (JUnit's <error> text, the report) and where
+    the user's code was stuck (its message)."""
+    from .processes import stuck_at
+
+    where = stuck_at(stacks)
+    text = error.get("text", "") + (f"; the flight software was at {where}" if where else "")
+    return {**error, "text": text, "where": where, "stacks": stacks.strip()}
+
+
 def _scenario_logs(e: dict) -> Path:
     """The folder of a scenario's own node logs (beside its config.yaml)."""
     return Path(e["config_file"]).parent / "logs"
 
 
+# The most of one node's output kept per scenario: its first and last halves (a flight software
+# that prints at every sample writes megabytes; what matters is how it began and how it ended)
+SCENARIO_LOG_MAX_BYTES = 1 << 20
+
+
+def _capped(text: str, limit: int = SCENARIO_LOG_MAX_BYTES) -> str:
+    data = text.encode()
+    if len(data) <= limit:
+        return text
+    half = limit // 2
+    head = data[:half].decode(errors="ignore")
+    tail = data[-half:].decode(errors="ignore")
+    cut = len(data) - len(head.encode()) - len(tail.encode())
+    return f"{head}\n[... {cut} bytes of this scenario's output left out ...]\n{tail}"
+
+
 def split_logs(job: Job) -> None:
     """Each scenario's part of the job's node logs, in its own folder (``logs/<node>.log``
     beside its config.yaml): every node of the graph marks the start of a scenario in its log
-    (common.SCENARIO_LOG_MARK), so the lines from one mark to the next are that scenario's; the
-    start-up before the first mark stays in the job's logs alone. A graph restarted after an
-    error adds its logs (``<node>.N.log``) after the earlier ones."""
+    (common.SCENARIO_LOG_MARK), so the lines from one mark to the next are that scenario's, each
+    part at most SCENARIO_LOG_MAX_BYTES. The job's own logs then keep their start-up before the
+    first mark alone (each scenario's output is kept once). A graph restarted after an error
+    adds its logs (``<node>.N.log``) after the earlier ones."""
     from .common import SCENARIO_LOG_MARK
 
     by_id = {e["id"]: e for e in job.entries}
@@ -286,16 +373,25 @@ def split_logs(job: Job) -> None:
     for log in sorted(job.work.glob("*.log"), key=lambda p: (attempt(p), p.name)):
         node = log.name.split(".")[0]
         current = None
+        startup: list[str] = []
+        ran: list[str] = []  # the scenarios this log holds a part of
         for line in log.read_text(errors="replace").splitlines(keepends=True):
             if SCENARIO_LOG_MARK in line:
                 sid = line.split(SCENARIO_LOG_MARK, 1)[1].strip()
                 current = sid if sid in by_id else current
+                if current is not None and current not in ran:
+                    ran.append(current)
             if current is not None:
                 parts.setdefault((current, node), []).append(line)
+            else:
+                startup.append(line)
+        if ran:
+            note = f"[the scenarios' output is in their own logs: {', '.join(ran)}]\n"
+            log.write_text(_capped("".join(startup)) + note)
     for (sid, node), lines in parts.items():
         d = _scenario_logs(by_id[sid])
         d.mkdir(parents=True, exist_ok=True)
-        (d / f"{node}.log").write_text("".join(lines))
+        (d / f"{node}.log").write_text(_capped("".join(lines)))
 
 
 def _completed(e: dict) -> bool:
@@ -374,6 +470,7 @@ def run_suite(
     dds_profile: str | None = None,
     stop: threading.Event | None = None,
     maxfail: int | None = None,
+    overrides: dict | None = None,
 ) -> SuiteReport:
     """Run every scenario through the graph. Each job takes its own domain (``domain_id`` + job
     number when given, else free ones) and run id. ``stop`` ends every job early; so does an
@@ -396,7 +493,8 @@ def run_suite(
     traced = any(sc.expect.needs_trace for sc in scenarios)
     entries, hashes = [], []
     for i, sc in enumerate(scenarios):
-        cfg = sc.config(base_cfg)  # bad override: ConfigError naming the key (exit 2)
+        # the scenario over the base, then the command line's --set (sim_core.scenario.run_config)
+        cfg = run_config(sc, base=base_cfg, overrides=overrides)  # bad key: exit 2, named
         d = work / "scenarios" / f"{i:03d}-{_safe(sc.name)}"
         d.mkdir(parents=True, exist_ok=True)
         atomic_write_text(d / "config.yaml", resolved_yaml(cfg))
@@ -417,6 +515,10 @@ def run_suite(
                 "verdict_file": str(d / "verdict.json"),
                 "outcome_file": str(d / "outcome.json"),
                 "timeout": float(sc.timeout or timeout),
+                "seed": cfg.sensors.seed,
+                "sequencer": shlex.join(sequencer_cmd)
+                if sequencer_cmd
+                else cfg.flight_software.sequencer,
             }
         )
     n_jobs = max(1, min(jobs, len(entries)))
@@ -530,6 +632,13 @@ def _results(
             "run_id": job.run_id,
             "recording": e["record"] or None,
             "logs": str(_scenario_logs(e) if _scenario_logs(e).is_dir() else job.work),
+            # what identifies the run (the JUnit testcase's <properties>)
+            "properties": {
+                "tags": ",".join(sc.tags),
+                "seed": str(e["seed"]),
+                "sequencer": e["sequencer"],
+                "config_hash": hashes[i],
+            },
         }
         if report is not None:
             err = report["error"]
@@ -582,6 +691,29 @@ REPEAT_MAX = 100  # repeats of each scenario; more than enough to show a rare ra
 # verdict fields that differ between identical runs by design: wall-clock time, the run's id, the
 # scenario's (repeat's) name, the diagnostics published at a wall-clock rate
 NOT_COMPARED = ("wall_time", "run", "scenario", "diagnostics_published")
+# the order a nondeterminism's differences are named in: the events and their times first (a
+# release that came at another time is the cause), then the verdict, then what follows from it
+DIFFERENCE_ORDER = (
+    "release_time",
+    "lock_time",
+    "t_end",
+    "status",
+    "failure_reason",
+    "failure_cause",
+    "lock_slack_s",
+    "wing_end",
+    "margins",
+    "danger_reasons",
+    "samples",
+    "published",
+    "extrema",
+)
+
+
+def _difference_rank(d: str) -> tuple[int, str]:
+    top = re.split(r"[.\[:]", d, maxsplit=1)[0]
+    n = len(DIFFERENCE_ORDER)
+    return (DIFFERENCE_ORDER.index(top) if top in DIFFERENCE_ORDER else n, d)
 
 
 def repeated(scenarios, n: int) -> tuple[list, dict[str, str]]:
@@ -623,6 +755,7 @@ def check_repeats(results: list[dict], base_of: dict[str, str]) -> None:
             continue
         ref = first.setdefault(base_of[r["name"]], r)
         diff = _differences(ref["verdict"], r["verdict"]) if ref is not r else []
+        diff.sort(key=_difference_rank)
         if diff:
             shown = "; ".join(diff[:3]) + (f"; and {len(diff) - 3} more" if len(diff) > 3 else "")
             r.update(
@@ -642,19 +775,40 @@ def _cache_file(cache_dir: str) -> Path:
     return Path(cache_dir) / LAST_FAILED
 
 
-def _cache(cache_dir: str) -> dict:
-    try:
-        data = json.loads(_cache_file(cache_dir).read_text())
-    except (OSError, ValueError):
+class CorruptCacheError(ValueError):
+    """lastfailed.json exists but is not the record fsil writes."""
+
+
+def _cache(cache_dir: str, strict: bool = False) -> dict:
+    """The record of the last runs ({} when there is none). A file that is not the record fsil
+    writes (not JSON, not a mapping of suites to lists of names) is CorruptCacheError when ``strict``
+    (what --rerun-failed reads), else taken as empty (a new run then rewrites it)."""
+    from sim_core.config import ConfigError, read_input_text
+
+    path = _cache_file(cache_dir)
+    if not path.exists():
         return {}
-    return data if isinstance(data, dict) else {}
+    try:
+        data = json.loads(read_input_text(path, "--rerun-failed", "cache"))
+        ok = isinstance(data, dict) and all(
+            isinstance(v, list) and all(isinstance(n, str) for n in v) for v in data.values()
+        )
+        if not ok:
+            raise ValueError("not a mapping of suites to lists of scenario names")
+    except (ConfigError, ValueError) as exc:
+        if strict:
+            raise CorruptCacheError(
+                f"'{path}' is not fsil's record of the last runs ({exc})"
+            ) from None
+        return {}
+    return data
 
 
 def last_failed(cache_dir: str, suite: str) -> set[str] | None:
     """The scenarios of ``suite`` that did not meet their expectation when it last ran (None:
-    no run of it recorded)."""
-    names = _cache(cache_dir).get(str(Path(suite).resolve()))
-    return None if not isinstance(names, list) else set(names)
+    no run of it recorded); CorruptCacheError for a record that cannot be read."""
+    names = _cache(cache_dir, strict=True).get(str(Path(suite).resolve()))
+    return None if names is None else set(names)
 
 
 def record_failed(cache_dir: str, suite: str, results: list[dict]) -> None:
@@ -671,6 +825,53 @@ def record_failed(cache_dir: str, suite: str, results: list[dict]) -> None:
     atomic_write_text(_cache_file(cache_dir), json.dumps(data, indent=1) + "\n")
 
 
+# ---- the suites of one run ---------------------------------------------------------------------
+SUITE_PATTERNS = ("*.yaml", "*.yml")  # the suite files of a directory given as a suite
+
+
+def load_suites(refs: list[str]) -> list[tuple[str, list]]:
+    """Each suite of ``refs`` (a file, FILE::NAME for one scenario of it, or a directory: its
+    SUITE_PATTERNS files, sorted, not recursed into) with its scenarios, in order. The scenario
+    names of one run are unique (its results, logs and records are named by them): a name in
+    two suites is a ConfigError naming both; so is a file given twice or an empty directory."""
+    from sim_core.config import ConfigError
+
+    out: list[tuple[str, list]] = []
+    seen: dict[str, str] = {}
+    for ref in refs:
+        path, sep, only = ref.rpartition(SUITE_SEPARATOR)
+        if not sep:
+            path, only = ref, None
+        if only is None and Path(path).is_dir():
+            files = sorted({str(f) for pat in SUITE_PATTERNS for f in Path(path).glob(pat)})
+            if not files:
+                raise ConfigError(
+                    f"suite directory '{path}' holds no {' or '.join(SUITE_PATTERNS)}"
+                )
+        else:
+            files = [path]
+        for f in files:
+            if any(Path(f).resolve() == Path(g).resolve() for g, _ in out):
+                raise ConfigError(f"suite '{f}' is given twice")
+            suite = load_suite(f)
+            if only is not None:
+                names = [sc.name for sc in suite]
+                if only not in names:
+                    raise ConfigError(
+                        f"suite '{f}' has no scenario {only!r} (its scenarios: {', '.join(names)})"
+                    )
+                suite = [sc for sc in suite if sc.name == only]
+            for sc in suite:
+                if sc.name in seen:
+                    raise ConfigError(
+                        f"scenario {sc.name!r} is in both '{seen[sc.name]}' and '{f}': the "
+                        "scenarios of one run need names of their own"
+                    )
+                seen[sc.name] = f
+            out.append((f, suite))
+    return out
+
+
 # ---- the mars-deploy sub-command ------------------------------------------------------------
 JOBS_MAX = 16  # parallel graphs: each is four processes; more than the cores only queues them
 
@@ -684,10 +885,12 @@ def register_fsil(sub: argparse._SubParsersAction):
         description=__doc__.split("\n")[0],
     )
     p.add_argument(
-        "suite",
-        metavar="SUITE.yaml",
-        help="YAML file with a 'scenarios:' list (or one scenario); SUITE.yaml::NAME runs the "
-        "scenario NAME alone",
+        "suites",
+        nargs="+",
+        metavar="SUITE",
+        help="YAML file with a 'scenarios:' list (or one scenario), or a directory of them (its "
+        "*.yaml files, sorted); several run in one graph; SUITE.yaml::NAME runs the scenario "
+        "NAME alone",
     )
     p.add_argument(
         "-k",
@@ -741,6 +944,7 @@ def register_fsil(sub: argparse._SubParsersAction):
         default=1,
         help=f"parallel graphs, each on its own domain (1..{JOBS_MAX})",
     )
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--config", metavar="FILE", help="base configuration under every scenario")
     p.add_argument(
         "--set",
@@ -785,7 +989,7 @@ def register_fsil(sub: argparse._SubParsersAction):
 
 
 def cmd_fsil(args: argparse.Namespace) -> int:
-    from sim_core.config import ConfigError
+    from sim_core.config import ConfigError, parse_set
     from sim_core.fileio import check_output_dir, check_output_file
 
     from .processes import (
@@ -809,42 +1013,53 @@ def cmd_fsil(args: argparse.Namespace) -> int:
             raise ConfigError("--sequencer-cmd: empty command")
         check_command(cmd)
     for opt, check in (
-        ("junit", check_output_file),
+        ("junit", lambda path, opt: check_output_file(path, opt, parents=True)),
         ("record", check_output_dir),
         ("logs", check_output_dir),
         ("report", check_output_dir),
     ):
         if getattr(args, opt):
             check(getattr(args, opt), f"--{opt}")
+    if args.report and not args.logs:  # the report links its logs: they go inside it, kept
+        args.logs = str(Path(args.report) / "logs")
     over = list(args.overrides)
-    if args.sequencer:  # flight_software.sequencer for every scenario without its own
+    if args.sequencer:  # flight_software.sequencer, as --set (every scenario's)
         over.append(f"flight_software.sequencer={args.sequencer}")
-    base = resolve_config(args.config, over)
-    suite_path, sep, only = args.suite.rpartition(SUITE_SEPARATOR)
-    if not sep:
-        suite_path, only = args.suite, None
-    args.suite = suite_path  # the suite file (--rerun-failed's record, the JUnit's name)
-    suite = load_suite(suite_path)
-    if only is not None:
-        names = [sc.name for sc in suite]
-        if only not in names:
-            raise ConfigError(
-                f"suite '{suite_path}' has no scenario {only!r} (its scenarios: {', '.join(names)})"
-            )
-        suite = [sc for sc in suite if sc.name == only]
+    # the layers every command has (sim_core.scenario.run_config): the defaults, --preset and
+    # --config under each scenario, --set over it
+    base = resolve_config(args.config, preset=args.preset)
+    overrides = parse_set(over)
+    suites = load_suites(args.suites)  # [(suite file, its scenarios)], names unique
+    suite_of = {sc.name: path for path, scs in suites for sc in scs}
+    suite = [sc for _, scs in suites for sc in scs]
     scenarios = select(suite, args.select)
     if args.rerun_failed:
-        failed = last_failed(args.cache_dir, args.suite)
-        if failed is None:
-            raise ConfigError(
-                f"--rerun-failed: no earlier run of '{args.suite}' is recorded in "
-                f"'{args.cache_dir}' (run the suite once without it)"
-            )
+        failed: set[str] = set()
+        for path, scs in suites:
+            try:
+                last = last_failed(args.cache_dir, path)
+            except CorruptCacheError as exc:
+                raise ConfigError(f"--rerun-failed: {exc}; remove it to start afresh") from None
+            if last is None:
+                raise ConfigError(
+                    f"--rerun-failed: no earlier run of '{path}' is recorded in "
+                    f"'{args.cache_dir}' (run the suite once without it)"
+                )
+            gone = sorted(last - {sc.name for sc in scs})
+            if gone:  # renamed or removed since: they cannot be rerun, nothing says they pass
+                raise ConfigError(
+                    f"--rerun-failed: the last run of '{path}' failed {', '.join(gone)}, which "
+                    f"the suite no longer has (renamed or removed?); its scenarios: "
+                    f"{', '.join(sc.name for sc in scs)}"
+                )
+            failed |= last
         scenarios = [sc for sc in scenarios if sc.name in failed]
         if not scenarios:
-            print(f"fsil: the last run of '{args.suite}' left nothing to rerun", file=sys.stderr)
+            names = ", ".join(f"'{path}'" for path, _ in suites)
+            print(f"fsil: the last run of {names} left nothing to rerun", file=sys.stderr)
             return 0
-    configs = [sc.config(base) for sc in scenarios]  # every one resolves before a graph starts
+    # every one resolves before a graph starts (a bad key: exit 2)
+    configs = [run_config(sc, base=base, overrides=overrides) for sc in scenarios]
     if args.list:
         _print_list(scenarios)
         return 0
@@ -897,32 +1112,34 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         share_domain=args.share_domain,
         dds_profile=profile,
         maxfail=args.maxfail,
+        overrides=overrides,
     )
     results = report.results
     if args.repeat > 1:
         check_repeats(results, base_of)
     by_name = {sc.name: sc for sc in scenarios}
-    keys = {name: d.key for name, d in base.dispersions.items()}
     for r in results:
-        r["repro"] = repro_commands(args, by_name[base_of[r["name"]]], keys)
+        name = base_of[r["name"]]
+        r["repro"] = repro_commands(args, by_name[name], suite_of[name])
     try:
-        record_failed(
-            args.cache_dir, args.suite, [{**r, "name": base_of[r["name"]]} for r in results]
-        )
+        for path, _ in suites:
+            ran = [{**r, "name": base_of[r["name"]]} for r in results]
+            record_failed(args.cache_dir, path, [r for r in ran if suite_of[r["name"]] == path])
     except OSError as exc:  # a read-only working directory: the run stands, --rerun-failed lacks it
         print(f"fsil: warning: --cache-dir '{args.cache_dir}' not written ({exc})", file=sys.stderr)
+    title = " + ".join(Path(path).stem for path, _ in suites)
     if args.junit:
         from sim_core.fileio import atomic_write_text
 
+        of = {r["name"]: Path(suite_of[base_of[r["name"]]]).stem for r in results}
         atomic_write_text(
-            args.junit, junit_xml(Path(args.suite).stem, results, report.wall, report.started)
+            args.junit,
+            junit_xml(title, results, report.wall, report.started, suite_of=of),
         )
     if args.report:
         from .report import write_report
 
-        md, page = write_report(
-            args.report, Path(args.suite).stem, results, report.wall, report.started
-        )
+        md, page = write_report(args.report, title, results, report.wall, report.started)
         print(f"fsil: report in {md} and {page}", file=sys.stderr)
     met = sum(r["met"] for r in results)
     if args.json:
@@ -955,21 +1172,17 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     return 0
 
 
-def repro_commands(
-    args: argparse.Namespace, sc, dispersion_keys: dict[str, str]
-) -> dict[str, str | None]:
+def repro_commands(args: argparse.Namespace, sc, suite: str) -> dict[str, str | None]:
     """The one command that reruns scenario ``sc`` offline and the one that reruns it through
-    the graph, with the options of this run that shape it (``--config``, ``--set``,
-    ``--sequencer``, ``--sequencer-cmd``, ``--rtf``) and the files as absolute paths.
-
-    fsil lays each scenario over its base (``--set``, ``--sequencer``), while ``simulate
-    --scenario`` applies ``--set`` last: the offline command leaves out every base value the
-    scenario sets itself (its config keys, the keys of its dispersions, its seed, its
-    sequencer; ``dispersion_keys``: each dispersion's config key), so both run the same
-    configuration. A flight software in its own process (``--sequencer-cmd``) has no offline
-    rerun: ``offline`` is None."""
-    ref = f"{Path(args.suite).resolve()}{SUITE_SEPARATOR}{sc.name}"
+    the graph, with the options of this run that shape it (``--preset``, ``--config``,
+    ``--set``, ``--sequencer``, ``--sequencer-cmd``, ``--rtf``) and the files as absolute paths:
+    every command lays them the same way (sim_core.scenario.run_config), so both run this
+    run's configuration. A flight software in its own process (``--sequencer-cmd``) has no
+    offline rerun: ``offline`` is None. ``suite``: the file the scenario comes from."""
+    ref = f"{Path(suite).resolve()}{SUITE_SEPARATOR}{sc.name}"
     config = ["--config", str(Path(args.config).resolve())] if args.config else []
+    if args.preset:
+        config = ["--preset", args.preset, *config]
     graph = ["mars-deploy", "fsil", ref, *config]
     for item in args.overrides:
         graph += ["--set", item]
@@ -981,18 +1194,10 @@ def repro_commands(
         graph += ["--rtf", f"{args.rtf:g}"]
     if args.sequencer_cmd:
         return {"offline": None, "graph": shlex.join(graph)}
-    own = set(sc.overrides)
-    if sc.seed is not None:
-        own.add("sensors.seed")
-    if sc.sequencer is not None:
-        own.add("flight_software.sequencer")
-    own |= {key for name, key in dispersion_keys.items() if name in sc.dispersions}
     offline = ["mars-deploy", "simulate", "--scenario", ref, *config]
     for item in args.overrides:
-        key = item.partition("=")[0].strip()
-        if not any(key == k or key.startswith(k + ".") or k.startswith(key + ".") for k in own):
-            offline += ["--set", item]
-    if args.sequencer and "flight_software.sequencer" not in own:
+        offline += ["--set", item]
+    if args.sequencer:
         offline += ["--sequencer", args.sequencer]
     return {"offline": shlex.join(offline), "graph": shlex.join(graph)}
 
@@ -1020,6 +1225,6 @@ def _print_table(results: list[dict]) -> None:
             for m in misses:
                 print(f"      {miss_line(m, timed=False)}")
         if r["outcome"] == ERROR:
-            detail = (r.get("error") or {}).get("traceback")
+            detail = (r.get("error") or {}).get("traceback") or (r.get("error") or {}).get("stacks")
             if detail:
                 print("\n".join("      " + line for line in detail.splitlines()))

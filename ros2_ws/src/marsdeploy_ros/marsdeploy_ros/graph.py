@@ -25,6 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from sim_core.config import PRESET_HELP
+
 from .processes import (  # noqa: F401  (re-exported: the graph's API)
     MODULES,
     NODES,
@@ -180,6 +182,10 @@ def run_graph(
             )
         ok = True
         return verdict
+    except KeyboardInterrupt:  # a signal (Interrupted): the nodes are stopped, the logs kept
+        if not run_dir.keep:
+            print(f"mars-deploy graph: the run's logs are kept in {run_dir.path}", file=sys.stderr)
+        raise
     finally:
         if lease is not None:
             lease.release()
@@ -224,6 +230,7 @@ def register(sub: argparse._SubParsersAction):
     )
     p.add_argument("--record", metavar="FILE", help="record every topic to this MCAP file")
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
+    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
     p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
     p.add_argument(
         "--set",
@@ -270,13 +277,14 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
     check_run_options(args.rtf, args.domain_id, args.timeout)
     profile = check_dds_profile(args.dds_profile)  # bad: exit 2
-    cfg = resolve_config(args.config, args.overrides, args.F, args.T_SR)  # bad input: exit 2
     scenario = None
     if args.scenario:
         from sim_core.scenario import load_scenario_ref
 
         scenario = load_scenario_ref(args.scenario)
-        cfg = scenario.config(cfg)
+    cfg = resolve_config(  # bad input: exit 2
+        args.config, args.overrides, args.F, args.T_SR, preset=args.preset, scenario=scenario
+    )
     with_fault(cfg, args.fault)
     from sim_core.sequencers import SequencerError, check_sequencer
 
@@ -296,13 +304,17 @@ def cmd_graph(args: argparse.Namespace) -> int:
         scratch = tempfile.mkdtemp(prefix="marsdeploy-graph-")
         record = str(Path(scratch) / "recording.mcap")
     try:
-        return _graph_and_verdict(args, cfg, scenario, record, profile)
+        return _graph_and_verdict(args, cfg, scenario, record, profile, kept_record=not scratch)
     finally:
         if scratch:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _graph_and_verdict(args, cfg, scenario, record: str | None, profile) -> int:
+def _graph_and_verdict(
+    args, cfg, scenario, record: str | None, profile, kept_record: bool = True
+) -> int:
+    """Run the graph and say its verdict; ``kept_record``: ``record`` is the user's (--record),
+    not a scratch file for the scenario's checks (removed after: never shown as a recording)."""
     try:  # a signal: run_graph stops every node on the way out, mars-deploy's main says so
         v = run_graph(
             cfg=cfg,
@@ -340,6 +352,8 @@ def _graph_and_verdict(args, cfg, scenario, record: str | None, profile) -> int:
             "misses": [m.to_dict() for m in misses],
         }
     code = 0 if met else 1
+    if not kept_record:  # the scratch recording of the checks goes with the command
+        v["graph"]["recording"] = None
     if args.json:
         print(json.dumps(v, indent=2))
         return code

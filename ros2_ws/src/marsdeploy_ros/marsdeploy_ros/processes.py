@@ -37,6 +37,10 @@ MODULES = {
     "recorder": "marsdeploy_ros.recorder_node",
 }
 STOP_GRACE_S = 5.0  # s a node gets after SIGINT to close its files before it is killed
+# A node given this signal writes the stack of every one of its threads to its log
+# (faulthandler, common.run_node): what a flight software stuck in its step was doing
+STACK_SIGNAL = signal.SIGUSR1
+STACK_WAIT_S = 2.0  # s to wait for the stacks to reach the log
 SCENARIO_ERROR_EXIT = 3  # the simulator's exit code when a scenario ended as an error
 
 
@@ -232,6 +236,32 @@ class Graph:
             for p in self.procs.values():
                 _STARTED.pop(p.pid, None)
 
+    def stacks(self, name: str) -> str:
+        """The stack of every thread of node ``name`` now (STACK_SIGNAL: the node writes them to
+        its log; what it added is returned, '' when the node is gone, runs a program of the
+        user's in its place, or wrote nothing within STACK_WAIT_S)."""
+        p = self.procs.get(name)
+        if p is None or p.poll() is not None or name in self.commands:
+            return ""  # a user's program may not take the signal (its default ends it)
+        log = self.logs[name]
+        start = log.stat().st_size if log.exists() else 0
+        try:
+            os.kill(p.pid, STACK_SIGNAL)
+        except ProcessLookupError:
+            return ""
+        deadline = time.monotonic() + STACK_WAIT_S
+        size, steady = start, 0
+        while time.monotonic() < deadline:  # until the dump has stopped growing
+            time.sleep(0.05)
+            now = log.stat().st_size
+            steady = steady + 1 if now == size and now > start else 0
+            size = now
+            if steady >= 4:
+                break
+        with open(log, "rb") as fh:
+            fh.seek(start)
+            return fh.read().decode(errors="replace")
+
     def tail(self, name: str, lines: int = 20) -> str:
         try:
             text = self.logs[name].read_text(errors="replace").splitlines()
@@ -267,6 +297,34 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 
 _FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+), in (?P<func>.+)$')
+
+
+_STACK_FRAME = re.compile(r'^\s*File "(?P<file>[^"]+)", line (?P<line>\d+) in (?P<func>.+)$')
+
+
+def stuck_at(stacks: str) -> str:
+    """Where the user's code was in a faulthandler dump (:meth:`Graph.stacks`): the most recent
+    frame, in the thread that took the signal first, then in the others, that is neither in
+    Python's library and the installed packages nor in this project's own packages
+    ('file:line in function'; '' when none is)."""
+    from sim_core.sequencers import is_library_file
+
+    ours = tuple(str(Path(m.__file__).resolve().parent) for m in _own_packages())
+    blocks = re.split(r"\n(?=(?:Current thread|Thread) 0x)", stacks)
+    blocks.sort(key=lambda b: not b.lstrip().startswith("Current thread"))
+    for block in blocks:
+        for line in block.splitlines():
+            m = _STACK_FRAME.match(line)
+            if m and not is_library_file(m["file"]) and not m["file"].startswith(ours):
+                return f"{m['file']}:{m['line']} in {m['func']}"
+    return ""
+
+
+def _own_packages():
+    import marsdeploy_ros
+    import sim_core
+
+    return (sim_core, marsdeploy_ros)
 
 
 def python_traceback(log: str) -> dict | None:
@@ -331,16 +389,20 @@ def resolve_config(
     F: float | None = None,
     T_SR: float | None = None,
     T_SL: float | None = None,
+    preset: str | None = None,
+    scenario=None,
 ):
-    """The one configuration of a graph run: defaults, the file, the overrides, then the
-    shorthands F / T_SR / T_SL (each only an override of its deployment.* key)."""
-    from sim_core.config import load_config, parse_set
+    """The one configuration of a graph run (sim_core.scenario.run_config, as every command's):
+    defaults, the preset, the file, the scenario, then the overrides and the shorthands F / T_SR
+    / T_SL (each only an override of its deployment.* key)."""
+    from sim_core.config import parse_set
+    from sim_core.scenario import run_config
 
     over = parse_set([o for o in (overrides or []) if o])
     for key, value in (("deployment.F", F), ("deployment.T_SR", T_SR), ("deployment.T_SL", T_SL)):
         if value is not None:
             over[key] = float(value)
-    return load_config(config, over)
+    return run_config(scenario, preset=preset, config=config, overrides=over)
 
 
 def config_disagreement(verdict: dict, expected_hash: str) -> str | None:

@@ -53,6 +53,21 @@ def events_of(r: dict, trace=None) -> list[tuple[float, str]]:
     return sorted(out)
 
 
+def ran(ev: list[tuple[float, str]]) -> bool:
+    """Whether the events show a run: anything beyond its start (a scenario that never started,
+    or stopped at its first instant, has no timeline to draw)."""
+    return any(name != "started" for _, name in ev)
+
+
+def error_text(r: dict) -> str | None:
+    """What an error entry shows beneath its message: the stacks at a hang, else the traceback,
+    else the node's log (JUnit's <error> text)."""
+    if r["outcome"] != ERROR:
+        return None
+    e = r.get("error") or {}
+    return e.get("stacks") or e.get("traceback") or e.get("log") or None
+
+
 def _margins(r: dict) -> dict[str, float | None]:
     m = (r.get("verdict") or {}).get("margins") or {}
     return {k: m.get(k) for k in MARGIN_NAMES}
@@ -103,8 +118,11 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         anchor = f'<a id="{_anchor(r["name"])}"></a>'  # the summary's link, whatever the renderer
         lines += ["", anchor, "", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
         lines += [f"- {miss_line(miss)}" for miss in r.get("misses") or []]
+        err = error_text(r)
+        if err:
+            lines += ["```", err.rstrip("\n"), "```"]
         ev = events.get(r["name"]) or []
-        if ev:
+        if ran(ev):
             lines += ["", "Events: " + ", ".join(f"{name} {t:.3f} s" for t, name in ev) + "."]
         for what, key in (("recording", "recording"), ("logs", "logs")):
             rel = _link(r.get(key), base)
@@ -212,6 +230,9 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
                 + "".join(f"<li>{e(miss_line(x))}</li>" for x in misses)
                 + "</ul>"
             )
+        err = error_text(r)
+        if err:
+            body.append(f'<pre class="error">{e(err)}</pre>')
         m = _margins(r)
         body.append(
             '<table class="margins"><tr>'
@@ -221,7 +242,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
             + "</tr></table>"
         )
         ev = events.get(r["name"]) or []
-        if ev:
+        if ran(ev):
             body.append(timeline_svg(ev, misses))
         links = []
         for what, key in (("recording", "recording"), ("logs", "logs")):

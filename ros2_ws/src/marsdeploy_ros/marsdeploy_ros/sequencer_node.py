@@ -175,8 +175,10 @@ class ReleaseSequencer(Node):
 
     def frame(self, t: float):
         """The SensorFrame of sample time ``t``, or None while a stamped sample of ``t`` has not
-        arrived (the simulator publishes every one before the /clock of ``t``; a latch switch's
-        message, unstamped, comes first, and none at all is an invalid channel)."""
+        arrived (the simulator publishes every one before the /clock of ``t``, but DDS keeps no
+        order across topics, so the clock may come first and waits for them here; a latch
+        switch's message, unstamped, is published first, and none at all is an invalid
+        channel)."""
         if not self.seq.needs_sensors:
             return time_frame(t)
         stamped = {topic: self._stamped_at(topic, t) for topic in STAMPED}

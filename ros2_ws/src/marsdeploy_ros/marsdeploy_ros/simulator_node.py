@@ -37,7 +37,7 @@ from sim_core.interface.sensors import ReleaseCommand
 from sim_core.interface.streams import StreamEncoder
 from sim_core.sampling import sample
 from sim_core.sensors import SensorModel
-from sim_core.sequencers import reads_sensors
+from sim_core.sequencers import reads_sensors, sample_time
 
 from . import qos as Q
 from .common import (
@@ -144,7 +144,6 @@ class Simulator(Node):
         self.scenario: str | None = None
         self.scenario_index: int | None = None  # a suite's current scenario (SCENARIO_MARK)
         self.stale: dict[str, int] = {}  # topic -> answers of another scenario dropped
-        self.dt = 1.0 / self.rate
         self.exit_code = 0
 
         self.pub_clock = self.create_publisher(Clock, C.CLOCK, Q.STREAM)
@@ -698,7 +697,7 @@ class Simulator(Node):
             if self.dep.terminated or self.dep.t >= t_end - 1e-12:
                 break
             k += 1
-            t_next = min(k * self.dt, t_end)
+            t_next = min(sample_time(k, self.rate), t_end)  # k / rate, as offline: not k * dt
             self.apply_due(t_next - 1e-9)  # releases inside the step, each at its own time
             self.flush_events()
             if not self.dep.terminated:
