@@ -269,3 +269,29 @@ def test_export_out_is_checked_before_any_work(offline, tmp_path, capsys, where)
     assert sorted(p.name for p in tmp_path.iterdir()) == before
     if where == "file":
         assert target.read_text() == "keep me\n"
+
+
+def test_stage_times_are_logged_and_reported_one_row_a_stage(tmp_path):
+    """tools/stage.sh runs a command as a stage, keeps its exit code and logs its time; the
+    report sums a stage's commands into one row, in the order the stages first ran, and marks a
+    stage that failed."""
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "tools" / "stage.sh"
+    env = {"PATH": "/usr/bin:/bin", "STAGE_LOG": str(tmp_path / "log")}
+
+    def stage(*argv):
+        return subprocess.run(["bash", str(script), *argv], env=env, capture_output=True, text=True)
+
+    assert stage("install", "true").returncode == 0
+    assert stage("lint", "sh", "-c", "exit 3").returncode == 3
+    assert stage("install", "sh", "-c", "sleep 1").returncode == 0
+    rows = (tmp_path / "log").read_text().split("\n")[:-1]
+    assert [r.split()[0::2] for r in rows] == [["install", "0"], ["lint", "3"], ["install", "0"]]
+    out = stage("--report").stdout.splitlines()
+    assert out[1] == "stage times (wall):"
+    names = [ln.split()[0] for ln in out[2:]]
+    assert names == ["install", "lint", "total"]
+    assert out[3].endswith("(exit 3)") and "(exit" not in out[2]
+    assert int(out[2].split()[1]) >= 1  # both install commands, the second one slept a second

@@ -5,9 +5,12 @@ set -u
 log=${STAGE_LOG:-.stage_times}
 if [ "${1:-}" = "--report" ]; then
   [ -f "$log" ] || exit 0
-  awk 'BEGIN { printf "\nstage times (wall):\n" }
-       { t += $2; printf "  %-10s %5d s%s\n", $1, $2, ($3 == 0 ? "" : "  (exit " $3 ")") }
-       END { printf "  %-10s %5d s (%.1f min)\n", "total", t, t / 60 }' "$log"
+  # one row per stage (its commands summed), in the order the stages first ran
+  awk '!($1 in s) { order[++n] = $1 } { s[$1] += $2; t += $2; if ($3 != 0) rc[$1] = $3 }
+       END { printf "\nstage times (wall):\n"
+             for (i = 1; i <= n; i++) { k = order[i]
+               printf "  %-10s %5d s%s\n", k, s[k], (k in rc ? "  (exit " rc[k] ")" : "") }
+             printf "  %-10s %5d s (%.1f min)\n", "total", t, t / 60 }' "$log"
   exit 0
 fi
 name=$1
