@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from . import layout as L
 from . import steppers as S
@@ -188,6 +187,8 @@ class DeploymentRun:
     def _locate_event(self) -> tuple[float, int]:
         """(time, index in events.KINDS) of the earliest event in the last step: Brent on the
         stepper's interpolant of the step."""
+        from scipy.optimize import brentq  # here: scipy.optimize is 0.3 s of every import
+
         st = self.stepper
         t0, t1 = st.t_prev, st.t
         at = st.interpolant()

@@ -29,7 +29,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import dop853
 from . import integrator as I
 from . import layout as L
 from .dynamics import WORK_SIZE, rhs
@@ -264,12 +263,17 @@ class Dop853(Stepper):
 
     def __init__(self, model: Model):
         super().__init__(model)
+        # imported here: its tableau comes with scipy.integrate (0.3 s of CPU), which a process
+        # that never integrates by DOP853 (every node of the graph) need not import
+        from . import dop853
+
+        self._rk = dop853
         n = L.N_STATE
         self.t = self.t_prev = 0.0
         self.y = self.y_prev = np.zeros(n)
         self.aux = np.zeros(L.N_AUX)
         self._h_abs = self.h_init
-        self._K = np.zeros((dop853.N_STAGES_EXTENDED, n))
+        self._K = np.zeros((self._rk.N_STAGES_EXTENDED, n))
         self._ytmp = np.empty(n)
         self._scratch_aux = np.empty(L.N_AUX)
         self._out = np.empty(3)
@@ -291,7 +295,7 @@ class Dop853(Stepper):
         K, out = self._K, self._out
         while self.t < t_stop:
             y_new, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
-            code = dop853.step(
+            code = self._rk.step(
                 self.t,
                 self.y,
                 self._h_abs,
@@ -309,10 +313,10 @@ class Dop853(Stepper):
                 self._ytmp,
                 out,
             )
-            if code == dop853.SINGULAR:
+            if code == self._rk.SINGULAR:
                 self.message = "mass matrix not positive definite"
                 return SINGULAR
-            if code == dop853.TOO_SMALL:
+            if code == self._rk.TOO_SMALL:
                 self.message = f"step below 10 ulp of t at t={self.t:.6g} s"
                 return DIVERGED
             self._dense = None
@@ -324,7 +328,7 @@ class Dop853(Stepper):
                 self.message = "non-finite state"
                 return DIVERGED
             self._f_start = K[0].copy()  # the step's own f(y_prev), for its dense output
-            K[0] = K[dop853.N_STAGES]  # f at the new point starts the next step
+            K[0] = K[self._rk.N_STAGES]  # f at the new point starts the next step
             if occurred(self.y, self.mode, self.model.P, self._g):
                 return EVENT
         return REACHED
@@ -339,8 +343,8 @@ class Dop853(Stepper):
             h = t1 - t0
             K = self._K.copy()  # the step's stages, but K[0] now holds f(y1)
             K[0] = self._f_start
-            F = np.empty((dop853.INTERPOLATOR_POWER, L.N_STATE))
-            if dop853.dense_coefficients(
+            F = np.empty((self._rk.INTERPOLATOR_POWER, L.N_STATE))
+            if self._rk.dense_coefficients(
                 y0,
                 y1,
                 h,
@@ -364,7 +368,7 @@ class Dop853(Stepper):
                 if t == t1:
                     return y1.copy()
                 out = np.empty(L.N_STATE)
-                dop853.dense_at(t, t0, h, y0, F, out)
+                self._rk.dense_at(t, t0, h, y0, F, out)
                 return out
 
             self._dense = at

@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, root
 
 from . import fpmath
 from . import layout as L
@@ -72,6 +71,8 @@ def trim(config: Config) -> Trim:
     solver finds none (e.g. with ``aero.enabled`` false nothing holds the aircraft up)."""
     model = build_model(config.replace(**{"gust.speed_mps": 0.0}))
     guess = np.array([PAPER_TRIM_AIRSPEED, math.radians(PAPER_TRIM_ALPHA_DEG), math.radians(-8)])
+    from scipy.optimize import root  # here: an import of 0.3 s that only the trim needs
+
     sol = root(lambda x: _residual(model, x), guess, method="hybr", options={"xtol": 1e-12})
     if not sol.success or not np.all(np.isfinite(sol.x)):
         raise TrimError(
@@ -92,5 +93,7 @@ def size_horizontal_tail(
 
     def miss(area: float) -> float:
         return trim(config.replace(**{"tail.horizontal.area_m2": area})).alpha_deg - alpha_deg
+
+    from scipy.optimize import brentq
 
     return brentq(miss, *bracket, xtol=1e-6)

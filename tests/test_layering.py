@@ -171,3 +171,34 @@ def test_the_formatter_is_on():
         if line.rstrip().endswith("# fmt: skip")
     ]
     assert len(marked) <= 10, marked
+
+
+def test_the_entry_points_are_imported_when_named():
+    """sim_core's entry points (its __all__) are its modules' own objects, imported when first
+    named: a process that reads only the interface or the configuration (the recorder node)
+    imports neither numba nor scipy's solvers, and the graph's nodes none of scipy's solvers."""
+    import subprocess
+    import sys
+
+    import sim_core
+
+    for name in sim_core.__all__:
+        module = __import__(f"sim_core.{sim_core._EXPORTS[name]}", fromlist=[name])
+        assert getattr(sim_core, name) is getattr(module, name), name
+    probe = (
+        "import sys, {m}; heavy = ['numba', 'scipy.optimize', 'scipy.integrate'];"
+        "print(*[h for h in heavy if h in sys.modules])"
+    )
+    lean = {
+        "sim_core.interface.mcap_writer, sim_core.interface.streams, sim_core.config": "",
+        "sim_core.cli": "numba",
+        "sim_core.simulation": "numba",
+    }
+    for modules, expected in lean.items():
+        out = subprocess.run(
+            [sys.executable, "-c", probe.format(m=modules)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        assert out.stdout.split() == expected.split(), (modules, out.stdout)
