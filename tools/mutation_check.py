@@ -8,14 +8,17 @@ list must follow the code). The unmutated copy runs first and must pass.
 
 Usage: ``python tools/mutation_check.py [--jobs N] [--only NAME ...] [--list]``; exit 0 when every
 mutant is killed, 1 when any survives or no longer applies, 2 for bad arguments.
-A mutant of a Python source compiles the numba kernels afresh (about 10-15 s); a mutant of a data
-file reuses the kernels compiled from the unmutated sources. Mutants run ``--jobs`` at a time,
-each against the tests that see its file first (FIRST_TESTS), then the rest.
+A mutant compiles afresh only the numba kernels that can see its text (kernel_dependents: the
+module's own and every kernel that reaches a name of it, through the import graph); every other
+kernel, and every kernel for a data file or a module no kernel reads, is the one compiled from the
+unmutated sources. Mutants run ``--jobs`` at a time, each against the tests that see its file
+first (FIRST_TESTS), then the rest.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import os
 import queue
 import re
@@ -286,32 +289,117 @@ def check_import_location(dest: Path) -> None:
         raise RuntimeError(f"the copy's tests import sim_core from {where}, not from {dest}")
 
 
-def reuses_kernels(m: Mutant | None) -> bool:
-    """Whether a mutant leaves every Python source as it is (a data file: the defaults), so the
-    kernels compiled from the unmutated sources are its own: sim_core keys its numba cache on
-    every source file for the same reason (sim_core._numba_cache: numba does not see a change
-    in a module that a compiled function only calls)."""
-    return m is None or not m.path.endswith(".py")
+def _is_kernel(fn: ast.FunctionDef) -> bool:
+    """Whether a function is compiled by numba (decorated @njit or @njit(...))."""
+    for d in fn.decorator_list:
+        target = d.func if isinstance(d, ast.Call) else d
+        if isinstance(target, ast.Name) and target.id == "njit":
+            return True
+        if isinstance(target, ast.Attribute) and target.attr == "njit":
+            return True
+    return False
+
+
+def _names(nodes) -> set[str]:
+    return {n.id for node in nodes for n in ast.walk(node) if isinstance(n, ast.Name)}
+
+
+def kernel_reads(source: str) -> tuple[bool, dict[str, set[str]]]:
+    """(whether a module has kernels, {module of sim_core it imports: the names bound from it
+    that its kernels can see}). A kernel sees, frozen in its compiled code, every global its body
+    names and every global the module's top-level statements compute with (a table made at
+    import); a plain function of the module that either names counts with the names in its body.
+    The module keys are relative (``dynamics``, ``interface.names``)."""
+    tree = ast.parse(source)
+    funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
+    kernels = [f for f in funcs.values() if _is_kernel(f)]
+    top = [
+        n
+        for n in tree.body
+        if not isinstance(n, ast.FunctionDef | ast.ClassDef | ast.Import | ast.ImportFrom)
+    ]
+    seen = _names(kernels) | _names(top)
+    todo = [n for n in seen if n in funcs and not _is_kernel(funcs[n])]
+    while todo:  # the plain functions the kernels or the tables use, and what they name
+        more = _names([funcs[todo.pop()]]) - seen
+        seen |= more
+        todo += [n for n in more if n in funcs and not _is_kernel(funcs[n])]
+    reads: dict[str, set[str]] = {}
+    for node in tree.body:
+        if not isinstance(node, ast.ImportFrom) or node.level != 1:
+            continue
+        for alias in node.names:
+            bound = alias.asname or alias.name
+            # from . import fpmath [as F]: the module itself; from .dynamics import rhs: its own
+            module = node.module or alias.name
+            if bound in seen:
+                reads.setdefault(module, set()).add(bound)
+    return bool(kernels), reads
+
+
+def kernel_dependents(project: Path, mutated: str) -> set[str]:
+    """The modules of sim_core (file stems of numba's cache entries) whose kernels must be compiled
+    afresh when ``mutated`` (a path relative to the project) changes: the file's own, if it has
+    kernels, and every module with kernels that sees, directly or through another such module, a
+    name of it. Empty for a data file or a module no kernel reads: then every compiled kernel of
+    the unmutated sources is the mutant's own. A module without kernels passes a change on when
+    its top level computes with a name of the changed one (a constant a kernel may read)."""
+    if not mutated.startswith("sim_core/") or not mutated.endswith(".py"):
+        return set()
+    changed = mutated[len("sim_core/") : -len(".py")].replace("/", ".")
+    graph = {}
+    for path in sorted((project / "sim_core").glob("*.py")):
+        has_kernels, reads = kernel_reads(path.read_text())
+        graph[path.stem] = (has_kernels, set(reads))
+    stale = {changed} if graph.get(changed, (False, set()))[0] else set()
+    reached = {changed}
+    grew = True
+    while grew:
+        grew = False
+        for module, (has_kernels, reads) in graph.items():
+            if module not in reached and reads & reached:
+                reached.add(module)
+                if has_kernels:
+                    stale.add(module)
+                grew = True
+    return stale
+
+
+def mutant_kernels(m: Mutant | None, slot: Path, project: Path) -> Path:
+    """The kernel cache a mutant runs with: the slot's (compiled from the unmutated sources at the
+    same paths) when no kernel sees its text, else a copy of it without the entries of
+    kernel_dependents (numba compiles those afresh, from the mutated sources; sim_core keys its
+    own cache on every source for the same reason: numba does not see a change in a module that
+    a compiled function only calls)."""
+    shared = slot / "kernels"
+    stale = kernel_dependents(project, m.path) if m else set()
+    if not stale:
+        return shared
+    own = slot / "kernels-mutant"
+    shutil.copytree(shared, own)
+    for entry in own.rglob("*.nb[ic]"):
+        if entry.name.split(".", 1)[0] in stale:
+            entry.unlink()
+    return own
 
 
 def run_one(m: Mutant | None, slot: Path) -> tuple[str, bool, str, float]:
     """One mutant (None: the unmutated project) in ``slot``, a folder at a fixed path with its
     own kernel cache (``slot/kernels``): a copy made afresh there, the mutant applied, the first
-    tests of its file and then, if none failed, the rest of the fast tests. A mutant of a Python
-    source compiles into a cache of its own, thrown away after; the others (and the unmutated
-    project, first) share the slot's, compiled from the unmutated sources at the same paths."""
+    tests of its file and then, if none failed, the rest of the fast tests, with the kernels of
+    mutant_kernels (the unmutated project, first, compiles the slot's)."""
     name = m.name if m else "(unmutated)"
     dest = slot / "project"
     shutil.rmtree(dest, ignore_errors=True)
     own = slot / "kernels-mutant"
     shutil.rmtree(own, ignore_errors=True)
-    cache = slot / "kernels" if reuses_kernels(m) else own
     try:
         copy_project(dest)
         if m is None:
             check_import_location(dest)
         else:
             apply(m, dest)
+        cache = mutant_kernels(m, slot, dest)
         first = FIRST_TESTS.get(m.path, []) if m else []
         passed, why, wall = run_tests(dest, first or None, cache)
         if passed and first:
@@ -349,10 +437,11 @@ def main(argv: list[str] | None = None) -> int:
     chosen = [m for m in MUTANTS if not args.only or m.name in args.only]
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="marsdeploy-mutation-") as tmp:
+        paths = [Path(tmp) / f"slot{k}" for k in range(args.jobs)]
         slots: queue.Queue[Path] = queue.Queue()
-        for k in range(args.jobs):
-            (Path(tmp) / f"slot{k}").mkdir()
-            slots.put(Path(tmp) / f"slot{k}")
+        for slot in paths:
+            slot.mkdir()
+            slots.put(slot)
 
         def in_a_slot(m: Mutant | None) -> tuple[str, bool, str, float]:
             slot = slots.get()
@@ -361,11 +450,18 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 slots.put(slot)
 
-        name, passed, why, wall = in_a_slot(None)
-        print(f"{name:24s} {'passes' if passed else 'FAILS'} ({wall:.1f} s) {why}", flush=True)
-        if not passed:
-            print("mutation_check: the unmutated project fails its fast tests", file=sys.stderr)
-            return 1
+        # the unmutated project in every slot at once: it must pass, and it compiles each slot's
+        # kernels (numba's cache is keyed on the sources' paths: a slot cannot use another's)
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            for name, passed, why, wall in pool.map(lambda slot: run_one(None, slot), paths):
+                status = "passes" if passed else "FAILS"
+                print(f"{name:24s} {status} ({wall:.1f} s) {why}", flush=True)
+                if not passed:
+                    print(
+                        "mutation_check: the unmutated project fails its fast tests",
+                        file=sys.stderr,
+                    )
+                    return 1
         survivors, stale = [], []
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             for name, passed, why, wall in pool.map(in_a_slot, chosen):
