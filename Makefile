@@ -72,7 +72,10 @@ browser:
 # TEST_JOBS processes at once (pytest-xdist), each test file whole on one of them (a file's
 # module fixtures computed once; tests/conftest.py keeps their domains and scratch apart).
 TEST_JOBS ?= 2
+# The sources are compiled to bytecode first: where PYTHONDONTWRITEBYTECODE is set (as in some CI
+# images) every process of the graph would otherwise compile sim_core again (about 0.3 s each).
 pytest: lint browser
+	$(STAGE) pytest $(BIN)/python -m compileall -q sim_core tools ros2_ws/src tests
 	MARSDEPLOY_REQUIRE_ALL=1 $(STAGE) pytest $(BIN)/python -m pytest -q -rs \
 	  -n $(TEST_JOBS) --dist loadfile --durations 15
 
