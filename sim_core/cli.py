@@ -32,9 +32,9 @@ from typing import Any
 import numpy as np
 
 from .config import (
-    PRESET_HELP,
     Config,
     ConfigError,
+    add_layer_args,
     parse_set,
     preset_summary,
     presets,
@@ -60,16 +60,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
-    p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        metavar="SECTION.KEY=VALUE",
-        action="append",
-        default=[],
-        help="override one config value (repeatable), e.g. --set gust.speed_mps=0",
-    )
+    add_layer_args(p)
     p.add_argument(
         "--scenario",
         metavar="FILE",

@@ -11,6 +11,7 @@ declarations (:func:`reference_markdown`).
 
 from __future__ import annotations
 
+import argparse
 import copy
 import dataclasses
 import functools
@@ -1526,6 +1527,27 @@ def from_dict(data: dict[str, Any], source_dir: str = "") -> Config:
 
 # ---- presets: named configurations shipped beside the defaults -------------------------------------
 PRESET_HELP = "a shipped named configuration under --config (mars-deploy presets lists them)"
+
+
+def add_layer_args(
+    parser: argparse.ArgumentParser,
+    config_help: str = "YAML file overriding the shipped defaults",
+    set_help: str = "override one config value (repeatable), e.g. --set gust.speed_mps=0",
+    preset_help: str = PRESET_HELP,
+) -> None:
+    """The configuration layers of every command: ``--preset NAME``, ``--config FILE`` and the
+    repeatable ``--set SECTION.KEY=VALUE`` (into ``overrides``), laid in that order over the
+    shipped defaults (sim_core.scenario.run_config, a scenario between --config and --set)."""
+    parser.add_argument("--preset", metavar="NAME", help=preset_help)
+    parser.add_argument("--config", metavar="FILE", help=config_help)
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        help=set_help,
+    )
 
 
 def presets() -> dict[str, Path]:

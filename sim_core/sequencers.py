@@ -355,10 +355,15 @@ class SequencerError(RuntimeError):
             self.traceback = "".join(traceback.format_exception(exc)).rstrip()
         else:
             self.type, self.message, self.where, self.traceback = "InvalidCommand", message, "", ""
-        at = "" if t is None else f" at t = {t:.6g} s"
-        loc = f" ({self.where})" if self.where else ""
         what = f"{self.type}: {self.message}" if self.message else self.type
-        super().__init__(f"flight software '{spec}' {method}{at}: {what}{loc}")
+        super().__init__(self._summary(what, ""))
+
+    def _summary(self, what: str, stuck: str) -> str:
+        """The one-line text: the sequencer, the method, the time, ``what`` happened and where
+        (``stuck``: the words before the location)."""
+        at = "" if self.t is None else f" at t = {self.t:.6g} s"
+        loc = f" ({stuck}{self.where})" if self.where else ""
+        return f"flight software '{self.spec}' {self.method}{at}: {what}{loc}"
 
     kind = "flight_software"  # names.ERROR_KINDS
 
@@ -371,9 +376,7 @@ class SequencerError(RuntimeError):
         err = cls(spec, method, exc, t=t)
         err.kind, err.type = NO_ANSWER, "NoAnswer"
         err.message = f"no answer within {exc} of wall time"
-        at = "" if t is None else f" at t = {t:.6g} s"
-        loc = f" (stuck at {err.where})" if err.where else ""
-        RuntimeError.__init__(err, f"flight software '{spec}' {method}{at}: {err.message}{loc}")
+        err.args = (err._summary(err.message, "stuck at "),)
         return err
 
     def to_dict(self) -> dict:

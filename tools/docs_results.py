@@ -201,6 +201,38 @@ def calibration_search() -> str:
     )
 
 
+def _ranked(scored: list[dict]) -> tuple[list[dict], dict[int, int]]:
+    """A calibration study's scored candidates best first (its score, a tuple compared
+    lexicographically, then the lower index), and each one's rank by index."""
+    ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
+    return ranked, {r["index"]: i for i, r in enumerate(ranked)}
+
+
+def _score_table(ranked: list[dict], keys: list[str], fmt: str) -> tuple[list[str], list[list]]:
+    """The head and the rows (in rank order) of a study's score table: rank, candidate, each
+    parameter (``fmt``), the design point's n_min_total, F_min and how many fitted statements
+    hold."""
+    head = ["rank", "candidate", *(k.split(".")[-1] for k in keys)]
+    head += ["n_min_total (S01)", "F_min (S08)", "fitted held"]
+    rows = [
+        [
+            str(i),
+            str(r["index"]),
+            *(fmt.format(r["parameters"][k]) for k in keys),
+            _s(r["n_min_total_design"], "{:.2f}"),
+            _s(r["F_min"], "{:.3g}"),
+            f"{int(r['S01']) + int(r['S08'])}",
+        ]
+        for i, r in enumerate(ranked)
+    ]
+    return head, rows
+
+
+def _tried(guard: dict, rank_of: dict[int, int]) -> list[tuple[str, dict]]:
+    """The guard's tries (candidate index as text: its record) in rank order."""
+    return sorted(guard.items(), key=lambda kv: rank_of[int(kv[0])])
+
+
 def calibration_2() -> str:
     d = load("docs/results/calibration_2.json")
     cands = d["candidates"]
@@ -210,29 +242,15 @@ def calibration_2() -> str:
     vac = sum(1 for c in out if not c["vacuum_ok"])
     latch = sum(1 for c in out if not c["latch_ok"])
     scored = [c for c in adm if "score" in c]
-    ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
-    keys = [p["key"] for p in d["parameters"]]
-    short = [k.split(".")[-1] for k in keys]
-    head = ["rank", "candidate", *short, "n_min_total (S01)", "F_min (S08)", "fitted held"]
-    rows = [
-        [
-            str(i),
-            str(r["index"]),
-            *(f"{r['parameters'][k]:.3g}" for k in keys),
-            _s(r["n_min_total_design"], "{:.2f}"),
-            _s(r["F_min"], "{:.3g}"),
-            f"{int(r['S01']) + int(r['S08'])}",
-        ]
-        for i, r in enumerate(ranked)
-    ]
+    ranked, rank_of = _ranked(scored)
+    head, rows = _score_table(ranked, [p["key"] for p in d["parameters"]], "{:.3g}")
     best = _table(head, rows[:5])
     if len(rows) > 5:
         best += (
             f"\n<details><summary>The other {len(rows) - 5} scored candidates, in rank order"
             "</summary>\n\n" + _table(head, rows[5:]) + "\n</details>\n"
         )
-    rank_of = {r["index"]: i for i, r in enumerate(ranked)}
-    tried = sorted(d["guard"].items(), key=lambda kv: rank_of[int(kv[0])])
+    tried = _tried(d["guard"], rank_of)
     guard = _table(
         [
             "rank",
@@ -290,23 +308,10 @@ def calibration_3() -> str:
         cands = fam["candidates"]
         adm = [c for c in cands if c.get("admissible")]
         scored = [c for c in adm if "score" in c]
-        ranked = sorted(scored, key=lambda r: (tuple(-x for x in r["score"]), r["index"]))
+        ranked, rank_of = _ranked(scored)
         keys = [p["key"] for p in plan["parameters"]]
-        head = ["rank", "candidate", *(k.split(".")[-1] for k in keys)]
-        head += ["n_min_total (S01)", "F_min (S08)", "fitted held"]
-        rows = [
-            [
-                str(i),
-                str(r["index"]),
-                *(f"{r['parameters'][k]:.4g}" for k in keys),
-                _s(r["n_min_total_design"], "{:.2f}"),
-                _s(r["F_min"], "{:.3g}"),
-                f"{int(r['S01']) + int(r['S08'])}",
-            ]
-            for i, r in enumerate(ranked[:5])
-        ]
-        rank_of = {r["index"]: i for i, r in enumerate(ranked)}
-        tried = sorted(fam["guard"].items(), key=lambda kv: rank_of[int(kv[0])])
+        head, rows = _score_table(ranked[:5], keys, "{:.4g}")
+        tried = _tried(fam["guard"], rank_of)
         guard = _table(
             ["rank", "candidate", "neighbours: no failure, locks >= 0.5 s early", "end T_SR + 4 s"],
             [

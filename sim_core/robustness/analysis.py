@@ -221,23 +221,35 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
-def failure_bands(records: list[RunRecord], cfg: Config | None = None) -> dict[str, dict]:
+def failed_by_cause(records: list[RunRecord], cfg: Config | None = None) -> dict[str, list]:
+    """The failed runs of a series under each failure cause (in the order first met)."""
+    failed: dict[str, list[RunRecord]] = {}
+    for r in records:
+        c = cause_of(r, cfg)
+        if c is not None:
+            failed.setdefault(c, []).append(r)
+    return failed
+
+
+def failure_bands(
+    records: list[RunRecord],
+    cfg: Config | None = None,
+    failed: dict[str, list[RunRecord]] | None = None,
+) -> dict[str, dict]:
     """Where each failure cause of a Monte Carlo series comes from: over the samples that failed
-    by it, the interval of every dispersion's input (``inputs``: low, high, in the key's unit,
-    and ``share``, the interval's width over the whole series' spread of that input), and
-    ``band``, the dispersion whose interval is the narrowest share (the tips' contact: a band of
-    initial pitch). Inputs that do not vary over the series are left out."""
+    by it (``failed``, failed_by_cause's, computed when not given), the interval of every
+    dispersion's input (``inputs``: low, high, in the key's unit, and ``share``, the interval's
+    width over the whole series' spread of that input), and ``band``, the dispersion whose
+    interval is the narrowest share (the tips' contact: a band of initial pitch). Inputs that do
+    not vary over the series are left out."""
     disp = {d.key: name for name, d in (cfg or load_config()).dispersions.items()}
     spread = {}
     for key in disp:
         vals = [r.inputs[key] for r in records if key in r.inputs]
         if vals and max(vals) > min(vals):
             spread[key] = (min(vals), max(vals))
-    failed: dict[str, list[RunRecord]] = {}
-    for r in records:
-        c = cause_of(r, cfg)
-        if c is not None:
-            failed.setdefault(c, []).append(r)
+    if failed is None:
+        failed = failed_by_cause(records, cfg)
     out = {}
     for cause, recs in failed.items():
         per = {}
@@ -272,11 +284,8 @@ def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = No
     failed runs per cause (``failure_causes``, every FAILURE_CAUSES entry); runs re-scored under
     ``cfg``'s evaluation-only choices."""
     outs = [outcome(r, cfg) for r in records]
-    causes = dict.fromkeys(FAILURE_CAUSES, 0)
-    for r in records:
-        c = cause_of(r, cfg)
-        if c is not None:
-            causes[c] += 1
+    failed = failed_by_cause(records, cfg)
+    causes = {c: len(failed.get(c, ())) for c in FAILURE_CAUSES}
     n = len(records)
     k = sum(1 for o in outs if o.status == SUCCESS)
     lo, hi = wilson_interval(k, n)
@@ -294,7 +303,7 @@ def mc_summary(records: list[RunRecord], n_sigma: float, cfg: Config | None = No
             s: sum(1 for o in outs if o.status == s) for s in (SUCCESS, DANGER, FAILURE)
         },
         "failure_causes": causes,
-        "failure_bands": failure_bands(records, cfg),
+        "failure_bands": failure_bands(records, cfg, failed),
         "margin_mean": {e: float(np.nanmean(v)) if n else math.nan for e, v in margins.items()},
         "margin_std": {
             e: float(np.nanstd(v, ddof=1)) if n > 1 else math.nan for e, v in margins.items()

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_core.config import PRESET_HELP
+from sim_core.config import PRESET_HELP, add_layer_args
 from sim_core.interface.mcap_writer import RecordingError
 from sim_core.interface.messages import (
     BODY_COLOURS,
@@ -549,17 +549,11 @@ def register(sub: argparse._SubParsersAction):
     src.add_argument("--run", metavar="DIR", help="a simulate --out directory")
     src.add_argument("--mcap", metavar="FILE", help="an MCAP recording")
     src.add_argument("--grid", metavar="DIR", help="a grid store directory")
-    p.add_argument("--preset", metavar="NAME", help=f"for a fresh simulation: {PRESET_HELP}")
-    p.add_argument(
-        "--config", metavar="FILE", help="for a fresh simulation: YAML over the shipped defaults"
-    )
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="for a fresh simulation: one config value (repeatable)",
+    add_layer_args(
+        p,
+        config_help="for a fresh simulation: YAML over the shipped defaults",
+        set_help="for a fresh simulation: one config value (repeatable)",
+        preset_help=f"for a fresh simulation: {PRESET_HELP}",
     )
     p.add_argument("--F", type=float, help="for a fresh simulation")
     p.add_argument("--t-sr", dest="T_SR", type=float, help="for a fresh simulation")

@@ -35,7 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from xml.sax.saxutils import escape, quoteattr
 
-from sim_core.config import PRESET_HELP
+from sim_core.config import add_layer_args
 from sim_core.expectations import miss_line
 from sim_core.interface import names as N
 from sim_core.scenario import (
@@ -944,15 +944,10 @@ def register_fsil(sub: argparse._SubParsersAction):
         default=1,
         help=f"parallel graphs, each on its own domain (1..{JOBS_MAX})",
     )
-    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
-    p.add_argument("--config", metavar="FILE", help="base configuration under every scenario")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one base config value (repeatable)",
+    add_layer_args(
+        p,
+        config_help="base configuration under every scenario",
+        set_help="override one base config value (repeatable)",
     )
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
     add_dds_options(p, "first ROS_DOMAIN_ID (job j takes this + j)")

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim_core.config import PRESET_HELP
+from sim_core.config import add_layer_args
 
 from .processes import (  # noqa: F401  (re-exported: the graph's API)
     MODULES,
@@ -230,16 +230,7 @@ def register(sub: argparse._SubParsersAction):
     )
     p.add_argument("--record", metavar="FILE", help="record every topic to this MCAP file")
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
-    p.add_argument("--preset", metavar="NAME", help=PRESET_HELP)
-    p.add_argument("--config", metavar="FILE", help="YAML file overriding the shipped defaults")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one config value (repeatable); every node gets the same",
-    )
+    add_layer_args(p, set_help="override one config value (repeatable); every node gets the same")
     p.add_argument(
         "--fault",
         default="none",
