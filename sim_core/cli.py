@@ -27,7 +27,7 @@ import os
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,8 +45,12 @@ from .interface.names import BODY_NAMES, WING_NAMES
 from .interrupts import exit_code_of, interrupt_on_signals
 from .scenario import TIMEOUT_MAX_S, Scenario, load_scenario_ref, run_config
 from .sequencers import SequencerError, answer_limit, check_sequencer
-from .simulation import SimulationResult, simulate, with_design
-from .trim import TrimError, trim
+
+if TYPE_CHECKING:
+    from .simulation import SimulationResult
+
+# The commands import the simulation when they run one (numba, 0.3 s): `graph`, `fsil`, `mcap`
+# and the analysis of a stored grid start without it.
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 EXIT_NOT_MET = 1  # the command ran; its expectation, flight software or solution failed
@@ -322,6 +326,8 @@ def _cause_text(e) -> str:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .simulation import simulate, with_design
+
     if args.out:
         check_output_dir(args.out, "--out")
     if args.mcap:
@@ -394,8 +400,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_trim(args: argparse.Namespace) -> int:
+    from .trim import TrimError, trim
+
     cfg, _ = _load(args)
-    tr = trim(cfg)
+    try:
+        tr = trim(cfg)
+    except TrimError as exc:  # the solution, not the input
+        print(f"mars-deploy: error: {exc}", file=sys.stderr)
+        return EXIT_NOT_MET
     if args.json:
         print(json.dumps(tr.to_dict(), indent=2))
     else:
@@ -691,6 +703,7 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     from .robustness.analysis import MAX_SAMPLES, mc_jobs, mc_summary, point_sigma
     from .robustness.runner import execute, sensitivity_jobs
     from .robustness.store import Store
+    from .simulation import with_design
 
     if args.action == "scenario":
         return _mc_scenario(args)
@@ -826,7 +839,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except (SequencerError, FlightSoftwareError, TrimError) as exc:  # the run, not the input
+    except (SequencerError, FlightSoftwareError) as exc:  # the run, not the input
         print(f"mars-deploy: error: {exc}", file=sys.stderr)
         return EXIT_NOT_MET
     except OSError as exc:

@@ -26,6 +26,7 @@ import numpy as np
 
 from . import layout as L
 from . import steppers as S
+from .brent import brentq
 from .dynamics import WORK_SIZE, plastic_impact, rhs
 from .evaluation import LoadsBlock, hold_rows
 from .events import KINDS, N_EVENTS, event_values
@@ -187,8 +188,6 @@ class DeploymentRun:
     def _locate_event(self) -> tuple[float, int]:
         """(time, index in events.KINDS) of the earliest event in the last step: Brent on the
         stepper's interpolant of the step."""
-        from scipy.optimize import brentq  # here: scipy.optimize is 0.3 s of every import
-
         st = self.stepper
         t0, t1 = st.t_prev, st.t
         at = st.interpolant()

@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from . import layout as L
 from .config import FailureCauseConfig, LimitsConfig
@@ -64,6 +63,7 @@ from .interface.names import (
     UNKNOWN_CAUSE,
     WING_NAMES,
 )
+from .refinement import raised_at
 
 # evaluation.load_factor -> the series it evaluates (all three are in every run's extrema)
 LOAD_FACTOR_SERIES = {
@@ -117,55 +117,17 @@ def _raised(t: np.ndarray, values: np.ndarray, sign: float) -> np.ndarray:
     if t.shape != v.shape:
         raise ValueError(f"times {t.shape} and values {v.shape} differ in shape")
     r = np.empty_like(v)
-    _raise_local_maxima(t, v, r)
+    _compiled().raise_local_maxima(t, v, r)
     return r
 
 
-# The compiled refinement divides as IEEE 754 does (error_model="numpy"): a repeated time gives an
-# infinite or NaN difference, which no comparison below admits, not a ZeroDivisionError.
-@njit(cache=True, error_model="numpy", inline="always")
-def _raised_at(t0, t1, t2, v0, v1, v2):
-    """The sample v1 at t1 of a series, raised to the vertex of the parabola through it and its
-    neighbours (t0, v0), (t2, v2) when it is a local maximum with increasing times around it and
-    the vertex lies between them (:func:`refined`)."""
-    if not (t0 < t1 and t1 < t2 and v1 >= v0 and v1 >= v2):
-        return v1  # not a local maximum with increasing times around it
-    # divided differences of the interpolating parabola
-    d1 = (v1 - v0) / (t1 - t0)
-    d2 = ((v2 - v1) / (t2 - t1) - d1) / (t2 - t0)
-    if not d2 < 0.0:
-        return v1  # no maximum of the parabola
-    # its vertex
-    tv = 0.5 * (t0 + t1) - d1 / (2.0 * d2)
-    top = v0 + d1 * (tv - t0) + d2 * (tv - t0) * (tv - t1)
-    if t0 <= tv and tv <= t2 and not v1 >= top:
-        return top  # the larger of the sample and the vertex (a NaN vertex propagates)
-    return v1
+def _compiled():
+    """The refinement compiled over whole series (:mod:`sim_core.refinement_kernels`, numba),
+    imported on first use: a process that only follows a stream sample by sample (the monitor
+    node, with :class:`RunningExtrema`) never loads numba."""
+    from . import refinement_kernels
 
-
-@njit(cache=True, error_model="numpy")
-def _raise_local_maxima(t, v, r):
-    """r = v with each interior local maximum raised (:func:`_raised_at`)."""
-    n = v.shape[0]
-    for i in range(n):
-        r[i] = v[i]
-    for i in range(1, n - 1):
-        r[i] = _raised_at(t[i - 1], t[i], t[i + 1], v[i - 1], v[i], v[i + 1])
-
-
-@njit(cache=True, error_model="numpy")
-def _raise_local_extrema(t, v, up, down):
-    """up = v with each interior local maximum raised, down = -v with each interior local
-    maximum of -v (a minimum of v) raised (:func:`_raised_at`): both signs of :func:`refined`
-    in one pass."""
-    n = v.shape[0]
-    for i in range(n):
-        up[i] = v[i]
-        down[i] = -1.0 * v[i]
-    for i in range(1, n - 1):
-        t0, t1, t2 = t[i - 1], t[i], t[i + 1]
-        up[i] = _raised_at(t0, t1, t2, v[i - 1], v[i], v[i + 1])
-        down[i] = _raised_at(t0, t1, t2, -1.0 * v[i - 1], -1.0 * v[i], -1.0 * v[i + 1])
+    return refinement_kernels
 
 
 def peak(t: np.ndarray, values: np.ndarray, sign: float = 1.0) -> float:
@@ -181,7 +143,7 @@ def peaks(t: np.ndarray, values: np.ndarray) -> dict[str, float]:
     if t.shape != v.shape:
         raise ValueError(f"times {t.shape} and values {v.shape} differ in shape")
     up, down = np.empty_like(v), np.empty_like(v)
-    _raise_local_extrema(t, v, up, down)
+    _compiled().raise_local_extrema(t, v, up, down)
     return {"min": -1.0 * float(down.max()), "max": 1.0 * float(up.max())}
 
 
@@ -324,18 +286,103 @@ def extrema_of(
     steps); the evaluated load factor's own series (``load_factor``'s, e.g. load_factor_aero)
     gets the held extremes of "load_factor"."""
     ex = {k: peaks(t, v) for k, v in series.items()}
+    held = {}
     for k in PEAK_HOLD:
         lo, hi = series.get(f"{k}_min"), series.get(f"{k}_max")
-        if k not in ex or lo is None or hi is None or not np.isfinite(hi).any():
-            continue
-        last = float(np.asarray(series[k])[-1])
-        ex[k] = {
-            "min": min(float(np.nanmin(lo)), last),
-            "max": max(float(np.nanmax(hi)), last),
-        }
+        if k in ex and lo is not None and hi is not None and np.isfinite(hi).any():
+            held[k] = (float(np.nanmin(lo)), float(np.nanmax(hi)), float(np.asarray(series[k])[-1]))
+    return _with_held(ex, held, load_factor)
+
+
+def _with_held(
+    ex: dict[str, dict[str, float]],
+    held: dict[str, tuple[float, float, float]],
+    load_factor: str | None,
+) -> dict[str, dict[str, float]]:
+    """``ex`` with each held series' extremes from its hold, ``held[k]`` = (lowest held, highest
+    held, last sample) (:func:`extrema_of`)."""
+    for k, (lowest, highest, last) in held.items():
+        ex[k] = {"min": min(lowest, last), "max": max(highest, last)}
         if k == "load_factor" and load_factor is not None:
             ex[LOAD_FACTOR_SERIES[load_factor]] = dict(ex[k])
     return ex
+
+
+def _nan_max(m: float, x: float) -> float:
+    """max(m, x) as numpy's max reduces: NaN when either is NaN."""
+    return x if m == m and (x != x or x > m) else m
+
+
+class RunningExtrema:
+    """The extremes of a run's named series (a loads stream's samples) as they arrive one sample
+    at a time: after each :meth:`add`, :meth:`extrema` gives :func:`extrema_of` over the
+    evaluated series so far (:func:`_with_evaluated`: the chosen load factor and the hinge moment
+    included), the same floats (:func:`raised_at` run as the compiled loops run it), in constant
+    time and memory per sample and without numba (a live monitor: evaluating the whole run at
+    each sample grew with its square, and a process that only follows a stream does not pay for
+    the compiler). Every sample names the same series."""
+
+    def __init__(self, load_factor: str = "aero_normal") -> None:
+        self.load_factor = load_factor
+        self.n = 0  # samples so far
+        self._t = (math.nan, math.nan)  # the last two sample times, s
+        self._v: dict[str, tuple[float, float]] = {}  # name -> its last two samples
+        # name -> (max of up, max of down) over the samples whose refinement is final (every
+        # one but the last: its right neighbour is still to come)
+        self._final: dict[str, tuple[float, float]] = {}
+        # PEAK_HOLD name -> [lowest of its _min, highest of its _max (NaNs aside), any finite _max]
+        self._held: dict[str, list] = {}
+
+    def add(self, t: float, values: dict[str, float]) -> None:
+        """One sample at ``t`` (s) of every series, by name (a time that does not move forward
+        makes no interior extreme, as in :func:`raised_at`)."""
+        s = {k: float(v) for k, v in _with_evaluated(values, self.load_factor).items()}
+        if self.n and s.keys() != self._v.keys():
+            raise ValueError(
+                f"sample {self.n} names {sorted(s)}, the ones before {sorted(self._v)}"
+            )
+        t0, t1 = self._t
+        for k, x in s.items():
+            if self.n == 0:
+                self._v[k] = (math.nan, x)
+                continue
+            # the sample before is now interior: refined by its neighbours (the first sample,
+            # its left neighbour's time NaN, is no interior one and enters as it is)
+            v0, v1 = self._v[k]
+            up = raised_at(t0, t1, t, v0, v1, x)
+            down = raised_at(t0, t1, t, -1.0 * v0, -1.0 * v1, -1.0 * x)
+            if k in self._final:
+                mu, md = self._final[k]
+                up, down = _nan_max(mu, up), _nan_max(md, down)
+            self._final[k] = (up, down)
+            self._v[k] = (v1, x)
+        for k in PEAK_HOLD:
+            lo, hi = s.get(f"{k}_min"), s.get(f"{k}_max")
+            if lo is None or hi is None:
+                continue
+            h = self._held.setdefault(k, [math.nan, math.nan, False])
+            if lo == lo and not h[0] <= lo:
+                h[0] = lo
+            if hi == hi and not h[1] >= hi:
+                h[1] = hi
+            h[2] = h[2] or math.isfinite(hi)
+        self._t = (t1, t)
+        self.n += 1
+
+    def last(self, name: str) -> float:
+        """The latest sample of a series (an evaluated one, hinge_moment, included)."""
+        return self._v[name][1]
+
+    def extrema(self) -> dict[str, dict[str, float]]:
+        """{name: {"min", "max"}} over the samples so far, as :func:`extrema_of` gives them."""
+        if self.n == 0:
+            raise ValueError("no samples yet")
+        ex = {}
+        for k, (_, x) in self._v.items():
+            up, down = self._final.get(k, (x, -1.0 * x))
+            ex[k] = {"min": -1.0 * _nan_max(down, -1.0 * x), "max": 1.0 * _nan_max(up, x)}
+        held = {k: (h[0], h[1], self._v[k][1]) for k, h in self._held.items() if h[2] and k in ex}
+        return _with_held(ex, held, self.load_factor)
 
 
 class LoadsBlock(NamedTuple):
@@ -408,11 +455,35 @@ def evaluate_series(
     load factor (its own name, e.g. ``load_factor_aero``, or ``load_factor``) are required; any
     others present get their extrema reported. Without ``wing_end`` (the wings' end state,
     classified by ``cause_rule``) a failure by a wing not locked has the cause "unknown"."""
-    if wing_end is not None and cause_rule is None:
-        raise ValueError("the wings' end state is classified by a cause_rule; none given")
     t = np.asarray(t, float)
     s = _with_evaluated(series, load_factor)
-    extrema = extrema_of(t, s, load_factor)
+    return evaluation_of(
+        extrema_of(t, s, load_factor),
+        limits,
+        lock_time,
+        t_end,
+        failure,
+        load_factor,
+        wing_end=wing_end,
+        cause_rule=cause_rule,
+    )
+
+
+def evaluation_of(
+    extrema: dict[str, dict[str, float]],
+    limits: LimitsConfig,
+    lock_time: dict[str, float | None],
+    t_end: float,
+    failure: str | None = None,
+    load_factor: str = "aero_normal",
+    *,
+    wing_end: dict[str, dict] | None = None,
+    cause_rule: FailureCauseConfig | None = None,
+) -> Evaluation:
+    """The evaluation of a run from its evaluated series' extrema (:func:`extrema_of`, or
+    :class:`RunningExtrema` as a stream arrives); the rest as :func:`evaluate_series`."""
+    if wing_end is not None and cause_rule is None:
+        raise ValueError("the wings' end state is classified by a cause_rule; none given")
     margins = margins_from_extrema(extrema, limits, load_factor)
     status, reason, danger = status_of(margins, lock_time, t_end, failure)
     ends = {} if wing_end is None else classified_wing_end(wing_end, lock_time, cause_rule, failure)

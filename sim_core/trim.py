@@ -16,6 +16,7 @@ import numpy as np
 
 from . import fpmath
 from . import layout as L
+from .brent import brentq
 from .config import Config
 from .dynamics import WORK_SIZE, rhs
 from .model import Model, build_model
@@ -93,7 +94,5 @@ def size_horizontal_tail(
 
     def miss(area: float) -> float:
         return trim(config.replace(**{"tail.horizontal.area_m2": area})).alpha_deg - alpha_deg
-
-    from scipy.optimize import brentq
 
     return brentq(miss, *bracket, xtol=1e-6)

@@ -163,7 +163,7 @@ def test_bias_drift_grows_like_sqrt_t(quiet):
     model, y, aux, held = _held_initial(c)
     truth = SensorModel(model).specific_force(y, held)[0]
     rate = c.sensors.rate_hz
-    ks = (50, 400)  # t = 0.25 s and 2 s
+    ks = (25, 200)  # t = 0.125 s and 1 s
     seeds = 300
     bias = np.empty((seeds, len(ks)))
     for s in range(seeds):

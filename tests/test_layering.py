@@ -176,7 +176,8 @@ def test_the_formatter_is_on():
 def test_the_entry_points_are_imported_when_named():
     """sim_core's entry points (its __all__) are its modules' own objects, imported when first
     named: a process that reads only the interface or the configuration (the recorder node)
-    imports neither numba nor scipy's solvers, and the graph's nodes none of scipy's solvers."""
+    imports neither numba nor scipy's solvers, the command line neither until a command runs a
+    simulation, and a simulation none of scipy's solvers."""
     import subprocess
     import sys
 
@@ -191,8 +192,13 @@ def test_the_entry_points_are_imported_when_named():
     )
     lean = {
         "sim_core.interface.mcap_writer, sim_core.interface.streams, sim_core.config": "",
-        "sim_core.cli": "numba",
+        "sim_core.cli": "",  # the commands import what they run (graph and fsil no numba)
+        "marsdeploy_ros.monitor_node": "",  # its evaluation a sample at a time (RunningExtrema)
         "sim_core.simulation": "numba",
+        # a whole run, its events located (sim_core.brent), needs none of scipy's solvers
+        "sim_core.simulation; sim_core.simulation.simulate(sim_core.config.load_config())": (
+            "numba"
+        ),
     }
     for modules, expected in lean.items():
         out = subprocess.run(

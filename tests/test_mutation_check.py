@@ -4,6 +4,9 @@ other, so that a mutant runs the code of its mutated sources and nothing is comp
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -12,8 +15,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import mutation_check as M  # noqa: E402
 
-KERNEL_MODULES = {"aero", "dop853", "dynamics", "environment", "evaluation", "events", "fpmath"}
-KERNEL_MODULES |= {"integrator", "simulation", "vec"}
+KERNEL_MODULES = {"aero", "dop853", "dynamics", "environment", "events", "fpmath"}
+KERNEL_MODULES |= {"integrator", "refinement_kernels", "simulation", "vec"}
 
 
 def test_the_modules_with_kernels_are_found():
@@ -28,11 +31,13 @@ def test_each_mutated_file_recompiles_the_kernels_that_see_it():
         assert dep(path) == set(), path
     # a change in the right-hand side reaches everything that calls it, and nothing else
     assert dep("sim_core/dynamics.py") == {"dynamics", "integrator", "events", "dop853"}
-    assert dep("sim_core/evaluation.py") == {"evaluation"}
-    # the libm: every kernel but the peak hold's (comparisons only)
-    assert dep("sim_core/fpmath.py") == KERNEL_MODULES - {"evaluation"}
+    # the peak refinement's rule reaches its compiled loops; the rest of the evaluation no kernel
+    assert dep("sim_core/refinement.py") == {"refinement_kernels"}
+    assert dep("sim_core/evaluation.py") == set()
+    # the libm: every kernel but the peak refinement's (comparisons only)
+    assert dep("sim_core/fpmath.py") == KERNEL_MODULES - {"refinement_kernels"}
     # the state layout's constants are frozen into the kernels that index with them
-    assert {"dynamics", "integrator", "evaluation"} <= dep("sim_core/layout.py")
+    assert {"dynamics", "integrator"} <= dep("sim_core/layout.py")
     for m in M.MUTANTS:  # every listed mutant's own kernels are among those recompiled
         if m.path.endswith(".py") and Path(m.path).stem in KERNEL_MODULES:
             assert Path(m.path).stem in dep(m.path), m.name
@@ -66,3 +71,36 @@ def test_a_constant_reaches_a_kernel_through_a_plain_module(tmp_path):
     assert dep("e") == {"t"}
     assert dep("d") == {"d"}
     assert dep("a") == {"a"}
+
+
+def test_kernels_compiled_in_one_copy_are_loaded_by_another(tmp_path):
+    """relocated_kernels: a kernel compiled from a copy of the sources at one path is loaded, not
+    compiled again, by the same sources at another path (a slot's), and gives its result."""
+    source = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n"
+    first, second = tmp_path / "a" / "project", tmp_path / "b" / "project"
+    for project in (first, second):
+        (project / "pkg").mkdir(parents=True)
+        (project / "pkg" / "__init__.py").write_text("")
+        (project / "pkg" / "k.py").write_text(source)
+
+    def run(project, cache):
+        env = dict(os.environ, PYTHONPATH=str(project), NUMBA_CACHE_DIR=str(cache))
+        env["NUMBA_DEBUG_CACHE"] = "1"
+        out = subprocess.run(
+            [sys.executable, "-c", "from pkg.k import twice; print(twice(21.0))"],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return out.stdout
+
+    compiled = run(first, tmp_path / "a" / "kernels")
+    assert "data saved" in compiled and compiled.strip().endswith("42.0")
+    M.relocated_kernels(tmp_path / "a" / "kernels", first, tmp_path / "b" / "kernels", second)
+    loaded = run(second, tmp_path / "b" / "kernels")
+    assert "data loaded" in loaded and "data saved" not in loaded, loaded
+    assert loaded.strip().endswith("42.0")
+    # without the relocation the other copy compiles its own
+    shutil.rmtree(tmp_path / "b" / "kernels")
+    assert "data saved" in run(second, tmp_path / "b" / "kernels")

@@ -216,13 +216,13 @@ def test_an_external_flight_software_that_exits_is_node_died_at_once(work):
 def test_an_external_flight_software_that_never_answers_is_named_alone(work):
     """--sequencer-cmd 'sleep 1000' (alive, never ready): the scenario's timeout error names the
     release_sequencer alone, the other nodes having answered."""
-    s = suite(work / "s.yaml", "{name: a, timeout: 15}")
+    s = suite(work / "s.yaml", "{name: a, timeout: 8}")
     out = mars_deploy(["fsil", str(s), "--sequencer-cmd", "sleep 1000", "--json"], work)
     assert out.returncode == 1, out.stdout + out.stderr
     (r,) = json.loads(out.stdout)["scenarios"]
     assert r["outcome"] == "error" and "no ready from release_sequencer (" in r["message"], r
     assert "monitor" not in r["message"] and "never subscribed" in r["message"], r
-    assert r["time"] < 15.0 + 5.0
+    assert r["time"] < 8.0 + 5.0
 
 
 def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
@@ -230,7 +230,7 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     scenario's own timeout, start-up included; the next scenario runs normally."""
     s = suite(
         work / "s.yaml",
-        "{name: hang, sequencer: 'misbehaving_fsw:Hang', timeout: 15}",
+        "{name: hang, sequencer: 'misbehaving_fsw:Hang', timeout: 8}",
         "{name: nominal, expect: {status: success}}",
     )
     t0 = time.monotonic()
@@ -241,9 +241,9 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     assert res["hang"]["outcome"] == "error"
     assert res["hang"]["error"]["kind"] == N.NO_ANSWER
     assert "no answer" in res["hang"]["message"]
-    assert 10.0 < res["hang"]["time"] < 16.0  # bounded by its timeout
+    assert 5.0 < res["hang"]["time"] < 9.0  # bounded by its timeout
     assert res["nominal"]["outcome"] == "met"
-    assert wall < 15.0 + 60.0
+    assert wall < 8.0 + 60.0
     err = junit_cases(work / "r.xml")["hang"].find("error")
     assert err.get("type") == N.NO_ANSWER
     # where it hung, in the error: the sequencer's stack at the timeout (every thread's), and
@@ -254,7 +254,7 @@ def test_a_hanging_sequencer_is_an_error_within_its_timeout(work):
     assert f'misbehaving_fsw.py", line {fsw.line_of("HANG_LINE")} in bad' in err.text
     # its offline rerun honours the scenario's timeout: an error naming the frame, not a hang
     off = mars_deploy(shlex.split(res["hang"]["repro"]["offline"])[1:], work, timeout=120)
-    assert off.returncode == 1 and "no answer within 15 s" in off.stderr, off.stderr
+    assert off.returncode == 1 and "no answer within 8 s" in off.stderr, off.stderr
     assert where in off.stderr
 
 
@@ -289,12 +289,12 @@ def test_graph_and_simulate_report_a_flight_software_error(cls, needle, work):
 def test_a_hanging_graph_run_is_an_error_not_a_verdict(work):
     t0 = time.monotonic()
     g = mars_deploy(
-        ["graph", "--set", "flight_software.sequencer=misbehaving_fsw:Hang", "--timeout", "15"],
+        ["graph", "--set", "flight_software.sequencer=misbehaving_fsw:Hang", "--timeout", "8"],
         work,
     )
     assert g.returncode == 1, g.stdout + g.stderr
     assert "no answer" in g.stderr and "monitor verdict" not in g.stdout
-    assert time.monotonic() - t0 < 15.0 + 30.0
+    assert time.monotonic() - t0 < 8.0 + 30.0
 
 
 def test_the_first_use_of_a_sequencer_is_done_before_its_clock(work, monkeypatch):
@@ -514,7 +514,9 @@ def tagged(tag: str) -> set[int]:
 
 
 SIGNAL_RUNS = 32  # fsil runs, two at a time
-SIGNAL_WINDOW_S = 9.0  # the signal comes within this much of the start: start-up to closing
+# the signal comes within this much of the start: start-up to closing, with room for a slow
+# machine (a run that ends first is not signalled: it has been waited for, not slept through)
+SIGNAL_WINDOW_S = 9.0
 
 
 def test_every_node_dies_with_fsil_whatever_the_signal_and_the_moment(work):
@@ -542,8 +544,10 @@ def test_every_node_dies_with_fsil_whatever_the_signal_and_the_moment(work):
     def one(k: int, sig: int, delay: float) -> None:
         tag = uuid.uuid4().hex
         p = start(["fsil", str(s), "--jobs", str(1 + k % 2)], work, env={"MARSDEPLOY_RUN_TAG": tag})
-        time.sleep(delay)
-        p.send_signal(sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(timeout=delay)  # a run that ends first is one that finished (exit 1)
+        if p.returncode is None:
+            p.send_signal(sig)
         p.communicate(timeout=120)
         left = tagged(tag)
         # 128 + sig; 1: it had finished (the error scenario); -sig: it had not yet set up its

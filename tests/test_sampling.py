@@ -1,11 +1,14 @@
 """The graph's published stream evaluates to simulate's verdict: an offline replica of what the
 simulator node publishes (ros2_ws/.../simulator_node.py: ``run_scenario``, ``take_commands``,
-``apply_due``, ``publish_state``) and what the monitor evaluates (``monitor_node.verdict``), on
-the example suite's scenarios and three more, against ``simulate``; and the peak hold's pieces
-(sim_core.evaluation.refined, hold_rows, interval_extremes, extrema_of) by hand-made series.
+``apply_due``, ``publish_state``) and what the monitor evaluates (``monitor_node.verdict``, a
+RunningExtrema fed a sample at a time), on the example suite's scenarios and three more, against
+``simulate``; and the peak hold's pieces (sim_core.evaluation.refined, hold_rows,
+interval_extremes, extrema_of, RunningExtrema) by hand-made series.
 """
 
+import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +19,13 @@ from sim_core import layout as L
 from sim_core.actuators import ReleaseActuator
 from sim_core.evaluation import (
     PEAK_HOLD,
+    RunningExtrema,
     _with_evaluated,
     aux_series,
     evaluate,
     evaluate_series,
+    evaluation_of,
+    extrema_of,
     hold_rows,
     interval_extremes,
     live_margins,
@@ -181,11 +187,25 @@ def graph_equivalent(cfg, sequencer: Sequencer | None = None, rate_hz: float = R
     failure = dep.failure or failure
     series = {n: np.array([r[i] for r in rows]) for i, n in enumerate(C.LOAD_NAMES)}
     t = np.array(times)
-    ev = evaluate_series(
-        t, series, cfg.limits, lock_time, dep.t, failure, cfg.evaluation.load_factor
-    )
-    live = live_margins(t, series, cfg.limits, cfg.evaluation.load_factor)
+    lf = cfg.evaluation.load_factor
+    ev = evaluate_series(t, series, cfg.limits, lock_time, dep.t, failure, lf)
+    live = live_margins(t, series, cfg.limits, lf)
+    # the monitor's way: a sample at a time, the same extremes after every sample (checked at
+    # every 50th and the last) and the same verdict, to the bit
+    running = RunningExtrema(lf)
+    for k, row in enumerate(rows):
+        running.add(times[k], dict(zip(C.LOAD_NAMES, row, strict=True)))
+        if k % 50 == 0 or k == len(rows) - 1:
+            prefix = _with_evaluated({n: v[: k + 1] for n, v in series.items()}, lf)
+            assert same_floats(running.extrema(), extrema_of(t[: k + 1], prefix, lf)), k
+    monitors = evaluation_of(running.extrema(), cfg.limits, lock_time, dep.t, failure, lf)
+    assert same_floats(monitors.to_dict(), ev.to_dict())
     return ev, live, dep
+
+
+def same_floats(a, b) -> bool:
+    """The same nested values and floats, bit for bit (a NaN equal to a NaN), keys in order."""
+    return json.dumps(a, allow_nan=True) == json.dumps(b, allow_nan=True)
 
 
 def end_refinement(result) -> float:
@@ -327,6 +347,45 @@ def test_held_stream_is_evaluated_from_its_holds():
     assert ev.margins == live_margins(t, series, lim)
     series["load_factor"] = series["load_factor_aero"] = np.array([1.0, 1.0, 1.0, 5.5])
     assert evaluate_series(t, series, lim, {}, 0.015).extrema["load_factor"]["max"] == 5.5
+
+
+def test_running_extrema_are_the_whole_series_extrema_after_every_sample():
+    """RunningExtrema, fed a sample at a time, gives extrema_of over the samples so far after each
+    one, bit for bit: on random series with peaks between samples, plateaus (ties), repeated
+    times, NaN samples and empty hold blocks (NaN companions), for each load-factor choice."""
+    rng = np.random.default_rng(20261224)
+    for trial in range(40):
+        n = int(rng.integers(1, 60))
+        t = np.cumsum(rng.choice([0.0, 0.005, 0.005, 0.0037], size=n))  # repeats now and then
+        base = {
+            name: np.round(np.sin(rng.uniform(1, 40) * t + rng.uniform(0, 6)) * 10, 1)
+            for name in ("load_factor", "load_factor_aero", "load_factor_accel", "M_hinge_B")
+        }
+        base["M_hinge_C"] = -np.abs(rng.normal(size=n))
+        base["M_bending"] = rng.normal(size=n)
+        for k in PEAK_HOLD:
+            lo = rng.normal(size=n) - 3.0
+            hi = rng.normal(size=n) + 3.0
+            empty = rng.random(n) < (0.3 if trial % 5 else 1.0)  # every fifth: no hold at all
+            lo[empty], hi[empty] = math.nan, math.nan
+            base[f"{k}_min"], base[f"{k}_max"] = lo, hi
+        if trial % 7 == 3:
+            base["M_bending"][rng.integers(n)] = math.nan  # a NaN sample: the extreme is NaN
+        lf = ("aero_normal", "accelerometer", "aero_lift")[trial % 3]
+        running = RunningExtrema(lf)
+        for k in range(n):
+            running.add(float(t[k]), {name: float(v[k]) for name, v in base.items()})
+            prefix = _with_evaluated({name: v[: k + 1] for name, v in base.items()}, lf)
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # nanmin of an all-NaN hold
+                whole = extrema_of(t[: k + 1], prefix, lf)
+            assert same_floats(running.extrema(), whole), (trial, k)
+    with pytest.raises(ValueError, match="no samples"):
+        RunningExtrema().extrema()
+    running = RunningExtrema()
+    running.add(0.0, {"load_factor": 1.0, "M_hinge_B": 0.0, "M_hinge_C": 0.0})
+    with pytest.raises(ValueError, match="sample 1 names"):
+        running.add(0.005, {"load_factor": 1.0, "M_hinge_B": 0.0, "M_hinge_C": 0.0, "h": 1.0})
 
 
 def test_loads_are_held_only_up_to_the_current_time(cfg):

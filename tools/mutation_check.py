@@ -11,8 +11,9 @@ mutant is killed, 1 when any survives or no longer applies, 2 for bad arguments.
 A mutant compiles afresh only the numba kernels that can see its text (kernel_dependents: the
 module's own and every kernel that reaches a name of it, through the import graph); every other
 kernel, and every kernel for a data file or a module no kernel reads, is the one compiled from the
-unmutated sources. Mutants run ``--jobs`` at a time, each against the tests that see its file
-first (FIRST_TESTS), then the rest.
+unmutated sources: once, by the unmutated run (its tests ``--jobs`` processes at a time), and
+relocated to each slot's copy (relocated_kernels). Mutants run ``--jobs`` at a time, each against
+the tests that see its file first (FIRST_TESTS), then the rest.
 """
 
 from __future__ import annotations
@@ -365,14 +366,14 @@ def kernel_dependents(project: Path, mutated: str) -> set[str]:
     return stale
 
 
-def mutant_kernels(m: Mutant | None, slot: Path, project: Path) -> Path:
-    """The kernel cache a mutant runs with: the slot's (compiled from the unmutated sources at the
-    same paths) when no kernel sees its text, else a copy of it without the entries of
+def mutant_kernels(m: Mutant, slot: Path, project: Path) -> Path:
+    """The kernel cache a mutant runs with: the slot's (compiled from the unmutated sources, for
+    the same paths) when no kernel sees its text, else a copy of it without the entries of
     kernel_dependents (numba compiles those afresh, from the mutated sources; sim_core keys its
     own cache on every source for the same reason: numba does not see a change in a module that
     a compiled function only calls)."""
     shared = slot / "kernels"
-    stale = kernel_dependents(project, m.path) if m else set()
+    stale = kernel_dependents(project, m.path)
     if not stale:
         return shared
     own = slot / "kernels-mutant"
@@ -383,24 +384,60 @@ def mutant_kernels(m: Mutant | None, slot: Path, project: Path) -> Path:
     return own
 
 
-def run_one(m: Mutant | None, slot: Path) -> tuple[str, bool, str, float]:
-    """One mutant (None: the unmutated project) in ``slot``, a folder at a fixed path with its
-    own kernel cache (``slot/kernels``): a copy made afresh there, the mutant applied, the first
-    tests of its file and then, if none failed, the rest of the fast tests, with the kernels of
-    mutant_kernels (the unmutated project, first, compiles the slot's)."""
-    name = m.name if m else "(unmutated)"
+def relocated_kernels(cache: Path, project: Path, into: Path, other: Path) -> None:
+    """Copy ``cache``, kernels compiled from the sources at ``project``, to ``into`` for the same
+    sources at ``other``. numba files a kernel under a folder named by its source directory's
+    path (``get_suitable_cache_subpath``) and takes it as fresh by the hash of the source's
+    contents, so the entries of one copy are another's once their folders are renamed; a folder
+    of no directory of ``project`` is copied as it is."""
+    from numba.core.caching import UserProvidedCacheLocator
+
+    def folder(directory: Path) -> str:  # the folder numba files a kernel of this directory in
+        return UserProvidedCacheLocator.get_suitable_cache_subpath(str(directory / "module.py"))
+
+    renamed = {
+        folder(Path(d)): folder(other / Path(d).relative_to(project))
+        for d, _, _ in os.walk(project)
+    }
+    into.mkdir(parents=True, exist_ok=True)
+    for entry in cache.iterdir():
+        shutil.copytree(entry, into / renamed.get(entry.name, entry.name))
+
+
+def run_unmutated(slot: Path, jobs: int) -> tuple[str, bool, str, float]:
+    """The unmutated project in ``slot``: it must pass its fast tests, which run ``jobs`` pytest
+    processes at a time (groups of about equal time, sharing the slot's kernel cache), and it
+    compiles the kernels every mutant starts from (relocated_kernels gives them to the other
+    slots)."""
+    dest = slot / "project"
+    shutil.rmtree(dest, ignore_errors=True)
+    copy_project(dest)
+    try:
+        check_import_location(dest)
+        groups = [FAST_TESTS[k::jobs] for k in range(jobs)]
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            runs = list(pool.map(lambda g: run_tests(dest, g, slot / "kernels"), groups))
+        why = next((w for ok, w, _ in runs if not ok), "")
+        return "(unmutated)", not why, why, max(wall for _, _, wall in runs)
+    finally:
+        shutil.rmtree(dest, ignore_errors=True)
+
+
+def run_one(m: Mutant, slot: Path) -> tuple[str, bool, str, float]:
+    """One mutant in ``slot``, a folder at a fixed path with its own kernel cache
+    (``slot/kernels``, the unmutated project's): a copy made afresh there, the mutant applied,
+    the first tests of its file and then, if none failed, the rest of the fast tests, with the
+    kernels of mutant_kernels."""
+    name = m.name
     dest = slot / "project"
     shutil.rmtree(dest, ignore_errors=True)
     own = slot / "kernels-mutant"
     shutil.rmtree(own, ignore_errors=True)
     try:
         copy_project(dest)
-        if m is None:
-            check_import_location(dest)
-        else:
-            apply(m, dest)
+        apply(m, dest)
         cache = mutant_kernels(m, slot, dest)
-        first = FIRST_TESTS.get(m.path, []) if m else []
+        first = FIRST_TESTS.get(m.path, [])
         passed, why, wall = run_tests(dest, first or None, cache)
         if passed and first:
             rest = [t for t in FAST_TESTS if t not in first]
@@ -443,25 +480,24 @@ def main(argv: list[str] | None = None) -> int:
             slot.mkdir()
             slots.put(slot)
 
-        def in_a_slot(m: Mutant | None) -> tuple[str, bool, str, float]:
+        def in_a_slot(m: Mutant) -> tuple[str, bool, str, float]:
             slot = slots.get()
             try:
                 return run_one(m, slot)
             finally:
                 slots.put(slot)
 
-        # the unmutated project in every slot at once: it must pass, and it compiles each slot's
-        # kernels (numba's cache is keyed on the sources' paths: a slot cannot use another's)
-        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            for name, passed, why, wall in pool.map(lambda slot: run_one(None, slot), paths):
-                status = "passes" if passed else "FAILS"
-                print(f"{name:24s} {status} ({wall:.1f} s) {why}", flush=True)
-                if not passed:
-                    print(
-                        "mutation_check: the unmutated project fails its fast tests",
-                        file=sys.stderr,
-                    )
-                    return 1
+        # the unmutated project first, on every core: it must pass, and it compiles the kernels;
+        # each other slot gets them relocated to its own copy's path
+        name, passed, why, wall = run_unmutated(paths[0], args.jobs)
+        print(f"{name:24s} {'passes' if passed else 'FAILS'} ({wall:.1f} s) {why}", flush=True)
+        if not passed:
+            print("mutation_check: the unmutated project fails its fast tests", file=sys.stderr)
+            return 1
+        for slot in paths[1:]:
+            relocated_kernels(
+                paths[0] / "kernels", paths[0] / "project", slot / "kernels", slot / "project"
+            )
         survivors, stale = [], []
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             for name, passed, why, wall in pool.map(in_a_slot, chosen):

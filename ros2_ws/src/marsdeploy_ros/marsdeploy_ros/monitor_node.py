@@ -13,7 +13,6 @@ import json
 import math
 import time
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -22,7 +21,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
 from sim_core.config import config_hash
-from sim_core.evaluation import evaluate_series, hinge_moment, limit_bounds, live_margins
+from sim_core.evaluation import (
+    RunningExtrema,
+    evaluation_of,
+    limit_bounds,
+    margins_from_extrema,
+)
 from sim_core.fileio import atomic_write_text
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
@@ -47,37 +51,6 @@ from .common import (
 )
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-
-
-class Column:
-    """A series that grows a sample at a time and reads as a numpy array without a copy (the
-    live margins every few samples look at the whole run so far: converting lists each time
-    grew with the run's length squared)."""
-
-    __slots__ = ("_a", "_n")
-
-    def __init__(self) -> None:
-        self._a = np.empty(1024)
-        self._n = 0
-
-    def append(self, v: float) -> None:
-        if self._n == len(self._a):
-            self._a = np.concatenate([self._a, np.empty(len(self._a))])
-        self._a[self._n] = v
-        self._n += 1
-
-    def __len__(self) -> int:
-        return self._n
-
-    def __getitem__(self, i: int) -> float:
-        if not -self._n <= i < self._n:
-            raise IndexError(f"sample {i} of {self._n}")
-        return float(self._a[i % self._n])
-
-    def __array__(self, dtype=None, copy=None) -> np.ndarray:
-        a = self._a[: self._n]  # a view: copy=True (np.array) gets its own
-        a = a if dtype is None else a.astype(dtype, copy=False)
-        return a.copy() if copy else a
 
 
 REQUIRED = ("load_factor", "M_hinge_B", "M_hinge_C", "M_bending")  # and all LOAD_NAMES kept
@@ -176,8 +149,10 @@ class Monitor(Node):
         self.config_hash = config_hash(self.cfg)
         # node -> its NODE_CONFIG report for this scenario (reports may come before the reset)
         self.node_configs = self.configs_by_scenario.setdefault(scenario, {})
-        self.t = Column()  # sample times, s
-        self.series: dict[str, Column] = {}  # load name -> its samples
+        # the loads samples' extremes as they come (peak-refined, held), their count and the
+        # last one's time (s): the verdict's evaluation without keeping the run
+        self.extrema = RunningExtrema(self.cfg.evaluation.load_factor)
+        self.t_last: float | None = None
         self.lock_time: dict[str, float | None] = {"right": None, "left": None}
         self.release_time: dict[str, float | None] = {"right": None, "left": None}
         self.failure: str | None = None
@@ -227,14 +202,17 @@ class Monitor(Node):
             self.get_logger().error(f"loads message lacks {missing}")
             return
         t = seconds_of(sec, nanosec)
-        if self.t and t <= self.t[-1] and len(self.out_of_order) < 5:
+        if self.t_last is not None and t <= self.t_last and len(self.out_of_order) < 5:
             # one simulator publishes its samples in time order, once each: a stamp that does
             # not move forward is another simulator's on this domain
-            self.out_of_order.append(f"t = {t:.6g} s after t = {self.t[-1]:.6g} s")
-        self.t.append(t)
-        for k, v in values.items():
-            self.series.setdefault(k, Column()).append(v)
-        if len(self.t) % self.every == 0:
+            self.out_of_order.append(f"t = {t:.6g} s after t = {self.t_last:.6g} s")
+        try:
+            self.extrema.add(t, values)
+        except ValueError as exc:  # other names than the samples before
+            self.get_logger().error(f"loads message at t = {t:.6g} s: {exc}")
+            return
+        self.t_last = t
+        if self.extrema.n % self.every == 0:
             self.publish_diagnostics()
         self.maybe_verdict()
 
@@ -305,14 +283,16 @@ class Monitor(Node):
             return
         expected = self.finished.get("published", {}).get(C.LOADS, 0)
         unconfirmed = [n for n in self.confirm_nodes if n not in self.node_configs]
-        if (len(self.t) >= expected and not unconfirmed) or force:
-            if len(self.t) < expected:
-                self.get_logger().warn(f"verdict from {len(self.t)} of {expected} samples")
+        if (self.extrema.n >= expected and not unconfirmed) or force:
+            if self.extrema.n < expected:
+                self.get_logger().warn(f"verdict from {self.extrema.n} of {expected} samples")
             self.publish_verdict()
 
     # ---- checks ------------------------------------------------------------------------------
     def _margins(self) -> dict[str, float]:
-        return live_margins(self.t, self.series, self.limits, self.cfg.evaluation.load_factor)
+        return margins_from_extrema(
+            self.extrema.extrema(), self.limits, self.cfg.evaluation.load_factor
+        )
 
     def _level(self, name: str, m: float) -> int:
         lo, hi = limit_bounds(self.limits)[name]
@@ -323,10 +303,10 @@ class Monitor(Node):
 
     def publish_diagnostics(self) -> None:
         arr = DiagnosticArray()
-        arr.header.stamp = stamp(self.t[-1]) if self.t else stamp(0.0)
-        if self.t:
-            cur = {k: self.series[k][-1] for k in REQUIRED}
-            cur["hinge_moment"] = float(hinge_moment(cur["M_hinge_B"], cur["M_hinge_C"]))
+        arr.header.stamp = stamp(self.t_last) if self.extrema.n else stamp(0.0)
+        if self.extrema.n:
+            # the latest sample, as evaluated (the hinge moment from its two hinges)
+            cur = {k: self.extrema.last(k) for k in (*REQUIRED, "hinge_moment")}
             cur["wing_bending"] = cur["M_bending"]
             for name, m in self._margins().items():
                 lvl = self._level(name, m)
@@ -409,7 +389,7 @@ class Monitor(Node):
             self.publish_diagnostics()
 
     def verdict(self) -> dict:
-        if not self.t:
+        if not self.extrema.n:
             return {
                 "status": N.FAILURE,
                 "failure_reason": "no data received",
@@ -417,10 +397,9 @@ class Monitor(Node):
                 "config": self.config_check(),
                 **({} if self.scenario is None else {"scenario": self.scenario}),
             }
-        t_end = self.finished["t"] if self.finished else self.t[-1]
-        ev = evaluate_series(
-            self.t,
-            self.series,
+        t_end = self.finished["t"] if self.finished else self.t_last
+        ev = evaluation_of(
+            self.extrema.extrema(),
             self.limits,
             self.lock_time,
             t_end,
@@ -431,7 +410,7 @@ class Monitor(Node):
         d.update(
             {
                 "t_end": t_end,
-                "samples": len(self.t),
+                "samples": self.extrema.n,
                 "release_time": self.release_time,
                 "F": (self.finished or {}).get("F"),
                 "published": (self.finished or {}).get("published", {}),
@@ -462,8 +441,8 @@ class Monitor(Node):
             else []
         )
         expected = (self.finished or {}).get("published", {}).get(C.LOADS)
-        if expected is not None and len(self.t) > expected:
-            out.append(f"{len(self.t)} loads samples received, {expected} published")
+        if expected is not None and self.extrema.n > expected:
+            out.append(f"{self.extrema.n} loads samples received, {expected} published")
         out += extra_publishers(self, {C.LOADS: 1, C.EVENTS: 1})
         out += [f"{n} message(s) of another run on {t}" for t, n in self.foreign.items()]
         return out
