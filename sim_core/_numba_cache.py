@@ -10,13 +10,18 @@ import os
 from pathlib import Path
 
 
-def configure() -> None:
-    if "NUMBA_CACHE_DIR" in os.environ:
-        return
+def cache_dir() -> Path:
+    """The folder of these sources' kernels: under the user's cache, keyed by their hash."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha1()
     for path in sorted(here.glob("*.py")):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-    os.environ["NUMBA_CACHE_DIR"] = str(base / "marsdeploy" / "numba" / digest.hexdigest()[:16])
+    return base / "marsdeploy" / "numba" / digest.hexdigest()[:16]
+
+
+def configure() -> None:
+    if "NUMBA_CACHE_DIR" in os.environ:
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(cache_dir())

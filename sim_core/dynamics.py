@@ -598,14 +598,10 @@ def _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, a
 
 
 @njit(cache=True)
-def rhs(y, mode, P, plates, table, ydot, aux, work):
-    """Time derivative of the state and the loads at that state.
-
-    y: state (layout.Y_*); mode: int array of 2 hinge modes (layout.MODE_*); P, plates, table:
-    model arrays; ydot (17) and aux (layout.N_AUX) are written; work: float scratch of shape
-    (>= WORK_SIZE,) reused between calls, laid out as layout.W_*. Returns 0, or 1 if the mass
-    matrix is not positive definite.
-    """
+def _derivative(y, mode, P, plates, table, ydot, work):
+    """The state derivative into ydot (:func:`rhs` without the loads), and what the load
+    recovery needs of it: (status, v, h, rho, g, wind_A, wind_N, F_aero_A, F_aero_total, F_zaw),
+    status 1 if the mass matrix is not positive definite."""
     for k in range(L.N_WORK):
         work[k] = 0.0
     # A's attitude, environment
@@ -630,12 +626,38 @@ def rhs(y, mode, P, plates, table, ydot, aux, work):
         F_aero_A, F_aero_total, F_zaw = _aerodynamics(v, wind_A, rho, P, plates, table, work)
     _hinge_torques(y, mode, P, work)
     _mass_matrix_and_bias(work)
-    if _solve(mode, work) != 0:
+    status = _solve(mode, work)
+    if status == 0:
+        _state_derivative(y, mode, qr, Rna, v, w, work, ydot)
+    return status, v, h, rho, g, wind_A, wind_N, F_aero_A, F_aero_total, F_zaw
+
+
+@njit(cache=True)
+def rhs(y, mode, P, plates, table, ydot, aux, work):
+    """Time derivative of the state and the loads at that state.
+
+    y: state (layout.Y_*); mode: int array of 2 hinge modes (layout.MODE_*); P, plates, table:
+    model arrays; ydot (17) and aux (layout.N_AUX) are written; work: float scratch of shape
+    (>= WORK_SIZE,) reused between calls, laid out as layout.W_*. Returns 0, or 1 if the mass
+    matrix is not positive definite.
+    """
+    status, v, h, rho, g, wind_A, wind_N, F_aero_A, F_aero_total, F_zaw = _derivative(
+        y, mode, P, plates, table, ydot, work
+    )
+    if status != 0:
         return 1
-    _state_derivative(y, mode, qr, Rna, v, w, work, ydot)
     f_on_A = _reactions(F_aero_A, work, aux)
     _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, aux)
     return 0
+
+
+@njit(cache=True)
+def derivative(y, mode, P, plates, table, ydot, work):
+    """The time derivative of the state alone (:func:`rhs` without the load recovery, the same
+    ydot to the bit): for the evaluations whose loads nobody reads (the predictor of a PECE
+    step, the stages of an RK4 step). Returns 0, or 1 if the mass matrix is not positive
+    definite."""
+    return 1 if _derivative(y, mode, P, plates, table, ydot, work)[0] != 0 else 0
 
 
 @njit(cache=True)

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .dynamics import WORK_SIZE, rhs
+from .dynamics import WORK_SIZE, derivative, rhs
 from .events import N_EVENTS, occurred
 
 # return codes of run()
@@ -46,25 +46,28 @@ S_H = 1  # current step, s
 S_T_PREV = 2  # start of the last accepted step, s
 I_NVALID = 0  # back values at the current spacing (1..8)
 I_NBUF = 1  # samples written
+I_NEVAL = 2  # right-hand side evaluations so far (with or without the loads), never reset
+N_ISTATE = 3
 N_HIST = 8
 
 _C19_270 = 19.0 / 270.0
 
 
 @njit(cache=True)
-def rk4_step(y, h, mode, P, plates, table, work, out, k1, k2, k3, k4, tmp, aux):
-    """One classical Runge-Kutta step of size h from y into out; returns the rhs status."""
+def rk4_step(y, h, mode, P, plates, table, work, out, k1, k2, k3, k4, tmp):
+    """One classical Runge-Kutta step of size h from y into out (four evaluations of the
+    derivative alone: no stage's loads are read); returns the rhs status."""
     n = y.shape[0]
-    s = rhs(y, mode, P, plates, table, k1, aux, work)
+    s = derivative(y, mode, P, plates, table, k1, work)
     for i in range(n):
         tmp[i] = y[i] + 0.5 * h * k1[i]
-    s |= rhs(tmp, mode, P, plates, table, k2, aux, work)
+    s |= derivative(tmp, mode, P, plates, table, k2, work)
     for i in range(n):
         tmp[i] = y[i] + 0.5 * h * k2[i]
-    s |= rhs(tmp, mode, P, plates, table, k3, aux, work)
+    s |= derivative(tmp, mode, P, plates, table, k3, work)
     for i in range(n):
         tmp[i] = y[i] + h * k3[i]
-    s |= rhs(tmp, mode, P, plates, table, k4, aux, work)
+    s |= derivative(tmp, mode, P, plates, table, k4, work)
     for i in range(n):
         out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return s
@@ -120,7 +123,6 @@ def run(
     k3 = np.empty(n)
     k4 = np.empty(n)
     tmp = np.empty(n)
-    aux_p = np.empty(aux.shape[0])
     g = np.empty(N_EVENTS)
     cap = buf_t.shape[0]
     while True:
@@ -134,14 +136,16 @@ def run(
         err = 0.0
         if nvalid < 4:
             # starting procedure: RK4 at the current step
-            if rk4_step(y, h, mode, P, plates, table, work, yc, k1, k2, k3, k4, tmp, aux_p):
+            ist[I_NEVAL] += 4
+            if rk4_step(y, h, mode, P, plates, table, work, yc, k1, k2, k3, k4, tmp):
                 return SINGULAR
         else:
             for i in range(n):
                 yp[i] = y[i] + h / 24.0 * (
                     55.0 * Fh[0, i] - 59.0 * Fh[1, i] + 37.0 * Fh[2, i] - 9.0 * Fh[3, i]
                 )
-            if rhs(yp, mode, P, plates, table, fp, aux_p, work):
+            ist[I_NEVAL] += 1
+            if derivative(yp, mode, P, plates, table, fp, work):  # the predictor's loads: unread
                 return SINGULAR
             acc = 0.0
             for i in range(n):
@@ -164,7 +168,8 @@ def run(
                 ist[I_NVALID] = 4
                 st[S_H] = 0.5 * h
                 continue
-        # accept: final evaluation at the new point
+        # accept: final evaluation at the new point, its loads the step's
+        ist[I_NEVAL] += 1
         if rhs(yc, mode, P, plates, table, fp, aux, work):
             return SINGULAR
         for k in range(N_HIST - 1, 0, -1):

@@ -120,7 +120,6 @@ class SimulationResult:
         work = np.empty(WORK_SIZE)
         ks = [np.empty(n) for _ in range(5)]
         f = np.empty(n)
-        scratch_aux = np.empty(L.N_AUX)
         idx = np.searchsorted(self.t, tk, side="right") - 1
         for k, (t, i) in enumerate(zip(tk, idx, strict=True)):
             i = max(int(i), 0)
@@ -129,9 +128,7 @@ class SimulationResult:
             if h <= 0:
                 ys[k] = self.y[i]
             else:
-                I.rk4_step(
-                    self.y[i], h, mode, m.P, m.plates, m.table, work, ys[k], *ks, scratch_aux
-                )
+                I.rk4_step(self.y[i], h, mode, m.P, m.plates, m.table, work, ys[k], *ks)
             rhs(ys[k], mode, m.P, m.plates, m.table, f, auxs[k], work)
         return tk, ys, auxs
 

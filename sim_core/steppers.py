@@ -149,7 +149,7 @@ class AbmPece(Stepper):
         self.Fh = np.zeros((I.N_HIST, n))
         self.aux = np.zeros(L.N_AUX)
         self.st = np.zeros(3)
-        self.ist = np.zeros(2, dtype=np.int64)
+        self.ist = np.zeros(I.N_ISTATE, dtype=np.int64)
 
     @property
     def t(self) -> float:
@@ -238,7 +238,6 @@ class AbmPece(Stepper):
             self._work,
             out,
             *ks,
-            np.empty(L.N_AUX),
         )
         return out
 

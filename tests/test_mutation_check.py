@@ -78,17 +78,18 @@ def test_kernels_compiled_in_one_copy_are_loaded_by_another(tmp_path):
     compiled again, by the same sources at another path (a slot's), and gives its result."""
     source = "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n"
     first, second = tmp_path / "a" / "project", tmp_path / "b" / "project"
-    for project in (first, second):
-        (project / "pkg").mkdir(parents=True)
-        (project / "pkg" / "__init__.py").write_text("")
-        (project / "pkg" / "k.py").write_text(source)
+    for project in (first, second):  # a sim_core of one kernel
+        (project / "sim_core").mkdir(parents=True)
+        (project / "sim_core" / "__init__.py").write_text("")
+        (project / "sim_core" / "k.py").write_text(source)
 
     def run(project, cache):
         env = dict(os.environ, PYTHONPATH=str(project), NUMBA_CACHE_DIR=str(cache))
         env["NUMBA_DEBUG_CACHE"] = "1"
         out = subprocess.run(
-            [sys.executable, "-c", "from pkg.k import twice; print(twice(21.0))"],
+            [sys.executable, "-c", "from sim_core.k import twice; print(twice(21.0))"],
             env=env,
+            cwd=project,
             capture_output=True,
             text=True,
             check=True,

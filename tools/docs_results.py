@@ -550,6 +550,34 @@ def bench_simulate() -> str:
     return _table(["quantity", "value"], rows) + _source(d)
 
 
+def bench_kernel() -> str:
+    d = load("benchmarks/results_kernel.json")
+    rows = [
+        ["whole run (`simulate`), median wall", f"{d['wall_ms']:.2f} ms"],
+        [
+            "compiled ABM loop (`integrator.run`)",
+            f"{d['kernel_ms']:.2f} ms: {d['steps']} steps, {d['evaluations']} evaluations "
+            f"({d['evaluations_per_step']:.2f} a step)",
+        ],
+        [
+            "event location (Brent on the interpolant)",
+            f"{d['event_location_ms']:.2f} ms ({d['events_located']} events)",
+        ],
+        [
+            "the rest (event loop, flight software loop, evaluation, model)",
+            f"{d['rest_ms']:.2f} ms",
+        ],
+        ["one evaluation with the loads (`rhs`)", f"{d['rhs_us']:.2f} us"],
+        ["one evaluation without (`derivative`)", f"{d['derivative_us']:.2f} us"],
+        ["the load recovery (their difference)", f"{d['load_recovery_us']:.2f} us"],
+        ["floor: the run's evaluations at those costs", f"{d['floor_ms']:.2f} ms"],
+        ["step control (compiled loop minus floor)", f"{d['step_control_ms']:.2f} ms"],
+        ["compiled loop / floor", f"{d['kernel_over_floor']:.2f}"],
+        ["whole run / floor", f"{d['wall_over_floor']:.2f}"],
+    ]
+    return _table(["part of the nominal run", "time"], rows) + _source(d)
+
+
 def bench_refinement() -> str:
     d = load("benchmarks/results.json")
     rows = [
@@ -895,6 +923,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "montecarlo": montecarlo,
     "bench-simulate": bench_simulate,
     "bench-refinement": bench_refinement,
+    "bench-kernel": bench_kernel,
     "bench-graph": bench_graph,
     "bench-fsil": bench_fsil,
     "bench-fsil-cpu": bench_fsil_cpu,

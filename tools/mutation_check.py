@@ -388,8 +388,8 @@ def relocated_kernels(cache: Path, project: Path, into: Path, other: Path) -> No
     """Copy ``cache``, kernels compiled from the sources at ``project``, to ``into`` for the same
     sources at ``other``. numba files a kernel under a folder named by its source directory's
     path (``get_suitable_cache_subpath``) and takes it as fresh by the hash of the source's
-    contents, so the entries of one copy are another's once their folders are renamed; a folder
-    of no directory of ``project`` is copied as it is."""
+    contents, so the entries of one copy are another's once their folders are renamed (those of
+    sim_core's directories; any other folder is copied as it is)."""
     from numba.core.caching import UserProvidedCacheLocator
 
     def folder(directory: Path) -> str:  # the folder numba files a kernel of this directory in
@@ -397,11 +397,21 @@ def relocated_kernels(cache: Path, project: Path, into: Path, other: Path) -> No
 
     renamed = {
         folder(Path(d)): folder(other / Path(d).relative_to(project))
-        for d, _, _ in os.walk(project)
+        for d, _, _ in os.walk(project / "sim_core")
     }
     into.mkdir(parents=True, exist_ok=True)
     for entry in cache.iterdir():
         shutil.copytree(entry, into / renamed.get(entry.name, entry.name))
+
+
+def own_kernels() -> Path:
+    """The kernel cache that runs of this checkout fill (pytest's, the commands'): the user's
+    NUMBA_CACHE_DIR, else sim_core's folder keyed by its sources (sim_core._numba_cache)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    from sim_core._numba_cache import cache_dir
+
+    return cache_dir()
 
 
 def run_unmutated(slot: Path, jobs: int) -> tuple[str, bool, str, float]:
@@ -487,8 +497,12 @@ def main(argv: list[str] | None = None) -> int:
             finally:
                 slots.put(slot)
 
-        # the unmutated project first, on every core: it must pass, and it compiles the kernels;
-        # each other slot gets them relocated to its own copy's path
+        # the unmutated project first, on every core: it must pass, and it compiles the kernels
+        # (those this checkout's runs compiled already, e.g. pytest's before it in `make test`,
+        # relocated to it: its sources are this checkout's); each other slot gets them relocated
+        seed = own_kernels()
+        if seed.is_dir():
+            relocated_kernels(seed, ROOT, paths[0] / "kernels", paths[0] / "project")
         name, passed, why, wall = run_unmutated(paths[0], args.jobs)
         print(f"{name:24s} {'passes' if passed else 'FAILS'} ({wall:.1f} s) {why}", flush=True)
         if not passed:
