@@ -130,15 +130,19 @@ class DeploymentRun:
         rhs(y, self.mode, m.P, m.plates, m.table, f, aux, self._work)
         return y, aux
 
-    def samples(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Every accepted step and event point so far: (t, y, aux, mode) up to the current time."""
+    def samples(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every accepted step and event point so far: (t, y, aux, mode) up to the current time.
+        ``copy=False``: when the rows are in time order (the usual case), views of the record's
+        first rows instead of copies, for a finished run whose record nothing writes again (a
+        copy is fresh memory, about half a millisecond of page faults for a nominal run)."""
         r = self.record
         n = r.n
         t = r.t[:n]
         keep = t <= self.t + 1e-12
         k = int(np.count_nonzero(keep))
-        if keep[:k].all():  # the usual case, times in order: the first k rows, copied as a block
-            return r.t[:k].copy(), r.y[:k].copy(), r.aux[:k].copy(), r.mode[:k].copy()
+        if keep[:k].all():  # the usual case, times in order: the first k rows, as a block
+            rows = (r.t[:k], r.y[:k], r.aux[:k], r.mode[:k])
+            return tuple(a.copy() for a in rows) if copy else rows
         return (
             t[keep].copy(),
             r.y[:n][keep].copy(),

@@ -234,7 +234,7 @@ def simulate_model(
     cfg = model.config
     wall0 = time.perf_counter()
     dep, log = run_flight(model, sequencer, record_sensors)
-    t, y, aux, mode = dep.samples()
+    t, y, aux, mode = dep.samples(copy=False)  # the run is finished: its record is the result's
     t_end = log.t_end
     ev = evaluate(
         *(t, aux, cfg.limits, dep.lock_time, t_end, dep.failure, cfg.evaluation.load_factor),
