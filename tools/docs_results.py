@@ -934,6 +934,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-compare": bench_compare,
     "bench-compare-structure": lambda: bench_compare("benchmarks/results_compare_structure.json"),
     "bench-compare-overhead": lambda: bench_compare("benchmarks/results_compare_overhead.json"),
+    "bench-compare-kernel": lambda: bench_compare("benchmarks/results_compare_kernel.json"),
     "config": config,
     "presets": presets,
     "fsil-montecarlo": fsil_montecarlo,
