@@ -33,8 +33,10 @@ FSW_PKG := ros2_ws/src/marsdeploy_fsw
 
 # Reinstall only when the package metadata changes (the installs are editable).
 $(STAMP): pyproject.toml $(ROS_PKG)/setup.py $(FSW_PKG)/setup.py | $(BIN)/uv
-	$(STAGE) install $(BIN)/uv pip install -q --python $(BIN)/python --compile-bytecode \
-	  -e '.[dev,ros]' -e $(ROS_PKG) -e $(FSW_PKG)
+	mkdir -p $(VENV)/.tmp  # uv's build locks go here, not into the machine's /tmp
+	$(STAGE) install env TMPDIR=$(CURDIR)/$(VENV)/.tmp $(BIN)/uv pip install -q \
+	  --python $(BIN)/python --compile-bytecode -e '.[dev,ros]' -e $(ROS_PKG) -e $(FSW_PKG)
+	rm -rf $(VENV)/.tmp
 	touch $(STAMP)
 
 # tf2_msgs (the recordings' /tf and /tf_static) is not among the PyPI message wheels: generated
