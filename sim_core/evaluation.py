@@ -75,6 +75,13 @@ LOAD_FACTOR_SERIES = {
 # <name>_min and <name>_max (peak hold: a latch's impact rings faster than a 200 Hz stream samples
 # it); the evaluated margins of a held stream are those of the steps themselves.
 PEAK_HOLD = ("load_factor", "hinge_moment", "M_bending")
+# margin (MARGIN_NAMES) -> the series it is the Eq. (13) margin of ("load_factor": the evaluated
+# definition; a /truth/loads channel of that name each)
+MARGIN_SERIES = {
+    "load_factor": "load_factor",
+    "hinge_moment": "hinge_moment",
+    "wing_bending": "M_bending",
+}
 AUX_SERIES = {  # named series of a loads array (layout.A_*)
     "load_factor_accel": L.A_LOAD_FACTOR_ACCEL,
     "load_factor_aero": L.A_LOAD_FACTOR_AERO,
@@ -255,11 +262,8 @@ def margins_from_extrema(
 ) -> dict[str, float]:
     """Eq. (13) margins from the series' extrema; ``load_factor`` picks the definition (a key of
     LOAD_FACTOR_SERIES; extrema without it fall back to their "load_factor" entry)."""
-    ext = {
-        "load_factor": extrema.get(LOAD_FACTOR_SERIES[load_factor]) or extrema["load_factor"],
-        "hinge_moment": extrema["hinge_moment"],
-        "wing_bending": extrema["M_bending"],
-    }
+    ext = {name: extrema[series] for name, series in MARGIN_SERIES.items()}
+    ext["load_factor"] = extrema.get(LOAD_FACTOR_SERIES[load_factor]) or ext["load_factor"]
     return {
         name: eq13(ext[name]["min"], ext[name]["max"], lo, hi)
         for name, (lo, hi) in limit_bounds(limits).items()

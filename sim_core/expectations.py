@@ -67,19 +67,55 @@ def _num(v: Any) -> bool:
 
 
 @dataclass(frozen=True)
+class SignalView:
+    """What shows why a check on a signal failed (a report draws it): ``signal`` over the window
+    ``t0`` .. ``t1`` (s of sim time), its bounds ``lo`` and ``hi`` (None: none; a crossing's
+    threshold is one of them) and the sample that matters ``mark`` ((t s, value); a hold's first
+    sample outside, a crossing's first sample past its threshold; None: there is none)."""
+
+    signal: str
+    t0: float
+    t1: float
+    lo: float | None = None
+    hi: float | None = None
+    mark: tuple[float, float] | None = None
+    what: str = ""  # the check, in words: "hold", "crossing left_past_150"
+
+    def to_dict(self) -> dict:
+        mark = None if self.mark is None else [self.mark[0], _finite_or_none(self.mark[1])]
+        return {
+            "signal": self.signal,
+            "t0": self.t0,
+            "t1": self.t1,
+            "lo": self.lo,
+            "hi": self.hi,
+            "mark": mark,
+            "what": self.what,
+        }
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None  # no data: JSON has no NaN
+
+
+@dataclass(frozen=True)
 class Miss:
     """One unmet expectation: what was expected, what came, and when (s of sim time; None: no
-    single time)."""
+    single time), and the signals that show it (a hold's, or a crossing's it depends on)."""
 
     expected: str
     got: str
     t: float | None = None
+    signals: tuple[SignalView, ...] = ()
 
     def __str__(self) -> str:
         return miss_line(self.to_dict(), timed=False)
 
     def to_dict(self) -> dict:
-        return {"expected": self.expected, "got": self.got, "t": self.t}
+        d = {"expected": self.expected, "got": self.got, "t": self.t}
+        if self.signals:
+            d["signals"] = [v.to_dict() for v in self.signals]
+        return d
 
 
 def miss_line(miss: dict, timed: bool = True) -> str:
@@ -139,6 +175,19 @@ class Crossing:
         idx = np.flatnonzero(hit & (t >= start - TIME_TOL_S))
         return float(t[idx[0]]) if idx.size else None
 
+    def view(self, line: Timeline) -> SignalView | None:
+        """Its signal from where it is looked for to the run's end, the threshold, the sample
+        that crossed (None: its ``after`` event never came, or no sample of its signal)."""
+        start = self.after.resolve(line) if self.after is not None else 0.0
+        t, v = line.trace.signal(self.signal)
+        if start is None or not t.size:
+            return None
+        hit = line.time(self.name)
+        mark = None if hit is None else (hit, float(v[np.searchsorted(t, hit)]))
+        lo, hi = (self.value, None) if self.above else (None, self.value)
+        end = line.trace.t_end if line.trace.t_end is not None else float(t[-1])
+        return SignalView(self.signal, start, end, lo, hi, mark, f"crossing {self.name}")
+
 
 class Timeline:
     """The events of a trace, with the crossings' times (computed once)."""
@@ -166,6 +215,15 @@ class Timeline:
     def never(self, name: str) -> str:
         end = self.trace.t_end
         return f"no {name}" + (f" (the run ended at {_s(end)})" if end is not None else "")
+
+    def views(self, *names: str | None) -> tuple[SignalView, ...]:
+        """The signal views of those of ``names`` (events, None skipped) that are crossings."""
+        out = []
+        for name in dict.fromkeys(n for n in names if n in self.crossings):
+            view = self.crossings[name].view(self)
+            if view is not None:
+                out.append(view)
+        return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -196,22 +254,28 @@ class EventCheck:
             parts.append(f"at or before {self.before.shown(line)}")
         return " and ".join(parts)
 
+    def _views(self, line: Timeline) -> tuple[SignalView, ...]:
+        refs = (self.after, self.before, *(self.between or ()))
+        return line.views(self.event, *(r.event for r in refs if r is not None))
+
     def _timing(self, line: Timeline) -> list[Miss]:
         want = f"{self._which()} " + (self._window(line) or "to come")
         t = line.time(self.event, self.occurrence)
         if t is None:
             n = len(line.times(self.event))
             got = line.never(self.event) if n == 0 else f"only {n} {self.event}"
-            return [Miss(want, got)]
+            return [Miss(want, got, signals=self._views(line))]
         for ref, early in ((self.after, True), (self.before, False)):
             if ref is None:
                 continue
             bound = ref.resolve(line)
             if bound is None:
-                return [Miss(want, f"{self.event} at {_s(t)}, but {line.never(ref.event)}", t)]
+                got = f"{self.event} at {_s(t)}, but {line.never(ref.event)}"
+                return [Miss(want, got, t, self._views(line))]
             if (t < bound - TIME_TOL_S) if early else (t > bound + TIME_TOL_S):
                 side = "early" if early else "late"
-                return [Miss(want, f"{self.event} at {_s(t)}, {abs(t - bound):.4g} s {side}", t)]
+                got = f"{self.event} at {_s(t)}, {abs(t - bound):.4g} s {side}"
+                return [Miss(want, got, t, self._views(line))]
         return []
 
     def _count(self, line: Timeline) -> list[Miss]:
@@ -231,14 +295,16 @@ class EventCheck:
             want += f" between {self.between[0].shown(line)} and {self.between[1].shown(line)}"
             for ref, t in zip(self.between, (a, b), strict=True):
                 if t is None:
-                    return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
+                    got = f"{line.never(ref.event)}: the window is not defined"
+                    return [Miss(want, got, signals=self._views(line))]
             times = [t for t in times if a - TIME_TOL_S <= t <= b + TIME_TOL_S]
         n = len(times)
         if n >= lo and (hi is None or n <= hi):
             return []
         at = ", ".join(_s(t) for t in times[:SHOWN]) + (", ..." if n > SHOWN else "")
         got = f"{n}" + (f" (at {at})" if n else "")
-        return [Miss(want, got, times[hi] if hi is not None and n > hi else None)]
+        t_bad = times[hi] if hi is not None and n > hi else None
+        return [Miss(want, got, t_bad, self._views(line))]
 
 
 @dataclass(frozen=True)
@@ -251,11 +317,12 @@ class OrderCheck:
         want = "the order " + " < ".join(self.events)
         times = [(e, line.time(e)) for e in self.events]
         missing = [e for e, t in times if t is None]
+        views = line.views(*self.events)
         if missing:
-            return [Miss(want, "; ".join(line.never(e) for e in missing))]
+            return [Miss(want, "; ".join(line.never(e) for e in missing), signals=views)]
         for (a, ta), (b, tb) in itertools.pairwise(times):
             if tb < ta - TIME_TOL_S:
-                return [Miss(want, f"{b} at {_s(tb)} before {a} at {_s(ta)}", tb)]
+                return [Miss(want, f"{b} at {_s(tb)} before {a} at {_s(ta)}", tb, views)]
         return []
 
 
@@ -283,13 +350,15 @@ class HoldCheck:
         end_ref = self.end or TimeRef("finished")
         want = f"{self.signal} {bounds} from {self.start.shown(line)} to {end_ref.shown(line)}"
         a, b = self.start.resolve(line), end_ref.resolve(line)
+        crossings = line.views(self.start.event, end_ref.event)
         for ref, t in ((self.start, a), (end_ref, b)):
             if t is None:
-                return [Miss(want, f"{line.never(ref.event)}: the window is not defined")]
+                got = f"{line.never(ref.event)}: the window is not defined"
+                return [Miss(want, got, signals=crossings)]
         t, v = line.trace.signal(self.signal)
         inside = (t >= a - TIME_TOL_S) & (t <= b + TIME_TOL_S)
         if not inside.any():
-            return [Miss(want, f"no sample of {self.signal} in that window")]
+            return [Miss(want, f"no sample of {self.signal} in that window", signals=crossings)]
         tw, vw = t[inside], v[inside]
         ok = np.isfinite(vw)
         if self.lo is not None:
@@ -312,7 +381,8 @@ class HoldCheck:
             f"{first} at {_s(float(tw[k]))} (the first of {bad.size} of {tw.size} samples "
             f"outside{worst})"
         )
-        return [Miss(want, got, float(tw[k]))]
+        view = SignalView(self.signal, a, b, self.lo, self.hi, (float(tw[k]), float(vw[k])), "hold")
+        return [Miss(want, got, float(tw[k]), (view, *crossings))]
 
 
 @dataclass(frozen=True)

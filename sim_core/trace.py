@@ -172,6 +172,28 @@ def trace_from_messages(messages: Iterable[tuple[str, Any, float]]) -> Trace:
     return Trace({k: sorted(v) for k, v in events.items()}, signals)
 
 
+def save_trace(trace: Trace, path: str | Path) -> None:
+    """Write ``trace`` to ``path`` (NumPy .npz: each signal's t and value arrays, the events as
+    JSON), whole or not at all: what :func:`load_trace` reads back, float for float."""
+    arrays = {"events": np.array(json.dumps(trace.events))}
+    for i, (name, (t, v)) in enumerate(sorted(trace.signals.items())):
+        arrays[f"name{i}"], arrays[f"t{i}"], arrays[f"v{i}"] = np.array(name), t, v
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    tmp.replace(path)
+
+
+def load_trace(path: str | Path) -> Trace:
+    """The Trace :func:`save_trace` wrote to ``path``."""
+    with np.load(path) as z:
+        signals = {}
+        for i in range(sum(1 for k in z.files if k.startswith("name"))):
+            signals[str(z[f"name{i}"])] = (z[f"t{i}"], z[f"v{i}"])
+        return Trace(json.loads(str(z["events"])), signals)
+
+
 def recording_trace(path: str | Path) -> tuple[Trace | None, str | None]:
     """(Trace, None) of a recording (the graph's run of a scenario), or (None, why it gives
     none: it cannot be read, is damaged, or its run did not finish)."""

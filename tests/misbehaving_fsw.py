@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 import time
 
@@ -62,6 +63,13 @@ class Exits(_LeftAtOnce):
 class ExitsHard(_LeftAtOnce):
     def bad(self, frame):
         os._exit(0)
+
+
+class KillsItsProcess(_LeftAtOnce):
+    """Kills the very process it runs in (nothing can catch it: the process that ran it dies)."""
+
+    def bad(self, frame):
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 class Interrupts(_LeftAtOnce):

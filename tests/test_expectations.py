@@ -133,6 +133,38 @@ def test_a_hold_reports_its_first_sample_outside_and_the_farthest():
     )
 
 
+def test_a_signal_miss_carries_what_shows_it():
+    """A failed hold carries its signal over its window with its bounds and its first sample
+    outside; a miss whose window hangs on a crossing carries the crossing's signal with its
+    threshold and the sample that crossed (a report plots them; JSON has them)."""
+    from sim_core.expectations import SignalView
+
+    (m,) = misses(
+        {"holds": [{"signal": "theta.left", "min": 179, "max": 181, "from": "lock.left"}]}
+    )
+    assert m.signals == (SignalView("theta.left", 0.27, 4.0, 179, 181, (3.01, 182.5), "hold"),)
+    (m,) = misses(
+        {
+            "crossings": {"left_past_150": {"signal": "encoder.left", "above": 150}},
+            "events": [{"event": "release.right", "after": "left_past_150 + 0.15"}],
+        }
+    )
+    (view,) = m.signals
+    assert (view.signal, view.lo, view.hi, view.what) == (
+        "encoder.left",
+        150,
+        None,
+        "crossing left_past_150",
+    )
+    assert view.mark == pytest.approx((0.19, 80.0 + 370.0 * 0.19))
+    assert (view.t0, view.t1) == (0.0, 4.0)
+    d = m.to_dict()["signals"][0]
+    assert d["mark"] == list(view.mark) and d["what"] == "crossing left_past_150"
+    # a miss about events alone names no signal (and its JSON has no "signals")
+    (m,) = misses({"events": [{"event": "lock.right", "before": 0.5}]})
+    assert m.signals == () and "signals" not in m.to_dict()
+
+
 def test_a_sample_without_data_does_not_hold_a_bound():
     enc = THETA_L.copy()
     enc[100] = np.nan  # an encoder dropout at t = 1.00 s
@@ -293,6 +325,23 @@ def test_a_recording_gives_the_offline_run_s_trace(closed_loop_run, tmp_path):
     for name, (t, v) in offline.signals.items():
         np.testing.assert_array_equal(read.signals[name][0], t)
         np.testing.assert_allclose(read.signals[name][1], v, rtol=0, atol=1e-9, err_msg=name)
+
+
+def test_a_saved_trace_reads_back_float_for_float(closed_loop_run, tmp_path):
+    """What fsil --offline's worker leaves (save_trace) is the trace it took, bit for bit, and
+    no partial file is left beside it."""
+    from sim_core.recording import simulation_messages
+    from sim_core.trace import load_trace, save_trace
+
+    _, result = closed_loop_run
+    trace = trace_from_messages(simulation_messages(result))
+    save_trace(trace, tmp_path / "t.npz")
+    back = load_trace(tmp_path / "t.npz")
+    assert back.events == trace.events and list(back.signals) == sorted(trace.signals)
+    for name, (t, v) in trace.signals.items():
+        np.testing.assert_array_equal(back.signals[name][0], t)
+        np.testing.assert_array_equal(back.signals[name][1], v)  # NaN (no data) kept as NaN
+    assert [p.name for p in tmp_path.iterdir()] == ["t.npz"]
 
 
 def test_simulate_scenario_reports_each_miss_with_its_time(tmp_path, capsys):

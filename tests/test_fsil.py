@@ -97,6 +97,65 @@ def test_each_verdict_agrees_with_the_offline_simulation(example_run):
             )
 
 
+@pytest.fixture(scope="module")
+def offline_run(tmp_path_factory):
+    """The example suite as example_run runs it, through the offline loop (fsil --offline)."""
+    d = tmp_path_factory.mktemp("fsil_offline")
+    junit, rec = d / "suite.xml", d / "rec"
+    argv = [str(SUITE), "--offline", "--junit", str(junit), "--record", str(rec), "--jobs", "2"]
+    out = subprocess.run(
+        [sys.executable, "-m", "sim_core.cli", "fsil", *argv, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=d,
+    )
+    return out, junit, rec
+
+
+# |offline - graph| of an event time (s): both read it from the same run's messages, the graph's
+# after a trip through CDR and DDS as float64 (docs/fsil.md, "The suite offline")
+EVENT_TIME_TOL = 1e-9
+
+
+def test_the_suite_offline_gives_the_graphs_verdicts_margins_and_event_times(
+    example_run, offline_run
+):
+    """fsil --offline: every scenario's outcome, status, failure reason, misses, margins (to
+    GRAPH_MARGIN_TOL), lock and release times and every event of its recording (to
+    EVENT_TIME_TOL) are the graph's; its JUnit says each case ran offline."""
+    from sim_core.trace import recording_trace
+
+    out, junit, _ = offline_run
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    off = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
+    graph = {r["name"]: r for r in json.loads(example_run[0].stdout)["scenarios"]}
+    assert list(off) == list(graph)
+    for name, g in graph.items():
+        o = off[name]
+        assert (o["executor"], g["executor"]) == ("offline", "graph")
+        assert o["outcome"] == g["outcome"] and o["misses"] == g["misses"], name
+        ov, gv = o["verdict"], g["verdict"]
+        assert (ov["status"], ov["failure_reason"]) == (gv["status"], gv["failure_reason"])
+        for k in MARGINS:
+            assert ov["margins"][k] == pytest.approx(gv["margins"][k], abs=GRAPH_MARGIN_TOL)
+        for key in ("lock_time", "release_time"):
+            for w in ("left", "right"):
+                if gv[key][w] is None:
+                    assert ov[key][w] is None, (name, key, w)
+                else:
+                    assert ov[key][w] == pytest.approx(gv[key][w], abs=EVENT_TIME_TOL)
+        (ot, _), (gt, _) = recording_trace(o["recording"]), recording_trace(g["recording"])
+        assert set(ot.events) == set(gt.events), name
+        for ev, times in gt.events.items():
+            assert ot.events[ev] == pytest.approx(times, abs=EVENT_TIME_TOL), (name, ev)
+    cases = ET.parse(junit).getroot().findall(".//testcase")
+    assert [c.get("name") for c in cases] == list(graph)
+    for c in cases:
+        props = {p.get("name"): p.get("value") for p in c.find("properties")}
+        assert props["executor"] == "offline", c.get("name")
+
+
 def test_a_reset_scenario_is_a_fresh_graph_run(example_run, tmp_path):
     """The suite's verdict of a scenario run after others equals a graph started for it alone."""
     from marsdeploy_ros.graph import run_graph
@@ -128,6 +187,7 @@ def test_junit_has_one_testcase_per_scenario(example_run):
     sc = next(s for s in load_suite(SUITE) if s.name == "hinge_limit_5Nm")
     cfg = sc.config(load_config())
     assert props == {
+        "executor": "graph",  # which way the case ran (fsil --offline: "offline")
         "tags": ",".join(sc.tags),
         "seed": str(cfg.sensors.seed),
         "sequencer": cfg.flight_software.sequencer,
@@ -625,7 +685,7 @@ def test_a_chatty_flight_software_is_capped_per_scenario(tmp_path):
     log holds it no second time."""
     import shutil
 
-    from marsdeploy_ros.fsil import SCENARIO_LOG_MAX_BYTES
+    from marsdeploy_ros.fsil_executors import SCENARIO_LOG_MAX_BYTES
 
     shutil.copy(Path(__file__).with_name("misbehaving_fsw.py"), tmp_path)
     s = tmp_path / "s.yaml"

@@ -75,3 +75,9 @@ def run_error(kind: str, text: str, **details) -> dict:
     if kind not in ERROR_KINDS:
         raise ValueError(f"unknown run error kind {kind!r}")
     return {"kind": kind, "text": text, **details}
+
+
+# The line each process of a suite's runner writes to its log when a scenario begins (the mark,
+# then the scenario's id): mars-deploy fsil splits the job's logs at these lines into each
+# scenario's own logs (marsdeploy_ros.fsil_executors.split_logs).
+SCENARIO_LOG_MARK = "=== scenario: "

@@ -25,6 +25,7 @@ from sim_core.config import config_hash, parse_set
 from sim_core.interface import contract as C
 from sim_core.interface.dds import use_loopback
 from sim_core.interface.messages import seconds_of, stamp_pair
+from sim_core.interface.names import SCENARIO_LOG_MARK
 from sim_core.interrupts import Interrupted
 
 from . import qos as Q
@@ -329,12 +330,6 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
         if rclpy.ok():
             rclpy.shutdown()
     return code
-
-
-# The line each node writes to its log when a suite's scenario begins (the mark, then the
-# scenario's id): mars-deploy fsil splits the job's node logs at these lines into each
-# scenario's own logs (fsil.split_logs).
-SCENARIO_LOG_MARK = "=== scenario: "
 
 
 def log_scenario(node, sid: str) -> None:

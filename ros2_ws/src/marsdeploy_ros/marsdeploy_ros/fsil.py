@@ -37,7 +37,6 @@ from xml.sax.saxutils import escape, quoteattr
 
 from sim_core.config import add_layer_args
 from sim_core.expectations import miss_line
-from sim_core.interface import names as N
 from sim_core.scenario import (
     SUITE_SEPARATOR,
     load_scenario,
@@ -47,12 +46,10 @@ from sim_core.scenario import (
     select,
 )
 
+from .fsil_executors import Executor, read_json, scenario_logs
 from .outcomes import ERROR, MET, NO_OFFLINE, NOT_MET, NOT_RUN
-from .processes import config_disagreement
 
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
-
-WATCHDOG_GRACE_S = 15.0  # s past a scenario's timeout before its whole graph is stopped
 
 
 # ---- outcome of one scenario -----------------------------------------------------------------
@@ -69,13 +66,6 @@ def judge(expect, verdict: dict | None, error: str | None, trace=None) -> tuple[
         return False, "; ".join(str(m) for m in misses), misses
     why = reason_text(verdict)
     return True, f"{verdict.get('status')}" + (f": {why}" if why else ""), []
-
-
-def scenario_trace(path: str | None):
-    """(Trace, None) of a scenario's recording, or (None, why it gives none)."""
-    from sim_core.trace import recording_trace
-
-    return recording_trace(path) if path else (None, "the scenario was not recorded")
 
 
 def _counts(results: list[dict]) -> str:
@@ -194,252 +184,6 @@ def _safe(name: str) -> str:
     return safe
 
 
-def _read(path: str) -> dict | None:
-    p = Path(path)
-    return json.loads(p.read_text()) if p.exists() else None
-
-
-@dataclasses.dataclass
-class Job:
-    """One graph's share of a suite: its scenarios (resolved entries), its domain and run id."""
-
-    index: int
-    entries: list[dict]
-    work: Path
-    domain: int
-    run_id: str
-    reports: dict = dataclasses.field(default_factory=dict)  # entry id -> {"error", "time"}
-    startup: float = 0.0  # s of wall time the graphs took to start (each restart counted)
-    restarts: int = 0
-
-
-def run_job(
-    job: Job,
-    rtf: float,
-    record: bool,
-    sequencer_cmd: list[str] | None,
-    extra: dict | None,
-    stop: threading.Event,
-    dds_profile: str | None = None,
-) -> None:
-    """Run a job's scenarios through one graph; after a scenario that ended as an error, stop
-    the graph and start a new one for the scenarios after it. Fills ``job.reports`` for the
-    scenarios that ended as an error; the others have their verdict and outcome files. Returns
-    when every scenario is done or ``stop`` is set."""
-    from .processes import SCENARIO_ERROR_EXIT, Graph, data_file, dds_environment
-
-    job.work.mkdir(parents=True, exist_ok=True)
-    env = dds_environment(job.domain, profile=dds_profile)
-    remaining = list(job.entries)
-    while remaining and not stop.is_set():
-        attempt = job.restarts
-        suite_file = job.work / (f"suite.{attempt}.json" if attempt else "suite.json")
-        suite_file.write_text(json.dumps({"scenarios": remaining}, indent=1))
-        first = remaining[0]["config_file"]
-        wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
-        common = {"config_file": first, "suite": True, "run_id": job.run_id}
-        params = {
-            "simulator": {
-                "config_file": first,
-                "run_id": job.run_id,
-                "real_time_factor": float(rtf),
-                "suite_file": str(suite_file),
-                "wait_for": wait_for,
-                "publish_sensors": sequencer_cmd is not None,
-            },
-            "release_sequencer": {**common, "suite_file": str(suite_file)},
-            "monitor": {**common, "wait_for_subscribers": 1 if record else 0},
-            "recorder": {
-                "suite": True,
-                "run_id": job.run_id,
-                "output": str(job.work / "unused.mcap"),
-            },
-        }
-        for node, p in (extra or {}).items():  # e.g. a node given a parameter of its own (tests)
-            params.setdefault(node, {}).update(p)
-        nodes = tuple(
-            n
-            for n in ("monitor", "recorder", "release_sequencer", "simulator")
-            if record or n != "recorder"
-        )
-        commands = {"release_sequencer": sequencer_cmd} if sequencer_cmd else None
-        suffix = f".{attempt}" if attempt else ""
-        # every node but the simulator (which ends the suite) runs until it is stopped
-        persistent = tuple(n for n in nodes if n != "simulator")
-        graph = Graph(
-            params, data_file("deployment.yaml"), env, job.work, nodes, commands, suffix, persistent
-        )
-        watchdog = None
-        stacks = ""
-        try:
-            watchdog = _watch(graph, remaining, stop)
-            stacks = _stacks_of_a_hang(graph, remaining)
-        finally:
-            graph.stop_all()
-        job.startup += _startup(graph, remaining)
-        pending = [e for e in remaining if not _completed(e)]
-        if not pending or stop.is_set():
-            remaining = pending
-            break
-        current = pending[0]
-        outcome = _read(current["outcome_file"]) or {}
-        error = outcome.get("error")
-        t_start = _scenario_start(graph, remaining, current)
-        if error is None:
-            dead = [
-                n
-                for n, c in (graph.died or {}).items()
-                if not (n == "simulator" and c == SCENARIO_ERROR_EXIT)
-            ]
-            if dead:
-                error = graph.death(dead[0])
-            elif watchdog is not None:
-                error = watchdog
-            else:
-                error = N.run_error(
-                    N.NODE_DIED,
-                    "the graph ended before the scenario's verdict",
-                    log=graph.tail("simulator", 30),
-                )
-        if stacks and error is not None and error.get("kind") in (N.NO_ANSWER, N.TIMEOUT):
-            error = _with_stacks(error, stacks)
-        ended = outcome.get("ended_wall") or time.time()
-        job.reports[current["id"]] = {
-            "error": error,
-            "time": max(0.0, ended - (outcome.get("started_wall") or t_start)),
-            "logs": {n: str(p) for n, p in graph.logs.items()},
-        }
-        remaining = remaining[remaining.index(current) + 1 :]
-        job.restarts += 1
-
-
-def _stacks_of_a_hang(graph, entries: list[dict]) -> str:
-    """When the scenario under way ended with no answer of the flight software (or its time
-    out), the stack of every thread of the release sequencer at that moment (Graph.stacks: the
-    shipped node only), '' otherwise."""
-    current = next((e for e in entries if not _completed(e)), None)
-    outcome = _read(current["outcome_file"]) if current else None
-    kind = ((outcome or {}).get("error") or {}).get("kind")
-    return graph.stacks("release_sequencer") if kind in (N.NO_ANSWER, N.TIMEOUT) else ""
-
-
-def _with_stacks(error: dict, stacks: str) -> dict:
-    """A hang's error with the sequencer's stacks (JUnit's <error> text, the report) and where
-    the user's code was stuck (its message)."""
-    from .processes import stuck_at
-
-    where = stuck_at(stacks)
-    text = error.get("text", "") + (f"; the flight software was at {where}" if where else "")
-    return {**error, "text": text, "where": where, "stacks": stacks.strip()}
-
-
-def _scenario_logs(e: dict) -> Path:
-    """The folder of a scenario's own node logs (beside its config.yaml)."""
-    return Path(e["config_file"]).parent / "logs"
-
-
-# The most of one node's output kept per scenario: its first and last halves (a flight software
-# that prints at every sample writes megabytes; what matters is how it began and how it ended)
-SCENARIO_LOG_MAX_BYTES = 1 << 20
-
-
-def _capped(text: str, limit: int = SCENARIO_LOG_MAX_BYTES) -> str:
-    data = text.encode()
-    if len(data) <= limit:
-        return text
-    half = limit // 2
-    head = data[:half].decode(errors="ignore")
-    tail = data[-half:].decode(errors="ignore")
-    cut = len(data) - len(head.encode()) - len(tail.encode())
-    return f"{head}\n[... {cut} bytes of this scenario's output left out ...]\n{tail}"
-
-
-def split_logs(job: Job) -> None:
-    """Each scenario's part of the job's node logs, in its own folder (``logs/<node>.log``
-    beside its config.yaml): every node of the graph marks the start of a scenario in its log
-    (common.SCENARIO_LOG_MARK), so the lines from one mark to the next are that scenario's, each
-    part at most SCENARIO_LOG_MAX_BYTES. The job's own logs then keep their start-up before the
-    first mark alone (each scenario's output is kept once). A graph restarted after an error
-    adds its logs (``<node>.N.log``) after the earlier ones."""
-    from .common import SCENARIO_LOG_MARK
-
-    by_id = {e["id"]: e for e in job.entries}
-    parts: dict[tuple[str, str], list[str]] = {}
-
-    def attempt(p: Path) -> int:
-        mid = p.name.split(".")[1:-1]
-        return int(mid[0]) if mid and mid[0].isdigit() else 0
-
-    for log in sorted(job.work.glob("*.log"), key=lambda p: (attempt(p), p.name)):
-        node = log.name.split(".")[0]
-        current = None
-        startup: list[str] = []
-        ran: list[str] = []  # the scenarios this log holds a part of
-        for line in log.read_text(errors="replace").splitlines(keepends=True):
-            if SCENARIO_LOG_MARK in line:
-                sid = line.split(SCENARIO_LOG_MARK, 1)[1].strip()
-                current = sid if sid in by_id else current
-                if current is not None and current not in ran:
-                    ran.append(current)
-            if current is not None:
-                parts.setdefault((current, node), []).append(line)
-            else:
-                startup.append(line)
-        if ran:
-            note = f"[the scenarios' output is in their own logs: {', '.join(ran)}]\n"
-            log.write_text(_capped("".join(startup)) + note)
-    for (sid, node), lines in parts.items():
-        d = _scenario_logs(by_id[sid])
-        d.mkdir(parents=True, exist_ok=True)
-        (d / f"{node}.log").write_text(_capped("".join(lines)))
-
-
-def _completed(e: dict) -> bool:
-    """A scenario that gave its verdict (and whose outcome the simulator wrote without error)."""
-    o = _read(e["outcome_file"])
-    return o is not None and o.get("error") is None and Path(e["verdict_file"]).exists()
-
-
-def _scenario_start(graph, entries: list[dict], current: dict) -> float:
-    """Wall time (epoch s) at which ``current`` began: the previous scenario's end, or the
-    graph's start."""
-    i = entries.index(current)
-    prev = _read(entries[i - 1]["outcome_file"]) if i else None
-    if prev and prev.get("ended_wall"):
-        return prev["ended_wall"]
-    return time.time() - (time.monotonic() - graph.started)
-
-
-def _startup(graph, entries: list[dict]) -> float:
-    """s from the graph's start to its first scenario's start (0 if none started)."""
-    o = _read(entries[0]["outcome_file"]) if entries else None
-    if not o or not o.get("started_wall"):
-        return 0.0
-    t0 = time.time() - (time.monotonic() - graph.started)
-    return max(0.0, o["started_wall"] - t0)
-
-
-def _watch(graph, entries: list[dict], stop: threading.Event) -> dict | None:
-    """Wait until the simulator ends, a node dies, ``stop`` is set, or the scenario under way
-    overruns its timeout by WATCHDOG_GRACE_S (then its error, names.TIMEOUT, is returned)."""
-    while not stop.is_set():
-        if graph.procs["simulator"].poll() is not None or graph.failed():
-            return None
-        current = next((e for e in entries if _read(e["outcome_file"]) is None), None)
-        if current is None:
-            return None
-        t0 = _scenario_start(graph, entries, current)
-        if time.time() - t0 > current["timeout"] + WATCHDOG_GRACE_S:
-            return N.run_error(
-                N.TIMEOUT,
-                f"no verdict within the scenario's {current['timeout']:g} s (the graph did not "
-                f"end it itself within {WATCHDOG_GRACE_S:g} s more: stopped)",
-                log=graph.tail("simulator", 30),
-            )
-        time.sleep(0.05)
-    return None
-
-
 @dataclasses.dataclass
 class SuiteReport:
     """A suite's run: one result per scenario (suite order), the wall time (s), when it
@@ -471,18 +215,36 @@ def run_suite(
     stop: threading.Event | None = None,
     maxfail: int | None = None,
     overrides: dict | None = None,
+    executor: Executor | None = None,
+    trace_all: bool = False,
 ) -> SuiteReport:
-    """Run every scenario through the graph. Each job takes its own domain (``domain_id`` + job
-    number when given, else free ones) and run id. ``stop`` ends every job early; so does an
-    exception in the calling thread (a signal: every graph is stopped first, then the report
-    says what ran, the rest NOT_RUN, and ``interrupted`` holds it), and ``maxfail`` scenarios
-    that did not meet their expectation or ended as an error (those under way are stopped and,
-    with the rest, NOT_RUN)."""
+    """Run every scenario with ``executor`` (``marsdeploy_ros.fsil_executors``; default: the
+    node graph in ``jobs`` graphs, each on its own domain, ``domain_id`` + job number when
+    given, else free ones, with ``rtf``, ``sequencer_cmd``, ``share_domain``, ``dds_profile``
+    and the node parameters ``extra``). ``stop`` ends every job early; so does an exception in
+    the calling thread (a signal: every runner is stopped first, then the report says what ran,
+    the rest NOT_RUN, and ``interrupted`` holds it), and ``maxfail`` scenarios that did not meet
+    their expectation or ended as an error (those under way are stopped and, with the rest,
+    NOT_RUN). ``trace_all``: every scenario's events and signals are kept (a report's plots),
+    not only those of the scenarios whose expectations need them."""
     from sim_core.config import config_hash, resolved_yaml
+    from sim_core.evaluation import limit_bounds
     from sim_core.fileio import atomic_write_text
 
-    from .processes import RunDirectory, new_run_id, take_domain
+    from .processes import RunDirectory
 
+    if executor is None:
+        from .fsil_executors.graph import GraphExecutor
+
+        executor = GraphExecutor(
+            jobs,
+            rtf=rtf,
+            sequencer_cmd=sequencer_cmd,
+            domain_id=domain_id,
+            share_domain=share_domain,
+            dds_profile=dds_profile,
+            extra=extra,
+        )
     run_dir = RunDirectory(log_dir, "marsdeploy-fsil-")
     work = run_dir.path
     rec = Path(record_dir).resolve() if record_dir else None
@@ -490,7 +252,7 @@ def run_suite(
         rec.mkdir(parents=True, exist_ok=True)
     # expectations on events and signals are checked on each scenario's recording: without
     # --record, it is written beside the scenario's logs
-    traced = any(sc.expect.needs_trace for sc in scenarios)
+    traced = trace_all or any(sc.expect.needs_trace for sc in scenarios)
     entries, hashes = [], []
     for i, sc in enumerate(scenarios):
         # the scenario over the base, then the command line's --set (sim_core.scenario.run_config)
@@ -512,6 +274,10 @@ def run_suite(
                     if traced
                     else ""
                 ),
+                "needs_trace": trace_all or sc.expect.needs_trace,
+                "limits": limit_bounds(cfg.limits),  # margin -> (low, high), for a report
+                "keep_recording": bool(rec),  # the user's (--record), not only for the trace
+                "trace_file": str(d / "trace.npz"),  # where an executor may leave the trace
                 "verdict_file": str(d / "verdict.json"),
                 "outcome_file": str(d / "outcome.json"),
                 "timeout": float(sc.timeout or timeout),
@@ -521,27 +287,17 @@ def run_suite(
                 else cfg.flight_software.sequencer,
             }
         )
-    n_jobs = max(1, min(jobs, len(entries)))
     stop = stop or threading.Event()
-    leases, job_list = [], []
     try:
-        for j in range(n_jobs):
-            lease = take_domain(None if domain_id is None else domain_id + j, share_domain)
-            leases.append(lease)
-            idx = list(range(j, len(entries), n_jobs))
-            job_list.append(
-                Job(j, [entries[i] for i in idx], work / f"job{j}", lease.domain, new_run_id())
-            )
+        job_list = executor.plan(entries, work)
         t0 = time.monotonic()
         started = time.time()
         failures: list[BaseException] = []
         judged: dict[str, tuple] = {}  # scenario -> its judgement, once its verdict is in
 
-        def one(job: Job) -> None:
+        def one(job) -> None:
             try:
-                run_job(
-                    job, rtf, rec is not None or traced, sequencer_cmd, extra, stop, dds_profile
-                )
+                executor.run_job(job, stop)
             except BaseException as exc:  # reported after every job stopped
                 failures.append(exc)
                 stop.set()
@@ -550,35 +306,34 @@ def run_suite(
         for t in threads:
             t.start()
         interrupted, stop_reason = None, None
+        results_of = _Results(scenarios, entries, hashes, job_list, executor, judged)
         try:
             while any(t.is_alive() for t in threads):
                 for t in threads:
                     t.join(0.1)
                 if maxfail and not stop.is_set():
-                    so_far = _results(scenarios, entries, hashes, job_list, False, None, judged)
+                    so_far = results_of(False, None)
                     if sum(r["outcome"] in (NOT_MET, ERROR) for r in so_far) >= maxfail:
                         stop_reason = f"--maxfail {maxfail} reached"
                         stop.set()
-        except BaseException as exc:  # a signal: stop every graph, then report what ran
+        except BaseException as exc:  # a signal: stop every runner, then report what ran
             interrupted = exc
             stop.set()
             for t in threads:
                 t.join()
         wall = time.monotonic() - t0
     finally:
-        for lease in leases:
-            lease.release()
+        executor.close()
     if failures and interrupted is None:
         raise failures[0]
     for job in job_list:
-        split_logs(job)
-    results = _results(
-        scenarios, entries, hashes, job_list, stop.is_set(), interrupted, stop_reason, judged
-    )
+        executor.finish(job)
+    results = results_of(stop.is_set(), interrupted, stop_reason)
     kept = run_dir.finish(all(r["outcome"] == MET for r in results))
     for r in results:
         if kept is None:
             r["logs"] = None
+            r["trace_file"] = None
             if not rec:  # the recording of an expectation on events went with the logs
                 r["recording"] = None
     jobs_info = [
@@ -594,96 +349,107 @@ def run_suite(
     return SuiteReport(results, wall, started, kept, jobs_info, interrupted)
 
 
-def _results(
-    scenarios,
-    entries,
-    hashes,
-    job_list,
-    stopped: bool,
-    interrupted,
-    stop_reason=None,
-    judged: dict | None = None,
-) -> list[dict]:
-    """Each scenario's result: its verdict judged (MET / NOT_MET), its error, or NOT_RUN (why:
-    ``stop_reason``, else the interruption). ``judged`` keeps each judgement once made (a
-    recording is read once however often the results are asked for)."""
-    judged = {} if judged is None else judged
-    by_id = {e["id"]: (job, e) for job in job_list for e in job.entries}
-    why_not = stop_reason or "the suite was interrupted" + (
-        f" ({interrupted})" if interrupted and str(interrupted) else ""
-    )
-    results = []
-    for i, sc in enumerate(scenarios):
-        job, e = by_id[sc.name]
-        verdict = _read(e["verdict_file"])
-        outcome = _read(e["outcome_file"]) or {}
-        report = job.reports.get(sc.name)
-        base = {
-            "name": sc.name,
-            "expect": sc.expect.to_dict(),
-            "misses": [],
-            "verdict": None,
-            "error": None,
-            "status": None,
-            "reason": None,
-            "time": 0.0,
-            "job": job.index,
-            "domain_id": job.domain,
-            "run_id": job.run_id,
-            "recording": e["record"] or None,
-            "logs": str(_scenario_logs(e) if _scenario_logs(e).is_dir() else job.work),
-            # what identifies the run (the JUnit testcase's <properties>)
-            "properties": {
-                "tags": ",".join(sc.tags),
-                "seed": str(e["seed"]),
-                "sequencer": e["sequencer"],
-                "config_hash": hashes[i],
-            },
-        }
-        if report is not None:
-            err = report["error"]
-            base.update(outcome=ERROR, met=False, error=err, time=report["time"])
-            base["message"] = f"error ({err.get('kind')}): {err.get('text')}"
-        elif verdict is not None and outcome and outcome.get("error") is None:
-            error = _config_error(verdict, hashes[i], sc.name) or (verdict.get("error") or {}).get(
-                "text"
-            )
-            if sc.name not in judged:
-                trace, why = scenario_trace(e["record"]) if sc.expect.needs_trace else (None, None)
-                judged[sc.name] = (
-                    (False, f"its events and signals could not be checked: {why}", [])
-                    if why and not error
-                    else judge(sc.expect, verdict, error, trace)
+@dataclasses.dataclass
+class _Results:
+    """Each scenario's result (call it: ``stopped``, ``interrupted``, ``stop_reason``): its
+    verdict judged (MET / NOT_MET), its error, or NOT_RUN (why: ``stop_reason``, else the
+    interruption). ``judged`` keeps each judgement once made (a recording is read once however
+    often the results are asked for)."""
+
+    scenarios: list
+    entries: list[dict]
+    hashes: list[str]
+    job_list: list
+    executor: Executor
+    judged: dict
+
+    def __call__(self, stopped: bool, interrupted, stop_reason=None) -> list[dict]:
+        judged = self.judged
+        by_id = {e["id"]: (job, e) for job in self.job_list for e in job.entries}
+        why_not = stop_reason or "the suite was interrupted" + (
+            f" ({interrupted})" if interrupted and str(interrupted) else ""
+        )
+        results = []
+        for i, sc in enumerate(self.scenarios):
+            job, e = by_id[sc.name]
+            verdict = read_json(e["verdict_file"])
+            outcome = read_json(e["outcome_file"]) or {}
+            report = job.reports.get(sc.name)
+            logs = scenario_logs(e)
+            base = {
+                "name": sc.name,
+                "executor": self.executor.kind,
+                "expect": sc.expect.to_dict(),
+                "misses": [],
+                "verdict": None,
+                "error": None,
+                "status": None,
+                "reason": None,
+                "time": 0.0,
+                "job": job.index,
+                "domain_id": job.domain,
+                "run_id": job.run_id,
+                "recording": e["record"] if e["record"] and Path(e["record"]).exists() else None,
+                "trace_file": e["trace_file"] if Path(e["trace_file"]).exists() else None,
+                "limits": e["limits"],
+                "logs": str(logs if logs.is_dir() else job.work),
+                # what identifies the run (the JUnit testcase's <properties>)
+                "properties": {
+                    "executor": self.executor.kind,
+                    "tags": ",".join(sc.tags),
+                    "seed": str(e["seed"]),
+                    "sequencer": e["sequencer"],
+                    "config_hash": self.hashes[i],
+                },
+            }
+            if report is not None:
+                err = report["error"]
+                base.update(outcome=ERROR, met=False, error=err, time=report["time"])
+                base["message"] = f"error ({err.get('kind')}): {err.get('text')}"
+            elif verdict is not None and outcome and outcome.get("error") is None:
+                error = self.config_error(verdict, self.hashes[i], sc.name) or (
+                    verdict.get("error") or {}
+                ).get("text")
+                if sc.name not in judged:
+                    trace, why = self.executor.trace(e) if sc.expect.needs_trace else (None, None)
+                    judged[sc.name] = (
+                        (False, f"its events and signals could not be checked: {why}", [])
+                        if why and not error
+                        else judge(sc.expect, verdict, error, trace)
+                    )
+                met, message, misses = judged[sc.name]
+                base.update(
+                    outcome=MET if met else NOT_MET,
+                    met=met,
+                    message=message,
+                    misses=[m.to_dict() for m in misses],
+                    verdict=verdict,
+                    status=verdict.get("status"),
+                    reason=reason_text(verdict),
+                    time=max(0.0, outcome["ended_wall"] - outcome["started_wall"]),
                 )
-            met, message, misses = judged[sc.name]
-            base.update(
-                outcome=MET if met else NOT_MET,
-                met=met,
-                message=message,
-                misses=[m.to_dict() for m in misses],
-                verdict=verdict,
-                status=verdict.get("status"),
-                reason=reason_text(verdict),
-                time=max(0.0, outcome["ended_wall"] - outcome["started_wall"]),
-            )
-            if verdict.get("error"):
-                base.update(outcome=ERROR, error=verdict["error"])
-        else:
-            base.update(
-                outcome=NOT_RUN, met=False, message=f"not run: {why_not}" if stopped else "not run"
-            )
-        results.append(base)
-    return results
+                if verdict.get("error"):
+                    base.update(outcome=ERROR, error=verdict["error"])
+            else:
+                base.update(
+                    outcome=NOT_RUN,
+                    met=False,
+                    message=f"not run: {why_not}" if stopped else "not run",
+                )
+            results.append(base)
+        return results
 
-
-def _config_error(verdict: dict, expected: str, name: str) -> str | None:
-    """The NODE_CONFIG check, per scenario: every node ran this scenario's configuration."""
-    detail = config_disagreement(verdict, expected)
-    if detail is not None:
-        return f"the nodes did not all run scenario '{name}''s configuration {expected} ({detail})"
-    if verdict.get("scenario") != name:
-        return f"the verdict is of scenario {verdict.get('scenario')!r}, not {name!r}"
-    return None
+    def config_error(self, verdict: dict, expected: str, name: str) -> str | None:
+        """The scenario ran its own configuration (the executor's check) and gave its verdict."""
+        detail = self.executor.config_error(verdict, expected)
+        if detail is not None:
+            return (
+                f"{self.executor.not_its_config} scenario '{name}''s configuration "
+                f"{expected} ({detail})"
+            )
+        if verdict.get("scenario") != name:
+            return f"the verdict is of scenario {verdict.get('scenario')!r}, not {name!r}"
+        return None
 
 
 # ---- --repeat: the same scenario, the same verdict ----------------------------------------------
@@ -930,6 +696,13 @@ def register_fsil(sub: argparse._SubParsersAction):
         help="run this command as the release_sequencer (flight software in its own process; "
         "a scenario's own sequencer is then not used)",
     )
+    p.add_argument(
+        "--offline",
+        action="store_true",
+        help="run the suite through the offline loop of 'simulate --scenario' (no ROS graph, "
+        "no DDS; one worker process per job): the same selection, expectations, JUnit and "
+        "report, in seconds; not with --sequencer-cmd or --rtf",
+    )
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
     p.add_argument(
         "--report",
@@ -1002,6 +775,13 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         raise ConfigError(f"--maxfail must be at least 1, got {args.maxfail}")
     if not 1 <= args.repeat <= REPEAT_MAX:
         raise ConfigError(f"--repeat must lie in 1..{REPEAT_MAX}, got {args.repeat}")
+    if args.offline and args.sequencer_cmd is not None:
+        raise ConfigError(
+            "--offline runs the flight software in the offline loop: a program of its own "
+            "(--sequencer-cmd) needs the graph"
+        )
+    if args.offline and args.rtf:
+        raise ConfigError("--rtf paces the graph's simulator: the offline loop has no pace")
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None:
         if not cmd:
@@ -1093,6 +873,11 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     from sim_core.interrupts import exit_code_of
 
     runs, base_of = repeated(scenarios, args.repeat)
+    executor = None  # the graph, from the options below
+    if args.offline:
+        from .fsil_executors.offline import OfflineExecutor
+
+        executor = OfflineExecutor(args.jobs)
     # a signal (mars-deploy's main raises sim_core.interrupts.Interrupted) ends it early, reported
     report = run_suite(
         runs,
@@ -1108,6 +893,8 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         dds_profile=profile,
         maxfail=args.maxfail,
         overrides=overrides,
+        executor=executor,
+        trace_all=bool(args.report),  # the report plots every scenario's margins over time
     )
     results = report.results
     if args.repeat > 1:

@@ -328,9 +328,11 @@ def _graph_and_verdict(
         return 1
     met = True
     if scenario is not None:
-        from .fsil import judge, scenario_trace
+        from sim_core.trace import recording_trace
 
-        trace, why = scenario_trace(record) if scenario.expect.needs_trace else (None, None)
+        from .fsil import judge
+
+        trace, why = recording_trace(record) if scenario.expect.needs_trace else (None, None)
         error = (v.get("error") or {}).get("text")
         if why and not error:  # an error's recording is cut short: the error is what to say
             met, message, misses = False, f"its events and signals could not be checked: {why}", []

@@ -123,6 +123,14 @@ def _ros_args(params: dict) -> list[str]:
     return out
 
 
+def _signal_text(signum: int) -> str:
+    """``signal 9 (SIGKILL)``: a signal by number and name."""
+    try:
+        return f"signal {signum} ({signal.Signals(signum).name})"
+    except ValueError:
+        return f"signal {signum}"
+
+
 class Graph:
     """The running graph: one process (and process group) per node, each with its log."""
 
@@ -269,17 +277,21 @@ class Graph:
             return ""
         return "\n".join(text[-lines:])
 
+    def died_text(self, name: str, what: str) -> str:
+        """How the death of process ``name`` is told (``what``: its exit code or signal)."""
+        if name in self.commands:  # a program of the user's in the node's place
+            prog = shlex.join(self.commands[name])
+            return f"the external '{name}' ({prog}) ended ({what}) while the graph ran"
+        return f"node '{name}' died ({what})"
+
     def death(self, name: str) -> dict:
         """The error of a node that exited when it should not have (names.NODE_DIED): its exit
         code and, from its log, the exception it raised (type, message, file:line)."""
         code = self.procs[name].poll()
-        what = f"exit code {code}" if code is None or code >= 0 else f"signal {-code}"
+        what = f"exit code {code}" if code is None or code >= 0 else _signal_text(-code)
         log = self.logs[name].read_text(errors="replace") if self.logs[name].exists() else ""
         tb = python_traceback(log)
-        text = f"node '{name}' died ({what})"
-        if name in self.commands:  # a program of the user's in the node's place
-            prog = shlex.join(self.commands[name])
-            text = f"the external '{name}' ({prog}) ended ({what}) while the graph ran"
+        text = self.died_text(name, what)
         if tb:
             text += f": {tb['type']}: {tb['message']}" + (
                 f" ({tb['where']})" if tb["where"] else ""

@@ -2,10 +2,16 @@
 ``report.html`` (one self-contained page: no script, no file or network fetch besides the links
 to each scenario's recording and logs), the scenarios that did not meet their expectation first.
 
-For each scenario: its outcome, the expected and the given verdict, every unmet expectation
-(what was expected, what came, when), the three margins, an event timeline (the run's events
-from its recording when it was recorded, else the verdict's release and lock times and its end),
-the links to its recording and logs, and the two commands that rerun it (offline, the graph).
+At the top: the suite's counts (met, missed, errors, not run) and wall time, then one row per
+scenario (its tags, which way it ran, its outcome, the expected and the given verdict, the three
+margins). For each scenario: its outcome, every unmet expectation (what was expected, what came,
+when) and, for one on a signal (a hold, or a crossing a window depends on), the signal over its
+window with the bound and the sample that matters (``SignalView``); an error's traceback; the
+three margins and each one's signal over the run with its limits (the closest sample marked); an
+event timeline (the run's events from its trace, else the verdict's release and lock times and
+its end); the links to its recording and logs, and the two commands that rerun it (offline, the
+graph). The plots are inline SVG (``report_plots``), drawn from the run's trace: the offline
+worker's trace file or the recording.
 """
 
 from __future__ import annotations
@@ -17,11 +23,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import quote
 
+import numpy as np
+
+from sim_core.evaluation import MARGIN_SERIES, eq13
 from sim_core.expectations import MARGIN_UNITS, miss_line
 from sim_core.interface.names import MARGIN_NAMES, WING_NAMES
-from sim_core.trace import EVENT_NAMES
+from sim_core.trace import EVENT_NAMES, SIGNALS
 
 from .outcomes import ERROR, MET, NOT_MET, NOT_RUN
+from .report_plots import signal_svg
 
 ORDER = {NOT_MET: 0, ERROR: 1, NOT_RUN: 2, MET: 3}  # the failing first
 COLOURS = {NOT_MET: "#c62828", ERROR: "#ef6c00", NOT_RUN: "#757575", MET: "#2e7d32"}
@@ -85,6 +95,82 @@ def _link(path: str | None, base: Path) -> str | None:
     return quote(os.path.relpath(Path(path).resolve(), base.resolve()))
 
 
+def _count_cells(results: list[dict], wall: float) -> list[tuple[str, str]]:
+    """The suite's summary: (heading, value) for met, missed, errors, not run, time."""
+    n = {k: sum(r["outcome"] == k for r in results) for k in ORDER}
+    return [
+        ("met", str(n[MET])),
+        ("missed", str(n[NOT_MET])),
+        ("errors", str(n[ERROR])),
+        ("not run", str(n[NOT_RUN])),
+        ("time", f"{wall:.1f} s"),
+    ]
+
+
+def miss_views(r: dict) -> list[tuple[dict, dict]]:
+    """(miss, signal view) of every signal an unmet expectation names (SignalView.to_dict)."""
+    return [(m, v) for m in r.get("misses") or [] for v in m.get("signals") or []]
+
+
+def miss_plot(view: dict, trace) -> str:
+    """A miss's signal over its window (a little either side), the window shaded, its bounds
+    dashed, the sample that matters circled."""
+    t, v = trace.signal(view["signal"])
+    span = max(view["t1"] - view["t0"], 0.05)
+    mark = tuple(view["mark"]) if view.get("mark") else None
+    title = f"{view['signal']} ({view['what']})"
+    return signal_svg(
+        t,
+        v,
+        title=title,
+        unit=SIGNALS.get(view["signal"], ("",))[0],
+        t0=max(0.0, view["t0"] - 0.1 * span),
+        t1=view["t1"] + 0.1 * span,
+        lo=view.get("lo"),
+        hi=view.get("hi"),
+        mark=mark,
+        window=(view["t0"], view["t1"]),
+        css_class="signal miss-signal",
+    )
+
+
+def closest(t: np.ndarray, v: np.ndarray, lo: float | None, hi: float | None):
+    """(t, value) of the sample with the smallest Eq. (13) margin (None: no sample with data)."""
+    ok = np.flatnonzero(np.isfinite(v))
+    if not ok.size:
+        return None
+    k = min(ok, key=lambda i: eq13(v[i], v[i], lo, hi))
+    return float(t[k]), float(v[k])
+
+
+def margin_plots(r: dict, trace) -> list[str]:
+    """Each margin's series over the run with its limits (the scenario's), the sample closest to
+    them circled; the title gives the verdict's margin (from the refined peaks)."""
+    limits = r.get("limits") or {}
+    m = _margins(r)
+    out = []
+    for name in MARGIN_NAMES:
+        series = MARGIN_SERIES[name]
+        t, v = trace.signal(series)
+        if not t.size or name not in limits:
+            continue
+        lo, hi = limits[name]
+        title = f"{name}: {series} against its limits (margin {_fmt_margin(name, m[name])})"
+        out.append(
+            signal_svg(
+                t,
+                v,
+                title=title,
+                unit=MARGIN_UNITS[name].strip(),
+                lo=lo,
+                hi=hi,
+                mark=closest(t, v, lo, hi),
+                css_class="signal margin-signal",
+            )
+        )
+    return out
+
+
 def _counts(results: list[dict]) -> str:
     n = {k: sum(r["outcome"] == k for r in results) for k in ORDER}
     return f"{n[MET]} of {len(results)} met" + "".join(
@@ -101,13 +187,19 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         "",
         f"{_counts(results)}; {wall:.1f} s of wall time; started {when}.",
         "",
-        "| scenario | outcome | expected | got | " + " | ".join(MARGIN_NAMES) + " |",
-        "|---|---|---|---|" + "---|" * len(MARGIN_NAMES),
+        "| " + " | ".join(k for k, _ in _count_cells(results, wall)) + " |",
+        "|" + "---|" * 5,
+        "| " + " | ".join(v for _, v in _count_cells(results, wall)) + " |",
+        "",
+        "| scenario | tags | ran | outcome | expected | got | " + " | ".join(MARGIN_NAMES) + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(MARGIN_NAMES),
     ]
     for r in ordered(results):
         m = _margins(r)
         cells = [
             f"[{r['name']}](#{_anchor(r['name'])})",
+            _tags(r),
+            r.get("executor") or "-",
             r["outcome"],
             r["expect"].get("status") or "any",
             r.get("status") or "-",
@@ -118,6 +210,14 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         anchor = f'<a id="{_anchor(r["name"])}"></a>'  # the summary's link, whatever the renderer
         lines += ["", anchor, "", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
         lines += [f"- {miss_line(miss)}" for miss in r.get("misses") or []]
+        for _, view in miss_views(r):
+            mark = view.get("mark")
+            at = "" if not mark else f"; marked: {_value(mark[1])} at {mark[0]:.4f} s"
+            lines.append(
+                f"  - {view['signal']} ({view['what']}) from {view['t0']:.4f} to "
+                f"{view['t1']:.4f} s, bounds {_value(view.get('lo'))} .. {_value(view.get('hi'))}"
+                f"{at} (plotted in report.html)"
+            )
         err = error_text(r)
         if err:
             lines += ["```", err.rstrip("\n"), "```"]
@@ -132,6 +232,14 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         if repro:
             lines += ["", "```", *(repro[k] for k in ("offline", "graph") if repro.get(k)), "```"]
     return "\n".join(lines) + "\n"
+
+
+def _value(x: float | None) -> str:
+    return "-" if x is None else f"{x:.6g}"
+
+
+def _tags(r: dict) -> str:
+    return ", ".join(t for t in (r.get("properties") or {}).get("tags", "").split(",") if t)
 
 
 def _anchor(name: str) -> str:
@@ -195,12 +303,15 @@ table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.2em .5em;tex
 section{border-left:6px solid #ccc;padding:.2em 1em;margin:1.5em 0}
 .outcome{font-weight:bold}pre{background:#f4f4f4;padding:.5em;overflow-x:auto}
 ol.events{columns:3;font-size:.85em;margin-top:0}
+#counts td{text-align:right}.plot{margin:.5em 0}
 """
 
 
 def html_page(suite: str, results: list[dict], wall: float, started: float, base: Path,
-              events: dict[str, list]) -> str:  # fmt: skip
-    """The self-contained HTML report (inline style and SVG; links to the recordings)."""
+              events: dict[str, list], traces: dict | None = None) -> str:  # fmt: skip
+    """The self-contained HTML report (inline style and SVG; links to the recordings); the
+    signal plots of each scenario with a trace in ``traces`` (name -> sim_core.trace.Trace)."""
+    traces = traces or {}
     e = html.escape
     when = datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds")
     rows = []
@@ -209,6 +320,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
         rows.append(
             "<tr>"
             f'<td><a href="#{_anchor(r["name"])}">{e(r["name"])}</a></td>'
+            f'<td class="tags">{e(_tags(r))}</td><td class="ran">{e(r.get("executor") or "-")}</td>'
             f'<td style="color:{COLOURS[r["outcome"]]}">{e(r["outcome"])}</td>'
             f"<td>{e(r['expect'].get('status') or 'any')}</td><td>{e(r.get('status') or '-')}</td>"
             + "".join(f"<td>{e(_fmt_margin(k, m[k]))}</td>" for k in MARGIN_NAMES)
@@ -224,12 +336,15 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
             f'<p><span class="outcome" style="color:{COLOURS[r["outcome"]]}">{e(r["outcome"])}'
             f"</span>: {e(r['message'])}</p>",
         ]
+        trace = traces.get(r["name"])
         if misses:
             body.append(
                 '<ul class="misses">'
                 + "".join(f"<li>{e(miss_line(x))}</li>" for x in misses)
                 + "</ul>"
             )
+        if trace is not None:
+            body += [f'<div class="plot">{miss_plot(v, trace)}</div>' for _, v in miss_views(r)]
         err = error_text(r)
         if err:
             body.append(f'<pre class="error">{e(err)}</pre>')
@@ -241,6 +356,14 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
             + "".join(f"<td>{e(_fmt_margin(k, m[k]))}</td>" for k in MARGIN_NAMES)
             + "</tr></table>"
         )
+        if trace is not None:
+            plots = margin_plots(r, trace)
+            if plots:
+                body.append(
+                    '<details class="margins-over-time"><summary>margins over time</summary>'
+                    + "".join(f'<div class="plot">{p}</div>' for p in plots)
+                    + "</details>"
+                )
         ev = events.get(r["name"]) or []
         if ran(ev):
             body.append(timeline_svg(ev, misses))
@@ -260,14 +383,20 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
             )
         body.append("</section>")
         sections.append("\n".join(body))
-    head = "<th>scenario</th><th>outcome</th><th>expected</th><th>got</th>" + "".join(
-        f"<th>{e(k)}</th>" for k in MARGIN_NAMES
+    head = (
+        "<th>scenario</th><th>tags</th><th>ran</th><th>outcome</th><th>expected</th><th>got</th>"
+        + "".join(f"<th>{e(k)}</th>" for k in MARGIN_NAMES)
     )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>fsil report: {e(suite)}</title><style>{STYLE}</style></head><body>"
         f"<h1>fsil report: {e(suite)}</h1>"
         f'<p id="summary">{e(_counts(results))}; {wall:.1f} s of wall time; started {e(when)}.</p>'
+        '<table id="counts"><tr>'
+        + "".join(f"<th>{e(k)}</th>" for k, _ in _count_cells(results, wall))
+        + "</tr><tr>"
+        + "".join(f'<td class="{e(k)}">{e(v)}</td>' for k, v in _count_cells(results, wall))
+        + "</tr></table>"
         f'<table id="summary-table"><tr>{head}</tr>{"".join(rows)}</table>'
         + "\n".join(sections)
         + "</body></html>\n"
@@ -279,17 +408,28 @@ def write_report(out_dir: str | Path, suite: str, results: list[dict], wall: flo
     """Write ``report.md`` and ``report.html`` into ``out_dir`` (atomically each); the events
     of each scenario from its recording when it has one (sim_core.trace), else its verdict."""
     from sim_core.fileio import atomic_write_text
-    from sim_core.trace import recording_trace
 
     base = Path(out_dir)
     base.mkdir(parents=True, exist_ok=True)
-    events = {}
+    events, traces = {}, {}
     for r in results:
-        trace = None
-        if r.get("recording") and Path(r["recording"]).exists():
-            trace, _ = recording_trace(r["recording"])
+        trace = trace_of(r)
+        if trace is not None:
+            traces[r["name"]] = trace
         events[r["name"]] = events_of(r, trace)
     md, page = base / "report.md", base / "report.html"
     atomic_write_text(md, markdown(suite, results, wall, started, base, events))
-    atomic_write_text(page, html_page(suite, results, wall, started, base, events))
+    atomic_write_text(page, html_page(suite, results, wall, started, base, events, traces))
     return md, page
+
+
+def trace_of(r: dict):
+    """A scenario's Trace: the one its executor left (the offline worker's), else its
+    recording's; None when it has neither (or the recording gives none)."""
+    from sim_core.trace import load_trace, recording_trace
+
+    if r.get("trace_file") and Path(r["trace_file"]).exists():
+        return load_trace(r["trace_file"])
+    if r.get("recording") and Path(r["recording"]).exists():
+        return recording_trace(r["recording"])[0]
+    return None
