@@ -693,6 +693,22 @@ def bench_fsil_cpu() -> str:
     return _table(head, rows) + _source(d)
 
 
+def bench_fsil_cluster() -> str:
+    """A 200-case matrix three ways: two local graphs, a local Dask cluster, offline."""
+    d = load("benchmarks/results_fsil_cluster.json")
+    n, s, per = d["scenarios"], d["suite_s"], d["per_scenario_s"]
+    rows = [
+        [f"{n}-case matrix, `fsil SUITE --jobs 2` (two graphs, local)",
+         f"{s['jobs2']:.1f} s ({per['jobs2']:.2f} s a case)"],
+        ["the same with `--scheduler ADDRESS` (a local cluster: 2 workers, 1 thread each)",
+         f"{s['cluster']:.1f} s ({per['cluster']:.2f} s); {d['cluster_over_jobs2']:.2f}x the "
+         "local graphs"],
+        ["the same with `--offline --jobs 2` (no graph)",
+         f"{s['offline']:.1f} s ({per['offline']:.3f} s)"],
+    ]  # fmt: skip
+    return _table(["way", f"median of {d['repeat']}, process start to exit"], rows) + _source(d)
+
+
 def bench_view() -> str:
     d = load("benchmarks/results_view.json")
     rows = [
@@ -927,6 +943,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-graph": bench_graph,
     "bench-fsil": bench_fsil,
     "bench-fsil-cpu": bench_fsil_cpu,
+    "bench-fsil-cluster": bench_fsil_cluster,
     "bench-view": bench_view,
     "bench-grid": bench_grid,
     "bench-mc-check": bench_mc_check,

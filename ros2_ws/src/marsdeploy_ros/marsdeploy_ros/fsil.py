@@ -47,6 +47,7 @@ from sim_core.scenario import (
 )
 
 from .fsil_executors import Executor, read_json, scenario_logs
+from .fsil_executors.cluster import CHUNK_MAX
 from .outcomes import ERROR, MET, NO_OFFLINE, NOT_MET, NOT_RUN
 
 __all__ = ["judge", "junit_xml", "load_scenario", "load_suite", "run_suite"]
@@ -703,6 +704,20 @@ def register_fsil(sub: argparse._SubParsersAction):
         "no DDS; one worker process per job): the same selection, expectations, JUnit and "
         "report, in seconds; not with --sequencer-cmd or --rtf",
     )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the suite on the Dask cluster of this scheduler (e.g. tcp://host:8786; the "
+        "one 'grid --scheduler' uses): the scenarios in tasks, each a node graph on a domain "
+        "its worker leases, one JUnit, report and set of recordings here; not with --offline",
+    )
+    p.add_argument(
+        "--chunk",
+        type=int,
+        metavar="N",
+        help="with --scheduler: scenarios per task (default: two tasks per worker thread, at "
+        f"most {CHUNK_MAX})",
+    )
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report here")
     p.add_argument(
         "--report",
@@ -782,6 +797,14 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         )
     if args.offline and args.rtf:
         raise ConfigError("--rtf paces the graph's simulator: the offline loop has no pace")
+    if args.offline and args.scheduler:
+        raise ConfigError("--offline and --scheduler: the suite runs one way (choose one)")
+    if args.chunk is not None and (not args.scheduler or args.chunk < 1):
+        raise ConfigError(f"--chunk needs --scheduler and at least 1 scenario, got {args.chunk}")
+    if args.scheduler:
+        from sim_core.robustness.runner import check_scheduler
+
+        check_scheduler(args.scheduler)
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None:
         if not cmd:
@@ -878,6 +901,22 @@ def cmd_fsil(args: argparse.Namespace) -> int:
         from .fsil_executors.offline import OfflineExecutor
 
         executor = OfflineExecutor(args.jobs)
+    elif args.scheduler:
+        from sim_core.robustness.runner import connect_scheduler
+
+        from .fsil_executors.cluster import ClusterExecutor
+
+        client = connect_scheduler(args.scheduler)  # unreachable: exit 2, named
+        if not client.nthreads():
+            client.close()
+            raise ConfigError(f"--scheduler: the scheduler at '{args.scheduler}' has no worker")
+        executor = ClusterExecutor(
+            client,
+            chunk=args.chunk,
+            rtf=args.rtf,
+            sequencer_cmd=cmd,
+            dds_profile=profile,
+        )
     # a signal (mars-deploy's main raises sim_core.interrupts.Interrupted) ends it early, reported
     report = run_suite(
         runs,
