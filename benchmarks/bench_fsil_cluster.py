@@ -49,18 +49,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    from distributed import LocalCluster
+    from marsdeploy_ros.fsil_executors.cluster import local_cluster
 
     rows: dict[str, list[float]] = {"jobs2": [], "cluster": [], "offline": []}
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)
-        cluster = LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
+        cluster = local_cluster(2)
         try:
             ways = {
                 "jobs2": ["--jobs", "2"],

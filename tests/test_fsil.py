@@ -124,8 +124,6 @@ def test_the_suite_offline_gives_the_graphs_verdicts_margins_and_event_times(
     """fsil --offline: every scenario's outcome, status, failure reason, misses, margins (to
     GRAPH_MARGIN_TOL), lock and release times and every event of its recording (to
     EVENT_TIME_TOL) are the graph's; its JUnit says each case ran offline."""
-    from sim_core.trace import recording_trace
-
     out, junit, _ = offline_run
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     off = {r["name"]: r for r in json.loads(out.stdout)["scenarios"]}
@@ -145,15 +143,34 @@ def test_the_suite_offline_gives_the_graphs_verdicts_margins_and_event_times(
                     assert ov[key][w] is None, (name, key, w)
                 else:
                     assert ov[key][w] == pytest.approx(gv[key][w], abs=EVENT_TIME_TOL)
-        (ot, _), (gt, _) = recording_trace(o["recording"]), recording_trace(g["recording"])
-        assert set(ot.events) == set(gt.events), name
-        for ev, times in gt.events.items():
-            assert ot.events[ev] == pytest.approx(times, abs=EVENT_TIME_TOL), (name, ev)
+        oe, ge = _events(o["recording"]), _events(g["recording"])
+        assert set(oe) == set(ge), name
+        for ev, times in ge.items():
+            assert oe[ev] == pytest.approx(times, abs=EVENT_TIME_TOL), (name, ev)
     cases = ET.parse(junit).getroot().findall(".//testcase")
     assert [c.get("name") for c in cases] == list(graph)
     for c in cases:
         props = {p.get("name"): p.get("value") for p in c.find("properties")}
         assert props["executor"] == "offline", c.get("name")
+
+
+def _events(path: str) -> dict[str, list[float]]:
+    """A recording's events (sim_core.trace's names and times), only its event and command
+    topics decoded (the trace's reader decodes every message: a few times slower)."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Header, String
+
+    from sim_core.interface.mcap_reader import read_recording
+    from sim_core.trace import trace_from_messages
+
+    types = {C.EVENTS: String, **dict.fromkeys(C.RELEASE.values(), Header)}
+    rec = read_recording(path, decode=False)
+    msgs = [
+        (m.topic, deserialize_message(m.data, types[m.topic]), m.log_ns * 1e-9)
+        for m in rec.messages
+        if m.topic in types
+    ]
+    return trace_from_messages(msgs).events
 
 
 def test_a_reset_scenario_is_a_fresh_graph_run(example_run, tmp_path):

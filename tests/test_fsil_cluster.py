@@ -10,6 +10,7 @@ still run; bad scheduler options are exit 2.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -36,18 +37,12 @@ def cluster(tmp_path_factory):
     module of the death test (a worker imports a user's module from its working directory)."""
     import contextlib
 
-    from distributed import LocalCluster
+    from marsdeploy_ros.fsil_executors.cluster import local_cluster
 
     d = tmp_path_factory.mktemp("cluster")
     (d / "kills_worker.py").write_text(KILLS_WORKER)
     with contextlib.chdir(d):
-        lc = LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
+        lc = local_cluster(2)
     try:
         yield lc.scheduler_address, d
     finally:
@@ -55,8 +50,10 @@ def cluster(tmp_path_factory):
 
 
 def fsil(args, cwd, timeout=600) -> subprocess.CompletedProcess:
+    """``mars-deploy fsil ARGS``, its graphs on free domains (no ROS_DOMAIN_ID passed on)."""
     return subprocess.run(
         [sys.executable, "-m", "sim_core.cli", "fsil", *args],
+        env={k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"},
         cwd=cwd,
         capture_output=True,
         text=True,

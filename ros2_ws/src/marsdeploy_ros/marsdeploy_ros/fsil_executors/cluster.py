@@ -42,6 +42,21 @@ POLL_S = 0.2  # s between two looks at a task's messages
 ATTEMPTS_MAX = 3  # tasks of one job whose worker died before any scenario started: then errors
 
 
+def local_cluster(n_workers: int = 2):
+    """A Dask cluster on this machine for a suite: ``n_workers`` worker processes of one
+    thread each (a graph is four processes of its own), everything on loopback, no dashboard
+    (``distributed.LocalCluster``; its ``scheduler_address`` is what ``--scheduler`` takes)."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    )
+
+
 def chunk_size(n_scenarios: int, slots: int) -> int:
     """Scenarios per task: TASKS_PER_SLOT tasks per worker thread, at most CHUNK_MAX each."""
     return max(1, min(CHUNK_MAX, math.ceil(n_scenarios / (TASKS_PER_SLOT * max(1, slots)))))
@@ -210,7 +225,8 @@ def run_task(payload: list[dict], token: str, run_id: str, options: dict) -> dic
     worker died: the client decides what comes next)."""
     from distributed import Event, Queue
 
-    from ..processes import take_domain
+    from sim_core.interface.dds import lease_domain
+
     from .graph import GraphExecutor
 
     attempted = Event(f"{token}-attempted")
@@ -221,7 +237,7 @@ def run_task(payload: list[dict], token: str, run_id: str, options: dict) -> dic
     scratch = Path(tempfile.mkdtemp(prefix="marsdeploy-fsil-task-"))
     try:
         entries = _local_entries(payload, scratch)
-        lease = take_domain(None, False)
+        lease = lease_domain(None, False)  # a free one: not the worker's ROS_DOMAIN_ID, if any
         job = Job(0, entries, scratch / "job", lease.domain, run_id)
         stop, done = threading.Event(), threading.Event()
         watcher = threading.Thread(
