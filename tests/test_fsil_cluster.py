@@ -166,6 +166,45 @@ def test_a_worker_that_dies_is_that_scenarios_node_died_and_the_rest_go_on(clust
     assert [res[n]["outcome"] for n in ("before", "after", "last")] == ["met"] * 3
 
 
+def test_a_signal_stops_every_graph_on_the_workers_and_writes_the_junit(cluster, tmp_path):
+    """SIGINT to fsil mid-suite: each task is told to stop, its worker's graph stops (no
+    process left below the workers), exit 130, the JUnit written with what did not run as
+    skipped."""
+    import signal
+    import time
+
+    import netcheck as nc
+    from distributed import Client
+
+    address, _ = cluster
+    with Client(address) as client:
+        workers = set(client.run(os.getpid).values())
+    argv = ["fsil", str(SUITE), "--scheduler", address, "--junit", "r.xml"]
+    p = subprocess.Popen(
+        [sys.executable, "-m", "sim_core.cli", *argv],
+        cwd=tmp_path,
+        env={k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"},
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not any(set(nc.descendants(w)) - {w} for w in workers):
+        time.sleep(0.2)  # until a graph runs on a worker
+    time.sleep(3.0)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-2000:]
+    root = ET.parse(tmp_path / "r.xml").getroot()
+    assert int(root.find("testsuite").get("skipped")) > 0
+    deadline = time.monotonic() + 20
+    left = {w: set(nc.descendants(w)) - {w} for w in workers}
+    while time.monotonic() < deadline and any(left.values()):
+        time.sleep(0.2)
+        left = {w: set(nc.descendants(w)) - {w} for w in workers}
+    assert not any(left.values()), left
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [
