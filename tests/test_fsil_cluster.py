@@ -211,6 +211,8 @@ def test_a_signal_stops_every_graph_on_the_workers_and_writes_the_junit(cluster,
         (["--scheduler", "bogus"], "--scheduler"),
         (["--scheduler", "tcp://127.0.0.1:8786", "--offline"], "--offline and --scheduler"),
         (["--chunk", "3"], "--chunk needs --scheduler"),
+        (["--scheduler", "tcp://127.0.0.1:8786", "--jobs", "2"], "--jobs with --scheduler"),
+        (["--scheduler", "tcp://127.0.0.1:8786", "--domain-id", "5"], "--domain-id with"),
     ],
 )
 def test_bad_scheduler_options_are_exit_2(args, needle, tmp_path):

@@ -804,6 +804,16 @@ def cmd_fsil(args: argparse.Namespace) -> int:
     if args.scheduler:
         from sim_core.robustness.runner import check_scheduler
 
+        for given, opt in (
+            (args.jobs != 1, "--jobs"),
+            (args.domain_id is not None, "--domain-id"),
+            (args.share_domain, "--share-domain"),
+        ):
+            if given:  # each task's graph takes a free domain on its worker
+                raise ConfigError(
+                    f"{opt} with --scheduler: the cluster's workers run the graphs, each on a "
+                    "free domain of its machine (--chunk sets the scenarios per task)"
+                )
         check_scheduler(args.scheduler)
     cmd = shlex.split(args.sequencer_cmd) if args.sequencer_cmd else None
     if args.sequencer_cmd is not None:
