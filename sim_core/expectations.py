@@ -317,12 +317,13 @@ class OrderCheck:
         want = "the order " + " < ".join(self.events)
         times = [(e, line.time(e)) for e in self.events]
         missing = [e for e, t in times if t is None]
-        views = line.views(*self.events)
         if missing:
-            return [Miss(want, "; ".join(line.never(e) for e in missing), signals=views)]
+            got = "; ".join(line.never(e) for e in missing)
+            return [Miss(want, got, signals=line.views(*self.events))]
         for (a, ta), (b, tb) in itertools.pairwise(times):
             if tb < ta - TIME_TOL_S:
-                return [Miss(want, f"{b} at {_s(tb)} before {a} at {_s(ta)}", tb, views)]
+                got = f"{b} at {_s(tb)} before {a} at {_s(ta)}"
+                return [Miss(want, got, tb, line.views(*self.events))]
         return []
 
 
@@ -350,15 +351,19 @@ class HoldCheck:
         end_ref = self.end or TimeRef("finished")
         want = f"{self.signal} {bounds} from {self.start.shown(line)} to {end_ref.shown(line)}"
         a, b = self.start.resolve(line), end_ref.resolve(line)
-        crossings = line.views(self.start.event, end_ref.event)
+
+        def crossings() -> tuple[SignalView, ...]:  # a miss's: the window's crossings, if any
+            return line.views(self.start.event, end_ref.event)
+
         for ref, t in ((self.start, a), (end_ref, b)):
             if t is None:
                 got = f"{line.never(ref.event)}: the window is not defined"
-                return [Miss(want, got, signals=crossings)]
+                return [Miss(want, got, signals=crossings())]
         t, v = line.trace.signal(self.signal)
         inside = (t >= a - TIME_TOL_S) & (t <= b + TIME_TOL_S)
         if not inside.any():
-            return [Miss(want, f"no sample of {self.signal} in that window", signals=crossings)]
+            got = f"no sample of {self.signal} in that window"
+            return [Miss(want, got, signals=crossings())]
         tw, vw = t[inside], v[inside]
         ok = np.isfinite(vw)
         if self.lo is not None:
@@ -382,7 +387,7 @@ class HoldCheck:
             f"outside{worst})"
         )
         view = SignalView(self.signal, a, b, self.lo, self.hi, (float(tw[k]), float(vw[k])), "hold")
-        return [Miss(want, got, float(tw[k]), (view, *crossings))]
+        return [Miss(want, got, float(tw[k]), (view, *crossings()))]
 
 
 @dataclass(frozen=True)

@@ -180,9 +180,12 @@ def save_trace(trace: Trace, path: str | Path) -> None:
         arrays[f"name{i}"], arrays[f"t{i}"], arrays[f"v{i}"] = np.array(name), t, v
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    tmp.replace(path)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)  # a failed write leaves no partial file behind
 
 
 def load_trace(path: str | Path) -> Trace:

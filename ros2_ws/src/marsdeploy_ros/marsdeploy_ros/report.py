@@ -95,9 +95,14 @@ def _link(path: str | None, base: Path) -> str | None:
     return quote(os.path.relpath(Path(path).resolve(), base.resolve()))
 
 
+def _tally(results: list[dict]) -> dict[str, int]:
+    """How many scenarios had each outcome."""
+    return {k: sum(r["outcome"] == k for r in results) for k in ORDER}
+
+
 def _count_cells(results: list[dict], wall: float) -> list[tuple[str, str]]:
     """The suite's summary: (heading, value) for met, missed, errors, not run, time."""
-    n = {k: sum(r["outcome"] == k for r in results) for k in ORDER}
+    n = _tally(results)
     return [
         ("met", str(n[MET])),
         ("missed", str(n[NOT_MET])),
@@ -107,9 +112,9 @@ def _count_cells(results: list[dict], wall: float) -> list[tuple[str, str]]:
     ]
 
 
-def miss_views(r: dict) -> list[tuple[dict, dict]]:
-    """(miss, signal view) of every signal an unmet expectation names (SignalView.to_dict)."""
-    return [(m, v) for m in r.get("misses") or [] for v in m.get("signals") or []]
+def miss_views(r: dict) -> list[dict]:
+    """The signal view of every signal an unmet expectation names (SignalView.to_dict)."""
+    return [v for m in r.get("misses") or [] for v in m.get("signals") or []]
 
 
 def miss_plot(view: dict, trace) -> str:
@@ -172,7 +177,7 @@ def margin_plots(r: dict, trace) -> list[str]:
 
 
 def _counts(results: list[dict]) -> str:
-    n = {k: sum(r["outcome"] == k for r in results) for k in ORDER}
+    n = _tally(results)
     return f"{n[MET]} of {len(results)} met" + "".join(
         f", {n[k]} {k}" for k in (NOT_MET, ERROR, NOT_RUN) if n[k]
     )
@@ -182,14 +187,15 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
              events: dict[str, list]) -> str:  # fmt: skip
     """The Markdown report (a summary table, then one section per scenario, failing first)."""
     when = datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds")
+    counts = _count_cells(results, wall)
     lines = [
         f"# fsil report: {suite}",
         "",
         f"{_counts(results)}; {wall:.1f} s of wall time; started {when}.",
         "",
-        "| " + " | ".join(k for k, _ in _count_cells(results, wall)) + " |",
-        "|" + "---|" * 5,
-        "| " + " | ".join(v for _, v in _count_cells(results, wall)) + " |",
+        "| " + " | ".join(k for k, _ in counts) + " |",
+        "|" + "---|" * len(counts),
+        "| " + " | ".join(v for _, v in counts) + " |",
         "",
         "| scenario | tags | ran | outcome | expected | got | " + " | ".join(MARGIN_NAMES) + " |",
         "|---|---|---|---|---|---|" + "---|" * len(MARGIN_NAMES),
@@ -210,7 +216,7 @@ def markdown(suite: str, results: list[dict], wall: float, started: float, base:
         anchor = f'<a id="{_anchor(r["name"])}"></a>'  # the summary's link, whatever the renderer
         lines += ["", anchor, "", f"## {r['name']}", "", f"**{r['outcome']}**: {r['message']}", ""]
         lines += [f"- {miss_line(miss)}" for miss in r.get("misses") or []]
-        for _, view in miss_views(r):
+        for view in miss_views(r):
             mark = view.get("mark")
             at = "" if not mark else f"; marked: {_value(mark[1])} at {mark[0]:.4f} s"
             lines.append(
@@ -314,6 +320,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
     traces = traces or {}
     e = html.escape
     when = datetime.fromtimestamp(started, UTC).isoformat(timespec="seconds")
+    counts = _count_cells(results, wall)
     rows = []
     for r in ordered(results):
         m = _margins(r)
@@ -344,7 +351,7 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
                 + "</ul>"
             )
         if trace is not None:
-            body += [f'<div class="plot">{miss_plot(v, trace)}</div>' for _, v in miss_views(r)]
+            body += [f'<div class="plot">{miss_plot(v, trace)}</div>' for v in miss_views(r)]
         err = error_text(r)
         if err:
             body.append(f'<pre class="error">{e(err)}</pre>')
@@ -393,9 +400,9 @@ def html_page(suite: str, results: list[dict], wall: float, started: float, base
         f"<h1>fsil report: {e(suite)}</h1>"
         f'<p id="summary">{e(_counts(results))}; {wall:.1f} s of wall time; started {e(when)}.</p>'
         '<table id="counts"><tr>'
-        + "".join(f"<th>{e(k)}</th>" for k, _ in _count_cells(results, wall))
+        + "".join(f"<th>{e(k)}</th>" for k, _ in counts)
         + "</tr><tr>"
-        + "".join(f'<td class="{e(k)}">{e(v)}</td>' for k, v in _count_cells(results, wall))
+        + "".join(f'<td class="{e(k)}">{e(v)}</td>' for k, v in counts)
         + "</tr></table>"
         f'<table id="summary-table"><tr>{head}</tr>{"".join(rows)}</table>'
         + "\n".join(sections)

@@ -46,6 +46,7 @@ __all__ = [
     "Executor",
     "Job",
     "completed",
+    "dealt",
     "read_json",
     "scenario_logs",
     "split_logs",
@@ -53,6 +54,13 @@ __all__ = [
 ]
 
 WATCHDOG_GRACE_S = 15.0  # s past a scenario's timeout before its whole runner is stopped
+
+
+def dealt(entries: list[dict], jobs: int) -> list[list[dict]]:
+    """``entries`` dealt round-robin to ``jobs`` jobs side by side (fewer when there are fewer
+    entries; at least one)."""
+    n = max(1, min(jobs, len(entries)))
+    return [entries[j::n] for j in range(n)]
 
 
 def read_json(path: str | Path) -> dict | None:

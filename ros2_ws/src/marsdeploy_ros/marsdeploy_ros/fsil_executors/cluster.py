@@ -35,6 +35,7 @@ from pathlib import Path
 from sim_core.interface import names as N
 
 from . import Executor, Job, completed, read_json, scenario_logs
+from .graph import GraphExecutor
 
 CHUNK_MAX = 25  # scenarios a task at most: a graph's start-up (1-2 s) shared by that many
 TASKS_PER_SLOT = 2  # tasks per worker thread at least, so that a slow task does not hold all
@@ -68,7 +69,9 @@ class ClusterExecutor(Executor):
     for ``GraphExecutor``). ``chunk``: scenarios per task (None: :func:`chunk_size`)."""
 
     kind = "cluster"
-    not_its_config = "the nodes did not all run"
+    # each task is a node graph: its check that every node ran the scenario's configuration
+    not_its_config = GraphExecutor.not_its_config
+    config_error = GraphExecutor.config_error
 
     def __init__(
         self,
@@ -97,11 +100,6 @@ class ClusterExecutor(Executor):
             Job(k, entries[i : i + size], work / f"task{k}", None, new_run_id())
             for k, i in enumerate(range(0, len(entries), size))
         ]
-
-    def config_error(self, verdict: dict, expected_hash: str) -> str | None:
-        from ..processes import config_disagreement
-
-        return config_disagreement(verdict, expected_hash)
 
     def close(self) -> None:
         self.client.close()
@@ -185,7 +183,8 @@ class ClusterExecutor(Executor):
                     }
 
     def _take(self, job: Job, result: dict, by_id: dict) -> None:
-        """The task's result where the local graph leaves it: recordings, traces, logs."""
+        """The task's result where the local graph leaves it (the verdicts and outcomes came
+        through the queue): recordings, logs, errors."""
         job.domain = result["domain"]
         job.startup += result["startup"]
         job.restarts += result["restarts"]
@@ -193,9 +192,6 @@ class ClusterExecutor(Executor):
             (job.work / name).write_text(text)
         for sid, files in result["scenarios"].items():
             e = by_id[sid]
-            for key in ("verdict", "outcome"):
-                if files.get(key) is not None:
-                    Path(e[f"{key}_file"]).write_text(files[key])
             if files.get("recording") is not None and e["record"]:
                 Path(e["record"]).write_bytes(files["recording"])
             logs = scenario_logs(e)
@@ -226,8 +222,6 @@ def run_task(payload: list[dict], token: str, run_id: str, options: dict) -> dic
     from distributed import Event, Queue
 
     from sim_core.interface.dds import lease_domain
-
-    from .graph import GraphExecutor
 
     attempted = Event(f"{token}-attempted")
     if attempted.is_set():
@@ -284,13 +278,11 @@ def _local_entries(payload: list[dict], scratch: Path) -> list[dict]:
 
 
 def _files(e: dict) -> dict:
-    """What a scenario left on the worker: its verdict and outcome (JSON text), recording
-    (bytes), node logs."""
+    """What a scenario left on the worker besides its verdict and outcome (sent as they came,
+    :func:`_report_progress`): its recording (bytes) and node logs."""
     rec = Path(e["record"]) if e["record"] else None
     logs = scenario_logs(e)
     return {
-        "verdict": _text(e["verdict_file"]),
-        "outcome": _text(e["outcome_file"]),
         "recording": rec.read_bytes() if rec is not None and rec.exists() else None,
         "logs": {p.stem: p.read_text(errors="replace") for p in logs.glob("*.log")},
     }
@@ -315,23 +307,19 @@ def _report_progress(job: Job, queue, stop_event, stop: threading.Event, done) -
             if sid in sent_done:
                 continue
             report = job.reports.get(sid)
-            outcome = read_json(e["outcome_file"])
-            if report is not None:
+            if report is None:
+                outcome = read_json(e["outcome_file"])
+            else:
                 outcome = {
                     "error": report["error"],
                     "started_wall": 0.0,
                     "ended_wall": report["time"],
                 }
-            elif outcome is None:
-                if sid not in sent_start:
-                    queue.put({"kind": "started", "id": sid})
-                    sent_start.add(sid)
-                break  # the scenario under way: those after it have not started
-            elif outcome.get("error") is None and not completed(e):
-                break  # its verdict file is being written: next time
             if sid not in sent_start:
                 queue.put({"kind": "started", "id": sid})
                 sent_start.add(sid)
+            if outcome is None or (outcome.get("error") is None and not completed(e)):
+                break  # under way (or its verdict being written): those after it have not started
             verdict = _text(e["verdict_file"]) if report is None else None
             queue.put(
                 {"kind": "done", "id": sid, "verdict": verdict, "outcome": json.dumps(outcome)}

@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from . import Executor, Job, supervise
+from . import Executor, Job, dealt, supervise
 
 
 class GraphExecutor(Executor):
@@ -46,13 +46,11 @@ class GraphExecutor(Executor):
     def plan(self, entries: list[dict], work: Path) -> list[Job]:
         from ..processes import new_run_id, take_domain
 
-        n_jobs = max(1, min(self.jobs, len(entries)))
         out = []
-        for j in range(n_jobs):
+        for j, mine in enumerate(dealt(entries, self.jobs)):
             first = None if self.domain_id is None else self.domain_id + j
             lease = take_domain(first, self.share_domain)
             self.leases.append(lease)
-            mine = entries[j::n_jobs]
             out.append(Job(j, mine, work / f"job{j}", lease.domain, new_run_id()))
         return out
 

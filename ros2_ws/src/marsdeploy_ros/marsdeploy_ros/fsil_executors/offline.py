@@ -19,7 +19,6 @@ used; a flight software in its own process (``--sequencer-cmd``) needs the graph
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import threading
@@ -27,7 +26,7 @@ import time
 from pathlib import Path
 
 from ..processes import SCENARIO_ERROR_EXIT, Graph, new_run_id
-from . import Executor, Job, supervise
+from . import Executor, Job, dealt, supervise
 
 WORKER = "offline"  # the worker's name: its log (offline.log) and its errors' "node"
 MODULE = "marsdeploy_ros.fsil_executors.offline"
@@ -43,9 +42,9 @@ class OfflineExecutor(Executor):
         self.jobs = jobs
 
     def plan(self, entries: list[dict], work: Path) -> list[Job]:
-        n_jobs = max(1, min(self.jobs, len(entries)))
         return [
-            Job(j, entries[j::n_jobs], work / f"job{j}", None, new_run_id()) for j in range(n_jobs)
+            Job(j, mine, work / f"job{j}", None, new_run_id())
+            for j, mine in enumerate(dealt(entries, self.jobs))
         ]
 
     def run_job(self, job: Job, stop: threading.Event) -> None:
@@ -99,11 +98,6 @@ def verdict_of(result, name: str, run_id: str, config_hash: str) -> dict:
     return d
 
 
-def _json(d: dict) -> str:
-    """JSON with NaN written as null (as the monitor writes its verdict)."""
-    return json.dumps(d, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x)
-
-
 def run_scenario(entry: dict, run_id: str) -> dict | None:
     """Run one entry offline: its verdict (and recording) written, its outcome written; the
     error it ended as (None: it gave its verdict)."""
@@ -133,7 +127,7 @@ def run_scenario(entry: dict, run_id: str) -> dict | None:
 
             save_trace(trace_from_messages(simulation_messages(result)), entry["trace_file"])
         verdict = verdict_of(result, entry["id"], run_id, config_hash(cfg))
-        atomic_write_text(entry["verdict_file"], _json(verdict) + "\n")
+        atomic_write_text(entry["verdict_file"], json.dumps(verdict) + "\n")  # as the monitor
     outcome = {
         "scenario": entry["id"],
         "started_wall": started,
