@@ -2,11 +2,13 @@
 
 * a 20-scenario suite (benchmarks/fsil_suite20.yaml), ``mars-deploy fsil SUITE --rtf 0`` from
   process start until it returns (the graph started once, the nodes reset per scenario): one
-  graph, two graphs (``--jobs 2``), one graph with ``--record DIR``, and one graph with rclpy's
-  SingleThreadedExecutor in every node instead of the EventsExecutor (MARSDEPLOY_EXECUTOR=single);
+  graph, two graphs (``--jobs 2``), one graph with ``--record DIR`` (the simulator recording in
+  its process), and one graph with rclpy's SingleThreadedExecutor in every node instead of the
+  EventsExecutor (MARSDEPLOY_EXECUTOR=single); with ``--baseline DIR`` also that checkout's
+  suite with and without ``--record``, taking turns with this code's;
 * the node work as a real-time multiple: the simulator's stepping loop (verdict ``wall_time``) over
   the simulated time, per scenario of the suite (full-length runs only) and for one
-  ``mars-deploy graph --rtf 0`` with and without ``--record`` (the full graph: all four nodes);
+  ``mars-deploy graph --rtf 0`` with and without ``--record``;
 * where the recorded graph's time goes: each node's CPU time (user + system of all its threads,
   read from /proc while it runs) per simulated second, from two recorded graphs that differ only
   in how long they fly after the last release (2 s and 22 s, so start-up and imports cancel), and
@@ -256,6 +258,8 @@ def main() -> int:
         work = Path(d)
         suite_run(dom, work, [])  # warm-up: caches, first DDS start
         rows: dict[str, list] = {k: [] for k in ("one", "jobs2", "record", "single_executor")}
+        before: dict[str, list] = {"one": [], "record": []}  # the baseline checkout's suite
+        base_env = baseline_env(args.baseline)
         rtf_suite: list[float] = []
         rtf_single: list[float] = []
         for _ in range(args.repeat):
@@ -268,9 +272,21 @@ def main() -> int:
             wall, out = suite_run(dom, work, [], single_env)
             rows["single_executor"].append(wall)
             rtf_single += stepping_rtf(out)
+            if base_env is not None:
+                before["one"].append(suite_run(dom + 2, work, [], base_env)[0])
+                rec = ["--record", str(work / "rec-before")]
+                before["record"].append(suite_run(dom + 2, work, rec, base_env)[0])
         med = {k: statistics.median(v) for k, v in rows.items()}
         res["suite_s"] = med
         res["per_scenario_s"] = {k: v / n for k, v in med.items()}
+        res["record_over_one"] = med["record"] / med["one"]
+        if base_env is not None:
+            b = {k: statistics.median(v) for k, v in before.items()}
+            res["suite_s_baseline"] = {
+                "commit": baseline_commit(args.baseline),
+                **b,
+                "record_over_one": b["record"] / b["one"],
+            }
         res["suite_stepping_rtf"] = statistics.median(rtf_suite)
         res["suite_stepping_rtf_single_executor"] = statistics.median(rtf_single)
         graph: dict[str, list] = {"plain": [], "recorded": []}

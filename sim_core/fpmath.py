@@ -507,8 +507,11 @@ def standard_normal(rng: np.random.Generator, size: int | tuple[int, ...]) -> np
     """Standard normal numbers of the given size from ``rng``: two of its uniform doubles
     (``rng.random``, the same bits on every machine) per pair, by the Box-Muller transform with
     this module's functions. Consumes 2 ceil(n / 2) uniforms for n numbers."""
-    shape = (size,) if isinstance(size, int) else tuple(size)
-    n = int(np.prod(shape, dtype=np.int64))
+    if isinstance(size, int):
+        shape, n = (size,), size
+    else:
+        shape = tuple(size)
+        n = int(np.prod(shape, dtype=np.int64))
     u = rng.random(2 * ((n + 1) // 2))
     out = np.empty(n)
     _box_muller(u, out)

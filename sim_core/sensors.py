@@ -88,10 +88,13 @@ class SensorModel:
         m = self.model
         mode = np.asarray(mode, dtype=np.int64)
         rhs(y, mode, m.P, m.plates, m.table, self._f, self._aux, self._work)
-        v = y[L.Y_VEL : L.Y_VEL + 3]
-        w = y[L.Y_OMEGA : L.Y_OMEGA + 3]
-        acc = self._f[L.Y_VEL : L.Y_VEL + 3] + np.cross(w, v)
-        qw, qx, qy, qz = (float(c) for c in y[L.Y_QUAT : L.Y_QUAT + 4])
+        v0, v1, v2 = y[L.Y_VEL : L.Y_VEL + 3].tolist()
+        w0, w1, w2 = y[L.Y_OMEGA : L.Y_OMEGA + 3].tolist()
+        # omega x v written out: np.cross's products and differences, in its order (the same
+        # bits), without its axis handling (most of a sample's cost)
+        w_x_v = np.array((w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0))
+        acc = self._f[L.Y_VEL : L.Y_VEL + 3] + w_x_v
+        qw, qx, qy, qz = y[L.Y_QUAT : L.Y_QUAT + 4].tolist()
         qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qw, qx, qy, qz = qw / qn, qx / qn, qy / qn, qz / qn
         # gravity along X0 (down) in A's axes: the first row of R(q) (body to inertial)
@@ -141,8 +144,9 @@ class SensorModel:
         self.gyro_bias = self.gyro_bias + self.gyro_walk * math.sqrt(dt) * z[9:12]
         sf = self.specific_force(y, mode) + self.accel_bias + self.accel_sigma * z[0:3]
         om = y[L.Y_OMEGA : L.Y_OMEGA + 3] + self.gyro_bias + self.gyro_sigma * z[3:6]
-        sf = np.clip(sf, -self.accel_max, self.accel_max)
-        om = np.clip(om, -self.gyro_max, self.gyro_max)
+        # np.clip's values (a NaN stays NaN) without its wrappers
+        sf = np.minimum(np.maximum(sf, -self.accel_max), self.accel_max)
+        om = np.minimum(np.maximum(om, -self.gyro_max), self.gyro_max)
         theta = y[L.Y_THETA_B : L.Y_THETA_B + 2]
         enc = np.round((theta + self.enc_noise * z[12:14]) / self.enc_res) * self.enc_res
         latch = theta >= self.latch_from

@@ -686,7 +686,8 @@ def test_each_scenario_has_its_own_node_logs(tmp_path):
         d = Path(r["logs"])
         assert d.parent.name.endswith(name) and d.name == "logs", d
         nodes = {p.name for p in d.iterdir()}
-        assert nodes == {"simulator.log", "monitor.log", "release_sequencer.log", "recorder.log"}
+        # recorded in the simulator's process: no recorder node
+        assert nodes == {"simulator.log", "monitor.log", "release_sequencer.log"}
         for node in nodes:
             text = (d / node).read_text()
             assert text.count("=== scenario: ") == 1 and f"=== scenario: {name}" in text, node

@@ -1,5 +1,5 @@
-"""Every DDS participant of the graph commands stays on loopback: `mars-deploy graph` (recorded:
-all four nodes), `mars-deploy fsil` with an external flight software (examples/
+"""Every DDS participant of the graph commands stays on loopback: `mars-deploy graph` (recorded
+through the recorder node: all four nodes), `mars-deploy fsil` with an external flight software (examples/
 external_sequencer.py), a node run by hand (as `ros2 run` starts it) and the external example run
 by hand, each inside a network namespace that has only loopback (tests/netcheck.py): the test
 lists every socket of the whole process tree while it runs and fails on a wildcard or an address
@@ -50,7 +50,10 @@ def _assert_loopback(seen: set, what: str) -> None:
 
 def test_graph_binds_loopback_only(tmp_path):
     code, out, err, seen = nc.run_in_namespace(
-        _mars_deploy("graph", "--record", str(tmp_path / "r.mcap")), _env(), TIMEOUT_S, tmp_path
+        _mars_deploy("graph", "--record", str(tmp_path / "r.mcap"), "--recorder-node"),
+        _env(),
+        TIMEOUT_S,
+        tmp_path,
     )
     assert code == 0, out + err
     assert len({s.pid for s in seen}) >= 4  # the four nodes each held sockets

@@ -637,8 +637,9 @@ def bench_fsil() -> str:
         ],
         ["the same with `--jobs 2` (two graphs)", f"{s['jobs2']:.1f} s ({per['jobs2']:.2f} s)"],
         [
-            "the same with `--record DIR` (one MCAP per scenario)",
-            f"{s['record']:.1f} s ({per['record']:.2f} s)",
+            "the same with `--record DIR` (one MCAP per scenario, written in the simulator's "
+            "process); over the unrecorded suite",
+            f"{s['record']:.1f} s ({per['record']:.2f} s); {s['record'] / s['one']:.2f}x",
         ],
         [
             "the same, SingleThreadedExecutor in every node instead of EventsExecutor",
@@ -650,10 +651,19 @@ def bench_fsil() -> str:
             f"{d['suite_stepping_rtf_single_executor']:.1f}x)",
         ],
         [
-            "one `mars-deploy graph --rtf 0`: stepping loop; with `--record` (all four nodes)",
+            "one `mars-deploy graph --rtf 0`: stepping loop; with `--record`",
             f"{g['plain']:.1f}x real time; {g['recorded']:.1f}x real time",
         ],
     ]
+    if "suite_s_baseline" in d:
+        b = d["suite_s_baseline"]
+        rows.append(
+            [
+                f"before (commit {b['commit']}, the recorder node receiving every sample), the "
+                "same run: the suite; with `--record`; over the unrecorded suite",
+                f"{b['one']:.1f} s; {b['record']:.1f} s; {b['record_over_one']:.2f}x",
+            ]
+        )
     if "message_cost_s" in d:
         m = d["message_cost_s"]
         rows.append(
@@ -681,7 +691,7 @@ def bench_fsil_cpu() -> str:
         row = [f"`{n}`", cell(c["cpu_s_per_sim_s"][n])]
         rows.append(row if b is None else [row[0], cell(b["cpu_s_per_sim_s"][n]), row[1]])
     total = [
-        f"all four, on {c['cores']} cores",
+        f"all nodes, on {c['cores']} cores",
         f"{c['total_cpu_s_per_sim_s']:.3f} s ({c['rtf_bound']:.1f}x)",
     ]
     if b is not None:

@@ -3,7 +3,8 @@
 ``ros2`` profile, ``ros2msg`` schemas named ``pkg/msg/Type`` with their full definitions, ``cdr``
 messages, each channel's ``offered_qos_profiles`` (rosbag2's YAML, metadata version 9), and a
 ``rosbag2`` metadata record with the serialized bag metadata when the file is closed. Messages are
-written in chunks to an unbuffered file, so after a crash every complete chunk can still be read.
+written in zstd chunks (``mcap_chunks``: the file the mcap library writes, a message packed in
+one step) to an unbuffered file, so after a crash every complete chunk can still be read.
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.writer import CompressionType, Writer
 
 from . import contract as C
+from .mcap_chunks import ChunkedMcapWriter
 from .ros2msg import full_definition
 
 ROS_DISTRO = "jazzy"
@@ -103,11 +104,28 @@ def contract_qos(topic: str) -> dict:
     return qos_from_spec(C.QOS_SPEC[C.TOPIC_QOS[topic]])
 
 
+class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # type: ignore[misc]
+    """libyaml's emitter when PyYAML has it (the same YAML, about ten times faster: a
+    recording's channels and its rosbag2 metadata are dumped once per file), else the
+    pure-Python one; a mapping met twice is written out twice, never as an alias."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_yaml(data: Any) -> str:
+    """``data`` as YAML, keys in their order (what ``yaml.safe_dump(sort_keys=False)`` gives)."""
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False)
+
+
+def qos_profiles(profiles: list[Any]) -> list[dict]:
+    """Publisher QoS profiles (rclpy QoSProfiles or rosbag2 mappings) as rosbag2 mappings."""
+    return [p if isinstance(p, dict) else qos_dict(p) for p in profiles]
+
+
 def qos_yaml(profiles: list[Any]) -> str:
     """The ``offered_qos_profiles`` channel metadata for a list of publisher QoS profiles."""
-    return yaml.safe_dump(
-        [p if isinstance(p, dict) else qos_dict(p) for p in profiles], sort_keys=False
-    )
+    return dump_yaml(qos_profiles(profiles))
 
 
 class _UnbufferedFile:
@@ -137,7 +155,8 @@ class _UnbufferedFile:
 class _Topic:
     channel_id: int
     type: str
-    qos: str
+    qos: str  # the channel's offered_qos_profiles (YAML)
+    profiles: list  # the same, as rosbag2 mappings (the bag metadata's)
     count: int = 0
 
 
@@ -152,7 +171,6 @@ class McapRos2Writer:
         self,
         path: str | Path,
         chunk_size: int = 64 * 1024,
-        compression: CompressionType = CompressionType.ZSTD,
         library: str = "marsdeploy",
     ):
         self.path = Path(path)
@@ -160,7 +178,7 @@ class McapRos2Writer:
             self._fh = _UnbufferedFile(self.path)
         except OSError as exc:
             raise RecordingError(f"cannot write '{path}': {exc.strerror}") from None
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=compression)
+        self._writer = ChunkedMcapWriter(self._fh, chunk_size=chunk_size)
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
@@ -187,14 +205,18 @@ class McapRos2Writer:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding="ros2msg", data=full_definition(type_name).encode()
             )
-        qos = offered_qos if isinstance(offered_qos, str) else qos_yaml(offered_qos)
+        if isinstance(offered_qos, str):
+            qos, profiles = offered_qos, yaml.safe_load(offered_qos) or []
+        else:
+            profiles = qos_profiles(offered_qos)
+            qos = dump_yaml(profiles)
         cid = self._writer.register_channel(
             topic=topic,
             message_encoding="cdr",
             schema_id=self._schemas[type_name],
             metadata={"offered_qos_profiles": qos, "topic_type_hash": ""},
         )
-        self._topics[topic] = _Topic(cid, type_name, qos)
+        self._topics[topic] = _Topic(cid, type_name, qos, profiles)
 
     def write(
         self,
@@ -207,17 +229,25 @@ class McapRos2Writer:
         t = self._topics[topic]
         log_ns = time.time_ns() if log_time_ns is None else int(log_time_ns)
         pub_ns = log_ns if publish_time_ns is None else int(publish_time_ns)
-        self._writer.add_message(
-            channel_id=t.channel_id,
-            log_time=log_ns,
-            data=data,
-            publish_time=pub_ns,
-            sequence=t.count,
-        )
+        self._writer.add_message(t.channel_id, log_ns, data, pub_ns, t.count)
         t.count += 1
         if self._first_ns is None or log_ns < self._first_ns:
             self._first_ns = log_ns
         self._last_ns = max(self._last_ns, log_ns)
+
+    def write_batch(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
+        """Append serialized messages (topic, bytes) on registered topics, all logged (and
+        published) at ``log_time_ns``: what ``write`` gives for each in turn, done once."""
+        rows = []
+        for topic, data in messages:
+            t = self._topics[topic]
+            rows.append((t.channel_id, t.count, data))
+            t.count += 1
+        self._writer.add_messages(rows, log_time_ns)
+        if rows:
+            if self._first_ns is None or log_time_ns < self._first_ns:
+                self._first_ns = log_time_ns
+            self._last_ns = max(self._last_ns, log_time_ns)
 
     def bag_metadata(self) -> dict:
         """rosbag2 BagMetadata (version 9) of what was written."""
@@ -234,7 +264,7 @@ class McapRos2Writer:
                         "name": name,
                         "type": t.type,
                         "serialization_format": "cdr",
-                        "offered_qos_profiles": yaml.safe_load(t.qos) or [],
+                        "offered_qos_profiles": t.profiles,
                         "type_description_hash": "",
                     },
                     "message_count": t.count,
@@ -263,7 +293,7 @@ class McapRos2Writer:
         self._writer.add_metadata(
             "rosbag2",
             {
-                "serialized_metadata": yaml.safe_dump(self.bag_metadata(), sort_keys=False),
+                "serialized_metadata": dump_yaml(self.bag_metadata()),
                 "ROS_DISTRO": ROS_DISTRO,
             },
         )

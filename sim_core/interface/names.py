@@ -60,13 +60,15 @@ def failure_text(kind: str, detail: str = "") -> str | None:
 
 # what ends a scenario without a verdict (an error, never a physical outcome): the flight
 # software raised or issued an impossible command, gave no answer in time, a node of the graph
-# died, the scenario ran out of wall time, or another run's messages reached this one
+# died, the scenario ran out of wall time, another run's messages reached this one, or the
+# scenario's recording could not be written
 FLIGHT_SOFTWARE_ERROR = "flight_software"
 NO_ANSWER = "no_answer"
 NODE_DIED = "node_died"
 TIMEOUT = "timeout"
 INTERFERENCE = "interference"
-ERROR_KINDS = (FLIGHT_SOFTWARE_ERROR, NO_ANSWER, NODE_DIED, TIMEOUT, INTERFERENCE)
+RECORDING = "recording"
+ERROR_KINDS = (FLIGHT_SOFTWARE_ERROR, NO_ANSWER, NODE_DIED, TIMEOUT, INTERFERENCE, RECORDING)
 
 
 def run_error(kind: str, text: str, **details) -> dict:

@@ -81,8 +81,13 @@ def run_graph(
     cfg=None,
     share_domain: bool = False,
     dds_profile: str | None = None,
+    recorder_node: bool = False,
 ) -> dict:
     """Run one deployment through the graph; returns the monitor's verdict (plus run details).
+
+    ``record``: an MCAP file of the run, written in the simulator's process (with
+    ``recorder_node``, by a recorder node in the graph: the same file, every sample crossing DDS a
+    second time).
 
     ``cfg``, an already resolved sim_core Config, is used as it is (``config``, ``overrides``,
     ``F``, ``T_SR``, ``T_SL`` then must not be given); otherwise the configuration is resolved
@@ -127,7 +132,10 @@ def run_graph(
         }
         if rate_hz is not None:
             sim["rate_hz"] = float(rate_hz)
-        sim["wait_for"] = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
+        use_recorder = bool(record) and recorder_node
+        sim["wait_for"] = ["release_sequencer", "monitor"] + (["recorder"] if use_recorder else [])
+        if record and not recorder_node:
+            sim["record"] = str(Path(record).resolve())  # written in the simulator's process
         mon = {
             **common,
             "verdict_file": str(verdict_file),
@@ -146,16 +154,17 @@ def run_graph(
         for node, p in (extra or {}).items():
             params.setdefault(node, {}).update(p)
         env = dds_environment(lease.domain, profile=dds_profile)
-        nodes = tuple(n for n in NODES if record or n != "recorder")
+        nodes = tuple(n for n in NODES if use_recorder or n != "recorder")
         t0 = time.monotonic()
         graph = Graph(params, data_file("deployment.yaml"), env, log_path, nodes)
         try:
             graph.wait("monitor", timeout + VERDICT_GRACE_S, watch=True)
             failed = graph.failed()
-            if record and verdict_file.exists() and not failed:
+            if use_recorder and verdict_file.exists() and not failed:
                 if graph.wait("recorder", 30.0) is None:
                     graph.stop("recorder")
-            graph.wait("simulator", 10.0)
+            # a recording simulator ends once the other nodes' part is in its file
+            graph.wait("simulator", 30.0 if record else 10.0)
         finally:
             graph.stop_all()
         error = _run_error(graph, outcome_file, verdict_file, failed, timeout)
@@ -229,6 +238,12 @@ def register(sub: argparse._SubParsersAction):
         help="shorthand for --set deployment.T_SR=... (s)",
     )
     p.add_argument("--record", metavar="FILE", help="record every topic to this MCAP file")
+    p.add_argument(
+        "--recorder-node",
+        action="store_true",
+        help="record through a recorder node in the graph (every sample crossing DDS a second "
+        "time) instead of in the simulator's process: the same file",
+    )
     p.add_argument("--rtf", type=float, default=0.0, help="real-time factor (0 = fast as possible)")
     add_layer_args(p, set_help="override one config value (repeatable); every node gets the same")
     p.add_argument(
@@ -264,10 +279,13 @@ def register(sub: argparse._SubParsersAction):
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
+    from sim_core.config import ConfigError
     from sim_core.fileio import check_output_dir, check_output_file
 
     check_run_options(args.rtf, args.domain_id, args.timeout)
     profile = check_dds_profile(args.dds_profile)  # bad: exit 2
+    if args.recorder_node and not args.record:
+        raise ConfigError("--recorder-node: nothing is recorded without --record FILE")
     scenario = None
     if args.scenario:
         from sim_core.scenario import load_scenario_ref
@@ -317,6 +335,7 @@ def _graph_and_verdict(
             log_dir=args.logs,
             share_domain=args.share_domain,
             dds_profile=profile,
+            recorder_node=args.recorder_node,
         )
     except GraphError as exc:
         print(f"mars-deploy graph: error: {exc}", file=sys.stderr)

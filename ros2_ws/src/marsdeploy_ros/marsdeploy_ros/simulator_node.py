@@ -6,6 +6,12 @@ issued on the /clock of time t takes effect at t, exactly as ``sim_core.simulate
 free running, a command takes effect at the first step boundary after it is received. Either way
 that sim time is published on /deployment/release_applied/<wing>. With real_time_factor 0 it runs
 as fast as it can.
+
+It records the run (``record``) or each scenario of a suite (``record_scenarios``) in its own
+process (``recording``): every message it publishes is written as the CDR bytes it sends, and a
+stream nobody subscribes to live is written without being published; only the other nodes' few
+messages (their reports, the monitor's diagnostics and verdict, the release commands and
+heartbeats) reach the file through subscriptions.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
@@ -32,6 +39,8 @@ from sim_core.flight import run_end
 from sim_core.geometry import hinge_lines, plate_boxes
 from sim_core.interface import contract as C
 from sim_core.interface import names as N
+from sim_core.interface.cdr import encoder
+from sim_core.interface.mcap_writer import RecordingError
 from sim_core.interface.messages import geometry_markers, split_scenario_frame
 from sim_core.interface.sensors import ReleaseCommand
 from sim_core.interface.streams import StreamEncoder
@@ -42,12 +51,12 @@ from sim_core.sequencers import reads_sensors, sample_time
 from . import qos as Q
 from .common import (
     SENSOR_TYPES,
+    ParameterError,
     announce_config,
     declare,
     declare_config,
     declare_run,
     extra_publishers,
-    fill,
     log_scenario,
     make_executor,
     of_this_run,
@@ -58,6 +67,7 @@ from .common import (
     tag,
 )
 from .processes import SCENARIO_ERROR_EXIT  # the scenario ended as an error (outcome file: why)
+from .recording import RECORD, Recording, Taps, classify, others_complete, wire_bytes
 
 
 class ScenarioError(Exception):
@@ -138,6 +148,16 @@ class Simulator(Node):
             "publish every sensor topic at every sample from t = 0, whoever subscribes (a "
             "flight software in its own process)",
         )
+        self.record = declare(
+            self, "record", "", "MCAP file of this single run, written in this process ('' = none)"
+        )
+        self.record_scenarios = declare(
+            self,
+            "record_scenarios",
+            False,
+            "write each suite scenario's MCAP (its 'record' file) in this process (else a "
+            "recorder node does, reporting on the recorder status topic)",
+        )
         declare_run(self)
         self.t_started = time.monotonic()  # the first scenario's wall time counts from here
         self.lockstep_param = self.lockstep
@@ -168,11 +188,23 @@ class Simulator(Node):
         self.proto = threading.Condition()  # the suite protocol's replies (below)
         self.ready: dict[str, set[str]] = {}  # scenario id -> nodes that announced it
         self.verdicts: dict[str, dict] = {}  # scenario id -> the monitor's verdict
-        self.recorded: dict[str, dict] = {}  # scenario id -> the recorder's closed file
+        self.recorded: dict[str, dict] = {}  # scenario id -> the recorder node's closed file
+        self.recording: Recording | None = None  # the file being written in this process
+        self._batch: list[tuple[str, bytes]] = []  # this node's messages not yet handed over
+        self.taps: Taps | None = None
+        if self.record or (self.suite_file and self.record_scenarios):
+            # the other nodes' messages, into this process's recording (recording.Taps)
+            self.taps = Taps(self, self.on_other_message, own=self._published_topics())
+        if self.suite_file or self.record:
+            self.create_subscription(String, C.VERDICT, self.on_verdict, Q.LATCHED)
+        if self.record:
+            try:
+                self.open_recording(self.record)  # before the first message of the run
+            except ScenarioError as exc:
+                raise ParameterError(f"parameter 'record': {exc}") from None
         if self.suite_file:
             self.pub_config = self.create_publisher(String, C.NODE_CONFIG, Q.EVENT_LOG)
             self.pub_scenario = self.create_publisher(String, C.SCENARIO, Q.LATCHED)
-            self.create_subscription(String, C.VERDICT, self.on_verdict, Q.LATCHED)
             self.create_subscription(
                 String, C.RECORDER_STATUS, self.on_recorder_status, Q.EVENT_LOG
             )
@@ -191,6 +223,7 @@ class Simulator(Node):
         self.node_error: dict | None = None  # a node's report that ends the current scenario
         self.create_subscription(String, C.NODE_ERROR, self.on_node_error, Q.EVENT_LOG)
         self.streams = StreamEncoder()  # the every-sample messages, serialized in place
+        self.encode_geometry = encoder(C.TOPIC_TYPES[C.GEOMETRY])
         self._bs = np.empty((3, 13))
         self.setup(self.cfg)
 
@@ -283,9 +316,27 @@ class Simulator(Node):
         d = json.loads(msg.data)
         if not of_this_run(self, d, C.VERDICT):
             return
-        if d.get("scenario") is not None:
+        with self.proto:  # a single run's is filed under None
+            self.verdicts[d.get("scenario")] = d
+            self.proto.notify_all()
+
+    def on_other_message(self, topic: str, data: bytes, now: int) -> None:
+        """Another node's message (recording.Taps): into the recording if it is this run's (this
+        scenario's); another run's is reported by this node's own subscriptions, not here."""
+        rec = self.recording
+        if rec is None:
+            return
+        where = classify(
+            topic,
+            data,
+            lambda d, t: not self.run_id or d.get(C.RUN_KEY, "") == self.run_id,
+            bool(self.suite_file),
+            self.scenario,
+            self.scenario_index,
+        )
+        if where == RECORD:  # logged when handed over, in order with this node's messages
+            self.taps.write(rec, topic, data, None)
             with self.proto:
-                self.verdicts[d["scenario"]] = d
                 self.proto.notify_all()
 
     def on_recorder_status(self, msg: String) -> None:
@@ -298,6 +349,43 @@ class Simulator(Node):
             elif d.get("state") == "closed":
                 self.recorded[d["scenario"]] = d
             self.proto.notify_all()
+
+    # ---- recording in this process --------------------------------------------------------------
+    def open_recording(self, path: str) -> None:
+        """Start writing ``path`` (recording.Recording); an unwritable file ends the scenario."""
+        self._batch = []
+        try:
+            self.recording = Recording(path, writer_name=self.get_name(), deferred=True)
+        except RecordingError as exc:
+            raise ScenarioError(
+                N.run_error(N.RECORDING, f"cannot record the scenario: {exc}", node="simulator")
+            ) from None
+
+    def recording_complete(self) -> bool:
+        """The other nodes' part of the run is in the file (recording.others_complete; the
+        simulator's own part was written as it was published)."""
+        with self.proto:
+            verdict = self.verdicts.get(self.scenario)
+        return others_complete(self.recording.counts(), verdict, self.taken)
+
+    def missing_from_recording(self) -> str:
+        have = self.recording.counts()
+        return f"complete recording (it has {json.dumps(have)})"
+
+    def flush_recording(self) -> None:
+        """Hand this node's messages since the last time over to the recording (one log time,
+        each channel with the QoS the graph lists for this node's publisher) and write them."""
+        if self.recording is not None:
+            if self._batch:
+                self.recording.write_batch(self._batch, self.taps.offered)
+                self._batch = []
+            self.recording.flush()
+
+    def close_recording(self) -> None:
+        if self.recording is not None:
+            self.flush_recording()
+            rec, self.recording = self.recording, None
+            rec.close(self.get_logger())
 
     def remaining(self) -> float:
         """s of wall time left to the current scenario."""
@@ -332,6 +420,7 @@ class Simulator(Node):
         """Lockstep: a /clock at or beyond the grant is published; wait for a newer grant, within
         ``lockstep_timeout`` (when set) and the scenario's time. No answer is an error, never a
         run that goes on without its flight software."""
+        self.flush_recording()  # while the flight software answers this /clock
         limit = max(0.0, self.remaining())
         if self.lockstep_timeout > 0:
             limit = min(limit, self.lockstep_timeout)
@@ -359,9 +448,20 @@ class Simulator(Node):
             )
 
     # ---- publishing ----------------------------------------------------------------------------
-    def _pub(self, pub, topic: str, msg) -> None:
-        pub.publish(msg)
+    def _pub(self, pub, topic: str, msg, live: bool = True) -> None:
+        """One message of the run on ``topic``: published (when ``live``), written to the
+        recording as the bytes sent, and counted (the finished event's ``published``)."""
+        if live:
+            pub.publish(msg)
+        self._record(topic, msg)
         self.counts[topic] += 1
+
+    def _record(self, topic: str, msg) -> None:
+        """Keep one of this node's messages for the recording as a subscriber would receive it
+        (recording.wire_bytes); they are handed over together (flush_recording)."""
+        if self.recording is not None:
+            data = msg if isinstance(msg, bytes) else serialize_message(msg)
+            self._batch.append((topic, wire_bytes(data)))
 
     def publish_state(self, y: np.ndarray, aux: np.ndarray) -> None:
         """/clock, the truth and the loads of the state (y, aux) at the current time, serialized
@@ -371,19 +471,24 @@ class Simulator(Node):
         between = self.dep.loads_between(self._t_published, t)  # peak hold
         self._t_published = t
         smp = sample(self.model.P, y, aux, self._bs, self.cfg.evaluation.load_factor, between)
-        # odometry and hinges only for a subscriber at the start (the monitor needs the loads
-        # alone; a recorder or a viewer subscribes to all)
+        # odometry and hinges published only for a subscriber at the start (the monitor needs
+        # the loads alone; a viewer subscribes to all), recorded whenever there is a recording
+        rec = self.recording is not None
         for i, b in enumerate(C.BODY_FRAMES):
-            if self.wanted[C.ODOM[b]]:
-                self._pub(self.pub_odom[b], C.ODOM[b], self.streams.odometry(smp, i, t))
-        if self.wanted[C.HINGES]:
-            self._pub(self.pub_hinges, C.HINGES, self.streams.hinges(smp, t))
+            live = self.live[C.ODOM[b]]
+            if live or rec:
+                data = self.streams.odometry(smp, i, t)
+                self._pub(self.pub_odom[b], C.ODOM[b], data, live)
+        if self.live[C.HINGES] or rec:
+            self._pub(self.pub_hinges, C.HINGES, self.streams.hinges(smp, t), self.live[C.HINGES])
         self._pub(self.pub_loads, C.LOADS, self.streams.loads(smp, t))
 
     def publish_geometry(self) -> None:
-        """The aircraft's shape of this run's model, once at t = 0 (latched)."""
+        """The aircraft's shape of this run's model, once at t = 0 (latched), encoded by
+        sim_core (interface.cdr: zero padding, so a recording of it has the same bytes each
+        time; rclpy's serializer leaves its alignment gaps as they were in memory)."""
         d = geometry_markers(plate_boxes(self.model), hinge_lines(self.model), self.dep.t)
-        self._pub(self.pub_geometry, C.GEOMETRY, fill(MarkerArray(), d))
+        self._pub(self.pub_geometry, C.GEOMETRY, self.encode_geometry(d))
 
     def publish_event(self, kind: str, t: float, **extra) -> None:
         msg = tag(self, {"t": t, "kind": kind, **extra})
@@ -442,7 +547,7 @@ class Simulator(Node):
         msgs = self.streams.sensor_messages(frame)
         msgs.sort(key=lambda m: m[0] not in self.latch_topics)
         for topic, data in msgs:
-            self._pub(self.pub_sensors[topic], topic, data)
+            self._pub(self.pub_sensors[topic], topic, data, self.sensors_live)
 
     # ---- main loop -------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
@@ -551,6 +656,8 @@ class Simulator(Node):
             self.exit_code = SCENARIO_ERROR_EXIT
             if hasattr(self, "dep"):
                 self.publish_event_finished(0.0, error)
+        finally:
+            self.close_recording()  # what was recorded stays, an error's too
         if outcome_file:
             out = {
                 "scenario": scenario,
@@ -565,13 +672,16 @@ class Simulator(Node):
 
     def run_single(self) -> None:
         """A single run: from t = 0 once the release sequencer has reported ready (its
-        configuration, after its sensor subscriptions matched), within the run's time."""
+        configuration, after its sensor subscriptions matched), within the run's time; a
+        recorded one ends when the other nodes' part is in the file."""
         if "release_sequencer" in self.wait_for:
             self.wait_for_reply(
                 lambda: "release_sequencer" in self.ready.get(None, set()),
                 "ready from release_sequencer",
             )
         self.run_scenario()
+        if self.recording is not None:
+            self.wait_for_reply(self.recording_complete, self.missing_from_recording)
 
     def check_isolation(self) -> None:
         """ScenarioError when a stream this node reads or writes has more publishers than this
@@ -614,6 +724,8 @@ class Simulator(Node):
             "record": sc.get("record", ""),
             "verdict_file": sc.get("verdict_file", ""),
         }
+        if self.record_scenarios and sc.get("record"):
+            self.open_recording(sc["record"])  # before the scenario's first message
         self.pub_scenario.publish(tag(self, body))
         announce_config(self, cfg, sid, self.pub_config)
         need = set(self.wait_for)
@@ -623,7 +735,9 @@ class Simulator(Node):
         )
         self.run_scenario()
         self.wait_for_reply(lambda: sid in self.verdicts, "verdict from the monitor")
-        if "recorder" in need:
+        if self.recording is not None:
+            self.wait_for_reply(self.recording_complete, self.missing_from_recording)
+        elif "recorder" in need:
             self.wait_for_reply(lambda: sid in self.recorded, "closed recording")
 
     def not_ready_text(self, need: set[str], sid: str) -> str:
@@ -637,17 +751,18 @@ class Simulator(Node):
         return f"ready from {', '.join(sorted(late))}"
 
     def run_scenario(self) -> None:
-        self.wanted = {
+        self.live = {  # the truth streams published, not only recorded
             t: self.publish_all or pub.get_subscription_count() > 0
             for t, pub in [(C.HINGES, self.pub_hinges)]
             + [(C.ODOM[b], self.pub_odom[b]) for b in C.BODY_FRAMES]
         }
-        self.sensing = (
+        self.sensors_live = (
             self.publish_all
             or self.sensors_always
             or self.fsw_needs_sensors
             or self.pub_sensors[C.IMU].get_subscription_count() > 0
         )
+        self.sensing = self.sensors_live or self.recording is not None
         self.raise_node_error()  # e.g. a sequencer that could not be loaded
         self.check_isolation()
         self.get_logger().info(
@@ -688,11 +803,13 @@ class Simulator(Node):
             self.publish_state(y, aux)
             self.flush_events()
             if self.lockstep:
-                self.wait_heartbeat(self.dep.t)
+                self.wait_heartbeat(self.dep.t)  # the step's messages are written meanwhile
                 # what the flight software commanded on this /clock goes to the actuator now;
                 # a command for this time takes effect at it, as in the offline loop
                 self.take_commands()
                 self.apply_due(self.dep.t)
+            else:
+                self.flush_recording()
             t_end = self.end_time_now()
             if self.dep.terminated or self.dep.t >= t_end - 1e-12:
                 break
@@ -747,7 +864,10 @@ class Simulator(Node):
         }
         if error is not None:
             d["error"] = error
-        self.pub_events.publish(tag(self, d))
+        msg = tag(self, d)
+        self.pub_events.publish(msg)
+        self._record(C.EVENTS, msg)  # counted before (its own count is in it)
+        self.flush_recording()
 
 
 def main() -> None:

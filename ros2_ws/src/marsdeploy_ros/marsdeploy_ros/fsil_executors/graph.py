@@ -4,8 +4,9 @@ The graph starts once per job: the four node processes stay alive and the simula
 the job's scenarios over the protocol topics of ``sim_core.interface.contract`` (SCENARIO,
 NODE_CONFIG with the scenario id, VERDICT with the scenario id, RECORDER_STATUS, NODE_ERROR):
 each scenario resets every node, the simulator runs it from t = 0 when all are ready, the monitor
-publishes its verdict (and writes it to the scenario's verdict file), the recorder closes that
-scenario's MCAP. ``jobs`` graphs run in parallel, each on a ROS domain of its own, the scenarios
+publishes its verdict (and writes it to the scenario's verdict file), the simulator closes that
+scenario's MCAP (written in its process: ``marsdeploy_ros.recording``; with ``recorder_node``
+a recorder node writes it instead, every sample crossing DDS a second time). ``jobs`` graphs run in parallel, each on a ROS domain of its own, the scenarios
 dealt out round-robin. After a scenario that ended as an error the graph is stopped and a new
 one takes the scenarios after it.
 """
@@ -22,7 +23,8 @@ class GraphExecutor(Executor):
     """``jobs`` node graphs side by side, each on its own leased domain (``domain_id`` + job
     number when given, else free ones). ``sequencer_cmd``: a program run as the release
     sequencer (an external flight software); ``extra``: node -> parameters of its own (tests);
-    ``rtf``: the simulator's real-time factor (0: as fast as it goes)."""
+    ``rtf``: the simulator's real-time factor (0: as fast as it goes); ``recorder_node``: record
+    through the recorder node rather than in the simulator's process (the same files)."""
 
     kind = "graph"
     not_its_config = "the nodes did not all run"
@@ -37,8 +39,10 @@ class GraphExecutor(Executor):
         share_domain: bool = False,
         dds_profile: str | None = None,
         extra: dict | None = None,
+        recorder_node: bool = False,
     ):
         self.jobs, self.rtf, self.sequencer_cmd = jobs, rtf, sequencer_cmd
+        self.recorder_node = recorder_node
         self.domain_id, self.share_domain = domain_id, share_domain
         self.dds_profile, self.extra = dds_profile, extra
         self.leases: list = []
@@ -89,7 +93,8 @@ class GraphExecutor(Executor):
         from ..processes import Graph, data_file
 
         first = remaining[0]["config_file"]
-        wait_for = ["release_sequencer", "monitor"] + (["recorder"] if record else [])
+        use_recorder = record and self.recorder_node
+        wait_for = ["release_sequencer", "monitor"] + (["recorder"] if use_recorder else [])
         common = {"config_file": first, "suite": True, "run_id": job.run_id}
         params = {
             "simulator": {
@@ -99,6 +104,7 @@ class GraphExecutor(Executor):
                 "suite_file": str(suite_file),
                 "wait_for": wait_for,
                 "publish_sensors": self.sequencer_cmd is not None,
+                "record_scenarios": record and not self.recorder_node,
             },
             "release_sequencer": {**common, "suite_file": str(suite_file)},
             "monitor": {**common, "wait_for_subscribers": 1 if record else 0},
@@ -113,7 +119,7 @@ class GraphExecutor(Executor):
         nodes = tuple(
             n
             for n in ("monitor", "recorder", "release_sequencer", "simulator")
-            if record or n != "recorder"
+            if use_recorder or n != "recorder"
         )
         commands = {"release_sequencer": self.sequencer_cmd} if self.sequencer_cmd else None
         suffix = f".{attempt}" if attempt else ""
