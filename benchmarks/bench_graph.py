@@ -1,12 +1,13 @@
 """Benchmark: the ROS 2 graph (loopback DDS) as a user waits for it, medians over repeats.
 
 * a whole scenario: ``mars-deploy graph --rtf 0`` from process start until it returns (every node
-  stopped, the verdict printed), with and without ``--record`` (then until the MCAP is closed);
+  stopped, the verdict printed), with and without ``--record`` (the simulator recording in its
+  process; then until the MCAP is closed);
 * the node work alone: the simulator's stepping loop (its wall time from t = 0 to the end, in the
   verdict), as a real-time multiple of the 3 s simulated;
 * real-time factor 1: the achieved /clock rate and its period jitter (|period - 5 ms|, p50 / p99)
-  from the recorder's receive times;
-* the recorder's MCAP writer alone (serialized Odometry messages, offline).
+  from a recorder node's receive times (``recorder_node``: what another process sees);
+* the recordings' MCAP writer alone (serialized Odometry messages, offline).
 
     python benchmarks/bench_graph.py [--repeat 5]
 
@@ -113,7 +114,11 @@ def main() -> int:
         res["scenario_rtf"] = SIM_TIME_S / med["scenario_s"]
         res["scenario_recorded_rtf"] = SIM_TIME_S / med["scenario_recorded_s"]
         v = run_graph(
-            rtf=1.0, domain_id=dom + 10, record=str(work / "rt.mcap"), log_dir=str(work / "rt")
+            rtf=1.0,
+            domain_id=dom + 10,
+            record=str(work / "rt.mcap"),
+            log_dir=str(work / "rt"),
+            recorder_node=True,  # log times: when another process received each /clock
         )
         p = clock_periods(work / "rt.mcap")
         dev = np.abs(p - 0.005) * 1e3

@@ -3,8 +3,9 @@
 The same content (schemas and channels registered before and between messages, messages of
 several channels in and out of log-time order, metadata in the middle, chunks closed at several
 sizes, an empty file) through ``mcap.writer.Writer`` with its defaults and through
-``ChunkedMcapWriter`` gives the same bytes; the library's reader reads it back, every index
-and the summary's CRC checked.
+``ChunkedMcapWriter`` gives the same bytes, also when messages of one log time are added
+together (``add_messages``); the library's reader reads it back, every index and the summary's
+CRC checked.
 """
 
 import io
@@ -74,3 +75,36 @@ def test_the_same_bytes_as_the_mcap_library(seed, n, chunk_size):
     assert got == [(c[1], c[2], c[3]) for c in messages]
     stats = reader.get_summary().statistics
     assert stats.message_count == len(messages)
+
+
+def test_messages_added_together_give_the_same_bytes():
+    """Runs of messages sharing a log time (publish time the same), one ``add_messages`` call
+    each, against the library's ``add_message`` in turn; chunks closing inside a run."""
+    rng = random.Random(7)
+    runs = []
+    t = 5_000_000
+    for _ in range(300):
+        t += rng.randint(0, 10_000)
+        runs.append((t, [(rng.randint(1, 3), rng.randbytes(rng.choice([1, 7, 40, 900])))
+                         for _ in range(rng.randint(0, 14))]))  # fmt: skip
+    theirs, mine = io.BytesIO(), io.BytesIO()
+    for out, batched in ((theirs, False), (mine, True)):
+        w = Writer(out, chunk_size=4096) if not batched else ChunkedMcapWriter(out, 4096)
+        w.start(profile="ros2", library="marsdeploy")
+        for k in (1, 2):
+            w.register_schema(name=f"pkg/msg/T{k}", encoding="ros2msg", data=b"int8 v\n")
+        for c in (1, 2, 3):
+            w.register_channel(topic=f"/c{c}", message_encoding="cdr", schema_id=1, metadata={})
+        seq = {1: 0, 2: 0, 3: 0}
+        for t, msgs in runs:
+            rows = []
+            for c, data in msgs:
+                rows.append((c, seq[c], data))
+                seq[c] += 1
+            if batched:
+                w.add_messages(rows, t)
+            else:
+                for c, q, data in rows:
+                    w.add_message(channel_id=c, log_time=t, data=data, publish_time=t, sequence=q)
+        w.finish()
+    assert mine.getvalue() == theirs.getvalue()

@@ -64,6 +64,15 @@ def read(path: str) -> tuple[dict, dict, list[int], dict]:
     return channels, messages, times, decoders
 
 
+def first_log_times(path: str) -> dict[str, int]:
+    """Each topic's first log time, ns."""
+    first: dict[str, int] = {}
+    with open(path, "rb") as fh:
+        for _, ch, m in make_reader(fh).iter_messages():
+            first.setdefault(ch.topic, m.log_time)
+    return first
+
+
 def comparable(topic: str, data: bytes, decode):
     """What of one message must agree between two runs of the same scenario."""
     if topic in JSON_TOPICS:
@@ -81,8 +90,11 @@ def assert_same_recording(a: str, b: str) -> None:
     ch_a, msg_a, times_a, dec = read(a)
     ch_b, msg_b, times_b, _ = read(b)
     assert ch_a == ch_b, (a, set(ch_a) ^ set(ch_b))
-    for times in (times_a, times_b):
+    for path, times in ((a, times_a), (b, times_b)):
         assert times == sorted(times), "a recording out of log-time order"
+        # an answer is logged after what it answers: the first grant after the first /clock
+        t = first_log_times(path)
+        assert t[C.CLOCK] < t[C.FSW_HEARTBEAT], path
     for topic in ch_a:
         got = [comparable(topic, d, dec[topic]) for d in msg_a.get(topic, [])]
         want = [comparable(topic, d, dec[topic]) for d in msg_b.get(topic, [])]
@@ -175,7 +187,7 @@ def assert_same_channels_as_contract(path: str) -> None:
 def test_an_unwritable_single_run_recording_is_a_parameter_error(tmp_path):
     bad = tmp_path / "a-folder.mcap"
     bad.mkdir()
-    with pytest.raises(GraphError):
+    with pytest.raises(GraphError, match="record"):
         run_graph(record=str(bad), domain_id=fresh_domain(), timeout=60)
 
 
@@ -184,3 +196,62 @@ def test_recorder_node_without_record_is_exit_2(capsys):
 
     assert main(["graph", "--recorder-node"]) == 2
     assert "--recorder-node" in capsys.readouterr().err
+
+
+def test_a_write_that_fails_gives_the_file_up_and_says_so(tmp_path):
+    """A full disk in the middle of a recording: RecordingError naming the file, nothing more
+    written, a second close harmless; the chunks written before it stay readable."""
+    from marsdeploy_ros.recording import Recording
+
+    from sim_core.interface.mcap_writer import RecordingError
+
+    class Log:
+        def info(self, _text):
+            pass
+
+        warn = error = info
+
+    path = tmp_path / "r.mcap"
+    rec = Recording(str(path), chunk_size=1024, deferred=True)
+    for _ in range(200):  # several chunks
+        rec.write_batch([(C.CLOCK, bytes(12))], lambda t: lambda: [])
+    rec.flush()
+    written = path.stat().st_size
+
+    def full(_data):
+        raise OSError(28, "No space left on device")
+
+    rec.writer._fh.write = full
+    for _ in range(200):
+        rec.write_batch([(C.CLOCK, bytes(12))], lambda t: lambda: [])
+    with pytest.raises(RecordingError, match=r"r\.mcap.*No space left"):
+        rec.flush()
+    assert rec.closed
+    rec.write(C.CLOCK, bytes(12))  # ignored
+    rec.close(Log())  # harmless
+    assert path.stat().st_size == written
+    from sim_core.interface.mcap_reader import read_recording
+
+    assert len(read_recording(path, decode=False).messages) > 0
+
+
+def test_another_runs_report_is_dropped_not_held():
+    """classify: a node report of another run is DROP (never held for a later scenario); one of
+    this run for another scenario LATER; a release command answering an earlier scenario DROP."""
+    from marsdeploy_ros.recording import DROP, LATER, RECORD, classify
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Header, String
+
+    from sim_core.interface import messages as M
+
+    mine = lambda d, _t: d.get(C.RUN_KEY) == "r1"  # noqa: E731
+
+    def report(run, scenario):
+        return serialize_message(String(data=json.dumps({C.RUN_KEY: run, "scenario": scenario})))
+
+    assert classify(C.NODE_CONFIG, report("r2", "b"), mine, True, "a", 0) == DROP
+    assert classify(C.NODE_CONFIG, report("r1", "b"), mine, True, "a", 0) == LATER
+    assert classify(C.NODE_CONFIG, report("r1", "a"), mine, True, "a", 0) == RECORD
+    old = serialize_message(Header(frame_id=M.scenario_frame("left", 0)))
+    assert classify(C.RELEASE["left"], old, mine, True, "b", 1) == DROP
+    assert classify(C.RELEASE["left"], old, mine, True, "a", 0) == RECORD

@@ -607,7 +607,7 @@ def bench_graph() -> str:
             f"{d['node_work_s']:.2f} s: {d['node_work_rtf']:.1f}x real time",
         ],
         [
-            "node work with the recorder in the graph",
+            "node work, recorded (in the simulator's process)",
             f"{d['node_work_recorded_s']:.2f} s: {d['node_work_recorded_rtf']:.1f}x real time",
         ],
         [
@@ -615,11 +615,11 @@ def bench_graph() -> str:
             f"{r['rate_hz']:.1f} Hz; {r['mean_rate_hz']:.1f} Hz",
         ],
         [
-            "real-time factor 1, period jitter p50 / p99 (at the recorder)",
+            "real-time factor 1, period jitter p50 / p99 (at a recorder node)",
             f"{r['jitter_p50_ms']:.2f} / {r['jitter_p99_ms']:.1f} ms",
         ],
         [
-            "MCAP write (serialized Odometry, the recorder's writer)",
+            "MCAP write (serialized Odometry, the recordings' writer)",
             f"{d['mcap_write_msgs_per_s']:,.0f} msg/s, {d['mcap_write_MB_per_s']:.0f} MB/s",
         ],
     ]

@@ -201,21 +201,24 @@ class McapRos2Writer:
         """Register a topic (``type_name`` like ``nav_msgs/msg/Odometry``)."""
         if topic in self._topics:
             return
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding="ros2msg", data=full_definition(type_name).encode()
-            )
         if isinstance(offered_qos, str):
             qos, profiles = offered_qos, yaml.safe_load(offered_qos) or []
         else:
             profiles = qos_profiles(offered_qos)
             qos = dump_yaml(profiles)
-        cid = self._writer.register_channel(
-            topic=topic,
-            message_encoding="cdr",
-            schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos, "topic_type_hash": ""},
-        )
+        try:  # a schema or a channel may close the open chunk: a write
+            if type_name not in self._schemas:
+                self._schemas[type_name] = self._writer.register_schema(
+                    name=type_name, encoding="ros2msg", data=full_definition(type_name).encode()
+                )
+            cid = self._writer.register_channel(
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self._schemas[type_name],
+                metadata={"offered_qos_profiles": qos, "topic_type_hash": ""},
+            )
+        except OSError as exc:
+            raise self._failed(exc) from None
         self._topics[topic] = _Topic(cid, type_name, qos, profiles)
 
     def write(
@@ -229,7 +232,10 @@ class McapRos2Writer:
         t = self._topics[topic]
         log_ns = time.time_ns() if log_time_ns is None else int(log_time_ns)
         pub_ns = log_ns if publish_time_ns is None else int(publish_time_ns)
-        self._writer.add_message(t.channel_id, log_ns, data, pub_ns, t.count)
+        try:
+            self._writer.add_message(t.channel_id, log_ns, data, pub_ns, t.count)
+        except OSError as exc:
+            raise self._failed(exc) from None
         t.count += 1
         if self._first_ns is None or log_ns < self._first_ns:
             self._first_ns = log_ns
@@ -243,7 +249,10 @@ class McapRos2Writer:
             t = self._topics[topic]
             rows.append((t.channel_id, t.count, data))
             t.count += 1
-        self._writer.add_messages(rows, log_time_ns)
+        try:
+            self._writer.add_messages(rows, log_time_ns)
+        except OSError as exc:
+            raise self._failed(exc) from None
         if rows:
             if self._first_ns is None or log_time_ns < self._first_ns:
                 self._first_ns = log_time_ns
@@ -286,16 +295,29 @@ class McapRos2Writer:
             "ros_distro": ROS_DISTRO,
         }
 
+    def _failed(self, exc: OSError) -> RecordingError:
+        """A write that failed (a full disk, a removed device): the file is given up as it is
+        (its complete chunks stay readable) and nothing more is written to it."""
+        self._closed = True
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        return RecordingError(f"cannot write '{self.path}': {exc.strerror or exc}")
+
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
-        self._writer.add_metadata(
-            "rosbag2",
-            {
-                "serialized_metadata": dump_yaml(self.bag_metadata()),
-                "ROS_DISTRO": ROS_DISTRO,
-            },
-        )
-        self._writer.finish()
+        try:
+            self._writer.add_metadata(
+                "rosbag2",
+                {
+                    "serialized_metadata": dump_yaml(self.bag_metadata()),
+                    "ROS_DISTRO": ROS_DISTRO,
+                },
+            )
+            self._writer.finish()
+        except OSError as exc:
+            raise self._failed(exc) from None
         self._fh.close()

@@ -3,6 +3,7 @@ sim_core configuration, time stamps, node entry points."""
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import json
 import math
@@ -272,10 +273,31 @@ def _close_stuck() -> None:
     _HARD_EXIT(EXIT_CLOSE_STUCK)
 
 
+_HELD = {"depth": 0, "signal": None}  # signals_held: its nesting, the stop signal it holds
+
+
 def _interrupt(signum, _frame):
     # Interrupted (a KeyboardInterrupt): a stop signal, which the flight software's guard lets
     # through, where an exit or KeyboardInterrupt the user's code raises is its error
+    if _HELD["depth"]:
+        _HELD["signal"] = signum  # raised when the section ends
+        return
     raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def signals_held():
+    """A section of the main thread that a stop signal does not cut in two (a file's records
+    being written): the signal (Interrupted) is raised when the section ends, also over an
+    exception of its own, since the process is stopping."""
+    _HELD["depth"] += 1
+    try:
+        yield
+    finally:
+        _HELD["depth"] -= 1
+        if not _HELD["depth"] and _HELD["signal"] is not None:
+            signum, _HELD["signal"] = _HELD["signal"], None
+            raise Interrupted(signum)
 
 
 def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:

@@ -296,6 +296,10 @@ class Graph:
             text += f": {tb['type']}: {tb['message']}" + (
                 f" ({tb['where']})" if tb["where"] else ""
             )
+        else:  # a bad parameter (common.run_node: exit 2) names itself on its last line
+            bad = [ln for ln in log.splitlines() if ln.startswith("error: parameter ")]
+            if bad:
+                text += f": {bad[-1].removeprefix('error: ')}"
         return N.run_error(
             N.NODE_DIED, text, node=name, exit_code=code, **(tb or {}), log=self.tail(name, 40)
         )

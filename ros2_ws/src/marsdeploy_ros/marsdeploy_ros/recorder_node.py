@@ -34,7 +34,7 @@ from .common import (
     run_node,
     tag,
 )
-from .recording import LATER, RECORD, Recording, Taps, classify, others_complete
+from .recording import DROP, LATER, RECORD, Recording, Taps, classify, others_complete
 
 
 class Recorder(Node):
@@ -120,7 +120,12 @@ class Recorder(Node):
             self.scenario,
             self.scenario_index,
         )
-        if self.suite and topic == C.NODE_CONFIG and (where == LATER or self.recording is None):
+        if (
+            self.suite
+            and topic == C.NODE_CONFIG
+            and where != DROP
+            and (where == LATER or self.recording is None)
+        ):
             # a node may be ready for a scenario before this recorder has opened its file
             sid = json.loads(deserialize_message(data, String).data).get("scenario")
             self.held.setdefault(sid, []).append((topic, data, now))

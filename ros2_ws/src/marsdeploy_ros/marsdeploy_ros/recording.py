@@ -14,8 +14,10 @@ topic it receives):
   graph's topics but its own, reliable and keep-all, latched topics transient-local so their last
   message is kept; topics that appear later are found by polling the graph.
 
-Each channel is registered with the QoS its publishers offer (the contract's for the simulator's
-own topics). After SIGKILL the chunks already written stay readable.
+Each channel is registered with the QoS its publishers offer as the graph lists them (the
+contract's, as discovery reports it, when the graph does not list them yet). After SIGKILL the
+chunks already written stay readable; a write that fails (RecordingError) gives the file up as
+it is.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from std_msgs.msg import Header, String
 from sim_core.interface import contract as C
 from sim_core.interface import messages as M
 from sim_core.interface.cdr import encoder
-from sim_core.interface.mcap_writer import McapRos2Writer, contract_qos
+from sim_core.interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
 from sim_core.interface.streams import StreamEncoder, odometry_pose
 
 from . import qos as Q
@@ -182,16 +184,23 @@ class Recording:
                 self._write_batch(*batch[1:])
 
     def flush(self) -> None:
-        """Write the deferred messages."""
+        """Write the deferred messages (RecordingError if the file cannot take them)."""
         with self.lock:
-            pending, self.pending = self.pending, []
-            if self.closed:
-                return
+            self._flush_locked()
+
+    def _flush_locked(self) -> None:
+        pending, self.pending = self.pending, []
+        if self.closed:
+            return
+        try:
             for item in pending:
                 if item[0] is _BATCH:
                     self._write_batch(*item[1:])
                 else:
                     self._write_one(*item)
+        except RecordingError:
+            self.closed = True  # given up (McapRos2Writer): nothing more goes in
+            raise
 
     def _write_batch(self, messages, now, offered) -> None:
         registered = self.writer.topics
@@ -244,15 +253,20 @@ class Recording:
             return {t: v.count for t, v in self.writer.topics.items()}
 
     def close(self, log) -> dict[str, int]:
-        """Close the file (the summary and rosbag2's metadata); the counts, logged."""
-        self.flush()
+        """Write what is deferred and close the file (the summary and rosbag2's metadata); the
+        counts, logged. RecordingError if the file cannot take them (given up as it is)."""
         with self.lock:
-            if self.tf_pending:  # a sample whose odometry did not all arrive: no transforms
-                log.warn(f"{len(self.tf_pending)} sample(s) without all three odometries")
-            self.tf_pending = {}
-            counts = {t: v.count for t, v in self.writer.topics.items()}
-            self.writer.close()
-            self.closed = True
+            if self.closed:
+                return {t: v.count for t, v in self.writer.topics.items()}
+            try:
+                self._flush_locked()
+                if self.tf_pending:  # a sample whose odometry did not all arrive: no transforms
+                    log.warn(f"{len(self.tf_pending)} sample(s) without all three odometries")
+                self.tf_pending = {}
+                counts = {t: v.count for t, v in self.writer.topics.items()}
+                self.writer.close()
+            finally:
+                self.closed = True
         log.info(f"wrote {self.path}: {json.dumps(counts)}")
         return counts
 

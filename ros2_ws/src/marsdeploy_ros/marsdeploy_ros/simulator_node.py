@@ -63,6 +63,7 @@ from .common import (
     reload_config,
     run_node,
     seconds,
+    signals_held,
     stamp,
     tag,
 )
@@ -197,6 +198,11 @@ class Simulator(Node):
             self.taps = Taps(self, self.on_other_message, own=self._published_topics())
         if self.suite_file or self.record:
             self.create_subscription(String, C.VERDICT, self.on_verdict, Q.LATCHED)
+        if self.record and self.suite_file:
+            raise ParameterError(
+                "parameter 'record': a single run's file; a suite's scenarios name their own "
+                "(record_scenarios)"
+            )
         if self.record:
             try:
                 self.open_recording(self.record)  # before the first message of the run
@@ -353,6 +359,7 @@ class Simulator(Node):
     # ---- recording in this process --------------------------------------------------------------
     def open_recording(self, path: str) -> None:
         """Start writing ``path`` (recording.Recording); an unwritable file ends the scenario."""
+        self.close_recording()  # an earlier one still open (not expected): closed, not lost
         self._batch = []
         try:
             self.recording = Recording(path, writer_name=self.get_name(), deferred=True)
@@ -364,28 +371,52 @@ class Simulator(Node):
     def recording_complete(self) -> bool:
         """The other nodes' part of the run is in the file (recording.others_complete; the
         simulator's own part was written as it was published)."""
+        self.flush_recording()  # what waits, written (a failed file ends the scenario)
         with self.proto:
             verdict = self.verdicts.get(self.scenario)
         return others_complete(self.recording.counts(), verdict, self.taken)
 
     def missing_from_recording(self) -> str:
-        have = self.recording.counts()
+        have = {} if self.recording is None else self.recording.counts()
         return f"complete recording (it has {json.dumps(have)})"
 
+    def hand_over(self) -> None:
+        """This node's messages since the last hand-over go to the recording together, logged
+        now, each channel with the QoS the graph lists for this node's publisher (a memory
+        append: the recording is deferred)."""
+        if self.recording is not None and self._batch:
+            self.recording.write_batch(self._batch, self.taps.offered)
+            self._batch = []
+
     def flush_recording(self) -> None:
-        """Hand this node's messages since the last time over to the recording (one log time,
-        each channel with the QoS the graph lists for this node's publisher) and write them."""
-        if self.recording is not None:
-            if self._batch:
-                self.recording.write_batch(self._batch, self.taps.offered)
-                self._batch = []
-            self.recording.flush()
+        """Hand over and write what waits, a stop signal held until it is done; a file that
+        cannot take it ends the scenario (names.RECORDING)."""
+        if self.recording is None:
+            return
+        with signals_held():
+            try:
+                self.hand_over()
+                self.recording.flush()
+            except RecordingError as exc:
+                self.recording = None  # given up as it is (its complete chunks stay readable)
+                raise ScenarioError(
+                    N.run_error(N.RECORDING, f"the recording failed: {exc}", node="simulator")
+                ) from None
 
     def close_recording(self) -> None:
-        if self.recording is not None:
-            self.flush_recording()
-            rec, self.recording = self.recording, None
-            rec.close(self.get_logger())
+        """Write what waits and close the file (its summary); a failure is logged (the scenario
+        already has its outcome)."""
+        if self.recording is None:
+            return
+        rec = self.recording
+        with signals_held():
+            try:
+                self.hand_over()
+                rec.close(self.get_logger())
+            except RecordingError as exc:
+                self.get_logger().error(f"the recording {rec.path} is incomplete: {exc}")
+            finally:
+                self.recording = None
 
     def remaining(self) -> float:
         """s of wall time left to the current scenario."""
@@ -451,14 +482,16 @@ class Simulator(Node):
     def _pub(self, pub, topic: str, msg, live: bool = True) -> None:
         """One message of the run on ``topic``: published (when ``live``), written to the
         recording as the bytes sent, and counted (the finished event's ``published``)."""
+        self._record(topic, msg)
+        if topic == C.CLOCK:
+            self.hand_over()  # logged before it goes out: before any answer to it
         if live:
             pub.publish(msg)
-        self._record(topic, msg)
         self.counts[topic] += 1
 
     def _record(self, topic: str, msg) -> None:
         """Keep one of this node's messages for the recording as a subscriber would receive it
-        (recording.wire_bytes); they are handed over together (flush_recording)."""
+        (recording.wire_bytes); they are handed over together (hand_over)."""
         if self.recording is not None:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
             self._batch.append((topic, wire_bytes(data)))
@@ -599,6 +632,7 @@ class Simulator(Node):
         self._stop.set()
         if self._spinner is not None:
             self._spinner.join(timeout=2.0)
+        self.close_recording()  # a stop signal before or between scenarios: the file is closed
 
     def end_time_now(self) -> float:
         """sim_core.flight.run_end over the commands and releases so far (the offline loop's
@@ -865,9 +899,9 @@ class Simulator(Node):
         if error is not None:
             d["error"] = error
         msg = tag(self, d)
-        self.pub_events.publish(msg)
         self._record(C.EVENTS, msg)  # counted before (its own count is in it)
-        self.flush_recording()
+        self.hand_over()  # before the monitor can answer it
+        self.pub_events.publish(msg)
 
 
 def main() -> None:
