@@ -23,7 +23,7 @@ from .geometry import hinge_lines, plate_boxes
 from .interface import contract as C
 from .interface import messages as M
 from .interface.cdr import encoder
-from .interface.mcap_writer import McapRos2Writer, contract_qos
+from .interface.mcap_writer import McapRos2Writer, RecordingError, contract_qos
 from .interface.names import FINISHED, RELEASE, RUN_ENDING, STARTED, WING_NAMES, failure_text
 from .sampling import sample
 from .simulation import SimulationResult
@@ -46,7 +46,13 @@ def write_mcap(result: SimulationResult, path: str | Path, dt: float | None = No
             counts = {name: topic.count for name, topic in w.topics.items()}
         os.replace(tmp, path)
         return counts
-    except OSError as exc:  # a write the machine refused: name the file the user asked for
+    except RecordingError as exc:  # a write the machine refused: name the file the user asked for
+        refused = exc.__cause__
+        if not isinstance(refused, OSError):
+            raise
+        refused.filename = str(path)
+        raise refused from None
+    except OSError as exc:
         if exc.filename is None:
             exc.filename = str(path)
         raise

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import fresh_domain, require
+from conftest import require
 
 require("rclpy")
 require("marsdeploy_ros")
@@ -117,7 +117,7 @@ def both_ways(tmp_path_factory):
             load_config(),
             record_dir=str(d / way),
             log_dir=str(d / f"logs-{way}"),
-            executor=GraphExecutor(domain_id=fresh_domain(), recorder_node=recorder_node),
+            executor=GraphExecutor(domain_id=None, recorder_node=recorder_node),
         )
     return reports
 
@@ -152,9 +152,7 @@ def test_a_single_graph_run_is_recorded_the_same_both_ways(tmp_path):
     files = {}
     for way, recorder_node in (("simulator", False), ("node", True)):
         files[way] = str(tmp_path / f"{way}.mcap")
-        v = run_graph(
-            record=files[way], domain_id=fresh_domain(), recorder_node=recorder_node, timeout=120
-        )
+        v = run_graph(record=files[way], domain_id=None, recorder_node=recorder_node, timeout=120)
         assert v["graph"]["recording"] == files[way]
         assert ("recorder" in v["graph"]["exit_codes"]) == recorder_node
     assert_same_recording(files["simulator"], files["node"])
@@ -169,7 +167,7 @@ def test_an_unwritable_recording_is_the_scenario_error_recording(tmp_path):
         load_config(),
         record_dir=str(rec),
         log_dir=str(tmp_path / "logs"),
-        executor=GraphExecutor(domain_id=fresh_domain()),
+        executor=GraphExecutor(domain_id=None),
     )
     first, second = rep.results
     assert first["error"]["kind"] == N.RECORDING, first["error"]
@@ -188,7 +186,7 @@ def test_an_unwritable_single_run_recording_is_a_parameter_error(tmp_path):
     bad = tmp_path / "a-folder.mcap"
     bad.mkdir()
     with pytest.raises(GraphError, match="record"):
-        run_graph(record=str(bad), domain_id=fresh_domain(), timeout=60)
+        run_graph(record=str(bad), domain_id=None, timeout=60)
 
 
 def test_recorder_node_without_record_is_exit_2(capsys):

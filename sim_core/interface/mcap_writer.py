@@ -218,7 +218,7 @@ class McapRos2Writer:
                 metadata={"offered_qos_profiles": qos, "topic_type_hash": ""},
             )
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self._failed(exc) from exc
         self._topics[topic] = _Topic(cid, type_name, qos, profiles)
 
     def write(
@@ -235,7 +235,7 @@ class McapRos2Writer:
         try:
             self._writer.add_message(t.channel_id, log_ns, data, pub_ns, t.count)
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self._failed(exc) from exc
         t.count += 1
         if self._first_ns is None or log_ns < self._first_ns:
             self._first_ns = log_ns
@@ -252,7 +252,7 @@ class McapRos2Writer:
         try:
             self._writer.add_messages(rows, log_time_ns)
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self._failed(exc) from exc
         if rows:
             if self._first_ns is None or log_time_ns < self._first_ns:
                 self._first_ns = log_time_ns
@@ -319,5 +319,5 @@ class McapRos2Writer:
             )
             self._writer.finish()
         except OSError as exc:
-            raise self._failed(exc) from None
+            raise self._failed(exc) from exc
         self._fh.close()
