@@ -117,3 +117,19 @@ def test_the_profile_choice(tmp_path):
     for path, needle in ((tmp_path / "none.xml", "no such file"), (tmp_path / "x.xml", "not a")):
         with pytest.raises(dds.ProfileError, match=needle):
             dds.chosen_profile(str(path), {})
+
+
+def test_a_tcp_socket_on_the_port_base_does_not_hold_the_domain():
+    """Another program's TCP socket on the domain's port base (above domain 101 the port lies in
+    the kernel's ephemeral range: any outgoing connection may take it) is not a lease; two
+    leases of one domain still exclude each other."""
+    d = 156
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        s.bind(("127.0.0.1", dds.port_base(d)))
+        with dds.lease_domain(d) as lease:
+            assert lease.domain == d
+            with pytest.raises(dds.DomainBusyError, match="another marsdeploy run holds it"):
+                dds.lease_domain(d)
+    finally:
+        s.close()

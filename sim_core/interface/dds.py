@@ -8,9 +8,10 @@ off this machine.
 
 A run takes a domain of its own (:func:`lease_domain`): a domain that no participant on this
 machine uses (its RTPS ports, :func:`domain_ports`, are free in ``/proc/net/udp``) and that no
-other run holds (a lease is a TCP socket bound on 127.0.0.1 at the domain's port base: DDS uses
-UDP only, so it never collides with a participant; the kernel frees it when the run ends,
-however it ends, and nothing is left on disk). An explicitly requested domain that is in use is
+other run holds (a lease is a Unix socket bound to the domain's name in the abstract namespace,
+:func:`lease_name`: no port, so neither a participant nor any program's temporary TCP port can
+take it, and like DDS traffic it belongs to the network namespace; the kernel frees it when the
+run ends, however it ends, and nothing is left on disk). An explicitly requested domain that is in use is
 refused unless sharing is asked for.
 """
 
@@ -120,11 +121,18 @@ class DomainLease:
         self.release()
 
 
+def lease_name(domain: int) -> str:
+    """The abstract Unix socket name that holds ``domain`` (Linux: a leading NUL byte). Once a
+    TCP port on 127.0.0.1 at the domain's port base; above domain 101 that port lies in the
+    kernel's ephemeral range, where any program's outgoing connection could hold it."""
+    return f"\0marsdeploy-ros-domain-{domain}"
+
+
 def _hold(domain: int) -> socket.socket | None:
     """The lease socket of ``domain``, or None when another run holds it."""
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
-        s.bind(("127.0.0.1", port_base(domain)))
+        s.bind(lease_name(domain))
     except OSError:
         s.close()
         return None
