@@ -15,11 +15,13 @@ see them at once); when it ends, the job's errors, each scenario's node logs and
 files, ``logs/`` beside each configuration), so the judging, the JUnit and the report are the
 suite's own.
 
-A worker that dies (its process killed, its machine gone) takes its task with it: the scenario
-under way there is that scenario's ``node_died`` error, the scenarios that had given their
-verdict keep it (their recordings and logs were on the worker: gone), and the rest go to a new
-task. Dask runs a task again after its worker died; a task that finds it already ran once
-(``distributed.Event``) returns at once, so no scenario runs twice.
+A worker that dies (its process killed, its machine gone) takes its task with it: the scenarios
+that had given their verdict keep it (their recordings and logs were on the worker: gone), and
+the rest go to a new task. The scenario under way runs again first: a worker may die for reasons
+of its own, and the last start the client heard of may be a scenario that had ended a moment
+before (its verdict still on the way, every POLL_S); a scenario under which a worker dies twice
+is that scenario's ``node_died`` error. Dask runs a task again after its worker died; a task
+that finds it already ran once (``distributed.Event``) returns at once.
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ from .graph import GraphExecutor
 
 CHUNK_MAX = 25  # scenarios a task at most: a graph's start-up (1-2 s) shared by that many
 TASKS_PER_SLOT = 2  # tasks per worker thread at least, so that a slow task does not hold all
-POLL_S = 0.2  # s between two looks at a task's messages
+POLL_S = 0.05  # s between two looks at a task's messages (on the client and on the worker)
 ATTEMPTS_MAX = 3  # tasks of one job whose worker died before any scenario started: then errors
+DEATHS_MAX = 2  # workers that died under one scenario before it is their cause (node_died)
 
 
 def local_cluster(n_workers: int = 2):
@@ -111,6 +114,7 @@ class ClusterExecutor(Executor):
         job.work.mkdir(parents=True, exist_ok=True)
         remaining = list(job.entries)
         deaths_before_start = 0
+        deaths_under: dict[str, int] = {}  # scenario id -> workers that died while it ran
         while remaining and not stop.is_set():
             token = f"marsdeploy-fsil-{job.run_id}-{job.restarts}"
             payload = [{**e, "config_text": Path(e["config_file"]).read_text()} for e in remaining]
@@ -149,6 +153,11 @@ class ClusterExecutor(Executor):
                     remaining = pending
                     continue
                 current = pending[0]
+            else:
+                deaths_under[current["id"]] = deaths_under.get(current["id"], 0) + 1
+                if deaths_under[current["id"]] < DEATHS_MAX:
+                    remaining = pending  # the one under way again, then the rest
+                    continue
             why = f" ({type(error).__name__}: {error})" if error is not None else ""
             job.reports[current["id"]] = {
                 "error": N.run_error(
