@@ -100,20 +100,41 @@ class ChunkedMcapWriter:
         self._add_to_chunk(_bytes(channel))
         return channel.id
 
+    @property
+    def message_times(self) -> tuple[int, int]:
+        """The earliest and the latest log time of the file's messages, ns (0, 0: none)."""
+        return self._start, self._end
+
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int
     ) -> None:
-        if self._messages == 0:
-            self._start = log_time
-        elif log_time < self._start:
+        self._note_time(log_time)
+        self._append(channel_id, sequence, log_time, publish_time, data)
+
+    def add_messages(self, rows: list[tuple[int, int, bytes]], log_time: int) -> None:
+        """Messages (channel id, sequence, data) logged and published at one time: the file
+        ``add_message`` gives for each in turn."""
+        if not rows:
+            return
+        self._note_time(log_time)
+        for channel_id, sequence, data in rows:
+            self._append(channel_id, sequence, log_time, log_time, data)
+
+    def _note_time(self, log_time: int) -> None:
+        """The file's first and last log times (its statistics) with one more message's."""
+        if self._messages == 0 or log_time < self._start:
             self._start = log_time
         if log_time > self._end:
             self._end = log_time
+
+    def _append(
+        self, channel_id: int, sequence: int, log_time: int, publish_time: int, data: bytes
+    ) -> None:
+        """One message record into the open chunk, its index and counts; the chunk closed when
+        it passes ``chunk_size``, as the library does after each message."""
         self._counts[channel_id] = self._counts.get(channel_id, 0) + 1
         self._messages += 1
-        if self._chunk_messages == 0:
-            self._chunk_start = log_time
-        elif log_time < self._chunk_start:
+        if self._chunk_messages == 0 or log_time < self._chunk_start:
             self._chunk_start = log_time
         if log_time > self._chunk_end:
             self._chunk_end = log_time
@@ -124,46 +145,11 @@ class ChunkedMcapWriter:
         index += (log_time, len(chunk))
         self._chunk_messages += 1
         chunk += _MESSAGE.pack(
-            Opcode.MESSAGE,
-            _MESSAGE_FIXED + len(data),
-            channel_id,
-            sequence,
-            log_time,
-            publish_time,
+            Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, publish_time
         )
         chunk += data
         if len(chunk) > self._chunk_size:
             self._finish_chunk()
-
-    def add_messages(self, rows: list[tuple[int, int, bytes]], log_time: int) -> None:
-        """Messages (channel id, sequence, data) logged and published at one time: the file
-        ``add_message`` gives for each in turn, with the bookkeeping done once."""
-        if not rows:
-            return
-        if self._messages == 0 or log_time < self._start:
-            self._start = log_time
-        if log_time > self._end:
-            self._end = log_time
-        counts, pack, fixed = self._counts, _MESSAGE.pack, _MESSAGE_FIXED
-        self._messages += len(rows)
-        for channel_id, sequence, data in rows:
-            counts[channel_id] = counts.get(channel_id, 0) + 1
-            if self._chunk_messages == 0 or log_time < self._chunk_start:
-                self._chunk_start = log_time
-            if log_time > self._chunk_end:
-                self._chunk_end = log_time
-            chunk = self._chunk
-            index = self._chunk_index.get(channel_id)
-            if index is None:
-                index = self._chunk_index[channel_id] = []
-            index += (log_time, len(chunk))
-            self._chunk_messages += 1
-            chunk += pack(
-                Opcode.MESSAGE, fixed + len(data), channel_id, sequence, log_time, log_time
-            )
-            chunk += data
-            if len(chunk) > self._chunk_size:
-                self._finish_chunk()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record in the data section (outside the open chunk, as the library)."""

@@ -182,8 +182,6 @@ class McapRos2Writer:
         self._writer.start(profile="ros2", library=library)
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._first_ns: int | None = None
-        self._last_ns = 0
         self._closed = False
         self.custom_data: dict[str, str] = {}
 
@@ -237,9 +235,6 @@ class McapRos2Writer:
         except OSError as exc:
             raise self._failed(exc) from exc
         t.count += 1
-        if self._first_ns is None or log_ns < self._first_ns:
-            self._first_ns = log_ns
-        self._last_ns = max(self._last_ns, log_ns)
 
     def write_batch(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
         """Append serialized messages (topic, bytes) on registered topics, all logged (and
@@ -253,18 +248,14 @@ class McapRos2Writer:
             self._writer.add_messages(rows, log_time_ns)
         except OSError as exc:
             raise self._failed(exc) from exc
-        if rows:
-            if self._first_ns is None or log_time_ns < self._first_ns:
-                self._first_ns = log_time_ns
-            self._last_ns = max(self._last_ns, log_time_ns)
 
     def bag_metadata(self) -> dict:
         """rosbag2 BagMetadata (version 9) of what was written."""
-        start = self._first_ns or 0
+        start, last = self._writer.message_times
         return {
             "version": 9,
             "storage_identifier": "mcap",
-            "duration": {"nanoseconds": max(0, self._last_ns - start)},
+            "duration": {"nanoseconds": max(0, last - start)},
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": sum(t.count for t in self._topics.values()),
             "topics_with_message_count": [
@@ -287,7 +278,7 @@ class McapRos2Writer:
                 {
                     "path": self.path.name,
                     "starting_time": {"nanoseconds_since_epoch": start},
-                    "duration": {"nanoseconds": max(0, self._last_ns - start)},
+                    "duration": {"nanoseconds": max(0, last - start)},
                     "message_count": sum(t.count for t in self._topics.values()),
                 }
             ],
