@@ -100,13 +100,14 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_compare.py
 	$(BIN)/python tools/docs_results.py --write
 
-# the model's quoted results, the mechanism audit, the assumption-sensitivity grids and the Monte
-# Carlo check (about ten minutes), then the docs' tables. The calibration search itself
+# the model's quoted results, the mechanism audit, the assumption-sensitivity grids, the step
+# study and the Monte Carlo check (about fifteen minutes), then the docs' tables. The calibration search itself
 # (tools/calibrate.py, about fifteen minutes) is run on purpose, not by this target.
 results: $(STAMP)
 	$(BIN)/python tools/model_results.py
 	$(BIN)/python tools/mechanism_audit.py
 	$(BIN)/python tools/assumption_sensitivity.py
+	$(BIN)/python tools/step_study.py
 	$(BIN)/python tools/montecarlo_check.py
 	$(BIN)/python tools/readme_figures.py
 	$(MAKE) browser

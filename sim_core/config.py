@@ -47,6 +47,7 @@ GUST_MODELS = ("steady", "one_minus_cos", "ramp_hold")
 GUST_AXES = ("inertial", "body")
 SIDESLIP_RULES = ("crossflow", "isotropic")
 LOAD_FACTORS = ("aero_normal", "aero_lift", "accelerometer")
+LATCHED_WING = ("resolved", "rigid")
 INTEGRATOR_METHODS = ("abm", "dop853")
 DIFFERENCES = ("forward", "central")
 RELEASE_FAULTS = ("none", "late", "stuck", "weak_spring")
@@ -535,12 +536,30 @@ class IntegratorConfig:
         options=INTEGRATOR_METHODS,
     )
     rtol: float = spec(
-        "-", "assumption: margins converge to < 0.01 N m (docs/testing.md, Benchmarks)", gt=0
+        "-",
+        'assumption: the step study\'s pick (docs/model.md, "The step study"): rtol 1e-5 '
+        "moves 2 % of the grid's runs beyond its bounds",
+        gt=0,
     )
     atol: float = spec("-", "absolute tolerance, as rtol", gt=0)
     h_init_s: float = spec("s", "first step of the RK4 starting procedure")
     h_min_s: float = spec("s", "a smaller step is reported as numerical divergence", gt=0)
     h_max_s: float = spec("s", "keeps events and load peaks sampled at >= 250 Hz")
+    latched_wing: str = spec(
+        "-",
+        "assumption: resolved (the latch's stiff ringing integrated to the end) or rigid (a "
+        "latched wing held rigid with A once latch_settle_s has passed, the latch's moment "
+        'recovered as the constraint\'s reaction; docs/model.md, "Integrator")',
+        default="resolved",
+        options=LATCHED_WING,
+    )
+    latch_settle_s: float = spec(
+        "s",
+        "assumption: latched_wing rigid only: the time after engagement when the latch's ringing "
+        'has died down (docs/model.md, "Integrator")',
+        default=0.2,
+        ge=0,
+    )
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,8 @@ class DeploymentRun:
         self.release_time: dict[str, float | None] = {"right": None, "left": None}
         self.failure: str | None = None  # set when the run cannot go on (contact, divergence)
         self._event: tuple[float, int] | None = None  # located in the last step, not processed
+        # when the latched wings are to be held rigid with A (integrator.latched_wing), s
+        self._rigid_at = np.inf
         self._restart(0.0, initial_state(model))
 
     @classmethod
@@ -86,14 +88,20 @@ class DeploymentRun:
             raise ValueError(f"cannot advance backwards: t={t} < current {self.t}")
         stepper = self.stepper
         while not self.terminated:
-            if self._event is not None:
+            t_s = self._rigid_at
+            if self._event is not None and self._event[0] <= t_s:
                 if self._event[0] > t:
                     break
                 self._process_event()
                 continue
+            if stepper.t >= t_s:
+                if t_s > t:
+                    break
+                self._hold_rigid(t_s)
+                continue
             if stepper.t >= t:
                 break
-            code = stepper.advance(t, self.record)
+            code = stepper.advance(min(t, t_s), self.record)
             if code == S.EVENT:
                 self._event = self._locate_event()
             elif code in (S.DIVERGED, S.SINGULAR):
@@ -240,23 +248,48 @@ class DeploymentRun:
         else:
             self.events.append(Event(t_e, LOCK, wing))
             self._switch(j, L.MODE_LOCKED)
+            it = self.model.config.integrator
+            latch = self.model.config.hinges.lock.model == "latch"
+            if latch and it.latched_wing == "rigid" and (self.mode == L.MODE_LOCKED).all():
+                self._rigid_at = t_e + it.latch_settle_s
+
+    def _hold_rigid(self, t: float) -> None:
+        """Both wings, latched since ``integrator.latch_settle_s`` before t at least, held rigid
+        with A from t at the angles they have then: a plastic impact stops what is left of their
+        ringing, and each latch's moment is from then its constraint's reaction (docs/model.md,
+        "Integrator")."""
+        self._rigid_at = np.inf
+        self._cut_to(t)
+        y, _ = self._plastic_stop((0, 1))
+        self.mode[:] = L.MODE_RIGID
+        self._restart(t, y)
 
     def _plastic_lock(self, j: int) -> tuple[np.ndarray, float]:
-        """Kinematic lock of wing j at 180 deg: a plastic impact. The generalized speeds jump by
-        the impulse that stops the hinge (and keeps held wings held), u+ = u - M^-1 J^T lambda
-        with J u+ = 0: momentum is kept, kinetic energy is lost. Returns the state after the
-        impact and the energy lost, J. Only the state and the mass matrix at the impact enter,
-        so this is the same for every stepper."""
+        """Kinematic lock of wing j at 180 deg: a plastic impact (:meth:`_plastic_stop`) that
+        stops the hinge and keeps held and rigid wings so. Returns the state after the impact and
+        the energy lost, J."""
+        held = tuple(k for k in (0, 1) if k == j or self.mode[k] in (L.MODE_HELD, L.MODE_RIGID))
+        return self._plastic_stop(held, aligned=j)
+
+    def _plastic_stop(
+        self, wings: tuple[int, ...], aligned: int | None = None
+    ) -> tuple[np.ndarray, float]:
+        """A plastic impact that stops the hinges of ``wings``: the generalized speeds jump by
+        the impulse that stops them, u+ = u - M^-1 J^T lambda with J u+ = 0: momentum is kept,
+        kinetic energy is lost. Wing ``aligned`` (the kinematic lock's arriving wing) lands at
+        180 deg. Returns the state after the impact and the energy lost, J. Only the state and
+        the mass matrix at the impact enter, so this is the same for every stepper."""
         y = self.stepper.y.copy()
         f, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
         free = np.array([L.MODE_FREE, L.MODE_FREE], dtype=np.int64)
         rhs(y, free, self.model.P, self.model.plates, self.model.table, f, aux, self._work)
-        rows = [6 + k for k in (0, 1) if k == j or self.mode[k] in (L.MODE_HELD, L.MODE_RIGID)]
+        rows = np.array([6 + k for k in wings], dtype=np.int64)
         u = y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS].copy()
         u_new = np.empty(L.N_SPEEDS)
-        lost = plastic_impact(self._work, np.array(rows, dtype=np.int64), u, u_new)
+        lost = plastic_impact(self._work, rows, u, u_new)
         y[L.Y_VEL : L.Y_VEL + L.N_SPEEDS] = u_new
-        y[L.Y_THETA_B + j] = np.pi
+        if aligned is not None:
+            y[L.Y_THETA_B + aligned] = np.pi
         return y, float(lost)
 
     def _fail(self, t: float, reason: str) -> None:

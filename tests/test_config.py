@@ -167,6 +167,7 @@ def test_the_option_keys():
         "gust.axis",
         "evaluation.load_factor",
         "integrator.method",
+        "integrator.latched_wing",
         "robustness.difference",
         "faults.release_right.kind",
         "faults.release_left.kind",

@@ -94,6 +94,7 @@ def test_vacuum_deployment_through_absorber_and_latch_matches_mujoco(cfg):
             "simulation.contact_enabled": False,
             "deployment.T_SR": 0.0,
             "hinges.lock.model": "latch",
+            "integrator.latched_wing": "resolved",  # the latched ringing, as MuJoCo's
             "hinges.absorber.c_max_Nms_per_rad": 1.0,
             "hinges.absorber.stroke_deg": 80.0,
             "hinges.absorber.exponent": 2.0,

@@ -13,6 +13,7 @@ VACUUM = {
     "simulation.contact_enabled": False,
     "integrator.rtol": 1e-10,
     "integrator.atol": 1e-10,
+    "integrator.latched_wing": "resolved",  # the latched oscillation integrated to the end
 }
 
 

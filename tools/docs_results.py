@@ -550,6 +550,105 @@ def bench_simulate() -> str:
     return _table(["quantity", "value"], rows) + _source(d)
 
 
+def step_study() -> str:
+    """The step-convergence study (tools/step_study.py): each candidate against the tight
+    reference on each preset, the latched wing held rigid against it resolved, the rule's pick."""
+    d = load("docs/results/step_study.json")
+    b = d["bounds"]
+    ref = d["reference"]
+    out = [
+        f"Reference: rtol = atol = {ref['integrator.rtol']}, h_max {ref['integrator.h_max_s']} "
+        f"s, latch resolved. Bounds: margins within {b['margin']['load_factor']} g (load "
+        f"factor), {b['margin']['hinge_moment']} N m (hinge), {b['margin']['wing_bending']} N m "
+        f"(bending), lock times within {1e3 * b['lock_s']:g} ms, the same status; a design "
+        f"point's status the same and n_min_total within {b['n_min_total']} (capped at "
+        f"{b['n_min_total_cap']:g}); at most {100 * b['runs_out_max']:g} % of the runs and "
+        f"{100 * b['points_out_max']:g} % of the points outside.\n",
+    ]
+    head = [
+        "candidate",
+        "CPU ms/run",
+        "runs outside",
+        "points outside",
+        "max delta load factor, g",
+        "max delta hinge, N m",
+        "max delta bending, N m",
+        "max delta lock, ms",
+        "max delta n_min_total",
+        "paper check changed",
+        "within",
+    ]
+    for preset, p in d["presets"].items():
+        rows = [
+            [
+                "reference",
+                f"{p['reference_cpu_ms_per_run']:.2f}",
+                *["-"] * 8,
+                "-",
+            ]
+        ]
+        for name, c in p["candidates"].items():
+            m = c["max_margin_delta"]
+            rows.append(
+                [
+                    name,
+                    f"{c['cpu_ms_per_run']:.2f}",
+                    f"{c['runs_out']} of {c['runs']}",
+                    f"{c['points_out']} of {c['points']}",
+                    f"{m['load_factor']:.3g}",
+                    f"{m['hinge_moment']:.3g}",
+                    f"{m['wing_bending']:.3g}",
+                    f"{1e3 * c['max_lock_delta_s']:.2g}",
+                    f"{c['max_sigma_delta']:.3g}",
+                    ", ".join(c["paper_check_changed"]) or "none",
+                    "yes" if c["within"] else "**no**",
+                ]
+            )
+        out.append(f"\n**{preset}** (against the reference)\n\n" + _table(head, rows))
+        rigid = [
+            [
+                name,
+                c["against"],
+                f"{c['runs_out']} of {c['runs']}",
+                f"{c['points_out']} of {c['points']}",
+                f"{c['max_margin_delta']['load_factor']:.2g}",
+                f"{c['max_margin_delta']['hinge_moment']:.2g}",
+                f"{c['max_margin_delta']['wing_bending']:.2g}",
+                f"{1e3 * c['max_lock_delta_s']:.2g}",
+                f"{c['max_sigma_delta']:.2g}",
+            ]
+            for name, c in p["rigid_against_resolved"].items()
+        ]
+        out.append(
+            f"\n**{preset}**: the latched wing held rigid against it resolved\n\n"
+            + _table(
+                [
+                    "rigid",
+                    "against",
+                    "runs outside",
+                    "points outside",
+                    "max delta load factor, g",
+                    "max delta hinge, N m",
+                    "max delta bending, N m",
+                    "max delta lock, ms",
+                    "max delta n_min_total",
+                ],
+                rigid,
+            )
+        )
+    chosen = d["chosen"]
+    out.append(
+        "\nThe rule's pick: "
+        + (
+            f"**{chosen}**."
+            if chosen
+            else "**none**: no candidate is within bounds on both presets."
+        )
+        + "\n"
+    )
+    return "".join(out) + _source(d)
+
+
 def bench_kernel() -> str:
     d = load("benchmarks/results_kernel.json")
     rows = [
@@ -950,6 +1049,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-simulate": bench_simulate,
     "bench-refinement": bench_refinement,
     "bench-kernel": bench_kernel,
+    "step-study": step_study,
     "bench-graph": bench_graph,
     "bench-fsil": bench_fsil,
     "bench-fsil-cpu": bench_fsil_cpu,

@@ -182,11 +182,19 @@ simulation:
 
 integrator:
   method: abm                         # abm (Adams-Bashforth-Moulton PECE, the paper's) or dop853
-  rtol: 1.0e-6                        # assumption: margins converge to < 0.01 N m (docs/testing.md)
+  rtol: 1.0e-6                        # assumption: the step study (docs/model.md): rtol 1e-5
+                                      # moves 2 % of the grid's runs beyond its bounds
   atol: 1.0e-6
   h_init_s: 0.0005                    # first step of the RK4 starting procedure
   h_min_s: 1.0e-7                     # a smaller step is reported as numerical divergence
   h_max_s: 0.004                      # keeps events and load peaks sampled at >= 250 Hz
+  latched_wing: rigid                 # assumption: once both wings have latched and rung down,
+                                      # they are held rigid with A (docs/model.md, "Integrator"):
+                                      # the same verdicts as the latch resolved to the end
+                                      # (docs/model.md, "The step study"), fewer steps
+  latch_settle_s: 0.2                 # assumption: 4.6 time constants of the latch's ringing
+                                      # (zeta 0.1 at about 37 Hz: 1/(zeta omega) = 0.043 s), 1 %
+                                      # of the arrival's ring left
 
 output:
   dt_s: 0.005                         # timeseries.csv sample interval (200 Hz); 0 = every step
