@@ -101,8 +101,8 @@ bench: $(STAMP)
 	$(BIN)/python tools/docs_results.py --write
 
 # the model's quoted results, the mechanism audit, the assumption-sensitivity grids, the step
-# study and the Monte Carlo check (about fifteen minutes), then the docs' tables. The calibration search itself
-# (tools/calibrate.py, about fifteen minutes) is run on purpose, not by this target.
+# study and the Monte Carlo check (about fifteen minutes), then the docs' tables. The calibration
+# search itself (tools/calibrate.py, about fifteen minutes) is run on purpose, not by this target.
 results: $(STAMP)
 	$(BIN)/python tools/model_results.py
 	$(BIN)/python tools/mechanism_audit.py

@@ -299,10 +299,12 @@ def _weights(g_A, work):
 def _plate_load(plates, p, R, vi, wi, wind_A, rho, P, table):
     """Plate p's aerodynamic force and its moment about its body's CG, and the plate's normal, all
     in A's frame. R, vi, wi: the body's rotation to A's frame, CG velocity and angular velocity."""
-    r = vec.mv(R, (plates[p, L.PL_REF], plates[p, L.PL_REF + 1], plates[p, L.PL_REF + 2]))
-    xp = vec.mv(R, (plates[p, L.PL_X], plates[p, L.PL_X + 1], plates[p, L.PL_X + 2]))
-    yp = vec.mv(R, (plates[p, L.PL_Y], plates[p, L.PL_Y + 1], plates[p, L.PL_Y + 2]))
-    zp = vec.mv(R, (plates[p, L.PL_Z], plates[p, L.PL_Z + 1], plates[p, L.PL_Z + 2]))
+    r = (plates[p, L.PL_REF], plates[p, L.PL_REF + 1], plates[p, L.PL_REF + 2])
+    xp = (plates[p, L.PL_X], plates[p, L.PL_X + 1], plates[p, L.PL_X + 2])
+    yp = (plates[p, L.PL_Y], plates[p, L.PL_Y + 1], plates[p, L.PL_Y + 2])
+    zp = (plates[p, L.PL_Z], plates[p, L.PL_Z + 1], plates[p, L.PL_Z + 2])
+    if plates[p, L.PL_BODY] != 0.0:  # a wing's plate; A's frame is its own (R = I)
+        r, xp, yp, zp = vec.mv(R, r), vec.mv(R, xp), vec.mv(R, yp), vec.mv(R, zp)
     vrel = vec.sub(vec.add(vi, vec.cross(wi, r)), wind_A)
     f, m, _ = plate_force(
         vrel,
@@ -361,7 +363,11 @@ def _hinge_torques(y, mode, P, work):
 def _mass_matrix_and_bias(work):
     """Add every body's share to the generalized mass matrix M = sum V^T m V + W^T I W (W_MASS)
     and to the generalized forces less the bias terms, Q = sum V^T (F - m a0) + W^T (T - I alpha0
-    - w x I w) (W_BIAS). Both must be zero on entry."""
+    - w x I w) (W_BIAS). Both must be zero on entry.
+
+    Only the nonzero columns of each body's V and W enter: A's are [I 0 0 0] and [0 I 0 0], so
+    its share is m_A on the velocity block and I_A on the rate block; a wing's other hinge column
+    is zero. Leaving out the terms that are zero gives the same sums bit for bit."""
     n = L.N_SPEEDS
     for i in range(3):
         mi = work[L.W_BODY_MASS + i]
@@ -374,7 +380,18 @@ def _mass_matrix_and_bias(work):
         gyro = vec.add(vec.mv(Ii, al), vec.cross(wi, vec.mv(Ii, wi)))
         fres = (F[0] - mi * a0[0], F[1] - mi * a0[1], F[2] - mi * a0[2])
         tres = (T[0] - gyro[0], T[1] - gyro[1], T[2] - gyro[2])
+        if i == 0:
+            for k in range(3):
+                work[L.W_BIAS + k] += fres[k]
+                work[L.W_BIAS + 3 + k] += tres[k]
+                work[_nn(L.W_MASS, k, k)] += mi
+                for c in range(k, 3):
+                    work[_nn(L.W_MASS, 3 + k, 3 + c)] += Ii[3 * c + k]
+            continue
+        other = 6 + (2 - i)  # the other wing's hinge column: zero in V_i and W_i
         for a in range(n):
+            if a == other:
+                continue
             Va = (work[_vp(i, 0, a)], work[_vp(i, 1, a)], work[_vp(i, 2, a)])
             Wa = (work[_wp(i, 0, a)], work[_wp(i, 1, a)], work[_wp(i, 2, a)])
             work[L.W_BIAS + a] += (
@@ -389,6 +406,8 @@ def _mass_matrix_and_bias(work):
             IW1 = Ii[3] * Wa[0] + Ii[4] * Wa[1] + Ii[5] * Wa[2]
             IW2 = Ii[6] * Wa[0] + Ii[7] * Wa[1] + Ii[8] * Wa[2]
             for b in range(a, n):
+                if b == other:
+                    continue
                 Vb = (work[_vp(i, 0, b)], work[_vp(i, 1, b)], work[_vp(i, 2, b)])
                 val = mi * (Va[0] * Vb[0] + Va[1] * Vb[1] + Va[2] * Vb[2])
                 val += (
@@ -478,33 +497,73 @@ def plastic_impact(work, rows, u, u_new):
     return 0.5 * (e0 - e1)
 
 
+@njit(cache=True, inline="always")
+def _row(p, first_free):
+    """Row of the p-th unknown of the constrained system: A's six speeds, then the free hinges
+    from row ``first_free`` on (6, or 7 when only C's hinge is free)."""
+    return p if p < 6 else first_free + (p - 6)
+
+
 @njit(cache=True)
 def _solve(mode, work):
     """The generalized accelerations udot (W_UDOT) from M udot = Q + tau, the held or rigid
-    hinges' rows replaced by a prescribed zero acceleration (W_FACTOR: the matrix solved); then
-    those hinges' holding torques into W_TAU. Returns 0, or 1 if M is not positive definite."""
-    n = L.N_SPEEDS
-    for a in range(n):
-        work[L.W_UDOT + a] = work[L.W_BIAS + a]
-        for b in range(n):
-            work[_nn(L.W_FACTOR, a, b)] = work[_nn(L.W_MASS, a, b)]
+    hinges' rows replaced by a prescribed zero acceleration; then those hinges' holding torques
+    into W_TAU. Returns 0, or 1 if M is not positive definite.
+
+    The Cholesky factorization (into W_FACTOR's lower triangle) and the two substitutions run
+    over the unknowns alone: A's six speeds and the free hinges' rates. A prescribed row of the
+    full system (a unit row and column) factors to a unit row that every sum meets as a zero
+    term, so leaving it out gives the same numbers bit for bit."""
+    free_b = not _held_or_rigid(mode[0])
+    free_c = not _held_or_rigid(mode[1])
+    m = 6 + int(free_b) + int(free_c)
+    first = 6 if free_b else 7
     for j in range(2):
         r = 6 + j
         if _held_or_rigid(mode[j]):
-            for k in range(n):
-                work[_nn(L.W_FACTOR, r, k)] = 0.0
-                work[_nn(L.W_FACTOR, k, r)] = 0.0
-            work[_nn(L.W_FACTOR, r, r)] = 1.0
             work[L.W_UDOT + r] = 0.0
         else:
-            work[L.W_UDOT + r] += work[L.W_TAU + j]
-    if _cholesky_solve(work, L.W_FACTOR, L.W_UDOT) != 0:
-        return 1
+            work[L.W_UDOT + r] = work[L.W_BIAS + r] + work[L.W_TAU + j]
+    for p in range(6):
+        work[L.W_UDOT + p] = work[L.W_BIAS + p]
+    F = L.W_FACTOR
+    x = L.W_UDOT
+    for pc in range(m):
+        c = _row(pc, first)
+        s = work[_nn(L.W_MASS, c, c)]
+        for pk in range(pc):
+            k = _row(pk, first)
+            s -= work[_nn(F, c, k)] * work[_nn(F, c, k)]
+        if not s > 0.0:
+            return 1
+        d = math.sqrt(s)
+        work[_nn(F, c, c)] = d
+        for pr in range(pc + 1, m):
+            r = _row(pr, first)
+            s = work[_nn(L.W_MASS, r, c)]
+            for pk in range(pc):
+                k = _row(pk, first)
+                s -= work[_nn(F, r, k)] * work[_nn(F, c, k)]
+            work[_nn(F, r, c)] = s / d
+    for pr in range(m):
+        r = _row(pr, first)
+        s = work[x + r]
+        for pk in range(pr):
+            k = _row(pk, first)
+            s -= work[_nn(F, r, k)] * work[x + k]
+        work[x + r] = s / work[_nn(F, r, r)]
+    for pr in range(m - 1, -1, -1):
+        r = _row(pr, first)
+        s = work[x + r]
+        for pk in range(pr + 1, m):
+            k = _row(pk, first)
+            s -= work[_nn(F, k, r)] * work[x + k]
+        work[x + r] = s / work[_nn(F, r, r)]
     for j in range(2):
         if _held_or_rigid(mode[j]):
             r = 6 + j
             s = -work[L.W_BIAS + r]
-            for k in range(n):
+            for k in range(L.N_SPEEDS):
                 s += work[_nn(L.W_MASS, r, k)] * work[L.W_UDOT + k]
             work[L.W_TAU + j] = s  # the holding torque that keeps thetaddot = 0
     return 0
