@@ -656,13 +656,28 @@ def _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, a
     aux[L.A_G] = g
 
 
+@njit(cache=True, inline="always")
+def _clear(work):
+    """Zero what the steps of an evaluation add into or write only in part: the partial
+    velocities (sparse), A's alpha0 and rotation (its zeros), the external moments, the mass
+    matrix and the generalized forces. Every other entry is written before it is read."""
+    for k in range(L.W_A0):  # W_VP, W_WP
+        work[k] = 0.0
+    for k in range(3):
+        work[_v3(L.W_ALPHA0, 0) + k] = 0.0
+    for k in range(9):
+        work[_m9(L.W_ROT, 0) + k] = 0.0
+        work[L.W_TORQUE + k] = 0.0
+    for k in range(L.W_MASS, L.W_FACTOR):  # W_MASS, W_BIAS
+        work[k] = 0.0
+
+
 @njit(cache=True)
 def _derivative(y, mode, P, plates, table, ydot, work):
     """The state derivative into ydot (:func:`rhs` without the loads), and what the load
     recovery needs of it: (status, v, h, rho, g, wind_A, wind_N, F_aero_A, F_aero_total, F_zaw),
     status 1 if the mass matrix is not positive definite."""
-    for k in range(L.N_WORK):
-        work[k] = 0.0
+    _clear(work)
     # A's attitude, environment
     qr = (y[3], y[4], y[5], y[6])
     qn = math.sqrt(qr[0] * qr[0] + qr[1] * qr[1] + qr[2] * qr[2] + qr[3] * qr[3])
