@@ -3,7 +3,8 @@
 ``event_values`` writes one value per event; each is negative before its event and reaches 0 at
 it, so an event has happened in a step when its value is >= 0 at the step's end and it is located
 as the root of the value on the step's interpolant. An event that cannot happen in the current
-hinge modes (a wing that is not free cannot lock; contact switched off) reads ``-inf``.
+hinge modes (a wing that is not free cannot lock; contact switched off, or both wings fixed to A,
+held or rigid, so that the gap stays what it was) reads ``-inf``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ N_EVENTS = 3
 KINDS = ((LOCK, "right"), (LOCK, "left"), (CONTACT, None))  # (Event.kind, Event.wing)
 
 
+@njit(cache=True, inline="always")
+def _moves(mode):
+    """Whether a wing in this hinge mode can turn relative to A (free, or latched)."""
+    return mode == L.MODE_FREE or mode == L.MODE_LOCKED
+
+
 @njit(cache=True)
 def event_values(y, mode, P, g):
     """Write the event functions at state y in the hinge modes ``mode`` into g (N_EVENTS)."""
@@ -31,7 +38,7 @@ def event_values(y, mode, P, g):
             g[EV_LOCK_B + j] = y[L.Y_THETA_B + j] - math.pi
         else:
             g[EV_LOCK_B + j] = -math.inf
-    if P[L.P_CONTACT_ON] > 0.5:
+    if P[L.P_CONTACT_ON] > 0.5 and (_moves(mode[0]) or _moves(mode[1])):
         g[EV_CONTACT] = -contact_gap(y, P)
     else:
         g[EV_CONTACT] = -math.inf
