@@ -6,7 +6,10 @@ paper grid (2205 + 5 runs, 2 processes, a fresh store, whole command), each meas
 for the two trees (A B A B ...) so that the machine's drift hits both; the ratio new / old is the
 median of the pairwise ratios. The earlier revision is checked out with ``git worktree`` into a
 temporary directory and imported from there. The two trees' grid stores are compared run by run
-(status, failure reason, margins, lock times, extrema): the runs whose results differ are counted.
+(status, failure reason, margins, lock times, extrema): the runs whose results differ are counted,
+and of those the runs outside the step study's bounds of a run (the same status, margins and lock
+times within ``sim_core.robustness.convergence``'s bounds): a difference inside them is one the
+step study allows a change of the integration to make.
 
     python benchmarks/bench_compare.py [--base f69420b] [--repeat 5] [--out FILE]
 
@@ -31,6 +34,8 @@ import time
 from pathlib import Path
 
 from results_io import ROOT, write_results
+
+from sim_core.robustness.convergence import run_disagreement
 
 TREES = ("new", "old")
 
@@ -78,6 +83,32 @@ def stored_results(store_dir: str) -> dict[str, tuple]:
     finally:
         db.close()
     return {r[0]: r[1:] for r in rows}
+
+
+class _Run:
+    """The part of a stored run the step study's bounds read (RunRecord's names)."""
+
+    def __init__(self, row: tuple):
+        self.status = row[0]
+        self.margins = {
+            "load_factor": _nan(row[2]),
+            "hinge_moment": _nan(row[3]),
+            "wing_bending": _nan(row[4]),
+        }
+        self.lock_time = {"right": row[5], "left": row[6]}
+
+
+def _nan(x: float | None) -> float:
+    return float("nan") if x is None else x
+
+
+def outside_bounds(a: dict[str, tuple], b: dict[str, tuple]) -> int:
+    """Runs of one grid (stored_results) whose results are outside the step study's bounds of the
+    other's, a run missing from either counted too."""
+    return sum(
+        k not in a or k not in b or run_disagreement(_Run(a[k]), _Run(b[k])) is not None
+        for k in set(a) | set(b)
+    )
 
 
 def grid(tree: Path) -> tuple[float, dict[str, tuple]]:
@@ -146,6 +177,7 @@ def main() -> int:
     keys = set(results["new"]) | set(results["old"])
     res["grid_runs"] = len(keys)
     res["grid_runs_differing"] = sum(results["new"].get(k) != results["old"].get(k) for k in keys)
+    res["grid_runs_outside_bounds"] = outside_bounds(results["new"], results["old"])
     write_results(args.out, "benchmarks/bench_compare.py", res)
     print(json.dumps(res, indent=2))
     return 0

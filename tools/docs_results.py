@@ -882,8 +882,14 @@ def bench_compare(path: str = "benchmarks/results_compare.json") -> str:
     if "grid_runs_differing" in d:  # the two trees' grid stores compared run by run
         table += (
             f"\nStored results (status, failure reason, margins, lock times, extrema) that differ "
-            f"between the two trees' grids: {d['grid_runs_differing']} of {d['grid_runs']} runs.\n"
+            f"between the two trees' grids: {d['grid_runs_differing']} of {d['grid_runs']} runs"
         )
+        if "grid_runs_outside_bounds" in d:  # counted since the step study's bounds exist
+            table += (
+                f"; outside the step study's bounds of a run (docs/model.md): "
+                f"{d['grid_runs_outside_bounds']}"
+            )
+        table += ".\n"
     return table + _source(d)
 
 
