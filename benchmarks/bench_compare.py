@@ -43,12 +43,13 @@ TREES = ("new", "old")
 CALLS = {"nominal": "", "design": "F=0.7, T_SR=1.0"}
 WARM_CALLS = """
 import statistics, sys, time
+import sim_core
 from sim_core import load_config, simulate
 cfg = load_config(); simulate(cfg{args})
 ts = []
 for _ in range(40):
     t0 = time.perf_counter(); r = simulate(cfg{args}); ts.append(time.perf_counter() - t0)
-print(statistics.median(ts), len(r.t))
+print(statistics.median(ts), len(r.t), sim_core.__file__)
 """
 # What a stored run holds besides its key and its wall time: the results two trees must agree on.
 RESULT_COLUMNS = (
@@ -61,17 +62,20 @@ def _env(tree: Path) -> dict:
     return dict(os.environ, PYTHONPATH=str(tree))  # the tree's sim_core first on the path
 
 
+def _run(tree: Path, cmd: list[str]) -> subprocess.CompletedProcess:
+    """A command of one tree, run in its directory: ``python -c`` and ``python -m`` put the
+    working directory ahead of PYTHONPATH, so from another tree's root they would import that
+    tree's sim_core."""
+    return subprocess.run(cmd, env=_env(tree), cwd=tree, capture_output=True, text=True, check=True)
+
+
 def warm_call(tree: Path, call: str) -> tuple[float, int]:
     """(median wall time in s, steps) of one of CALLS in a warm process of the tree."""
     args = f", {CALLS[call]}" if CALLS[call] else ""
-    out = subprocess.run(
-        [sys.executable, "-c", WARM_CALLS.format(args=args)],
-        env=_env(tree),
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    wall, steps = out.stdout.split()
+    out = _run(tree, [sys.executable, "-c", WARM_CALLS.format(args=args)])
+    wall, steps, source = out.stdout.split()
+    if not Path(source).resolve().is_relative_to(tree.resolve()):
+        raise RuntimeError(f"the tree at {tree} imported {source}")
     return float(wall), int(steps)
 
 
@@ -115,7 +119,8 @@ def grid(tree: Path) -> tuple[float, dict[str, tuple]]:
     """(wall time in s of the whole command, the stored results) of the paper grid."""
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        subprocess.run(
+        _run(
+            tree,
             [
                 sys.executable,
                 "-m",
@@ -127,9 +132,6 @@ def grid(tree: Path) -> tuple[float, dict[str, tuple]]:
                 "--out",
                 d,
             ],
-            env=_env(tree),
-            capture_output=True,
-            check=True,
         )
         return time.perf_counter() - t0, stored_results(d)
 
