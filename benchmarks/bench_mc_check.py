@@ -24,7 +24,7 @@ from pathlib import Path
 
 from results_io import timed, write_results
 
-TARGET_S = 600.0  # the target: 441 points x 4 dispersions x 50 samples within 10 minutes
+TARGET_S = 240.0  # the aim: 441 points x 4 dispersions x 50 samples within 4 minutes
 
 
 def main() -> int:

@@ -80,7 +80,7 @@ def _read_table(path: str | Path) -> np.ndarray:
     return np.ascontiguousarray(table)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coefficients(alpha, table, a0, da):
     """(CL, CD, CM) at alpha [rad] by linear interpolation in the uniform table."""
     a = alpha
@@ -104,7 +104,7 @@ def coefficients(alpha, table, a0, da):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def plate_force(vrel, xp, yp, zp, area, chord, rho, cf_span, rule, table, a0, da):
     """Aerodynamic force and moment on one flat plate.
 

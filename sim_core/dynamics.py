@@ -123,7 +123,7 @@ def _held_or_rigid(mode):
     return mode == L.MODE_HELD or mode == L.MODE_RIGID
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wing_pose(y, P, j):
     """Wing j's (0 = B, 1 = C) rotation to A's frame and CG offset from A's CG (A's frame, m)."""
     theta = y[L.Y_THETA_B + j]
@@ -134,7 +134,7 @@ def wing_pose(y, P, j):
     return R, d
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def contact_gap(y, P):
     """Distance from the right wing's tip line to the left wing's mid-plane, minus the clearance, m.
 
@@ -158,7 +158,7 @@ def contact_gap(y, P):
     return math.sqrt(dy * dy + dz * dz) - P[L.P_CLEARANCE]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stop_torque(delta, delta_dot, k, c, ramp):
     """Compliant stop: spring k [N m/rad] and damper c [N m s/rad] with the damping ramped in over
     the first ``ramp`` rad of penetration (smoothstep), so the torque is continuous at first contact. delta > 0
@@ -169,7 +169,7 @@ def stop_torque(delta, delta_dot, k, c, ramp):
     return -(k * delta + c * delta_dot)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def absorber_torque(theta, theta_dot, P, o):
     """Arrival absorber: a rotary damper engaged over the end of the stroke, N m on the wing.
 
@@ -185,7 +185,7 @@ def absorber_torque(theta, theta_dot, P, o):
     return -c_max * fpmath.pow(x, P[o + L.H_ABS_EXP]) * theta_dot
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hinge_torque(theta, theta_dot, mode, P, j):
     """Torque of hinge j on its wing about the hinge axis (positive deploys), N m: the moment the
     hinge carries (spring, absorber, latch or stop; held and rigid wings: a constraint, 0 here).
@@ -221,7 +221,7 @@ def hinge_torque(theta, theta_dot, mode, P, j):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply_force(work, i, f, t):
     """Add force f and moment t (about the CG) to body i's external load."""
     for k in range(3):
@@ -229,7 +229,7 @@ def _apply_force(work, i, f, t):
         work[_v3(L.W_TORQUE, i) + k] += t[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _kinematics(y, P, v, w, work):
     """Every body's partial velocities V_i, W_i (W_VP, W_WP), velocity-dependent accelerations
     (W_A0, W_ALPHA0), CG and angular velocities (W_VEL, W_OMEGA), inertia and rotation in A's
@@ -287,7 +287,7 @@ def _kinematics(y, P, v, w, work):
             work[_m9(L.W_ROT, i) + k] = R[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _weights(g_A, work):
     """Each body's weight (g_A: gravity in A's frame) as the first of its external forces."""
     for i in range(3):
@@ -295,7 +295,7 @@ def _weights(g_A, work):
             work[_v3(L.W_FORCE, i) + k] = work[L.W_BODY_MASS + i] * g_A[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _plate_load(plates, p, R, vi, wi, wind_A, rho, P, table):
     """Plate p's aerodynamic force and its moment about its body's CG, and the plate's normal, all
     in A's frame. R, vi, wi: the body's rotation to A's frame, CG velocity and angular velocity."""
@@ -323,7 +323,7 @@ def _plate_load(plates, p, R, vi, wi, wind_A, rho, P, table):
     return f, vec.add(m, vec.cross(r, f)), zp
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _aerodynamics(v, wind_A, rho, P, plates, table, work):
     """Add every plate's load and the fuselage drag to the bodies' external loads (W_FORCE,
     W_TORQUE). Returns the aerodynamic force on A, the total aerodynamic force, and F_ZAw of
@@ -352,14 +352,14 @@ def _aerodynamics(v, wind_A, rho, P, plates, table, work):
     return F_aero_A, F_aero_total, F_zaw
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _hinge_torques(y, mode, P, work):
     """Each hinge's spring and stop torque on its wing (W_TAU; 0 for a held or rigid wing)."""
     for j in range(2):
         work[L.W_TAU + j] = hinge_torque(y[L.Y_THETA_B + j], y[L.Y_THETADOT_B + j], mode[j], P, j)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mass_matrix_and_bias(work):
     """Add every body's share to the generalized mass matrix M = sum V^T m V + W^T I W (W_MASS)
     and to the generalized forces less the bias terms, Q = sum V^T (F - m a0) + W^T (T - I alpha0
@@ -504,7 +504,7 @@ def _row(p, first_free):
     return p if p < 6 else first_free + (p - 6)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve(mode, work):
     """The generalized accelerations udot (W_UDOT) from M udot = Q + tau, the held or rigid
     hinges' rows replaced by a prescribed zero acceleration; then those hinges' holding torques
@@ -569,7 +569,7 @@ def _solve(mode, work):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _state_derivative(y, mode, qr, Rna, v, w, work, ydot):
     """ydot from the generalized accelerations (W_UDOT); qr: A's quaternion as stored."""
     rdot = vec.mv(Rna, v)
@@ -584,7 +584,7 @@ def _state_derivative(y, mode, qr, Rna, v, w, work, ydot):
         ydot[L.Y_VEL + k] = work[L.W_UDOT + k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _reactions(F_aero_A, work, aux):
     """Each wing's hinge reaction from its own Newton-Euler equations: the force on the wing and
     the moment about the hinge point (A's frame) into aux, the moment's X_A-component into
@@ -621,7 +621,7 @@ def _reactions(F_aero_A, work, aux):
     return f_on_A
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _loads(v, h, rho, g, wind_A, wind_N, f_on_A, F_aero_total, F_zaw, P, work, aux):
     """The load factors, hinge and bending moments, air data and environment into aux."""
     mass = _get3(work, L.W_BODY_MASS)

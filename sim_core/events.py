@@ -30,7 +30,7 @@ def _moves(mode):
     return mode == L.MODE_FREE or mode == L.MODE_LOCKED
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def event_values(y, mode, P, g):
     """Write the event functions at state y in the hinge modes ``mode`` into g (N_EVENTS)."""
     for j in range(2):

@@ -838,7 +838,7 @@ def bench_grid() -> str:
     rows = [
         [
             f"full paper grid, 2205 runs (+5 at the paper's point), {d['workers']} processes",
-            f"{d['grid_wall_s']:.1f} s wall (target 60 s), {d['grid_runs_per_s']:.0f} runs/s",
+            f"{d['grid_wall_s']:.1f} s wall (aim 6 s), {d['grid_runs_per_s']:.0f} runs/s",
         ],
         ["the same plus the report and its figures", f"{d['grid_wall_s_with_report']:.1f} s"],
         [
