@@ -649,6 +649,34 @@ def step_study() -> str:
     return "".join(out) + _source(d)
 
 
+def bench_aims() -> str:
+    """The performance round's aims against the benchmarks' results, and the average cost of an
+    evaluation the nominal run's aim would need at its steps."""
+    k = load("benchmarks/results_kernel.json")
+    g = load("benchmarks/results_grid.json")
+    m = load("benchmarks/results_mc_check.json")
+    aim_ms = 3.0
+    left_ms = aim_ms - k["rest_ms"] - k["event_location_ms"] - k["step_control_ms"]
+    need_us = 1e3 * left_ms / k["evaluations"]
+    now_us = 1e3 * k["floor_ms"] / k["evaluations"]
+
+    def met(value: float, aim: float) -> str:
+        return "yes" if value <= aim else "**no**"
+
+    rows = [
+        ["nominal run (`bench_kernel.py`)", f"{aim_ms:g} ms", f"{k['wall_ms']:.2f} ms",
+         met(k["wall_ms"], aim_ms)],
+        [f"full paper grid's runs, {g['workers']} processes (`grid --no-report`)", "6 s",
+         f"{g['grid_wall_s']:.1f} s (with the report {g['grid_wall_s_with_report']:.1f} s)",
+         met(g["grid_wall_s"], 6.0)],
+        [f"`grid mc-check` {m['points']} x 4 x {m['samples']}", f"{m['target_s']:.0f} s",
+         f"{m['wall_s_one_at_a_time']:.0f} s", met(m["wall_s_one_at_a_time"], m["target_s"])],
+        ["average evaluation, for the nominal run's aim at its steps", f"{need_us:.2f} us",
+         f"{now_us:.2f} us", met(now_us, need_us)],
+    ]  # fmt: skip
+    return _table(["quantity", "aim", "measured", "met"], rows) + "".join(map(_source, (k, g, m)))
+
+
 def bench_kernel() -> str:
     d = load("benchmarks/results_kernel.json")
     rows = [
@@ -986,7 +1014,7 @@ def bench_mc_check() -> str:
         [
             f"441 points x 4 dispersions x {d['samples']} samples, {d['workers']} processes, "
             "whole command",
-            f"{d['wall_s_one_at_a_time']:.0f} s (target {d['target_s']:.0f} s), "
+            f"{d['wall_s_one_at_a_time']:.0f} s (aim {d['target_s']:.0f} s), "
             f"{d['runs_per_s_one_at_a_time']:.0f} runs/s",
         ],
         [
@@ -1055,6 +1083,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "bench-simulate": bench_simulate,
     "bench-refinement": bench_refinement,
     "bench-kernel": bench_kernel,
+    "bench-aims": bench_aims,
     "step-study": step_study,
     "bench-graph": bench_graph,
     "bench-fsil": bench_fsil,
