@@ -10,7 +10,7 @@ candidate's stored runs, design points and paper-check statements are compared w
 reference's against the bounds of :mod:`sim_core.robustness.convergence`, fixed before any
 candidate was scored. The rule, fixed with them: the default is the first candidate of CANDIDATES
 (ordered loosest first) within bounds on both presets whose paper-check verdicts equal the
-reference's. Writes docs/results/step_study.json.
+reference's; with none, nothing is loosened. Writes docs/results/step_study.json.
 """
 
 from __future__ import annotations
