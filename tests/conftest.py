@@ -144,6 +144,16 @@ def momenta(model, y):
     return lin, ang
 
 
+# Conservation runs: no air, no gravity, no contact, tight tolerances.
+VACUUM = {
+    "aero.enabled": False,
+    "gravity.enabled": False,
+    "simulation.contact_enabled": False,
+    "integrator.rtol": 1e-10,
+    "integrator.atol": 1e-10,
+}
+
+
 def kinetic_energy(model, y):
     bs = np.empty((3, 13))
     body_states(y, model.P, bs)
@@ -155,7 +165,15 @@ def kinetic_energy(model, y):
     return ke
 
 
-__all__ = ["GRAPH_MARGIN_TOL", "L", "fresh_domain", "kinetic_energy", "momenta", "require"]
+__all__ = [
+    "GRAPH_MARGIN_TOL",
+    "VACUUM",
+    "L",
+    "fresh_domain",
+    "kinetic_energy",
+    "momenta",
+    "require",
+]
 
 
 def require_browser() -> str:

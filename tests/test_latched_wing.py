@@ -8,21 +8,13 @@ docs/model.md).
 
 import numpy as np
 import pytest
-from conftest import kinetic_energy, momenta
+from conftest import VACUUM, kinetic_energy, momenta
 
 from sim_core import ConfigError, simulate
 from sim_core import layout as L
 from sim_core.deployment import DeploymentRun
 from sim_core.model import build_model
 from sim_core.robustness.convergence import LOCK_BOUND_S, MARGIN_BOUND
-
-VACUUM = {
-    "aero.enabled": False,
-    "gravity.enabled": False,
-    "simulation.contact_enabled": False,
-    "integrator.rtol": 1e-10,
-    "integrator.atol": 1e-10,
-}
 
 
 def _rigid_from(r) -> float:

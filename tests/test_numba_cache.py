@@ -25,10 +25,9 @@ print(_numba_cache.cache_dir())
 """
 
 
-@pytest.mark.parametrize("first", ["", "import numba", "from numba import njit"])
-def test_kernels_cache_under_the_sources_key(tmp_path, first):
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    env["XDG_CACHE_HOME"] = os.environ.get("XDG_CACHE_HOME", str(Path.home() / ".cache"))
+def _probe(first: str, env: dict) -> tuple[Path, Path]:
+    """(where the nominal run's kernel is cached, sim_core's keyed folder) in a new process that
+    runs ``first`` before importing sim_core."""
     out = subprocess.run(
         [sys.executable, "-c", PROBE.format(first=first)],
         cwd=ROOT,
@@ -37,18 +36,16 @@ def test_kernels_cache_under_the_sources_key(tmp_path, first):
         text=True,
         check=True,
     ).stdout.split()
-    path, keyed = Path(out[0]), Path(out[1])
+    return Path(out[0]), Path(out[1])
+
+
+@pytest.mark.parametrize("first", ["", "import numba", "from numba import njit"])
+def test_kernels_cache_under_the_sources_key(first):
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    path, keyed = _probe(first, env)
     assert path.is_relative_to(keyed), (path, keyed)
 
 
 def test_a_set_numba_cache_dir_is_left_alone(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
-    out = subprocess.run(
-        [sys.executable, "-c", PROBE.format(first="import numba")],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
-    assert Path(out[0]).is_relative_to(tmp_path)
+    path, _ = _probe("import numba", dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)))
+    assert path.is_relative_to(tmp_path)

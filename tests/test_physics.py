@@ -2,19 +2,14 @@
 
 import numpy as np
 import pytest
+from conftest import VACUUM as _VACUUM
 from conftest import kinetic_energy, momenta
 
 from sim_core import layout as L
 from sim_core import simulate
 
-VACUUM = {
-    "aero.enabled": False,
-    "gravity.enabled": False,
-    "simulation.contact_enabled": False,
-    "integrator.rtol": 1e-10,
-    "integrator.atol": 1e-10,
-    "integrator.latched_wing": "resolved",  # the latched oscillation integrated to the end
-}
+# the latched oscillation integrated to the end
+VACUUM = {**_VACUUM, "integrator.latched_wing": "resolved"}
 
 
 @pytest.fixture(scope="module")

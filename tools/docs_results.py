@@ -565,9 +565,7 @@ def step_study() -> str:
         f"{b['n_min_total_cap']:g}); at most {100 * b['runs_out_max']:g} % of the runs and "
         f"{100 * b['points_out_max']:g} % of the points outside.\n",
     ]
-    head = [
-        "candidate",
-        "CPU ms/run",
+    deltas = [
         "runs outside",
         "points outside",
         "max delta load factor, g",
@@ -575,66 +573,39 @@ def step_study() -> str:
         "max delta bending, N m",
         "max delta lock, ms",
         "max delta n_min_total",
-        "paper check changed",
-        "within",
     ]
-    for preset, p in d["presets"].items():
-        rows = [
-            [
-                "reference",
-                f"{p['reference_cpu_ms_per_run']:.2f}",
-                *["-"] * 8,
-                "-",
-            ]
+
+    def compared(c: dict, digits: int) -> list[str]:
+        """A comparison's cells under ``deltas`` (convergence.Comparison.to_dict)."""
+        m = c["max_margin_delta"]
+        return [
+            f"{c['runs_out']} of {c['runs']}",
+            f"{c['points_out']} of {c['points']}",
+            *(f"{m[k]:.{digits}g}" for k in ("load_factor", "hinge_moment", "wing_bending")),
+            f"{1e3 * c['max_lock_delta_s']:.2g}",
+            f"{c['max_sigma_delta']:.{digits}g}",
         ]
+
+    head = ["candidate", "CPU ms/run", *deltas, "paper check changed", "within"]
+    for preset, p in d["presets"].items():
+        rows = [["reference", f"{p['reference_cpu_ms_per_run']:.2f}", *["-"] * 9]]
         for name, c in p["candidates"].items():
-            m = c["max_margin_delta"]
             rows.append(
                 [
                     name,
                     f"{c['cpu_ms_per_run']:.2f}",
-                    f"{c['runs_out']} of {c['runs']}",
-                    f"{c['points_out']} of {c['points']}",
-                    f"{m['load_factor']:.3g}",
-                    f"{m['hinge_moment']:.3g}",
-                    f"{m['wing_bending']:.3g}",
-                    f"{1e3 * c['max_lock_delta_s']:.2g}",
-                    f"{c['max_sigma_delta']:.3g}",
+                    *compared(c, 3),
                     ", ".join(c["paper_check_changed"]) or "none",
                     "yes" if c["within"] else "**no**",
                 ]
             )
         out.append(f"\n**{preset}** (against the reference)\n\n" + _table(head, rows))
         rigid = [
-            [
-                name,
-                c["against"],
-                f"{c['runs_out']} of {c['runs']}",
-                f"{c['points_out']} of {c['points']}",
-                f"{c['max_margin_delta']['load_factor']:.2g}",
-                f"{c['max_margin_delta']['hinge_moment']:.2g}",
-                f"{c['max_margin_delta']['wing_bending']:.2g}",
-                f"{1e3 * c['max_lock_delta_s']:.2g}",
-                f"{c['max_sigma_delta']:.2g}",
-            ]
-            for name, c in p["rigid_against_resolved"].items()
+            [name, c["against"], *compared(c, 2)] for name, c in p["rigid_against_resolved"].items()
         ]
         out.append(
             f"\n**{preset}**: the latched wing held rigid against it resolved\n\n"
-            + _table(
-                [
-                    "rigid",
-                    "against",
-                    "runs outside",
-                    "points outside",
-                    "max delta load factor, g",
-                    "max delta hinge, N m",
-                    "max delta bending, N m",
-                    "max delta lock, ms",
-                    "max delta n_min_total",
-                ],
-                rigid,
-            )
+            + _table(["rigid", "against", *deltas], rigid)
         )
     chosen = d["chosen"]
     out.append(
