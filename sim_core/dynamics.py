@@ -419,34 +419,51 @@ def _mass_matrix_and_bias(work):
             work[_nn(L.W_MASS, a, b)] = work[_nn(L.W_MASS, b, a)]
 
 
-@njit(cache=True)
-def _cholesky_solve(work, A, x):
-    """Solve A z = x in place (x becomes z) by the Cholesky factorization A = L L^T, which
-    overwrites A's lower triangle; A, x: the offsets of an N_SPEEDS x N_SPEEDS block and an
-    N_SPEEDS block of the work array. Returns 0, or 1 if A is not positive definite."""
-    n = L.N_SPEEDS
-    for c in range(n):
+@njit(cache=True, inline="always")
+def _row(p, first_free):
+    """Row of the p-th unknown of a system whose first six rows are A's speeds and whose hinge
+    rows from ``first_free`` on are free (6: both or only B's, 7: only C's)."""
+    return p if p < 6 else first_free + (p - 6)
+
+
+@njit(cache=True, inline="always")
+def _cholesky_solve(work, A, F, x, m, first_free):
+    """Solve A z = x (x becomes z) over the ``m`` unknowns numbered by :func:`_row` (all
+    N_SPEEDS: m = N_SPEEDS, first_free = 6) by the Cholesky factorization A = L L^T, L written
+    into F's lower triangle (F = A: in place; only A's lower triangle is read, each entry before
+    F's is written). A, F, x: offsets of N_SPEEDS x N_SPEEDS blocks and an N_SPEEDS block of the
+    work array. Returns 0, or 1 if A is not positive definite."""
+    for pc in range(m):
+        c = _row(pc, first_free)
         s = work[_nn(A, c, c)]
-        for k in range(c):
-            s -= work[_nn(A, c, k)] * work[_nn(A, c, k)]
+        for pk in range(pc):
+            k = _row(pk, first_free)
+            s -= work[_nn(F, c, k)] * work[_nn(F, c, k)]
         if not s > 0.0:
             return 1
-        work[_nn(A, c, c)] = math.sqrt(s)
-        for r in range(c + 1, n):
+        d = math.sqrt(s)
+        work[_nn(F, c, c)] = d
+        for pr in range(pc + 1, m):
+            r = _row(pr, first_free)
             s = work[_nn(A, r, c)]
-            for k in range(c):
-                s -= work[_nn(A, r, k)] * work[_nn(A, c, k)]
-            work[_nn(A, r, c)] = s / work[_nn(A, c, c)]
-    for r in range(n):
+            for pk in range(pc):
+                k = _row(pk, first_free)
+                s -= work[_nn(F, r, k)] * work[_nn(F, c, k)]
+            work[_nn(F, r, c)] = s / d
+    for pr in range(m):
+        r = _row(pr, first_free)
         s = work[x + r]
-        for k in range(r):
-            s -= work[_nn(A, r, k)] * work[x + k]
-        work[x + r] = s / work[_nn(A, r, r)]
-    for r in range(n - 1, -1, -1):
+        for pk in range(pr):
+            k = _row(pk, first_free)
+            s -= work[_nn(F, r, k)] * work[x + k]
+        work[x + r] = s / work[_nn(F, r, r)]
+    for pr in range(m - 1, -1, -1):
+        r = _row(pr, first_free)
         s = work[x + r]
-        for k in range(r + 1, n):
-            s -= work[_nn(A, k, r)] * work[x + k]
-        work[x + r] = s / work[_nn(A, r, r)]
+        for pk in range(pr + 1, m):
+            k = _row(pk, first_free)
+            s -= work[_nn(F, k, r)] * work[x + k]
+        work[x + r] = s / work[_nn(F, r, r)]
     return 0
 
 
@@ -467,7 +484,7 @@ def plastic_impact(work, rows, u, u_new):
                 scratch[a * n + b] = work[_nn(L.W_MASS, a, b)]
             scratch[n * n + a] = 0.0
         scratch[n * n + rows[i]] = 1.0
-        if _cholesky_solve(scratch, 0, n * n) != 0:
+        if _cholesky_solve(scratch, 0, 0, n * n, n, 6) != 0:
             return math.nan
         for a in range(n):
             X[i, a] = scratch[n * n + a]
@@ -498,22 +515,15 @@ def plastic_impact(work, rows, u, u_new):
 
 
 @njit(cache=True, inline="always")
-def _row(p, first_free):
-    """Row of the p-th unknown of the constrained system: A's six speeds, then the free hinges
-    from row ``first_free`` on (6, or 7 when only C's hinge is free)."""
-    return p if p < 6 else first_free + (p - 6)
-
-
-@njit(cache=True, inline="always")
 def _solve(mode, work):
     """The generalized accelerations udot (W_UDOT) from M udot = Q + tau, the held or rigid
     hinges' rows replaced by a prescribed zero acceleration; then those hinges' holding torques
     into W_TAU. Returns 0, or 1 if M is not positive definite.
 
-    The Cholesky factorization (into W_FACTOR's lower triangle) and the two substitutions run
-    over the unknowns alone: A's six speeds and the free hinges' rates. A prescribed row of the
-    full system (a unit row and column) factors to a unit row that every sum meets as a zero
-    term, so leaving it out gives the same numbers bit for bit."""
+    The Cholesky factorization (:func:`_cholesky_solve`, into W_FACTOR's lower triangle) and the
+    two substitutions run over the unknowns alone: A's six speeds and the free hinges' rates. A
+    prescribed row of the full system (a unit row and column) factors to a unit row that every
+    sum meets as a zero term, so leaving it out gives the same numbers bit for bit."""
     free_b = not _held_or_rigid(mode[0])
     free_c = not _held_or_rigid(mode[1])
     m = 6 + int(free_b) + int(free_c)
@@ -526,39 +536,8 @@ def _solve(mode, work):
             work[L.W_UDOT + r] = work[L.W_BIAS + r] + work[L.W_TAU + j]
     for p in range(6):
         work[L.W_UDOT + p] = work[L.W_BIAS + p]
-    F = L.W_FACTOR
-    x = L.W_UDOT
-    for pc in range(m):
-        c = _row(pc, first)
-        s = work[_nn(L.W_MASS, c, c)]
-        for pk in range(pc):
-            k = _row(pk, first)
-            s -= work[_nn(F, c, k)] * work[_nn(F, c, k)]
-        if not s > 0.0:
-            return 1
-        d = math.sqrt(s)
-        work[_nn(F, c, c)] = d
-        for pr in range(pc + 1, m):
-            r = _row(pr, first)
-            s = work[_nn(L.W_MASS, r, c)]
-            for pk in range(pc):
-                k = _row(pk, first)
-                s -= work[_nn(F, r, k)] * work[_nn(F, c, k)]
-            work[_nn(F, r, c)] = s / d
-    for pr in range(m):
-        r = _row(pr, first)
-        s = work[x + r]
-        for pk in range(pr):
-            k = _row(pk, first)
-            s -= work[_nn(F, r, k)] * work[x + k]
-        work[x + r] = s / work[_nn(F, r, r)]
-    for pr in range(m - 1, -1, -1):
-        r = _row(pr, first)
-        s = work[x + r]
-        for pk in range(pr + 1, m):
-            k = _row(pk, first)
-            s -= work[_nn(F, k, r)] * work[x + k]
-        work[x + r] = s / work[_nn(F, r, r)]
+    if _cholesky_solve(work, L.W_MASS, L.W_FACTOR, L.W_UDOT, m, first) != 0:
+        return 1
     for j in range(2):
         if _held_or_rigid(mode[j]):
             r = 6 + j
