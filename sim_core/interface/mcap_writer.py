@@ -123,11 +123,6 @@ def qos_profiles(profiles: list[Any]) -> list[dict]:
     return [p if isinstance(p, dict) else qos_dict(p) for p in profiles]
 
 
-def qos_yaml(profiles: list[Any]) -> str:
-    """The ``offered_qos_profiles`` channel metadata for a list of publisher QoS profiles."""
-    return dump_yaml(qos_profiles(profiles))
-
-
 class _UnbufferedFile:
     """Raw file whose write() always writes everything (FileIO may write part of a buffer)."""
 
