@@ -74,16 +74,10 @@ def _cli(args: list[str]) -> str:
     ).stdout
 
 
-def _grid(out: Path, preset: list[str], setting: dict[str, str], workers: int) -> float:
-    """Run (or complete) one grid; its CPU seconds per run from the stored wall times."""
+def _grid(out: Path, preset: list[str], setting: dict[str, str], workers: int) -> None:
+    """Run (or complete) one grid."""
     sets = [a for k, v in setting.items() for a in ("--set", f"{k}={v}")]
     _cli(["grid", "--no-report", "--workers", str(workers), "--out", str(out), *preset, *sets])
-    store = Store.open_existing(out)
-    try:
-        recs = store.records()
-    finally:
-        store.close()
-    return sum(r.wall_time for r in recs) / len(recs)
 
 
 def _verdicts(out: Path) -> dict[str, bool]:
@@ -93,10 +87,14 @@ def _verdicts(out: Path) -> dict[str, bool]:
 
 
 def _records(out: Path):
+    """A store's configuration, grid runs, grid axes and CPU seconds per run (from the stored
+    wall times)."""
     store = Store.open_existing(out)
     try:
         meta = json.loads(store.meta()["grid"])
-        return store.cfg, store.records("sens"), meta["F"], meta["T_SR"]
+        recs = store.records()
+        cpu = sum(r.wall_time for r in recs) / len(recs)
+        return store.cfg, [r for r in recs if r.kind == "sens"], meta["F"], meta["T_SR"], cpu
     finally:
         store.close()
 
@@ -123,17 +121,17 @@ def main() -> int:
         t0 = time.perf_counter()
         ref_dir = out / preset / "reference"
         print(f"{preset}: reference", flush=True)
-        ref_cpu = _grid(ref_dir, flags, REFERENCE, args.workers)
-        cfg, ref, Fs, Ts = _records(ref_dir)
+        _grid(ref_dir, flags, REFERENCE, args.workers)
+        cfg, ref, Fs, Ts, ref_cpu = _records(ref_dir)
         ref_verdicts = _verdicts(ref_dir)
-        rows = {}
+        rows, runs = {}, {}
         for i, (name, setting) in enumerate(CANDIDATES.items()):
             print(f"{preset}: {name}", flush=True)
             d = out / preset / f"candidate_{i}"
-            cpu = _grid(d, flags, setting, args.workers)
-            _, recs, _, _ = _records(d)
+            _grid(d, flags, setting, args.workers)
+            _, runs[name], _, _, cpu = _records(d)
             verdicts = _verdicts(d)
-            cmp = compare(cfg, ref, recs, Fs, Ts)
+            cmp = compare(cfg, ref, runs[name], Fs, Ts)
             rows[name] = {
                 "setting": setting,
                 "cpu_ms_per_run": 1e3 * cpu,
@@ -146,12 +144,13 @@ def main() -> int:
         rigid_check = {}
         for name, setting in CANDIDATES.items():
             resolved = {**setting, "integrator.latched_wing": "resolved"}
-            if setting["integrator.latched_wing"] != "rigid" or resolved not in CANDIDATES.values():
+            other = next((n for n, s in CANDIDATES.items() if s == resolved), None)
+            if setting["integrator.latched_wing"] != "rigid" or other is None:
                 continue
-            other = next(n for n, s in CANDIDATES.items() if s == resolved)
-            _, a, _, _ = _records(out / preset / f"candidate_{list(CANDIDATES).index(other)}")
-            _, b, _, _ = _records(out / preset / f"candidate_{list(CANDIDATES).index(name)}")
-            rigid_check[name] = {"against": other, **compare(cfg, a, b, Fs, Ts).to_dict()}
+            rigid_check[name] = {
+                "against": other,
+                **compare(cfg, runs[other], runs[name], Fs, Ts).to_dict(),
+            }
         res["presets"][preset] = {
             "rigid_against_resolved": rigid_check,
             "reference_cpu_ms_per_run": 1e3 * ref_cpu,
